@@ -1,0 +1,38 @@
+"""Pure-numpy core of the roughness add-on: no bpy, bmesh or mathutils here.
+
+Everything in this package takes arrays and gives arrays, so it can be
+imported, tested and benchmarked in a plain Python that has numpy.
+"""
+
+from .curvature import mesh_curvature, normal_cycle_curvature, principal_curvatures
+from .mesh import MeshError, MeshTopology, dihedral_angles, maxdim, validate_mesh
+from .roughness import ComputationCancelled, RoughnessError, RoughnessResult, compute_roughness
+from .smoothing import adaptive_smoothing, laplacian_smoothing
+from .windows import average_curvature, iter_local_windows, local_window
+
+try:  # written alongside; optional until it lands
+    from .io import MeshFormatError, load_mesh
+except ImportError:  # pragma: no cover
+    pass
+
+__all__ = [
+    "ComputationCancelled",
+    "MeshError",
+    "MeshFormatError",
+    "MeshTopology",
+    "RoughnessError",
+    "RoughnessResult",
+    "adaptive_smoothing",
+    "average_curvature",
+    "compute_roughness",
+    "dihedral_angles",
+    "iter_local_windows",
+    "laplacian_smoothing",
+    "load_mesh",
+    "local_window",
+    "maxdim",
+    "mesh_curvature",
+    "normal_cycle_curvature",
+    "principal_curvatures",
+    "validate_mesh",
+]

@@ -1,0 +1,98 @@
+"""Curvature from the normal cycle over a geodesic ball (paper §2, spec §2).
+
+Cohen-Steiner and Morvan's estimate, averaged over the window ``W(v, rho)``
+as in Alliez et al. 2003:
+
+    T(v) = 1 / (pi rho^2) * sum_e beta(e) * l(e) * e_hat e_hat^T
+
+over the edges with at least one end in ``V(v, rho)``; ``l(e)`` is the
+length of the edge inside the ball. The eigenvalue of smallest magnitude
+belongs to the normal; the other two are the principal curvatures up to
+sign, and ``C(v) = (|k1| + |k2|) / 2 * D``.
+"""
+
+from __future__ import annotations
+
+from typing import Callable, Optional
+
+import numpy as np
+
+from .mesh import MeshTopology, dihedral_angles, maxdim as bbox_maxdim, validate_mesh
+from .windows import iter_local_windows
+
+# Upper triangle of a symmetric 3x3 tensor, in the order the 6 columns are kept.
+_UPPER = ((0, 0), (0, 1), (0, 2), (1, 1), (1, 2), (2, 2))
+
+
+def edge_tensors(topology: MeshTopology, positions, dihedral: str = "angle"):
+    """``beta(e) * |e| * e_hat e_hat^T`` of every edge, as (E, 6) upper triangles."""
+    vec = positions[topology.edges[:, 1]] - positions[topology.edges[:, 0]]
+    length = np.linalg.norm(vec, axis=1)
+    beta = dihedral_angles(topology, positions, dihedral)
+    # beta * l * e_hat e_hat^T == beta / l * vec vec^T; zero-length edges weigh nothing.
+    with np.errstate(divide="ignore", invalid="ignore"):
+        scale = np.where(length > 0, beta / length, 0.0)
+    return np.stack([scale * vec[:, i] * vec[:, j] for i, j in _UPPER], axis=1)
+
+
+def curvature_tensors(
+    topology: MeshTopology,
+    positions,
+    radius: float,
+    progress: Optional[Callable[[float], None]] = None,
+    dihedral: str = "angle",
+):
+    """The normal-cycle tensor ``T(v)`` of every vertex, as (N, 6) upper triangles."""
+    positions = np.asarray(positions, dtype=np.float64)
+    edge_t = edge_tensors(topology, positions, dihedral)
+    hedge = topology.halfedge_edge
+    out = np.zeros((topology.n_vertices, 6))
+    for chunk in iter_local_windows(topology, positions, radius, inside_edges=True, progress=progress):
+        s = len(chunk.sources)
+        # Whole edges are met twice (once from each end), clipped ones once.
+        e_in = hedge[chunk.in_halfedge]
+        e_ep = hedge[chunk.ep_halfedge]
+        src = np.concatenate([chunk.in_src, chunk.ep_src])
+        edge = np.concatenate([e_in, e_ep])
+        weight = np.concatenate([np.full(len(e_in), 0.5), chunk.ep_t])
+        for c in range(6):
+            out[chunk.sources, c] = np.bincount(src, weights=weight * edge_t[edge, c], minlength=s)
+    out /= np.pi * float(radius) ** 2
+    return out
+
+
+def principal_curvatures(tensors):
+    """``(k_min, k_max)`` by magnitude, dropping the eigenvalue nearest zero (the normal's)."""
+    full = np.empty((len(tensors), 3, 3))
+    for c, (i, j) in enumerate(_UPPER):
+        full[:, i, j] = tensors[:, c]
+        full[:, j, i] = tensors[:, c]
+    eig = np.linalg.eigvalsh(full)
+    order = np.argsort(np.abs(eig), axis=1)
+    eig = np.take_along_axis(eig, order, axis=1)
+    return eig[:, 1], eig[:, 2]
+
+
+def normal_cycle_curvature(
+    topology: MeshTopology,
+    positions,
+    radius: float,
+    maxdim: float,
+    progress: Optional[Callable[[float], None]] = None,
+    dihedral: str = "angle",
+):
+    """``C(v) = (|k1| + |k2|) / 2 * D`` with the window radius ``radius`` in model units.
+
+    ``dihedral`` is the convention of :func:`~.mesh.dihedral_angles`.
+    """
+    k1, k2 = principal_curvatures(curvature_tensors(topology, positions, radius, progress, dihedral))
+    return (np.abs(k1) + np.abs(k2)) * (0.5 * maxdim)
+
+
+def mesh_curvature(vertices, faces, radius: float, maxdim: Optional[float] = None,
+                   dihedral: str = "angle"):
+    """``C`` of a mesh given as arrays, the radius in model units (spec §2)."""
+    v, f = validate_mesh(vertices, faces)
+    topo = MeshTopology.build(len(v), f)
+    d = bbox_maxdim(v, topo.referenced) if maxdim is None else float(maxdim)
+    return normal_cycle_curvature(topo, v, radius, d, dihedral=dihedral)

@@ -1,0 +1,217 @@
+"""Mesh topology built once and shared by every stage of the roughness.
+
+The positions change during the adaptive smoothing; the connectivity never
+does. So the edge list, the CSR adjacency and the edge -> face map are built
+here once, and every stage takes a :class:`MeshTopology` with the positions
+it works on.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+import numpy as np
+
+
+class MeshError(ValueError):
+    """The mesh cannot be processed; the message says why."""
+
+
+def validate_mesh(vertices, faces):
+    """Check and convert ``vertices`` (N, 3) and ``faces`` (M, 3).
+
+    Returns float64 and int64 contiguous copies. Raises :class:`MeshError`
+    for an empty mesh, non-finite coordinates, wrong shapes and face
+    indices out of range.
+    """
+    try:
+        v = np.ascontiguousarray(vertices, dtype=np.float64)
+        f = np.ascontiguousarray(faces, dtype=np.int64)
+    except (TypeError, ValueError) as exc:
+        raise MeshError(f"vertices and faces must be numeric arrays: {exc}") from None
+    if f.size == 0:
+        f = f.reshape(0, 3)
+    if v.ndim != 2 or v.shape[1] != 3:
+        raise MeshError(f"vertices must have shape (N, 3), got {v.shape}")
+    if f.ndim != 2 or f.shape[1] != 3:
+        raise MeshError(f"faces must be triangles of shape (M, 3), got {f.shape}")
+    if len(v) == 0:
+        raise MeshError("the mesh is empty: it has no vertices")
+    if len(f) == 0:
+        raise MeshError("the mesh has no faces: the roughness needs a surface")
+    bad = ~np.isfinite(v).all(axis=1)
+    if bad.any():
+        first = int(np.flatnonzero(bad)[0])
+        raise MeshError(
+            f"{int(bad.sum())} vertices have NaN or infinite coordinates "
+            f"(the first is vertex {first}: {v[first].tolist()})"
+        )
+    out = (f < 0) | (f >= len(v))
+    if out.any():
+        row = int(np.flatnonzero(out.any(axis=1))[0])
+        raise MeshError(
+            f"face {row} has vertex indices {f[row].tolist()} out of range "
+            f"for {len(v)} vertices"
+        )
+    return v, f
+
+
+def maxdim(vertices, mask=None) -> float:
+    """``D``: the largest side of the axis-aligned bounding box (spec, Notation)."""
+    v = vertices if mask is None else vertices[mask]
+    if len(v) == 0:
+        return 0.0
+    return float((v.max(axis=0) - v.min(axis=0)).max())
+
+
+@dataclass(frozen=True)
+class MeshTopology:
+    """Connectivity of a triangle mesh, independent of the positions.
+
+    Attributes
+    ----------
+    n_vertices : int
+    faces : (M, 3) int64
+    edges : (E, 2) int64, undirected edges with ``edges[:, 0] < edges[:, 1]``
+    indptr, indices : CSR adjacency; the neighbours of ``v`` are
+        ``indices[indptr[v]:indptr[v + 1]]``. Each CSR slot is a half-edge.
+    halfedge_edge : (2E,) int64, the undirected edge of each CSR slot
+    edge_faces : (E, 2) int64, the two faces of a manifold interior edge,
+        ``-1`` where the edge has one face (boundary) or more than two
+        (non-manifold): both count ``beta = 0``.
+    referenced : (N,) bool, vertices used by at least one face
+    """
+
+    n_vertices: int
+    faces: np.ndarray
+    edges: np.ndarray
+    indptr: np.ndarray
+    indices: np.ndarray
+    halfedge_edge: np.ndarray
+    edge_faces: np.ndarray
+    referenced: np.ndarray
+
+    @classmethod
+    def build(cls, n_vertices: int, faces: np.ndarray) -> "MeshTopology":
+        faces = np.asarray(faces, dtype=np.int64)
+        n = int(n_vertices)
+        m = len(faces)
+        # Three directed sides per face; self-loops of collapsed faces carry no edge.
+        a = faces.reshape(-1)
+        b = faces[:, [1, 2, 0]].reshape(-1)
+        face_of_side = np.repeat(np.arange(m, dtype=np.int64), 3)
+        keep = a != b
+        a, b, face_of_side = a[keep], b[keep], face_of_side[keep]
+        lo = np.minimum(a, b)
+        hi = np.maximum(a, b)
+        key = lo * n + hi
+        order = np.argsort(key, kind="stable")
+        key_sorted = key[order]
+        first = np.ones(len(key_sorted), dtype=bool)
+        first[1:] = key_sorted[1:] != key_sorted[:-1]
+        edge_id_sorted = np.cumsum(first) - 1
+        n_edges = int(first.sum())
+        edges = np.stack([lo[order][first], hi[order][first]], axis=1)
+
+        # Edge -> faces: exactly two distinct faces make a manifold interior edge.
+        side_edge = np.empty(len(key), dtype=np.int64)
+        side_edge[order] = edge_id_sorted
+        count = np.bincount(side_edge, minlength=n_edges)
+        starts = np.concatenate([[0], np.cumsum(count)[:-1]])
+        faces_sorted = face_of_side[order]
+        edge_faces = np.full((n_edges, 2), -1, dtype=np.int64)
+        two = count == 2
+        f0 = faces_sorted[starts[two]]
+        f1 = faces_sorted[starts[two] + 1]
+        distinct = f0 != f1
+        idx = np.flatnonzero(two)[distinct]
+        edge_faces[idx, 0] = f0[distinct]
+        edge_faces[idx, 1] = f1[distinct]
+
+        # CSR over both directions of every undirected edge.
+        src = np.concatenate([edges[:, 0], edges[:, 1]])
+        dst = np.concatenate([edges[:, 1], edges[:, 0]])
+        eid = np.concatenate([np.arange(n_edges), np.arange(n_edges)])
+        order = np.argsort(src, kind="stable")
+        indices = dst[order]
+        halfedge_edge = eid[order]
+        indptr = np.zeros(n + 1, dtype=np.int64)
+        np.cumsum(np.bincount(src, minlength=n), out=indptr[1:])
+
+        referenced = np.zeros(n, dtype=bool)
+        referenced[faces.reshape(-1)] = True
+        return cls(
+            n_vertices=n,
+            faces=faces,
+            edges=edges,
+            indptr=indptr,
+            indices=indices,
+            halfedge_edge=halfedge_edge,
+            edge_faces=edge_faces,
+            referenced=referenced,
+        )
+
+    @property
+    def degree(self) -> np.ndarray:
+        return np.diff(self.indptr)
+
+
+def face_normals(positions, faces):
+    """Unit face normals and the face areas; zero-area faces get a zero normal."""
+    p0 = positions[faces[:, 0]]
+    cross = np.cross(positions[faces[:, 1]] - p0, positions[faces[:, 2]] - p0)
+    norm = np.linalg.norm(cross, axis=1)
+    area = 0.5 * norm
+    scale = float(np.abs(positions).max()) if len(positions) else 1.0
+    # A face whose double area is at round-off level of the coordinates has no normal.
+    degenerate = norm <= 1e-12 * max(scale, 1e-300) ** 2
+    safe = np.where(degenerate, 1.0, norm)
+    normals = cross / safe[:, None]
+    normals[degenerate] = 0.0
+    return normals, area, degenerate
+
+
+DIHEDRAL_CONVENTIONS = ("angle", "mepp2")
+
+
+def dihedral_angles(topology: MeshTopology, positions, convention: str = "angle"):
+    """Signed dihedral angle ``beta(e)`` of every edge, positive where convex.
+
+    ``beta`` is the angle between the normals of the edge's two faces
+    (spec §2), in [-pi, pi]. Boundary and non-manifold edges and edges next
+    to a zero-area face get ``beta = 0``.
+
+    ``convention="mepp2"`` gives ``asin(sin beta)`` instead, as Lavoué's
+    MEPP2 does: a fold of nearly pi (a flipped triangle) then counts as a
+    nearly flat edge. It reproduces MEPP2's curvature vertex by vertex.
+    """
+    if convention not in DIHEDRAL_CONVENTIONS:
+        raise ValueError(f"dihedral convention must be one of {DIHEDRAL_CONVENTIONS}, got {convention!r}")
+    normals, _, degenerate = face_normals(positions, topology.faces)
+    ef = topology.edge_faces
+    beta = np.zeros(len(topology.edges))
+    ok = ef[:, 0] >= 0
+    ok[ok] = ~(degenerate[ef[ok, 0]] | degenerate[ef[ok, 1]])
+    e = np.flatnonzero(ok)
+    n0 = normals[ef[e, 0]]
+    n1 = normals[ef[e, 1]]
+    cos = np.einsum("ij,ij->i", n0, n1)
+    sin = np.linalg.norm(np.cross(n0, n1), axis=1)
+    angle = np.arctan2(sin, cos)
+    # Convex where the far vertex of the second face lies below the plane of the first.
+    a = topology.edges[e, 0]
+    b = topology.edges[e, 1]
+    far = topology.faces[ef[e, 1]].sum(axis=1) - a - b
+    side = np.einsum("ij,ij->i", n0, positions[far] - positions[a])
+    beta[e] = np.where(side > 0, -angle, angle)
+    if convention == "mepp2":
+        beta = np.arcsin(np.sin(beta))
+    return beta
+
+
+def mean_edge_length(topology: MeshTopology, positions) -> float:
+    """Mean length of the mesh edges, in model units."""
+    if len(topology.edges) == 0:
+        return 0.0
+    d = positions[topology.edges[:, 1]] - positions[topology.edges[:, 0]]
+    return float(np.linalg.norm(d, axis=1).mean())

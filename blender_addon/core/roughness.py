@@ -1,0 +1,176 @@
+"""The roughness measure (paper §5, spec §4).
+
+1. Smooth a copy of the mesh at the scale epsilon (adaptive smoothing).
+2. Compute the curvature ``C`` on both meshes with the same radius rho.
+3. Average ``C`` over the windows ``W(v, 2 epsilon)`` of each mesh.
+4. ``R(v) = AC(v) - AC_s(v)`` where positive, else 0.
+
+The asymmetric difference keeps the noise that the smoothing removed and
+drops the salient edges, which survive the smoothing.
+"""
+
+from __future__ import annotations
+
+import time
+from dataclasses import dataclass, field
+from typing import Callable, Dict, Optional
+
+import numpy as np
+
+from .curvature import normal_cycle_curvature
+from .mesh import MeshError, MeshTopology, maxdim as bbox_maxdim, mean_edge_length, validate_mesh
+from .smoothing import TAUBIN_LAMBDA, TAUBIN_MU, adaptive_smoothing
+from .windows import average_curvature
+
+# Relative radii beyond this are not a local measure any more.
+MAX_RELATIVE_RADIUS = 0.5
+MAX_ITERATIONS = 100
+
+
+class RoughnessError(MeshError):
+    """Bad input for the roughness: the message says what and why."""
+
+
+class ComputationCancelled(Exception):
+    """The progress callback asked to stop; nothing was written anywhere."""
+
+
+@dataclass
+class RoughnessResult:
+    """The roughness map and what it was computed from.
+
+    ``roughness``, ``curvature`` and ``curvature_smoothed`` are per vertex of
+    the input; ``epsilon`` and ``curvature_radius`` are in model units,
+    ``mean_edge_length`` is a fraction of ``maxdim``.
+    """
+
+    roughness: np.ndarray
+    curvature: np.ndarray
+    curvature_smoothed: np.ndarray
+    average_curvature: np.ndarray
+    average_curvature_smoothed: np.ndarray
+    smoothed_vertices: np.ndarray
+    maxdim: float
+    epsilon: float
+    curvature_radius: float
+    iterations: int
+    mean_edge_length: float
+    timings: Dict[str, float] = field(default_factory=dict)
+
+    @property
+    def epsilon_abs(self) -> float:
+        return self.epsilon
+
+    @property
+    def coarse(self) -> bool:
+        """True where the mean edge is longer than epsilon (spec, Coarse meshes)."""
+        return self.mean_edge_length * self.maxdim > self.epsilon
+
+
+def _check_radius(name: str, value: float, d: float, absolute: bool) -> float:
+    try:
+        value = float(value)
+    except (TypeError, ValueError):
+        raise RoughnessError(f"{name} must be a number, got {value!r}") from None
+    if not np.isfinite(value) or value <= 0:
+        raise RoughnessError(f"{name} must be positive, got {value}")
+    relative = value / d if absolute else value
+    if relative > MAX_RELATIVE_RADIUS:
+        unit = f"{value:g} scene units = {relative:.3g}" if absolute else f"{value:g}"
+        raise RoughnessError(
+            f"{name} = {unit} of the bounding-box side is out of range: it must be at most "
+            f"{MAX_RELATIVE_RADIUS:g} (the roughness is a local measure; the paper uses 0.01)"
+        )
+    return value if absolute else value * d
+
+
+# Share of the total time each stage takes, to report one smooth progress.
+_STAGE_WEIGHTS = (("curvature", 0.06), ("smoothing", 0.60), ("curvature_smoothed", 0.06),
+                  ("average", 0.14), ("average_smoothed", 0.14))
+
+
+def compute_roughness(
+    vertices,
+    faces,
+    epsilon: float = 0.01,
+    curvature_radius: float = 0.005,
+    iterations: int = 5,
+    absolute: bool = False,
+    progress: Optional[Callable[[float, str], Optional[bool]]] = None,
+    topology: Optional[MeshTopology] = None,
+) -> RoughnessResult:
+    """Roughness map ``R`` of a triangle mesh (paper §5).
+
+    ``epsilon`` and ``curvature_radius`` are fractions of ``maxdim`` (the
+    largest side of the axis-aligned bounding box), or scene units with
+    ``absolute=True``. ``progress(fraction, stage)`` is called often; when
+    it returns ``False`` the computation stops with
+    :class:`ComputationCancelled`.
+    """
+    try:
+        v, f = validate_mesh(vertices, faces)
+    except MeshError as exc:
+        raise RoughnessError(str(exc)) from None
+    try:
+        iterations = int(iterations)
+    except (TypeError, ValueError):
+        raise RoughnessError(f"iterations must be an integer, got {iterations!r}") from None
+    if not 0 <= iterations <= MAX_ITERATIONS:
+        raise RoughnessError(f"iterations must be between 0 and {MAX_ITERATIONS}, got {iterations}")
+    topo = topology or MeshTopology.build(len(v), f)
+    d = bbox_maxdim(v, topo.referenced)
+    if d <= 0:
+        raise RoughnessError("the mesh is flat to a point: its bounding box has no extent")
+    eps = _check_radius("epsilon", epsilon, d, absolute)
+    rho = _check_radius("curvature_radius", curvature_radius, d, absolute)
+
+    weights = dict(_STAGE_WEIGHTS)
+    offsets = {}
+    acc = 0.0
+    for name, w in _STAGE_WEIGHTS:
+        offsets[name] = acc
+        acc += w
+    timings: Dict[str, float] = {}
+
+    def stage_progress(name):
+        if progress is None:
+            return None
+
+        def report(fraction):
+            if progress(offsets[name] + weights[name] * fraction, name) is False:
+                raise ComputationCancelled(f"cancelled during {name}")
+
+        report(0.0)
+        return report
+
+    def timed(name, fn):
+        t0 = time.perf_counter()
+        out = fn(stage_progress(name))
+        timings[name] = time.perf_counter() - t0
+        return out
+
+    curv = timed("curvature", lambda p: normal_cycle_curvature(topo, v, rho, d, p))
+    smooth = timed("smoothing", lambda p: adaptive_smoothing(
+        topo, v, eps, iterations, TAUBIN_LAMBDA, TAUBIN_MU, p))
+    curv_s = timed("curvature_smoothed", lambda p: normal_cycle_curvature(topo, smooth, rho, d, p))
+    ac = timed("average", lambda p: average_curvature(topo, v, curv, 2 * eps, p))
+    ac_s = timed("average_smoothed", lambda p: average_curvature(topo, smooth, curv_s, 2 * eps, p))
+
+    rough = np.maximum(ac - ac_s, 0.0)
+    rough[~topo.referenced] = 0.0
+    if progress is not None and progress(1.0, "done") is False:
+        raise ComputationCancelled("cancelled at the end")
+    return RoughnessResult(
+        roughness=rough,
+        curvature=curv,
+        curvature_smoothed=curv_s,
+        average_curvature=ac,
+        average_curvature_smoothed=ac_s,
+        smoothed_vertices=smooth,
+        maxdim=d,
+        epsilon=eps,
+        curvature_radius=rho,
+        iterations=iterations,
+        mean_edge_length=mean_edge_length(topo, v) / d,
+        timings=timings,
+    )

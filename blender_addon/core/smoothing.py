@@ -1,0 +1,90 @@
+"""Adaptive smoothing driven by the scale epsilon (paper §4, spec §3).
+
+Taubin's two-step filter, with the umbrella operator taken over the edge
+points of the window ``W(v, epsilon)`` instead of the one-ring:
+
+    s(v) = 1/n * sum_i (e_i - p_v)
+    v_m  = p_v + lambda * s(p_v)       lambda =  0.6307
+    v'   = v_m + mu * s(v_m)           mu     = -0.6732
+
+Because the edge points lie on the sphere of radius epsilon whatever the
+tessellation, the filter depends on the scale and not on the connectivity.
+"""
+
+from __future__ import annotations
+
+from typing import Callable, Optional
+
+import numpy as np
+
+from .mesh import MeshTopology
+from .windows import iter_local_windows
+
+TAUBIN_LAMBDA = 0.6307
+TAUBIN_MU = -0.6732
+
+
+def edge_point_umbrella(
+    topology: MeshTopology,
+    positions,
+    epsilon: float,
+    progress: Optional[Callable[[float], None]] = None,
+):
+    """``s(v)``: the mean of ``e_i - p_v`` over the edge points of ``W(v, epsilon)``.
+
+    A vertex whose window has no edge point (a small component wholly
+    inside the ball) gets ``s = 0`` and so does not move.
+    """
+    out = np.zeros((topology.n_vertices, 3))
+    for chunk in iter_local_windows(topology, positions, epsilon, edge_vectors=True, progress=progress):
+        s = len(chunk.sources)
+        count = np.bincount(chunk.ep_src, minlength=s)
+        has = count > 0
+        for c in range(3):
+            total = np.bincount(chunk.ep_src, weights=chunk.ep_vec[:, c], minlength=s)
+            out[chunk.sources[has], c] = total[has] / count[has]
+    return out
+
+
+def adaptive_smoothing(
+    topology: MeshTopology,
+    positions,
+    epsilon: float,
+    iterations: int = 5,
+    lam: float = TAUBIN_LAMBDA,
+    mu: float = TAUBIN_MU,
+    progress: Optional[Callable[[float], None]] = None,
+):
+    """Smoothed copy of ``positions`` after ``iterations`` Taubin steps at scale ``epsilon``.
+
+    Each half-step moves all vertices at once (Jacobi), and the windows of
+    the second half-step are taken on the ``v_m`` positions.
+    """
+    p = np.array(positions, dtype=np.float64, copy=True)
+    steps = 2 * int(iterations)
+    for k in range(steps):
+        factor = lam if k % 2 == 0 else mu
+        sub = None
+        if progress is not None:
+            sub = lambda f, k=k: progress((k + f) / steps)  # noqa: E731
+        p = p + factor * edge_point_umbrella(topology, p, epsilon, sub)
+    return p
+
+
+def laplacian_smoothing(topology: MeshTopology, positions, iterations: int = 15, lam: float = 0.5):
+    """Plain umbrella-operator Laplacian smoothing over the one-ring.
+
+    Not part of the roughness: it is the connectivity-driven baseline of the
+    paper's Figure 5, whose result depends on the mesh resolution.
+    """
+    p = np.array(positions, dtype=np.float64, copy=True)
+    deg = topology.degree.astype(np.float64)
+    src = np.repeat(np.arange(topology.n_vertices), topology.degree)
+    has = deg > 0
+    for _ in range(int(iterations)):
+        mean = np.zeros_like(p)
+        for c in range(3):
+            mean[:, c] = np.bincount(src, weights=p[topology.indices, c], minlength=len(p))
+        mean[has] /= deg[has, None]
+        p[has] += lam * (mean[has] - p[has])
+    return p
