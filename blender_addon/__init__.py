@@ -1,0 +1,52 @@
+"""Mesh Roughness: Lavoué's perceptual roughness map of a mesh (APGV 2007),
+and its use for visual masking.
+
+The package works in two ways:
+
+- in Blender, as an extension (4.2+, ``blender_manifest.toml``) or a legacy
+  add-on (3.x, ``bl_info``);
+- in plain Python, where ``import blender_addon.core`` gives the pure-numpy
+  algorithm.  That is why nothing here imports ``bpy`` at module level: the
+  Blender layer is imported inside :func:`register`/:func:`unregister`.
+"""
+
+bl_info = {
+    "name": "Mesh Roughness",
+    "author": "Mesh Roughness contributors",
+    "version": (0, 1, 0),
+    "blender": (3, 4, 0),
+    "location": "View3D > Sidebar > Roughness",
+    "description": "Perceptual roughness map of a mesh (Lavoué 2007), as a float "
+                   "attribute and a colour map, for visual masking",
+    "category": "Mesh",
+}
+
+
+def _classes():
+    """The classes to register, in order: property groups before what uses
+    them, parent panels before sub-panels."""
+    from . import operators, properties, ui
+
+    return properties.classes + operators.classes + ui.classes
+
+
+def register():
+    import bpy
+
+    from . import properties, ui
+
+    for cls in _classes():
+        bpy.utils.register_class(cls)
+    properties.register_properties()
+    ui.register_menus()
+
+
+def unregister():
+    import bpy
+
+    from . import properties, ui
+
+    ui.unregister_menus()
+    properties.unregister_properties()
+    for cls in reversed(_classes()):
+        bpy.utils.unregister_class(cls)

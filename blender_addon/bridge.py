@@ -1,0 +1,258 @@
+"""Blender mesh <-> numpy arrays.
+
+Everything here moves data with ``foreach_get``/``foreach_set`` into and out
+of preallocated arrays: no Python loop ever runs over the vertices.  Nothing
+here computes geometry; that is the core's job.
+
+Edit mode
+    While a mesh is in Edit mode its geometry lives in an edit BMesh, and the
+    Mesh's own attribute arrays are empty.  Reading calls
+    ``Object.update_from_editmode()`` first, so the arrays hold the current
+    edit mesh.  Writing goes through a temporary copy of the mesh that gets
+    the attributes, and the edit BMesh is then reloaded from that copy; the
+    object stays in Edit mode, the selection is kept and the result is still
+    there after leaving Edit mode.
+
+Modifiers
+    With ``use_modifiers`` the arrays come from the evaluated mesh.  The map
+    is written on the original vertices, which is only meaningful when the
+    modifiers keep the vertex count (and order): otherwise
+    :class:`BridgeError` says so.
+"""
+
+import contextlib
+
+import bmesh
+import bpy
+import numpy as np
+
+__all__ = [
+    "BridgeError",
+    "ROUGHNESS_ATTRIBUTE",
+    "COLOR_ATTRIBUTE",
+    "is_editable",
+    "mesh_arrays",
+    "read_vertices",
+    "read_triangles",
+    "read_point_float",
+    "read_point_color",
+    "write_roughness",
+]
+
+#: Name of the float POINT attribute holding the raw roughness values.
+ROUGHNESS_ATTRIBUTE = "roughness"
+#: Name of the FLOAT_COLOR POINT attribute holding the colour map.
+COLOR_ATTRIBUTE = "roughness_color"
+
+
+class BridgeError(ValueError):
+    """A mesh that cannot be read or written as asked, with a message for
+    the user."""
+
+
+def is_editable(obj):
+    """Whether the add-on may write to ``obj``'s mesh: neither the object nor
+    its mesh is linked from a library (library overrides of the mesh cannot
+    take new attributes either)."""
+    me = obj.data
+    for id_ in (obj, me):
+        if id_ is None or id_.library is not None:
+            return False
+        # ID.is_editable exists from Blender 3.5 on.
+        if not getattr(id_, "is_editable", True):
+            return False
+    if getattr(me, "override_library", None) is not None:
+        return False
+    return True
+
+
+def read_vertices(me):
+    """Vertex positions of ``me`` (object space) as an (N, 3) float64 array."""
+    n = len(me.vertices)
+    co = np.empty(n * 3, dtype=np.float32)
+    me.vertices.foreach_get("co", co)
+    return co.reshape(n, 3).astype(np.float64)
+
+
+def read_triangles(me):
+    """The loop triangles of ``me`` as an (M, 3) int64 array of vertex
+    indices.  Quads and n-gons are triangulated by Blender, the way it draws
+    them."""
+    me.calc_loop_triangles()
+    m = len(me.loop_triangles)
+    tris = np.empty(m * 3, dtype=np.int32)
+    me.loop_triangles.foreach_get("vertices", tris)
+    return tris.reshape(m, 3).astype(np.int64)
+
+
+def mesh_arrays(obj, depsgraph=None, use_modifiers=False):
+    """``(vertices, faces)`` of a mesh object, ready for the core.
+
+    In Edit mode the current edit mesh is read.  With ``use_modifiers`` the
+    evaluated mesh is read from ``depsgraph`` (the context's evaluated
+    depsgraph if ``None``); :class:`BridgeError` is raised when its vertex
+    count differs from the original mesh's.
+    """
+    if obj.type != 'MESH':
+        raise BridgeError("%s is not a mesh" % obj.name)
+    if obj.mode == 'EDIT':
+        obj.update_from_editmode()
+    me = obj.data
+    n_orig = len(me.vertices)
+    if not use_modifiers or not _has_visible_modifiers(obj):
+        return read_vertices(me), read_triangles(me)
+
+    if depsgraph is None:
+        depsgraph = bpy.context.evaluated_depsgraph_get()
+    obj_eval = obj.evaluated_get(depsgraph)
+    me_eval = obj_eval.to_mesh()
+    try:
+        n_eval = len(me_eval.vertices)
+        if n_eval != n_orig:
+            raise BridgeError(
+                "%s: the modifiers change the vertex count (%d -> %d), so the map "
+                "cannot be stored on the original vertices. Apply the modifiers, "
+                "disable those that add or remove vertices (Subdivision, Mirror, "
+                "Array, Decimate, ...), or turn off 'Use Modifiers'."
+                % (obj.name, n_orig, n_eval)
+            )
+        return read_vertices(me_eval), read_triangles(me_eval)
+    finally:
+        obj_eval.to_mesh_clear()
+
+
+def _has_visible_modifiers(obj):
+    return any(m.show_viewport for m in obj.modifiers)
+
+
+def _float_attribute(me, name):
+    """The float POINT attribute ``name`` of ``me``, created or replaced so
+    that rerunning never piles up attributes."""
+    attr = me.attributes.get(name)
+    if attr is not None and (attr.data_type != 'FLOAT' or attr.domain != 'POINT'):
+        me.attributes.remove(attr)
+        attr = None
+    if attr is None:
+        attr = me.attributes.new(name, 'FLOAT', 'POINT')
+    return attr
+
+
+def _color_attribute(me, name):
+    attr = me.attributes.get(name)
+    if attr is not None and (attr.data_type != 'FLOAT_COLOR' or attr.domain != 'POINT'):
+        me.attributes.remove(attr)
+        attr = None
+    if attr is None:
+        attr = me.color_attributes.new(name, 'FLOAT_COLOR', 'POINT')
+    return attr
+
+
+def _write_attributes(me, roughness, colors, roughness_name, color_name):
+    rough_attr = _float_attribute(me, roughness_name)
+    # Fetch again: creating the colour attribute may reallocate the layers.
+    color_attr = _color_attribute(me, color_name)
+    rough_attr = me.attributes[roughness_name]
+    rough_attr.data.foreach_set("value", roughness)
+    color_attr.data.foreach_set("color", colors)
+
+
+def _make_active_color(me, color_name):
+    colors = me.color_attributes
+    attr = colors.get(color_name)
+    if attr is None:
+        return
+    colors.active_color = attr
+    # The "render" colour is what Workbench renders and what the viewport
+    # shows in Attribute colour mode in some versions.
+    if hasattr(colors, "render_color_index"):
+        for i, a in enumerate(colors):
+            if a.name == color_name:
+                colors.render_color_index = i
+                break
+
+
+def write_roughness(obj, roughness, colors, roughness_name=ROUGHNESS_ATTRIBUTE,
+                    color_name=COLOR_ATTRIBUTE):
+    """Write the roughness values (float POINT attribute) and their colours
+    (FLOAT_COLOR POINT attribute, made the active and render colour) on
+    ``obj``'s mesh, replacing earlier ones.  Works in Object and Edit mode.
+
+    ``roughness``: (N,) values; ``colors``: (N, 4) scene-linear RGBA.
+    """
+    me = obj.data
+    roughness = np.ascontiguousarray(roughness, dtype=np.float32).ravel()
+    colors = np.ascontiguousarray(colors, dtype=np.float32).ravel()
+    in_edit = obj.mode == 'EDIT'
+    if in_edit:
+        obj.update_from_editmode()
+    n = len(me.vertices)
+    if roughness.size != n or colors.size != 4 * n:
+        raise BridgeError(
+            "%s: the mesh has %d vertices but the result has %d values; "
+            "was it edited during the computation?" % (obj.name, n, roughness.size)
+        )
+    if not in_edit:
+        _write_attributes(me, roughness, colors, roughness_name, color_name)
+    else:
+        # Mesh attributes are empty while in Edit mode: write on a copy and
+        # reload the edit BMesh from it.
+        tmp = me.copy()
+        try:
+            _write_attributes(tmp, roughness, colors, roughness_name, color_name)
+            bm = bmesh.from_edit_mesh(me)
+            bm.clear()
+            bm.from_mesh(tmp)
+            bmesh.update_edit_mesh(me, loop_triangles=True, destructive=False)
+        finally:
+            _remove_mesh(tmp)
+    _make_active_color(me, color_name)
+    me.update()
+
+
+def _remove_mesh(me):
+    key = getattr(me, "shape_keys", None)
+    bpy.data.meshes.remove(me)
+    if key is not None and key.users == 0:
+        try:
+            bpy.data.shape_keys.remove(key)
+        except (AttributeError, RuntimeError, ReferenceError):
+            pass
+
+
+def read_point_float(obj, name=ROUGHNESS_ATTRIBUTE):
+    """The values of float POINT attribute ``name`` as (N,) float32, or
+    ``None`` if it is missing (reads the edit mesh in Edit mode)."""
+    with _readable_mesh(obj) as me:
+        attr = me.attributes.get(name)
+        if attr is None or attr.data_type != 'FLOAT' or attr.domain != 'POINT':
+            return None
+        out = np.empty(len(me.vertices), dtype=np.float32)
+        attr.data.foreach_get("value", out)
+        return out
+
+
+def read_point_color(obj, name=COLOR_ATTRIBUTE):
+    """The colours of FLOAT_COLOR POINT attribute ``name`` as (N, 4)
+    float32 (scene-linear), or ``None`` if it is missing."""
+    with _readable_mesh(obj) as me:
+        attr = me.attributes.get(name)
+        if attr is None or attr.data_type != 'FLOAT_COLOR' or attr.domain != 'POINT':
+            return None
+        out = np.empty(len(me.vertices) * 4, dtype=np.float32)
+        attr.data.foreach_get("color", out)
+        return out.reshape(-1, 4)
+
+
+@contextlib.contextmanager
+def _readable_mesh(obj):
+    """The object's mesh with readable attribute arrays: the mesh itself in
+    Object mode, a temporary copy of the edit mesh in Edit mode."""
+    if obj.mode != 'EDIT':
+        yield obj.data
+        return
+    obj.update_from_editmode()
+    tmp = obj.data.copy()
+    try:
+        yield tmp
+    finally:
+        _remove_mesh(tmp)

@@ -1,0 +1,28 @@
+"""Menu entries, so that the operator is found by F3 search (which, since
+Blender 4.0, only lists operators that are in a menu)."""
+
+import bpy
+
+from ..operators.compute import MESH_OT_roughness_compute
+
+_MENUS = ("VIEW3D_MT_object", "VIEW3D_MT_edit_mesh")
+
+
+def draw_compute_entry(self, context):
+    layout = self.layout
+    layout.separator()
+    layout.operator(MESH_OT_roughness_compute.bl_idname, icon='MOD_NOISE')
+
+
+def register_menus():
+    for name in _MENUS:
+        menu = getattr(bpy.types, name, None)
+        if menu is not None:
+            menu.append(draw_compute_entry)
+
+
+def unregister_menus():
+    for name in _MENUS:
+        menu = getattr(bpy.types, name, None)
+        if menu is not None:
+            menu.remove(draw_compute_entry)
