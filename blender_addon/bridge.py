@@ -8,10 +8,12 @@ Edit mode
     While a mesh is in Edit mode its geometry lives in an edit BMesh, and the
     Mesh's own attribute arrays are empty.  Reading calls
     ``Object.update_from_editmode()`` first, so the arrays hold the current
-    edit mesh.  Writing goes through a temporary copy of the mesh that gets
-    the attributes, and the edit BMesh is then reloaded from that copy; the
-    object stays in Edit mode, the selection is kept and the result is still
-    there after leaving Edit mode.
+    edit mesh.  Writing needs Object mode: :func:`object_mode` leaves Edit
+    mode around the writes and enters it again, so the edit mesh is rebuilt
+    from the mesh, with its selection and the new attributes, and the result
+    is still there after leaving Edit mode.  (Reloading the edit BMesh in
+    place with ``bm.clear(); bm.from_mesh(...)`` also works, but makes
+    Blender 3.4 crash on exit after an undo in Edit mode.)
 
 Modifiers
     With ``use_modifiers`` the arrays come from the evaluated mesh.  The map
@@ -22,7 +24,6 @@ Modifiers
 
 import contextlib
 
-import bmesh
 import bpy
 import numpy as np
 
@@ -171,40 +172,42 @@ def _make_active_color(me, color_name):
                 break
 
 
+@contextlib.contextmanager
+def object_mode(context):
+    """Leave mesh Edit mode for the duration of the block, then enter it
+    again (mesh attribute arrays cannot be written in Edit mode).  Does
+    nothing in Object mode.  All the objects in Edit mode leave it."""
+    if context.mode != 'EDIT_MESH':
+        yield
+        return
+    bpy.ops.object.mode_set(mode='OBJECT')
+    try:
+        yield
+    finally:
+        bpy.ops.object.mode_set(mode='EDIT')
+
+
 def write_roughness(obj, roughness, colors, roughness_name=ROUGHNESS_ATTRIBUTE,
                     color_name=COLOR_ATTRIBUTE):
     """Write the roughness values (float POINT attribute) and their colours
     (FLOAT_COLOR POINT attribute, made the active and render colour) on
-    ``obj``'s mesh, replacing earlier ones.  Works in Object and Edit mode.
+    ``obj``'s mesh, replacing earlier ones.  The object must be in Object
+    mode (see :func:`object_mode`).
 
     ``roughness``: (N,) values; ``colors``: (N, 4) scene-linear RGBA.
     """
+    if obj.mode == 'EDIT':
+        raise BridgeError("%s is in Edit mode: write inside bridge.object_mode()" % obj.name)
     me = obj.data
     roughness = np.ascontiguousarray(roughness, dtype=np.float32).ravel()
     colors = np.ascontiguousarray(colors, dtype=np.float32).ravel()
-    in_edit = obj.mode == 'EDIT'
-    if in_edit:
-        obj.update_from_editmode()
     n = len(me.vertices)
     if roughness.size != n or colors.size != 4 * n:
         raise BridgeError(
             "%s: the mesh has %d vertices but the result has %d values; "
             "was it edited during the computation?" % (obj.name, n, roughness.size)
         )
-    if not in_edit:
-        _write_attributes(me, roughness, colors, roughness_name, color_name)
-    else:
-        # Mesh attributes are empty while in Edit mode: write on a copy and
-        # reload the edit BMesh from it.
-        tmp = me.copy()
-        try:
-            _write_attributes(tmp, roughness, colors, roughness_name, color_name)
-            bm = bmesh.from_edit_mesh(me)
-            bm.clear()
-            bm.from_mesh(tmp)
-            bmesh.update_edit_mesh(me, loop_triangles=True, destructive=False)
-        finally:
-            _remove_mesh(tmp)
+    _write_attributes(me, roughness, colors, roughness_name, color_name)
     _make_active_color(me, color_name)
     me.update()
 

@@ -259,32 +259,7 @@ def _rough_share(values):
     return int(mask.sum())
 
 
-def apply_results(context, job, summary, settings=None):
-    """Write the maps of the finished ``job`` (nothing if it was cancelled)
-    and store the run's figures in ``settings`` (the Scene's roughness
-    settings) when given."""
-    if job.exception is not None:
-        raise job.exception
-    summary.seconds += job.seconds
-    if job.cancelled:
-        summary.cancelled = True
-        return summary
-    params = job.params
-    good = []
-    for task in job.tasks:
-        if task.error is not None:
-            summary.failed.append((task.object_name, task.error))
-        elif task.result is not None:
-            good.append(task)
-    if not good:
-        return summary
-
-    all_values = np.concatenate([t.result.roughness for t in good])
-    if params.range_mode == 'FIXED':
-        color_range = (float(params.color_min), float(params.color_max))
-    else:
-        color_range = auto_range(all_values)
-
+def _write_all(good, params, color_range, summary):
     n_rough = 0
     share_known = True
     max_mean_edge = 0.0
@@ -315,6 +290,37 @@ def apply_results(context, job, summary, settings=None):
                 "the map measures the tessellation as much as the surface; raise "
                 "epsilon or subdivide" % (task.object_name, 100 * res.mean_edge_length,
                                           100 * params.epsilon))
+    return max_mean_edge, n_rough, share_known
+
+
+def apply_results(context, job, summary, settings=None):
+    """Write the maps of the finished ``job`` (nothing if it was cancelled)
+    and store the run's figures in ``settings`` (the Scene's roughness
+    settings) when given."""
+    if job.exception is not None:
+        raise job.exception
+    summary.seconds += job.seconds
+    if job.cancelled:
+        summary.cancelled = True
+        return summary
+    params = job.params
+    good = []
+    for task in job.tasks:
+        if task.error is not None:
+            summary.failed.append((task.object_name, task.error))
+        elif task.result is not None:
+            good.append(task)
+    if not good:
+        return summary
+
+    all_values = np.concatenate([t.result.roughness for t in good])
+    if params.range_mode == 'FIXED':
+        color_range = (float(params.color_min), float(params.color_max))
+    else:
+        color_range = auto_range(all_values)
+
+    with bridge.object_mode(context):
+        max_mean_edge, n_rough, share_known = _write_all(good, params, color_range, summary)
 
     if summary.done:
         done_values = np.concatenate(
