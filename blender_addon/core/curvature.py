@@ -50,11 +50,9 @@ def curvature_tensors(
     for chunk in iter_local_windows(topology, positions, radius, inside_edges=True, progress=progress):
         s = len(chunk.sources)
         # Whole edges are met twice (once from each end), clipped ones once.
-        e_in = hedge[chunk.in_halfedge]
-        e_ep = hedge[chunk.ep_halfedge]
         src = np.concatenate([chunk.in_src, chunk.ep_src])
-        edge = np.concatenate([e_in, e_ep])
-        weight = np.concatenate([np.full(len(e_in), 0.5), chunk.ep_t])
+        edge = hedge[np.concatenate([chunk.in_halfedge, chunk.ep_halfedge])]
+        weight = np.concatenate([np.full(len(chunk.in_src), 0.5), chunk.ep_t])
         for c in range(6):
             out[chunk.sources, c] = np.bincount(src, weights=weight * edge_t[edge, c], minlength=s)
     out /= np.pi * float(radius) ** 2
@@ -85,7 +83,8 @@ def normal_cycle_curvature(
 
     ``dihedral`` is the convention of :func:`~.mesh.dihedral_angles`.
     """
-    k1, k2 = principal_curvatures(curvature_tensors(topology, positions, radius, progress, dihedral))
+    tensors = curvature_tensors(topology, positions, radius, progress, dihedral)
+    k1, k2 = principal_curvatures(tensors)
     return (np.abs(k1) + np.abs(k2)) * (0.5 * maxdim)
 
 

@@ -76,6 +76,7 @@ class MeshTopology:
     indptr, indices : CSR adjacency; the neighbours of ``v`` are
         ``indices[indptr[v]:indptr[v + 1]]``. Each CSR slot is a half-edge.
     halfedge_edge : (2E,) int64, the undirected edge of each CSR slot
+    halfedge_source : (2E,) int64, the vertex each CSR slot starts from
     edge_faces : (E, 2) int64, the two faces of a manifold interior edge,
         ``-1`` where the edge has one face (boundary) or more than two
         (non-manifold): both count ``beta = 0``.
@@ -88,6 +89,7 @@ class MeshTopology:
     indptr: np.ndarray
     indices: np.ndarray
     halfedge_edge: np.ndarray
+    halfedge_source: np.ndarray
     edge_faces: np.ndarray
     referenced: np.ndarray
 
@@ -147,6 +149,7 @@ class MeshTopology:
             indptr=indptr,
             indices=indices,
             halfedge_edge=halfedge_edge,
+            halfedge_source=src[order],
             edge_faces=edge_faces,
             referenced=referenced,
         )

@@ -85,8 +85,8 @@ def _check_radius(name: str, value: float, d: float, absolute: bool) -> float:
 
 
 # Share of the total time each stage takes, to report one smooth progress.
-_STAGE_WEIGHTS = (("curvature", 0.06), ("smoothing", 0.60), ("curvature_smoothed", 0.06),
-                  ("average", 0.14), ("average_smoothed", 0.14))
+_STAGE_WEIGHTS = (("smoothing", 0.62), ("curvature", 0.04), ("curvature_smoothed", 0.04),
+                  ("average", 0.15), ("average_smoothed", 0.15))
 
 
 def compute_roughness(
@@ -98,6 +98,7 @@ def compute_roughness(
     absolute: bool = False,
     progress: Optional[Callable[[float, str], Optional[bool]]] = None,
     topology: Optional[MeshTopology] = None,
+    dihedral: str = "angle",
 ) -> RoughnessResult:
     """Roughness map ``R`` of a triangle mesh (paper §5).
 
@@ -105,7 +106,8 @@ def compute_roughness(
     largest side of the axis-aligned bounding box), or scene units with
     ``absolute=True``. ``progress(fraction, stage)`` is called often; when
     it returns ``False`` the computation stops with
-    :class:`ComputationCancelled`.
+    :class:`ComputationCancelled`. ``dihedral="mepp2"`` takes the dihedral
+    angles as Lavoué's MEPP2 does (see :func:`~.mesh.dihedral_angles`).
     """
     try:
         v, f = validate_mesh(vertices, faces)
@@ -149,10 +151,10 @@ def compute_roughness(
         timings[name] = time.perf_counter() - t0
         return out
 
-    curv = timed("curvature", lambda p: normal_cycle_curvature(topo, v, rho, d, p))
     smooth = timed("smoothing", lambda p: adaptive_smoothing(
         topo, v, eps, iterations, TAUBIN_LAMBDA, TAUBIN_MU, p))
-    curv_s = timed("curvature_smoothed", lambda p: normal_cycle_curvature(topo, smooth, rho, d, p))
+    curv = timed("curvature", lambda p: normal_cycle_curvature(topo, v, rho, d, p, dihedral))
+    curv_s = timed("curvature_smoothed", lambda p: normal_cycle_curvature(topo, smooth, rho, d, p, dihedral))
     ac = timed("average", lambda p: average_curvature(topo, v, curv, 2 * eps, p))
     ac_s = timed("average_smoothed", lambda p: average_curvature(topo, smooth, curv_s, 2 * eps, p))
 

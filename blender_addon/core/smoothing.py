@@ -67,7 +67,7 @@ def adaptive_smoothing(
         sub = None
         if progress is not None:
             sub = lambda f, k=k: progress((k + f) / steps)  # noqa: E731
-        p = p + factor * edge_point_umbrella(topology, p, epsilon, sub)
+        p += factor * edge_point_umbrella(topology, p, epsilon, sub)
     return p
 
 

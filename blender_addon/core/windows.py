@@ -13,6 +13,10 @@ of shape (chunk, N) rather than by sorting, which is what keeps it linear.
 
 from __future__ import annotations
 
+import os
+import queue
+from collections import deque
+from concurrent.futures import ThreadPoolExecutor
 from dataclasses import dataclass
 from typing import Callable, Iterator, Optional
 
@@ -20,8 +24,12 @@ import numpy as np
 
 from .mesh import MeshTopology
 
-# Entries of the (chunk x N) int32 stamp matrix; bounds its memory to 256 MB.
-STAMP_BUDGET = 1 << 26
+# Entries of a chunk's (sources x box vertices) int32 stamp matrix: 64 MB.
+STAMP_BUDGET = 1 << 22
+# Sources searched together: large enough that numpy's per-call cost vanishes.
+CHUNK_SOURCES = 4096
+# Worker threads for the chunks (ROUGHNESS_THREADS); one unless measured faster.
+THREADS = int(os.environ.get("ROUGHNESS_THREADS", 1))
 
 
 @dataclass
@@ -49,25 +57,47 @@ class WindowChunk:
     in_halfedge: Optional[np.ndarray] = None
 
 
-def default_chunk_size(n_vertices: int) -> int:
-    return int(max(8, min(n_vertices, STAMP_BUDGET // max(n_vertices, 1), 4096)))
+def split_axes(positions):
+    """Positions as one contiguous float64 array per axis, for fast 1-D gathers."""
+    p = np.asarray(positions, dtype=np.float64)
+    return tuple(np.ascontiguousarray(p[:, c]) for c in range(3))
 
 
-def sphere_crossing(u, w, r2):
+def morton_order(x, y, z):
+    """Indices that sort points along a Z-order curve (10 bits per axis).
+
+    Consecutive sources in this order are close in space, so a chunk of
+    them has a small bounding box and touches few vertices.
+    """
+    pts = np.stack([x, y, z], axis=1)
+    lo = pts.min(axis=0)
+    span = max(float((pts.max(axis=0) - lo).max()), 1e-300)
+    q = np.clip(((pts - lo) / span * 1023.0).astype(np.int64), 0, 1023)
+    code = np.zeros(len(pts), dtype=np.int64)
+    for bit in range(10):
+        for axis in range(3):
+            code |= ((q[:, axis] >> bit) & 1) << (3 * bit + axis)
+    return np.argsort(code, kind="stable")
+
+
+def sphere_crossing(ux, uy, uz, wx, wy, wz, r2):
     """Parameter ``t`` in (0, 1] where ``u + t w`` meets the sphere of radius ``r``.
 
     Solves ``|u + t w|^2 = r^2`` with ``|u| < r <= |u + w|``: the positive
-    root of ``(w.w) t^2 + 2 (u.w) t + (u.u - r^2)``, written in the form that
-    does not cancel.
+    root of ``(w.w) t^2 + 2 (u.w) t + (u.u - r^2)``.
     """
-    a = np.einsum("ij,ij->i", w, w)
-    b = np.einsum("ij,ij->i", u, w)
-    c = np.einsum("ij,ij->i", u, u) - r2
-    sq = np.sqrt(np.maximum(b * b - a * c, 0.0))
-    with np.errstate(divide="ignore", invalid="ignore"):
-        t = np.where(b >= 0, -c / (b + sq), (sq - b) / a)
-    t = np.where(np.isfinite(t), t, 1.0)
-    return np.clip(t, np.finfo(np.float64).tiny, 1.0)
+    a = wx * wx + wy * wy + wz * wz
+    b = ux * wx + uy * wy + uz * wz
+    c = (ux * ux + uy * uy + uz * uz) - r2
+    # a > 0 (the two ends are on either side of the sphere) and c < 0, so the
+    # root is real and positive; where b > 0 the subtraction loses relative
+    # precision only when t is tiny, and t's absolute error stays at round-off.
+    disc = b * b
+    disc -= a * c
+    t = np.sqrt(disc, out=disc)
+    t -= b
+    t /= a
+    return np.clip(t, np.finfo(np.float64).tiny, 1.0, out=t)
 
 
 def iter_local_windows(
@@ -81,101 +111,195 @@ def iter_local_windows(
     chunk_size: Optional[int] = None,
     progress: Optional[Callable[[float], None]] = None,
 ) -> Iterator[WindowChunk]:
-    """Yield the windows ``W(v, radius)`` of ``sources`` (default: all), chunk by chunk."""
+    """Yield the windows ``W(v, radius)`` of ``sources`` (default: all), chunk by chunk.
+
+    Chunks follow a Z-order of the sources; ``chunk.sources`` says which
+    ones each chunk holds.
+    """
     n = topology.n_vertices
-    pos = np.ascontiguousarray(positions, dtype=np.float64)
+    # One contiguous array per axis: 1-D gathers are several times faster than row gathers.
+    xyz = split_axes(positions)
     if sources is None:
         sources = np.arange(n, dtype=np.int64)
     sources = np.asarray(sources, dtype=np.int64)
-    r2 = float(radius) ** 2
-    size = chunk_size or default_chunk_size(n)
-    indptr, indices = topology.indptr, topology.indices
-    degree = np.diff(indptr)
-    stamp = np.zeros(min(size, len(sources)) * n, dtype=np.int32)
+    if len(sources) > 1:
+        sources = sources[morton_order(*(c[sources] for c in xyz))]
+    r = float(radius)
+    size = chunk_size or CHUNK_SOURCES
+    degree = np.diff(topology.indptr)
     total = len(sources)
-    for start in range(0, total, size):
-        src = sources[start : start + size]
-        chunk = _bfs_chunk(pos, indptr, indices, degree, src, r2, stamp, edge_vectors, inside_edges)
-        yield chunk
+    starts = range(0, total, size)
+    workers = max(1, min(THREADS, len(starts)))
+    scratches = queue.SimpleQueue()
+    for _ in range(workers):
+        scratches.put(_Scratch(n))
+
+    def run(start):
+        scratch = scratches.get()
+        try:
+            return [_bfs_chunk(xyz, topology.indptr, topology.indices, degree, src, r, scratch,
+                               edge_vectors, inside_edges)
+                    for src in _fit_chunks(xyz, sources[start : start + size], r)]
+        finally:
+            scratches.put(scratch)
+
+    def report(start):
         if progress is not None:
             progress(min(start + size, total) / max(total, 1))
 
+    if workers == 1:
+        for start in starts:
+            yield from run(start)
+            report(start)
+        return
+    # numpy releases the GIL in its loops, so chunks run in parallel threads;
+    # results are yielded in order, with a bounded number in flight.
+    with ThreadPoolExecutor(max_workers=workers) as pool:
+        pending = deque()
+        for start in starts:
+            pending.append((start, pool.submit(run, start)))
+            if len(pending) > workers:
+                first, fut = pending.popleft()
+                yield from fut.result()
+                report(first)
+        while pending:
+            first, fut = pending.popleft()
+            yield from fut.result()
+            report(first)
 
-def _bfs_chunk(pos, indptr, indices, degree, src, r2, stamp, edge_vectors, inside_edges):
-    n = len(degree)
+
+class _Scratch:
+    """Per-thread buffers: the global -> chunk-local vertex map and the stamp matrix."""
+
+    def __init__(self, n):
+        self.local = np.full(n, -1, dtype=np.int64)
+        # Allocated once and kept zero between chunks: a fresh one per chunk
+        # would pay the page faults every time.
+        self.stamp = np.zeros(STAMP_BUDGET + 1, dtype=np.int32)
+
+    def stamp_for(self, size):
+        if len(self.stamp) < size:  # a single source whose box exceeds the budget
+            return np.zeros(size, dtype=np.int32)
+        return self.stamp
+
+
+def _box(xyz, src, r):
+    lo = [c[src].min() - r for c in xyz]
+    hi = [c[src].max() + r for c in xyz]
+    inside = (xyz[0] >= lo[0]) & (xyz[0] <= hi[0])
+    for c in (1, 2):
+        inside &= (xyz[c] >= lo[c]) & (xyz[c] <= hi[c])
+    return np.flatnonzero(inside)
+
+
+def _fit_chunks(xyz, src, r):
+    """Split ``src`` until each part's stamp matrix (sources x box vertices) fits the budget."""
+    if len(src) <= 1 or len(src) * len(_box(xyz, src, r)) <= STAMP_BUDGET:
+        yield src
+        return
+    half = len(src) // 2
+    yield from _fit_chunks(xyz, src[:half], r)
+    yield from _fit_chunks(xyz, src[half:], r)
+
+
+def _bfs_chunk(xyz, indptr, indices, degree, src, r, scratch, edge_vectors, inside_edges):
+    x, y, z = xyz
+    r2 = r * r
     s_count = len(src)
-    ps = pos[src]
+    # Every window vertex lies in the ball, so in the sources' box grown by r:
+    # the stamp needs a column for those vertices only.
+    box = _box(xyz, src, r)
+    width = len(box)
+    local = scratch.local
+    local[box] = np.arange(width)
+    stamp = scratch.stamp_for(s_count * width + 1)
+    outside_slot = s_count * width  # never written: vertices off the box are never seen
+
+    sx, sy, sz = x[src], y[src], z[src]
     fr_s = np.arange(s_count, dtype=np.int64)
     fr_v = src.copy()
-    fr_u = np.zeros((s_count, 3))
-    stamp[fr_s * n + fr_v] = 1
+    fr_u = (np.zeros(s_count), np.zeros(s_count), np.zeros(s_count))
+    stamp[fr_s * width + local[fr_v]] = 1
 
     vert_src, vert = [fr_s], [fr_v]
-    ep_src, ep_a, ep_b, ep_t, ep_he, ep_vec = [], [], [], [], [], []
+    ep = {k: [] for k in ("src", "a", "b", "t", "he", "vx", "vy", "vz")}
     in_src, in_he = [], []
     while len(fr_v):
         deg = degree[fr_v]
         ends = np.cumsum(deg)
-        total = int(ends[-1]) if len(ends) else 0
+        total = int(ends[-1])
         if total == 0:
             break
         rep = np.repeat(np.arange(len(fr_v)), deg)
         he = np.arange(total, dtype=np.int64) - np.repeat(ends - deg - indptr[fr_v], deg)
         s = fr_s[rep]
         b = indices[he]
-        d = pos[b] - ps[s]
-        inside = np.einsum("ij,ij->i", d, d) < r2
+        lb = local[b]
+        key = np.where(lb >= 0, s * width + lb, outside_slot)
+        # Expansions onto vertices already in the window are inside edges and nothing more.
+        seen = stamp[key] != 0
+        if inside_edges:
+            in_src.append(s[seen])
+            in_he.append(he[seen])
+        new = np.flatnonzero(~seen)
+        rep, s, b, he, key = rep[new], s[new], b[new], he[new], key[new]
+        dx = x[b] - sx[s]
+        dy = y[b] - sy[s]
+        dz = z[b] - sz[s]
+        inside = (dx * dx + dy * dy + dz * dz) < r2
 
         out = np.flatnonzero(~inside)
         if len(out):
-            u = fr_u[rep[out]]
-            w = d[out] - u
-            t = sphere_crossing(u, w, r2)
-            ep_src.append(s[out])
-            ep_a.append(fr_v[rep[out]])
-            ep_b.append(b[out])
-            ep_t.append(t)
-            ep_he.append(he[out])
+            ro = rep[out]
+            ux, uy, uz = fr_u[0][ro], fr_u[1][ro], fr_u[2][ro]
+            wx, wy, wz = dx[out] - ux, dy[out] - uy, dz[out] - uz
+            t = sphere_crossing(ux, uy, uz, wx, wy, wz, r2)
+            ep["src"].append(s[out])
+            ep["a"].append(fr_v[ro])
+            ep["b"].append(b[out])
+            ep["t"].append(t)
+            ep["he"].append(he[out])
             if edge_vectors:
-                ep_vec.append(u + t[:, None] * w)
+                ep["vx"].append(ux + t * wx)
+                ep["vy"].append(uy + t * wy)
+                ep["vz"].append(uz + t * wz)
 
         ins = np.flatnonzero(inside)
         if inside_edges:
             in_src.append(s[ins])
             in_he.append(he[ins])
-        key = s[ins] * n + b[ins]
-        fresh = stamp[key] == 0
-        ins, key = ins[fresh], key[fresh]
+        key = key[ins]
         # Several frontier vertices may reach the same new vertex: the last
         # write wins the stamp, and only the winner enters the frontier.
         ids = np.arange(1, len(key) + 1, dtype=np.int32)
         stamp[key] = ids
-        won = stamp[key] == ids
-        ins = ins[won]
-        fr_s, fr_v, fr_u = s[ins], b[ins], d[ins]
+        ins = ins[stamp[key] == ids]
+        fr_s, fr_v = s[ins], b[ins]
+        fr_u = (dx[ins], dy[ins], dz[ins])
         vert_src.append(fr_s)
         vert.append(fr_v)
 
     vert_src = np.concatenate(vert_src)
     vert = np.concatenate(vert)
-    stamp[vert_src * n + vert] = 0
+    stamp[vert_src * width + local[vert]] = 0
+    local[box] = -1
 
-    def cat(parts, dtype, width=None):
-        if parts:
-            return np.concatenate(parts)
-        shape = (0,) if width is None else (0, width)
-        return np.zeros(shape, dtype=dtype)
+    def cat(parts, dtype):
+        return np.concatenate(parts) if parts else np.zeros(0, dtype=dtype)
 
+    ep_vec = None
+    if edge_vectors:
+        ep_vec = np.stack([cat(ep[k], np.float64) for k in ("vx", "vy", "vz")], axis=1)
     return WindowChunk(
         sources=src,
         vert_src=vert_src,
         vert=vert,
-        ep_src=cat(ep_src, np.int64),
-        ep_a=cat(ep_a, np.int64),
-        ep_b=cat(ep_b, np.int64),
-        ep_t=cat(ep_t, np.float64),
-        ep_halfedge=cat(ep_he, np.int64),
-        ep_vec=cat(ep_vec, np.float64, 3) if edge_vectors else None,
+        ep_src=cat(ep["src"], np.int64),
+        ep_a=cat(ep["a"], np.int64),
+        ep_b=cat(ep["b"], np.int64),
+        ep_t=cat(ep["t"], np.float64),
+        ep_halfedge=cat(ep["he"], np.int64),
+        ep_vec=ep_vec,
         in_src=cat(in_src, np.int64) if inside_edges else None,
         in_halfedge=cat(in_he, np.int64) if inside_edges else None,
     )
@@ -211,7 +335,7 @@ def local_window(topology: MeshTopology, positions, vertex: int, radius: float) 
 
 
 def window_sums(chunk: WindowChunk, values: np.ndarray):
-    """Sum and count of ``values`` over the window members of each source.
+    """Sum and count of ``values`` over the members of the chunk's windows.
 
     Members are the window vertices and the edge points, whose value is
     interpolated along the edge as in the paper's eq. (2):
