@@ -123,7 +123,10 @@ def mesh_arrays(obj, depsgraph=None, use_modifiers=False):
 
 
 def _has_visible_modifiers(obj):
-    return any(m.show_viewport for m in obj.modifiers)
+    """Whether a modifier is shown in the viewport (in Edit mode: also in
+    Edit mode), i.e. whether the evaluated mesh can differ from the mesh."""
+    edit = obj.mode == 'EDIT'
+    return any(m.show_viewport and (m.show_in_editmode or not edit) for m in obj.modifiers)
 
 
 def _float_attribute(me, name):
