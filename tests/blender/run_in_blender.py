@@ -1,0 +1,312 @@
+"""The add-on's checks inside a real Blender binary, installed as a legacy
+add-on the way a user of Blender 3.x installs it.
+
+    blender --background --factory-startup --python-exit-code 1 \\
+        --python tests/blender/run_in_blender.py [-- --zip PATH] [--keep]
+
+- Builds the legacy zip (``scripts/build_addon.py``), unless ``--zip`` gives
+  one.
+- Points ``BLENDER_USER_SCRIPTS`` at a temporary folder, installs the zip with
+  ``preferences.addon_install`` and enables it with
+  ``preferences.addon_enable``, as the Preferences window does.
+- Runs the checks below on the installed copy (``import mesh_roughness``),
+  each from an empty scene, prints one line per check and exits non-zero if
+  any failed.
+
+Needs only Blender and the numpy it runs with (Debian: ``python3-numpy``).
+"""
+
+import importlib
+import os
+import shutil
+import sys
+import tempfile
+import time
+import traceback
+
+import bpy
+import numpy as np
+
+HERE = os.path.dirname(os.path.abspath(__file__))
+ROOT = os.path.dirname(os.path.dirname(HERE))
+MODULE = "mesh_roughness"
+
+CHECKS = []
+
+
+def check(fn):
+    CHECKS.append(fn)
+    return fn
+
+
+def parse_args():
+    argv = sys.argv[sys.argv.index("--") + 1:] if "--" in sys.argv else []
+    opts = {"zip": None, "keep": False}
+    it = iter(argv)
+    for arg in it:
+        if arg == "--zip":
+            opts["zip"] = os.path.abspath(next(it))
+        elif arg == "--keep":
+            opts["keep"] = True
+        else:
+            raise SystemExit("run_in_blender.py: unknown argument %r" % arg)
+    return opts
+
+
+def build_legacy_zip(out_dir):
+    sys.path.insert(0, os.path.join(ROOT, "scripts"))
+    try:
+        import build_addon
+    finally:
+        sys.path.pop(0)
+    return build_addon.build_legacy(out_dir, build_addon.read_manifest())
+
+
+def install(zip_path, user_dir):
+    # Read by Blender each time it looks up the user's script folder.
+    os.environ["BLENDER_USER_SCRIPTS"] = user_dir
+    assert bpy.utils.user_resource('SCRIPTS') == user_dir, bpy.utils.user_resource('SCRIPTS')
+    res = bpy.ops.preferences.addon_install(filepath=zip_path, overwrite=True)
+    assert res == {'FINISHED'}, res
+    res = bpy.ops.preferences.addon_enable(module=MODULE)
+    assert res == {'FINISHED'}, res
+    mod = importlib.import_module(MODULE)
+    where = os.path.abspath(mod.__file__)
+    assert where.startswith(os.path.abspath(user_dir)), where
+    return mod
+
+
+# -- helpers -------------------------------------------------------------------
+
+
+def reset():
+    # read_homefile keeps the enabled add-ons (read_factory_settings would
+    # reset the preferences and disable it).
+    bpy.ops.wm.read_homefile(use_empty=True)
+
+
+def add_suzanne(name="Suzanne", subdivisions=0):
+    bpy.ops.mesh.primitive_monkey_add()
+    obj = bpy.context.active_object
+    obj.name = obj.data.name = name
+    if subdivisions:
+        mod = obj.modifiers.new("Subdivision", 'SUBSURF')
+        mod.levels = subdivisions
+        bpy.ops.object.modifier_apply(modifier=mod.name)
+    return obj
+
+
+def select_only(*objs):
+    for o in bpy.context.view_layer.objects:
+        o.select_set(False)
+    for o in objs:
+        o.select_set(True)
+    bpy.context.view_layer.objects.active = objs[0]
+
+
+def arrays(me):
+    co = np.empty(3 * len(me.vertices), np.float32)
+    me.vertices.foreach_get("co", co)
+    me.calc_loop_triangles()
+    tris = np.empty(3 * len(me.loop_triangles), np.int32)
+    me.loop_triangles.foreach_get("vertices", tris)
+    return co.reshape(-1, 3).astype(np.float64), tris.reshape(-1, 3).astype(np.int64)
+
+
+def point_float(me, name="roughness"):
+    out = np.empty(len(me.vertices), np.float32)
+    me.attributes[name].data.foreach_get("value", out)
+    return out
+
+
+def user_attributes(me):
+    return sorted(a.name for a in me.attributes if a.name in ("roughness", "roughness_color"))
+
+
+def core_values(addon, vertices, faces):
+    s = bpy.context.scene.roughness
+    return addon.core.compute_roughness(
+        vertices, faces, epsilon=s.epsilon_percent / 100.0,
+        curvature_radius=s.curvature_radius_percent / 100.0,
+        iterations=s.iterations).roughness.astype(np.float32)
+
+
+def run_op(undo=False):
+    return bpy.ops.mesh.roughness_compute('EXEC_DEFAULT', undo)
+
+
+# -- checks ----------------------------------------------------------------------
+
+
+@check
+def registered(addon):
+    assert hasattr(bpy.types, "MESH_OT_roughness_compute")
+    assert hasattr(bpy.types, "VIEW3D_PT_roughness")
+    assert bpy.context.scene.roughness.epsilon_percent == 1.0
+
+
+@check
+def suzanne_attributes_equal_core(addon):
+    obj = add_suzanne()
+    v, f = arrays(obj.data)
+    assert run_op() == {'FINISHED'}
+    me = obj.data
+    r, c = me.attributes["roughness"], me.attributes["roughness_color"]
+    assert (r.domain, r.data_type, len(r.data)) == ('POINT', 'FLOAT', len(v))
+    assert (c.domain, c.data_type, len(c.data)) == ('POINT', 'FLOAT_COLOR', len(v))
+    assert me.color_attributes.active_color.name == "roughness_color"
+    np.testing.assert_array_equal(point_float(me), core_values(addon, v, f))
+    assert bpy.context.scene.roughness.last_vertices == len(v)
+
+
+@check
+def subdivided_mesh(addon):
+    obj = add_suzanne(subdivisions=2)
+    v, f = arrays(obj.data)
+    assert len(v) > 7000
+    assert run_op() == {'FINISHED'}
+    np.testing.assert_array_equal(point_float(obj.data), core_values(addon, v, f))
+
+
+@check
+def rerun_replaces(addon):
+    obj = add_suzanne()
+    assert run_op() == {'FINISHED'}
+    n = len(obj.data.attributes)
+    bpy.context.scene.roughness.epsilon_percent = 2.0
+    assert run_op() == {'FINISHED'}
+    assert len(obj.data.attributes) == n
+    assert user_attributes(obj.data) == ["roughness", "roughness_color"]
+
+
+@check
+def undo(addon):
+    obj = add_suzanne()
+    bpy.ops.ed.undo_push(message="start")
+    obj.location.x = 1.0
+    bpy.ops.ed.undo_push(message="moved")
+    assert run_op(undo=True) == {'FINISHED'}
+    assert bpy.ops.ed.undo() == {'FINISHED'}
+    obj = bpy.data.objects["Suzanne"]
+    assert user_attributes(obj.data) == [] and obj.location.x == 1.0
+
+
+@check
+def cancel_leaves_mesh_untouched(addon):
+    compute = importlib.import_module(MODULE + ".operators.compute")
+    obj = add_suzanne()
+    assert run_op() == {'FINISHED'}
+    before = point_float(obj.data)
+    bpy.context.scene.roughness.epsilon_percent = 3.0
+    summary = compute.compute_objects(bpy.context, progress=lambda f, s: f < 0.3)
+    assert summary.cancelled and not summary.done
+    np.testing.assert_array_equal(point_float(obj.data), before)
+
+
+@check
+def non_mesh_and_linked_objects_skipped(addon):
+    compute = importlib.import_module(MODULE + ".operators.compute")
+    lib = add_suzanne("LibMonkey")
+    tmp = tempfile.mkdtemp()
+    try:
+        path = os.path.join(tmp, "lib.blend")
+        bpy.data.libraries.write(path, {lib})
+        reset()
+        with bpy.data.libraries.load(path, link=True) as (src, dst):
+            dst.objects = ["LibMonkey"]
+        linked = dst.objects[0]
+        bpy.context.collection.objects.link(linked)
+        bpy.ops.object.camera_add()
+        cam = bpy.context.active_object
+        obj = add_suzanne()
+        select_only(obj, cam, linked)
+        summary = compute.compute_objects(bpy.context)
+        assert summary.done == ["Suzanne"], summary
+        assert sorted(n for n, _ in summary.skipped) == sorted([cam.name, "LibMonkey"])
+        assert user_attributes(linked.data) == []
+    finally:
+        shutil.rmtree(tmp, ignore_errors=True)
+
+
+@check
+def edit_mode(addon):
+    import bmesh
+
+    obj = add_suzanne()
+    bpy.ops.object.mode_set(mode='EDIT')
+    bm = bmesh.from_edit_mesh(obj.data)
+    bm.verts.ensure_lookup_table()
+    bm.verts[0].co.x += 0.3
+    bmesh.update_edit_mesh(obj.data)
+    assert run_op() == {'FINISHED'}
+    assert obj.mode == 'EDIT'
+    bpy.ops.object.mode_set(mode='OBJECT')
+    v, f = arrays(obj.data)
+    np.testing.assert_array_equal(point_float(obj.data), core_values(addon, v, f))
+
+
+@check
+def modifiers(addon):
+    obj = add_suzanne()
+    smooth = obj.modifiers.new("Smooth", 'SMOOTH')
+    smooth.factor, smooth.iterations = 1.0, 5
+    bpy.context.scene.roughness.use_modifiers = True
+    assert run_op() == {'FINISHED'}
+    dg = bpy.context.evaluated_depsgraph_get()
+    ev = obj.evaluated_get(dg)
+    v, f = arrays(ev.to_mesh())
+    ev.to_mesh_clear()
+    np.testing.assert_array_equal(point_float(obj.data), core_values(addon, v, f))
+
+    obj.modifiers.new("Subdivision", 'SUBSURF')
+    before = point_float(obj.data)
+    try:
+        run_op()
+    except RuntimeError as exc:
+        assert "vertex count" in str(exc), exc
+    else:
+        raise AssertionError("a vertex-count-changing modifier was accepted")
+    np.testing.assert_array_equal(point_float(obj.data), before)
+
+
+# -- main --------------------------------------------------------------------------
+
+
+def main():
+    opts = parse_args()
+    print("Blender %s, Python %s, numpy %s" % (
+        bpy.app.version_string, sys.version.split()[0], np.__version__))
+    work = tempfile.mkdtemp(prefix="roughness-blender-")
+    failures = []
+    try:
+        zip_path = opts["zip"] or build_legacy_zip(work)
+        user_dir = os.path.join(work, "user_scripts")
+        os.makedirs(user_dir)
+        addon = install(zip_path, user_dir)
+        print("installed %s from %s" % (addon.__file__, zip_path))
+        addon.core = importlib.import_module(MODULE + ".core")
+        for fn in CHECKS:
+            reset()
+            t0 = time.perf_counter()
+            try:
+                fn(addon)
+            except Exception:  # noqa: BLE001 - reported, then the exit code
+                failures.append(fn.__name__)
+                print("FAIL %s" % fn.__name__)
+                traceback.print_exc()
+            else:
+                print("ok   %s (%.2f s)" % (fn.__name__, time.perf_counter() - t0))
+            finally:
+                if bpy.context.object is not None and bpy.context.object.mode != 'OBJECT':
+                    bpy.ops.object.mode_set(mode='OBJECT')
+    finally:
+        if opts["keep"]:
+            print("kept", work)
+        else:
+            shutil.rmtree(work, ignore_errors=True)
+    print("%d checks, %d failed%s" % (
+        len(CHECKS), len(failures), (": " + ", ".join(failures)) if failures else ""))
+    sys.exit(1 if failures else 0)
+
+
+main()
