@@ -169,18 +169,23 @@ def iter_local_windows(
 
 
 class _Scratch:
-    """Per-thread buffers: the global -> chunk-local vertex map and the stamp matrix."""
+    """Per-thread buffers, kept zero between chunks (fresh ones would pay page faults).
+
+    ``local`` maps a global vertex to its column in the chunk's box, or -1.
+    ``seen`` (one byte) and ``claim`` (int32) are (sources x (box + 1))
+    matrices; column 0 stands for every vertex outside the box, which is
+    never inside a ball and so never written.
+    """
 
     def __init__(self, n):
         self.local = np.full(n, -1, dtype=np.int64)
-        # Allocated once and kept zero between chunks: a fresh one per chunk
-        # would pay the page faults every time.
-        self.stamp = np.zeros(STAMP_BUDGET + 1, dtype=np.int32)
+        self.seen = np.zeros(STAMP_BUDGET + 1, dtype=np.uint8)
+        self.claim = np.zeros(STAMP_BUDGET + 1, dtype=np.int32)
 
-    def stamp_for(self, size):
-        if len(self.stamp) < size:  # a single source whose box exceeds the budget
-            return np.zeros(size, dtype=np.int32)
-        return self.stamp
+    def matrices(self, size):
+        if len(self.seen) < size:  # a single source whose box exceeds the budget
+            return np.zeros(size, dtype=np.uint8), np.zeros(size, dtype=np.int32)
+        return self.seen, self.claim
 
 
 def _box(xyz, src, r):
@@ -193,8 +198,8 @@ def _box(xyz, src, r):
 
 
 def _fit_chunks(xyz, src, r):
-    """Split ``src`` until each part's stamp matrix (sources x box vertices) fits the budget."""
-    if len(src) <= 1 or len(src) * len(_box(xyz, src, r)) <= STAMP_BUDGET:
+    """Split ``src`` until each part's matrices (sources x box vertices) fit the budget."""
+    if len(src) <= 1 or len(src) * (len(_box(xyz, src, r)) + 1) <= STAMP_BUDGET:
         yield src
         return
     half = len(src) // 2
@@ -207,19 +212,18 @@ def _bfs_chunk(xyz, indptr, indices, degree, src, r, scratch, edge_vectors, insi
     r2 = r * r
     s_count = len(src)
     # Every window vertex lies in the ball, so in the sources' box grown by r:
-    # the stamp needs a column for those vertices only.
+    # the matrices need a column for those vertices only.
     box = _box(xyz, src, r)
-    width = len(box)
+    cols = len(box) + 1
     local = scratch.local
-    local[box] = np.arange(width)
-    stamp = scratch.stamp_for(s_count * width + 1)
-    outside_slot = s_count * width  # never written: vertices off the box are never seen
+    local[box] = np.arange(1, cols)
+    seen, claim = scratch.matrices(s_count * cols)
 
     sx, sy, sz = x[src], y[src], z[src]
     fr_s = np.arange(s_count, dtype=np.int64)
     fr_v = src.copy()
     fr_u = (np.zeros(s_count), np.zeros(s_count), np.zeros(s_count))
-    stamp[fr_s * width + local[fr_v]] = 1
+    seen[fr_s * cols + local[fr_v]] = 1
 
     vert_src, vert = [fr_s], [fr_v]
     ep = {k: [] for k in ("src", "a", "b", "t", "he", "vx", "vy", "vz")}
@@ -234,14 +238,14 @@ def _bfs_chunk(xyz, indptr, indices, degree, src, r, scratch, edge_vectors, insi
         he = np.arange(total, dtype=np.int64) - np.repeat(ends - deg - indptr[fr_v], deg)
         s = fr_s[rep]
         b = indices[he]
-        lb = local[b]
-        key = np.where(lb >= 0, s * width + lb, outside_slot)
+        key = s * cols
+        key += local[b]
         # Expansions onto vertices already in the window are inside edges and nothing more.
-        seen = stamp[key] != 0
+        known = seen[key].view(bool)
         if inside_edges:
-            in_src.append(s[seen])
-            in_he.append(he[seen])
-        new = np.flatnonzero(~seen)
+            in_src.append(s[known])
+            in_he.append(he[known])
+        new = np.flatnonzero(~known)
         rep, s, b, he, key = rep[new], s[new], b[new], he[new], key[new]
         dx = x[b] - sx[s]
         dy = y[b] - sy[s]
@@ -270,10 +274,11 @@ def _bfs_chunk(xyz, indptr, indices, degree, src, r, scratch, edge_vectors, insi
             in_he.append(he[ins])
         key = key[ins]
         # Several frontier vertices may reach the same new vertex: the last
-        # write wins the stamp, and only the winner enters the frontier.
+        # write wins the claim, and only the winner enters the frontier.
         ids = np.arange(1, len(key) + 1, dtype=np.int32)
-        stamp[key] = ids
-        ins = ins[stamp[key] == ids]
+        claim[key] = ids
+        ins = ins[claim[key] == ids]
+        seen[key] = 1
         fr_s, fr_v = s[ins], b[ins]
         fr_u = (dx[ins], dy[ins], dz[ins])
         vert_src.append(fr_s)
@@ -281,7 +286,9 @@ def _bfs_chunk(xyz, indptr, indices, degree, src, r, scratch, edge_vectors, insi
 
     vert_src = np.concatenate(vert_src)
     vert = np.concatenate(vert)
-    stamp[vert_src * width + local[vert]] = 0
+    key = vert_src * cols + local[vert]
+    seen[key] = 0
+    claim[key] = 0
     local[box] = -1
 
     def cat(parts, dtype):
