@@ -216,14 +216,14 @@ def _bfs_chunk(xyz, indptr, indices, degree, src, r, scratch, edge_vectors, insi
     box = _box(xyz, src, r)
     cols = len(box) + 1
     local = scratch.local
-    local[box] = np.arange(1, cols)
+    local[box] = np.arange(cols - 1)
     seen, claim = scratch.matrices(s_count * cols)
 
     sx, sy, sz = x[src], y[src], z[src]
     fr_s = np.arange(s_count, dtype=np.int64)
     fr_v = src.copy()
     fr_u = (np.zeros(s_count), np.zeros(s_count), np.zeros(s_count))
-    seen[fr_s * cols + local[fr_v]] = 1
+    seen[fr_s * cols + local[fr_v] + 1] = 1
 
     vert_src, vert = [fr_s], [fr_v]
     ep = {k: [] for k in ("src", "a", "b", "t", "he", "vx", "vy", "vz")}
@@ -238,7 +238,7 @@ def _bfs_chunk(xyz, indptr, indices, degree, src, r, scratch, edge_vectors, insi
         he = np.arange(total, dtype=np.int64) - np.repeat(ends - deg - indptr[fr_v], deg)
         s = fr_s[rep]
         b = indices[he]
-        key = s * cols
+        key = s * cols + 1
         key += local[b]
         # Expansions onto vertices already in the window are inside edges and nothing more.
         known = seen[key].view(bool)
@@ -286,7 +286,7 @@ def _bfs_chunk(xyz, indptr, indices, degree, src, r, scratch, edge_vectors, insi
 
     vert_src = np.concatenate(vert_src)
     vert = np.concatenate(vert)
-    key = vert_src * cols + local[vert]
+    key = vert_src * cols + local[vert] + 1
     seen[key] = 0
     claim[key] = 0
     local[box] = -1
