@@ -41,6 +41,10 @@ SYNC_VERTEX_LIMIT = 20000
 #: Seconds between two progress updates of the modal operator.
 TIMER_INTERVAL = 0.1
 
+#: The job the modal operator is running, None when idle (for scripts and
+#: tests that watch a run from a timer).
+active_job = None
+
 #: Events that reach the viewport while the modal operator runs, so that the
 #: user can still look around; all others are blocked (no edits, no undo).
 _NAVIGATION_EVENTS = {
@@ -470,6 +474,8 @@ store it as the 'roughness' attribute and show it as colours"""
         self._timer = wm.event_timer_add(TIMER_INTERVAL, window=context.window)
         wm.progress_begin(0, 1000)
         wm.modal_handler_add(self)
+        global active_job
+        active_job = job
         job.start()
         self._update_status(context)
         return {'RUNNING_MODAL'}
@@ -514,6 +520,8 @@ store it as the 'roughness' attribute and show it as colours"""
             self._area = None
 
     def _cleanup(self, context):
+        global active_job
+        active_job = None
         wm = context.window_manager
         if getattr(self, "_timer", None) is not None:
             wm.event_timer_remove(self._timer)

@@ -33,3 +33,41 @@ def test_addon_in_the_real_blender_binary(tmp_path):
     assert proc.returncode == 0, log[-6000:]
     assert " checks, 0 failed" in proc.stdout, log[-6000:]
     assert "ok   suzanne_attributes_equal_core" in proc.stdout
+
+
+MODAL_SCRIPT = os.path.join(HERE, "run_modal_in_blender.py")
+
+
+@pytest.mark.skipif(blender_binary() is None or shutil.which("xvfb-run") is None,
+                    reason="needs a blender binary and xvfb-run (apt-get install xvfb) "
+                           "for a Blender with a window")
+def test_modal_operator_in_a_window_progress_and_esc_cancel(tmp_path):
+    import json
+
+    result = tmp_path / "modal.json"
+    cmd = ["xvfb-run", "-a", "-s", "-screen 0 1280x800x24", blender_binary(),
+           "--factory-startup", "--enable-event-simulate", "--python", MODAL_SCRIPT,
+           "--", "--result", str(result)]
+    env = dict(os.environ)
+    for var in ("PYTHONPATH", "PYTHONHOME", "VIRTUAL_ENV"):
+        env.pop(var, None)
+    proc = subprocess.run(cmd, cwd=str(tmp_path), env=env, capture_output=True, text=True,
+                          timeout=900)
+    log = (proc.stdout + proc.stderr)[-6000:]
+    assert result.is_file(), log
+    out = json.loads(result.read_text())
+    assert out["errors"] == [] and out["exit"] == 0, out["errors"] or log
+
+    full = out["runs"]["full"]
+    assert full["invoke"] == ["RUNNING_MODAL"]      # a big mesh runs in the modal path
+    assert full["written"] and full["has_result"] and full["max"] > 0.0
+    assert full["active_color"] == "roughness_color"
+    assert full["shading"] == ["SOLID", "VERTEX"]   # the view shows the colours
+    samples = full["samples"]
+    assert len(samples) >= 2 and samples == sorted(samples) and samples[-1] > samples[0]
+
+    cancel = out["runs"]["cancel"]
+    assert cancel["invoke"] == ["RUNNING_MODAL"]
+    assert "esc_at" in cancel                          # Esc was pressed mid-run
+    assert cancel["unchanged"]                          # ... and the map is the old one
+    assert cancel["last_epsilon_percent"] == 1.0        # the stats are the old run's
