@@ -41,7 +41,9 @@ class RoughnessResult:
 
     ``roughness``, ``curvature`` and ``curvature_smoothed`` are per vertex of
     the input; ``epsilon`` and ``curvature_radius`` are in model units,
-    ``mean_edge_length`` is a fraction of ``maxdim``.
+    ``mean_edge_length`` is a fraction of ``maxdim``. ``curvature_scale`` is
+    the length ``C`` is multiplied by: ``maxdim`` with relative radii, one
+    scene unit with absolute ones.
     """
 
     roughness: np.ndarray
@@ -51,6 +53,7 @@ class RoughnessResult:
     average_curvature_smoothed: np.ndarray
     smoothed_vertices: np.ndarray
     maxdim: float
+    curvature_scale: float
     epsilon: float
     curvature_radius: float
     iterations: int
@@ -104,7 +107,8 @@ def compute_roughness(
 
     ``epsilon`` and ``curvature_radius`` are fractions of ``maxdim`` (the
     largest side of the axis-aligned bounding box), or scene units with
-    ``absolute=True``. ``progress(fraction, stage)`` is called often; when
+    ``absolute=True``; then ``C`` and ``R`` are per scene unit rather than
+    per ``maxdim``, so that every rigid motion leaves them unchanged. ``progress(fraction, stage)`` is called often; when
     it returns ``False`` the computation stops with
     :class:`ComputationCancelled`. ``dihedral="mepp2"`` takes the dihedral
     angles as Lavoué's MEPP2 does (see :func:`~.mesh.dihedral_angles`).
@@ -153,8 +157,12 @@ def compute_roughness(
 
     smooth = timed("smoothing", lambda p: adaptive_smoothing(
         topo, v, eps, iterations, TAUBIN_LAMBDA, TAUBIN_MU, p))
-    curv = timed("curvature", lambda p: normal_cycle_curvature(topo, v, rho, d, p, dihedral))
-    curv_s = timed("curvature_smoothed", lambda p: normal_cycle_curvature(topo, smooth, rho, d, p, dihedral))
+    # C is made dimensionless with D; with absolute radii D would make it
+    # depend on the orientation (the axis-aligned box turns), so it is then
+    # measured against one scene unit instead and every rigid motion keeps it.
+    scale = 1.0 if absolute else d
+    curv = timed("curvature", lambda p: normal_cycle_curvature(topo, v, rho, scale, p, dihedral))
+    curv_s = timed("curvature_smoothed", lambda p: normal_cycle_curvature(topo, smooth, rho, scale, p, dihedral))
     ac = timed("average", lambda p: average_curvature(topo, v, curv, 2 * eps, p))
     ac_s = timed("average_smoothed", lambda p: average_curvature(topo, smooth, curv_s, 2 * eps, p))
 
@@ -170,6 +178,7 @@ def compute_roughness(
         average_curvature_smoothed=ac_s,
         smoothed_vertices=smooth,
         maxdim=d,
+        curvature_scale=scale,
         epsilon=eps,
         curvature_radius=rho,
         iterations=iterations,
