@@ -1,0 +1,331 @@
+"""The batch command line: the roughness map of many mesh files, headless.
+
+One command line, three ways to start it::
+
+    blender --background --python-exit-code 1 --python blender_addon/cli.py -- roughness IN... [options]
+    python -m blender_addon.cli roughness IN... [options]
+    blender --command roughness IN... [options]        # Blender 4.2+, extension installed
+
+The third one is registered by :func:`register_cli_command`, which the
+add-on's ``register()`` calls.  This module only parses the options; the work
+is in :mod:`.batch`.
+"""
+
+import argparse
+import os
+import sys
+
+if not __package__:
+    # Run as a script (``blender --python blender_addon/cli.py``, ``python
+    # blender_addon/cli.py``): import the package this file belongs to, by
+    # the name of its folder (``blender_addon`` in the repository,
+    # ``mesh_roughness`` in an installed add-on).
+    import importlib
+
+    _HERE = os.path.dirname(os.path.abspath(__file__))
+    if sys.path and os.path.abspath(sys.path[0] or ".") == _HERE:
+        del sys.path[0]  # `python cli.py` put the package folder itself first
+    if os.path.dirname(_HERE) not in sys.path:
+        sys.path.insert(0, os.path.dirname(_HERE))
+    _PACKAGE = os.path.basename(_HERE)
+    batch = importlib.import_module(_PACKAGE + ".batch")
+else:
+    from . import batch
+
+__all__ = ["main", "build_parser", "register_cli_command", "unregister_cli_command"]
+
+COMMAND = "roughness"
+
+DESCRIPTION = """\
+Compute Lavoue's perceptual roughness map (APGV 2007) of mesh files, without
+Blender's window.  Inputs are files, folders or glob patterns: OBJ, PLY and
+STL (read by Blender's own importers when Blender is there, by the core's
+readers otherwise; STL needs Blender), OFF (the core's reader) and .blend
+(every mesh object in it; needs Blender).  Per-vertex outputs follow the
+file's vertex order.  Each output is written under a temporary name and
+renamed when complete; a summary table is printed and written to
+OUTPUT_DIR/summary.json and summary.csv.
+
+Exit code: 0 when every file succeeded, 1 when some failed, 2 for a usage
+error, 130 when interrupted."""
+
+EPILOG = """\
+output formats (--formats, comma-separated; outputs are OUTPUT_DIR/NAME_roughness.EXT):
+  ply    binary PLY with the colour map as vertex colours (red/green/blue
+         uchar, as MeshLab reads them): dark blue smooth, red rough
+  npz    numpy arrays: roughness, curvature, curvature_smoothed, rough (the
+         rough cluster, bool), vertices, faces, and the parameters
+  csv    one line per vertex: index,x,y,z,roughness,curvature,curvature_smoothed,rough
+  blend  Blender file with the 'roughness' float attribute and the
+         'roughness_color' colour attribute on each mesh, attribute colours
+         in the viewport and a camera (needs Blender)
+  png    Workbench render of the colour map (needs Blender)
+  With --masking, also NAME_noise_rough.ply and NAME_noise_smooth.ply (the
+  same noise on the rough and on the smooth cluster) and NAME_masking.json
+  with their Hausdorff mean distance (relative to the bounding-box side) and
+  MSDM2 against the original.
+
+Objects of a .blend input are named NAME_OBJECT; the blend and png outputs
+hold all of them.  With a folder input the relative paths are kept:
+--recursive meshes/ gives OUTPUT_DIR/sub/NAME_roughness.ply.
+
+examples:
+  python -m blender_addon.cli roughness bunny.obj
+  python -m blender_addon.cli roughness meshes/ --recursive --formats ply,npz,csv --jobs 2
+  python -m blender_addon.cli roughness 'scans/*.ply' --epsilon 2 -o out --skip-existing
+  python -m blender_addon.cli roughness model.off --masking --formats npz
+  blender --background --python-exit-code 1 --python blender_addon/cli.py -- \\
+      roughness scene.blend part.stl --formats blend,png,npz -o out
+  blender --command roughness meshes/ --jobs 2 -o out    (Blender 4.2+, extension installed)
+"""
+
+
+class UsageError(Exception):
+    """A bad option or value: one line on stderr, exit code 2."""
+
+
+class _Parser(argparse.ArgumentParser):
+    """argparse with a one-line error instead of usage + traceback."""
+
+    def error(self, message):
+        raise UsageError(message)
+
+
+def _percent(text, lo=0.0, hi=50.0, name="value"):
+    try:
+        value = float(text)
+    except ValueError:
+        raise argparse.ArgumentTypeError("%r is not a number" % text)
+    if not (lo < value <= hi):
+        raise argparse.ArgumentTypeError("%g is out of range: it must be > %g and <= %g (percent "
+                                         "of the bounding-box side)" % (value, lo, hi))
+    return value
+
+
+def _iterations(text):
+    try:
+        value = int(text)
+    except ValueError:
+        raise argparse.ArgumentTypeError("%r is not an integer" % text)
+    if not 0 <= value <= 100:
+        raise argparse.ArgumentTypeError("%d is out of range 0..100" % value)
+    return value
+
+
+def _jobs(text):
+    try:
+        value = int(text)
+    except ValueError:
+        raise argparse.ArgumentTypeError("%r is not an integer" % text)
+    if value < 0:
+        raise argparse.ArgumentTypeError("must be >= 1 (or 0 for one per CPU)")
+    return value or (os.cpu_count() or 1)
+
+
+def _formats(text):
+    items = [t.strip().lower() for t in text.split(",") if t.strip()]
+    if not items:
+        raise argparse.ArgumentTypeError("empty list")
+    bad = [t for t in items if t not in batch.FORMATS]
+    if bad:
+        raise argparse.ArgumentTypeError("unknown format %s (choose from %s)" % (
+            ", ".join(repr(b) for b in bad), ",".join(batch.FORMATS)))
+    return tuple(dict.fromkeys(items))
+
+
+def _size(text):
+    try:
+        w, h = (int(x) for x in text.lower().split("x"))
+    except ValueError:
+        raise argparse.ArgumentTypeError("%r is not WIDTHxHEIGHT, e.g. 640x480" % text)
+    if not (16 <= w <= 8192 and 16 <= h <= 8192):
+        raise argparse.ArgumentTypeError("%dx%d is out of range 16..8192" % (w, h))
+    return (w, h)
+
+
+def _float(text):
+    try:
+        return float(text)
+    except ValueError:
+        raise argparse.ArgumentTypeError("%r is not a number" % text)
+
+
+def build_parser(prog=None):
+    """The argument parser: ``PROG roughness IN... [options]``."""
+    parser = _Parser(prog=prog or _prog(), description="Batch mesh roughness (Lavoue 2007).",
+                     formatter_class=argparse.RawDescriptionHelpFormatter,
+                     epilog="Run '%(prog)s roughness --help' for the options.")
+    sub = parser.add_subparsers(dest="command", metavar="COMMAND", parser_class=_Parser)
+    p = sub.add_parser(COMMAND, help="compute the roughness map of mesh files",
+                       description=DESCRIPTION, epilog=EPILOG,
+                       formatter_class=argparse.RawDescriptionHelpFormatter)
+    add_roughness_arguments(p)
+    return parser
+
+
+def add_roughness_arguments(p):
+    p.add_argument("inputs", nargs="*", metavar="IN",
+                   help="mesh files (.obj .ply .stl .off .blend), folders or glob patterns")
+    g = p.add_argument_group("inputs")
+    g.add_argument("-r", "--recursive", action="store_true",
+                   help="also look in the sub-folders of folder inputs; '**' in patterns")
+    g.add_argument("--reader", choices=("auto", "core", "blender"), default="auto",
+                   help="how OBJ and PLY are read: 'auto' (default) uses Blender's importers when "
+                        "Blender is there and falls back to the core's reader when Blender's "
+                        "mesh does not keep the file's vertices (e.g. an OBJ with vertices no "
+                        "face uses), the core's reader otherwise; 'core' always the core's "
+                        "reader; 'blender' only Blender's importers")
+    g = p.add_argument_group("the measure")
+    g.add_argument("-e", "--epsilon", type=lambda t: _percent(t, name="epsilon"), default=1.0,
+                   metavar="PERCENT",
+                   help="scale of the roughness, in percent of the bounding-cube side (default 1, "
+                        "the paper's)")
+    g.add_argument("--curvature-radius", type=lambda t: _percent(t, name="curvature radius"),
+                   default=0.5, metavar="PERCENT",
+                   help="radius of the curvature tensor's window, in percent of the "
+                        "bounding-cube side (default 0.5)")
+    g.add_argument("--iterations", type=_iterations, default=5, metavar="N",
+                   help="iterations of the epsilon-driven Taubin smoothing (default 5)")
+    g = p.add_argument_group("outputs")
+    g.add_argument("-o", "--output-dir", default="roughness_output", metavar="DIR",
+                   help="folder of the outputs and of the summary (default ./roughness_output)")
+    g.add_argument("-f", "--formats", type=_formats, default=batch.DEFAULT_FORMATS,
+                   metavar="LIST",
+                   help="comma-separated output formats among %s (default ply,npz); see below"
+                        % ",".join(batch.FORMATS))
+    g.add_argument("--color-range", nargs=2, type=_float, metavar=("MIN", "MAX"),
+                   help="roughness values mapped to dark blue and red (default: the 1st and "
+                        "99th percentiles of each mesh)")
+    g.add_argument("--png-size", type=_size, default=(640, 480), metavar="WxH",
+                   help="size of the png render (default 640x480)")
+    g.add_argument("--masking", action="store_true",
+                   help="also write the two noised variants (noise on the rough cluster, on the "
+                        "smooth cluster) and their Hausdorff mean and MSDM2")
+    g.add_argument("--masking-amplitude", type=lambda t: _percent(t, hi=10.0), default=0.15,
+                   metavar="PERCENT",
+                   help="noise amplitude for --masking, percent of the bounding-cube side "
+                        "(default 0.15, the paper's)")
+    g.add_argument("--seed", type=int, default=0, help="seed of the masking noise (default 0)")
+    g = p.add_argument_group("running")
+    g.add_argument("-j", "--jobs", type=_jobs, default=1, metavar="N",
+                   help="files in N parallel processes (default 1; 0: one per CPU). In Blender "
+                        "these are background Blenders running this script")
+    g.add_argument("--skip-existing", action="store_true",
+                   help="skip the files whose outputs all exist, to resume an interrupted batch")
+    g.add_argument("-q", "--quiet", action="store_true", help="no per-file progress lines")
+    g.add_argument("--worker-plan", help=argparse.SUPPRESS)
+
+
+def _prog():
+    bpy = sys.modules.get("bpy")
+    if bpy is not None and getattr(bpy.app, "binary_path", ""):
+        if _running_as_command():
+            return "blender --command"
+        return "blender --background --python blender_addon/cli.py --"
+    return "python -m blender_addon.cli"
+
+
+def _running_as_command():
+    argv = sys.argv
+    return any(a in ("-c", "--command") for a in argv) and "--python" not in argv
+
+
+def options_from_args(args):
+    if args.color_range is not None and not args.color_range[0] < args.color_range[1]:
+        raise UsageError("--color-range: MIN must be below MAX")
+    return batch.Options(
+        epsilon=args.epsilon / 100.0,
+        curvature_radius=args.curvature_radius / 100.0,
+        iterations=args.iterations,
+        output_dir=os.path.abspath(args.output_dir),
+        formats=tuple(args.formats),
+        masking=args.masking,
+        masking_amplitude=args.masking_amplitude / 100.0,
+        seed=args.seed,
+        skip_existing=args.skip_existing,
+        reader=args.reader,
+        color_range=tuple(args.color_range) if args.color_range else None,
+        png_size=tuple(args.png_size),
+    )
+
+
+def main(argv=None, prog=None):
+    """Parse ``argv`` (default: the process's arguments) and run; return the
+    exit code.  Never raises for a usage error, nor for ``--help``."""
+    if argv is None:
+        argv = script_argv()
+    argv = list(argv)
+    parser = build_parser(prog)
+    try:
+        try:
+            args = parser.parse_args(argv)
+        except SystemExit as exc:  # --help
+            return int(exc.code or 0)
+        if args.command is None:
+            parser.print_help()
+            return 2
+        if args.worker_plan:
+            return batch.run_worker_plan(args.worker_plan)
+        if not args.inputs:
+            raise UsageError("no input: give mesh files, folders or patterns (see --help)")
+        opts = options_from_args(args)
+        return batch.run_batch(args.inputs, opts, recursive=args.recursive, jobs=args.jobs,
+                               quiet=args.quiet, argv=argv)
+    except (UsageError, batch.BatchUsageError) as exc:
+        sys.stderr.write("%s %s: error: %s\n" % (parser.prog, COMMAND, exc))
+        sys.stderr.flush()
+        return 2
+
+
+def script_argv():
+    """The arguments meant for this script: those after ``--`` inside
+    Blender's executable, all of them in Python."""
+    argv = sys.argv
+    if "bpy" in sys.modules and getattr(sys.modules["bpy"].app, "binary_path", ""):
+        return argv[argv.index("--") + 1:] if "--" in argv else []
+    return argv[1:]
+
+
+# ---------------------------------------------------------------------------
+# `blender --command roughness` (Blender 4.2+)
+
+_cli_handle = None
+
+
+def _command(argv):
+    code = main([COMMAND] + list(argv), prog="blender --command")
+    sys.stdout.flush()
+    return code
+
+
+def register_cli_command():
+    """Register ``blender --command roughness`` where Blender has command
+    registration (4.2+); does nothing elsewhere.  Called by the add-on's
+    ``register()``."""
+    global _cli_handle
+    import bpy
+
+    reg = getattr(bpy.utils, "register_cli_command", None)
+    if reg is None or _cli_handle is not None:
+        return
+    _cli_handle = reg(COMMAND, _command)
+
+
+def unregister_cli_command():
+    """Undo :func:`register_cli_command`."""
+    global _cli_handle
+    import bpy
+
+    if _cli_handle is None:
+        return
+    unreg = getattr(bpy.utils, "unregister_cli_command", None)
+    if unreg is not None:
+        unreg(_cli_handle)
+    _cli_handle = None
+
+
+if __name__ == "__main__":
+    code = main()
+    sys.stdout.flush()
+    sys.stderr.flush()
+    sys.exit(code)
