@@ -20,7 +20,7 @@ import numpy as np
 from .curvature import normal_cycle_curvature
 from .mesh import MeshError, MeshTopology, maxdim as bbox_maxdim, mean_edge_length, validate_mesh
 from .smoothing import TAUBIN_LAMBDA, TAUBIN_MU, adaptive_smoothing
-from .windows import average_curvature
+from .windows import average_curvature, search_seconds
 
 # Relative radii beyond this are not a local measure any more.
 MAX_RELATIVE_RADIUS = 0.5
@@ -58,6 +58,7 @@ class RoughnessResult:
     curvature_radius: float
     iterations: int
     mean_edge_length: float
+    # Seconds per stage; "windows" is the part of them spent searching windows.
     timings: Dict[str, float] = field(default_factory=dict)
 
     @property
@@ -155,6 +156,7 @@ def compute_roughness(
         timings[name] = time.perf_counter() - t0
         return out
 
+    searched = search_seconds()
     smooth = timed("smoothing", lambda p: adaptive_smoothing(
         topo, v, eps, iterations, TAUBIN_LAMBDA, TAUBIN_MU, p))
     # C is made dimensionless with D; with absolute radii D would make it
@@ -166,6 +168,7 @@ def compute_roughness(
     ac = timed("average", lambda p: average_curvature(topo, v, curv, 2 * eps, p))
     ac_s = timed("average_smoothed", lambda p: average_curvature(topo, smooth, curv_s, 2 * eps, p))
 
+    timings["windows"] = search_seconds() - searched
     rough = np.maximum(ac - ac_s, 0.0)
     rough[~topo.referenced] = 0.0
     if progress is not None and progress(1.0, "done") is False:

@@ -15,6 +15,8 @@ from __future__ import annotations
 
 import os
 import queue
+import threading
+import time
 from collections import deque
 from concurrent.futures import ThreadPoolExecutor
 from dataclasses import dataclass
@@ -30,6 +32,15 @@ STAMP_BUDGET = 1 << 22
 CHUNK_SOURCES = 4096
 # Worker threads for the chunks (ROUGHNESS_THREADS); one unless measured faster.
 THREADS = int(os.environ.get("ROUGHNESS_THREADS", 1))
+
+
+_search_lock = threading.Lock()
+_search_seconds = [0.0]
+
+
+def search_seconds() -> float:
+    """Total time spent searching windows in this process (for the stage timings)."""
+    return _search_seconds[0]
 
 
 @dataclass
@@ -136,11 +147,14 @@ def iter_local_windows(
 
     def run(start):
         scratch = scratches.get()
+        t0 = time.perf_counter()
         try:
             return [_bfs_chunk(xyz, topology.indptr, topology.indices, degree, src, r, scratch,
                                edge_vectors, inside_edges)
                     for src in _fit_chunks(xyz, sources[start : start + size], r)]
         finally:
+            with _search_lock:
+                _search_seconds[0] += time.perf_counter() - t0
             scratches.put(scratch)
 
     def report(start):
