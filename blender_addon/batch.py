@@ -606,8 +606,9 @@ def read_blender_mesh_file(bpy, job: FileJob, opts: Options) -> List[MeshItem]:
 
 
 def read_blend_file(bpy, job: FileJob, opts: Options):
-    """Open a .blend; one item per mesh object (objects sharing a mesh are
-    done once), plus rows for the objects that cannot be done."""
+    """Open a .blend; one entry per mesh object, by name: a
+    :class:`MeshItem`, or a row for an object that cannot be done (objects
+    sharing a mesh are done once)."""
     from . import bridge
 
     try:
@@ -615,29 +616,29 @@ def read_blend_file(bpy, job: FileJob, opts: Options):
     except Exception as exc:  # noqa: BLE001
         msg = str(exc).strip().splitlines()
         raise InputError("Blender cannot open it (%s)" % (msg[-1] if msg else type(exc).__name__))
-    items, rows = [], []
+    entries = []
     seen = {}
     for obj in sorted(bpy.data.objects, key=lambda o: o.name):
         if obj.type != 'MESH':
             continue
         key = obj.data.name_full
         if key in seen:
-            rows.append({"file": job.display, "object": obj.name, "status": "skipped",
-                         "message": "shares its mesh with %s, done once" % seen[key]})
+            entries.append({"file": job.display, "object": obj.name, "status": "skipped",
+                            "message": "shares its mesh with %s, done once" % seen[key]})
             continue
         seen[key] = obj.name
         try:
             v, f = bridge.mesh_arrays(obj)
         except Exception as exc:  # noqa: BLE001
-            rows.append(_failed_row(job.display, str(exc), obj.name))
+            entries.append(_failed_row(job.display, str(exc), obj.name))
             continue
         if len(v) == 0 or len(f) == 0:
-            rows.append(_failed_row(job.display, "the mesh has no faces", obj.name))
+            entries.append(_failed_row(job.display, "the mesh has no faces", obj.name))
             continue
-        items.append(MeshItem(obj.name, v, f, "blender:blend", "", obj.name))
-    if not items and not rows:
+        entries.append(MeshItem(obj.name, v, f, "blender:blend", "", obj.name))
+    if not entries:
         raise InputError("no mesh object in this .blend")
-    return items, rows
+    return entries
 
 
 # ---------------------------------------------------------------------------
@@ -911,20 +912,22 @@ def process_file(job: FileJob, opts: Options) -> List[dict]:
             if expected is not None and _all_exist(expected):
                 return [_skipped_row(job, opts, job.base)]
         bpy = _bpy() if opts.use_blender else None
-        extra_rows = []
         if bpy is None:
-            items = read_plain(job, opts)
+            entries = read_plain(job, opts)
         elif job.path.lower().endswith(".blend"):
-            items, extra_rows = read_blend_file(bpy, job, opts)
+            entries = read_blend_file(bpy, job, opts)
         else:
-            items = read_blender_mesh_file(bpy, job, opts)
+            entries = read_blender_mesh_file(bpy, job, opts)
+        items = [e for e in entries if isinstance(e, MeshItem)]
         read_s = (time.perf_counter() - t_start) / max(len(items), 1)
-        rows.extend(extra_rows)
         done = []
         is_blend = job.path.lower().endswith(".blend")
         file_level = file_outputs(opts, job)
         all_skipped = True
-        for item in items:
+        for item in entries:
+            if isinstance(item, dict):  # an object that cannot be done
+                rows.append(item)
+                continue
             t_item = time.perf_counter()
             base = mesh_base(job, item.object_name if is_blend else None)
             if opts.skip_existing and _all_exist(mesh_outputs(opts, base)) and _all_exist(file_level):
