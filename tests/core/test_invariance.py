@@ -4,7 +4,8 @@
   (and mirrors) that permute the axes keep the axis-aligned box's largest
   side D up to the scale, so they leave the roughness unchanged up to float
   error. A general rotation changes D, so it is not among them.
-- Absolute radii (scene units): every rigid motion leaves it unchanged.
+- Absolute radii (scene units): every rigid motion leaves it unchanged (C is
+  then per scene unit, not per D, which a rotation would change).
 - Re-ordering the vertices (faces remapped) re-orders the result the same way.
 
 The mesh is the project's feature shape: sharp rims, a smooth side and a
@@ -123,45 +124,54 @@ def _rigid(v, seed):
     return v @ q.T + shift, q, shift
 
 
-def test_absolute_radii_windows_smoothing_and_curvature_follow_a_rotation(shape, base):
-    """With absolute radii, a general rotation moves the smoothed mesh with the
-    mesh, and the curvature tensors are the same. C and R carry the factor D
-    (spec §2), which the rotation changes: R / D is invariant."""
+@pytest.fixture(scope="module")
+def base_abs(shape, base):
+    """The same radii as ``base``, given in scene units."""
     v, f, _ = shape
-    eps, rho = base.epsilon, base.curvature_radius  # scene units
-    ref = compute_roughness(v, f, epsilon=eps, curvature_radius=rho, absolute=True)
-    _assert_same(ref.roughness, base.roughness)  # same radii, same mesh
-    moved, q, shift = _rigid(v, 3)
-    res = compute_roughness(moved, f, epsilon=eps, curvature_radius=rho, absolute=True)
-    assert res.epsilon == eps and res.curvature_radius == rho
-    np.testing.assert_allclose(res.smoothed_vertices, ref.smoothed_vertices @ q.T + shift,
-                               rtol=0, atol=1e-10 * ref.maxdim)
-    _assert_same(res.curvature / res.maxdim, ref.curvature / ref.maxdim)
-    _assert_same(res.roughness / res.maxdim, ref.roughness / ref.maxdim)
+    res = compute_roughness(v, f, epsilon=base.epsilon, curvature_radius=base.curvature_radius,
+                            absolute=True)
+    assert res.epsilon == base.epsilon and res.curvature_radius == base.curvature_radius
+    # With absolute radii C is per scene unit, with relative ones per maxdim: the
+    # same map up to that unit, so that no rotation can change it through D.
+    assert base.curvature_scale == base.maxdim
+    assert res.curvature_scale == 1.0
+    _assert_same(res.roughness * base.maxdim, base.roughness)
+    _assert_same(res.curvature * base.maxdim, base.curvature)
+    np.testing.assert_array_equal(res.smoothed_vertices, base.smoothed_vertices)
+    return res
 
 
-@pytest.mark.xfail(
-    strict=True,
-    reason="core bug: with absolute=True, C = (|k1|+|k2|)/2 * D uses the axis-aligned "
-           "box of the current pose, so a general rotation rescales the whole roughness "
-           "map by D'/D (observed 1.2827 for this rotation); spec and issue 2 item 2 say "
-           "absolute radii are invariant under every rigid motion",
-)
-def test_absolute_radii_any_rigid_motion_leaves_the_roughness_unchanged(shape, base):
+@pytest.mark.parametrize("seed", [3, 8])
+def test_absolute_radii_any_rigid_motion_leaves_the_roughness_unchanged(shape, base_abs, seed):
     v, f, _ = shape
-    eps, rho = base.epsilon, base.curvature_radius
-    ref = compute_roughness(v, f, epsilon=eps, curvature_radius=rho, absolute=True)
-    moved, _, _ = _rigid(v, 3)
-    res = compute_roughness(moved, f, epsilon=eps, curvature_radius=rho, absolute=True)
-    _assert_same(res.roughness, ref.roughness)
+    moved, q, shift = _rigid(v, seed)
+    assert abs(maxdim(moved) / maxdim(v) - 1) > 0.05  # a rotation that changes the box
+    res = compute_roughness(moved, f, epsilon=base_abs.epsilon,
+                            curvature_radius=base_abs.curvature_radius, absolute=True)
+    _assert_same(res.roughness, base_abs.roughness)
+    _assert_same(res.curvature, base_abs.curvature)
+    _assert_same(res.curvature_smoothed, base_abs.curvature_smoothed)
+    # The smoothed mesh moves with the mesh.
+    np.testing.assert_allclose(res.smoothed_vertices, base_abs.smoothed_vertices @ q.T + shift,
+                               rtol=0, atol=1e-10 * res.maxdim)
 
 
-def test_absolute_radii_axis_permutation_and_translation_leave_the_roughness_unchanged(shape, base):
+def test_absolute_radii_axis_permutation_and_translation_leave_the_roughness_unchanged(shape, base_abs):
     v, f, _ = shape
     moved = v @ SIGNED_PERMUTATIONS["quarter_y"].T + np.array([-4.0, 2.0, 9.5])
-    res = compute_roughness(moved, f, epsilon=base.epsilon, curvature_radius=base.curvature_radius,
-                            absolute=True)
-    _assert_same(res.roughness, base.roughness)
+    res = compute_roughness(moved, f, epsilon=base_abs.epsilon,
+                            curvature_radius=base_abs.curvature_radius, absolute=True)
+    _assert_same(res.roughness, base_abs.roughness)
+
+
+def test_absolute_radii_scale_with_the_model(shape, base_abs):
+    """Absolute radii do not follow a scaling: twice the size with the same radii in
+    scene units sees relatively finer detail, a different map."""
+    v, f, _ = shape
+    res = compute_roughness(2.0 * v, f, epsilon=base_abs.epsilon,
+                            curvature_radius=base_abs.curvature_radius, absolute=True)
+    assert np.all(np.isfinite(res.roughness))
+    assert np.abs(res.roughness - base_abs.roughness / 2).max() > 0.05 * base_abs.roughness.max()
 
 
 # --------------------------------------------------------------------------- vertex order
@@ -182,12 +192,13 @@ def _reorder(v, f, seed):
 
 
 @pytest.mark.parametrize("absolute", [False, True], ids=["relative", "absolute"])
-def test_vertex_order_permutes_the_result_the_same_way(shape, base, absolute):
+def test_vertex_order_permutes_the_result_the_same_way(shape, base, base_abs, absolute):
     v, f, _ = shape
     v2, f2, perm = _reorder(v, f, seed=5)
     assert not np.array_equal(perm, np.arange(len(v)))
     if absolute:
         kw = dict(epsilon=base.epsilon, curvature_radius=base.curvature_radius, absolute=True)
+        base = base_abs
     else:
         kw = dict(epsilon=EPS, curvature_radius=RHO)
     res = compute_roughness(v2, f2, **kw)
