@@ -337,7 +337,9 @@ def test_chunked_search_equals_a_plain_bfs(random_mesh, r):
     v, f, topo = random_mesh
     assert len(v) == 296
     adj = _adjacency(len(v), f)
-    got = _chunk_windows(topo, v, r)
+    # Small chunks: each chunk's box then leaves most of the mesh out, which the
+    # search must handle (the default chunk holds the whole of this small mesh).
+    got = _chunk_windows(topo, v, r, chunk_size=16)
     assert sorted(got) == list(range(len(v)))
     sizes = []
     for s in range(len(v)):
