@@ -1149,6 +1149,22 @@ def _run_serial(jobs, opts, on_done):
         on_done(job, process_file(job, opts))
 
 
+def _pool_init(use_blender):
+    """In a spawned worker: drop the folders of the bpy module's own scripts
+    that the parent's ``sys.path`` gained when it imported ``bpy`` (its
+    ``scripts/modules`` has a ``bpy`` package that would shadow the real one),
+    then import what the files need, so that the first file's time is not
+    the start-up's."""
+    if "bpy" not in sys.modules:
+        marker = os.sep + "bpy" + os.sep
+        sys.path[:] = [p for p in sys.path if marker not in os.path.abspath(p) + os.sep]
+    from . import core  # noqa: F401
+    from .core import io  # noqa: F401
+
+    if use_blender:
+        _bpy()
+
+
 def _run_pool(jobs, opts, n, on_done, log):
     """Plain Python (with or without the bpy module): a pool of ``n``
     processes, started fresh (spawn: never fork a process holding bpy)."""
@@ -1157,7 +1173,8 @@ def _run_pool(jobs, opts, n, on_done, log):
 
     ctx = multiprocessing.get_context("spawn")
     d = opts.to_dict()
-    with ProcessPoolExecutor(max_workers=n, mp_context=ctx) as pool:
+    with ProcessPoolExecutor(max_workers=n, mp_context=ctx, initializer=_pool_init,
+                             initargs=(opts.use_blender,)) as pool:
         futures = {pool.submit(process_file, asdict(job), d): job for job in
                    sorted(jobs, key=lambda j: -j.size)}
         for fut in as_completed(futures):
