@@ -41,6 +41,26 @@ def _blender_binary():
     return os.environ.get("BLENDER") or shutil.which("blender")
 
 
+def blender_env():
+    """The environment for the Blender binary.  Debian's Blender finds its
+    Python's home from the first ``python3.X`` on the PATH: a pyenv or venv
+    interpreter there (as when pytest itself runs in one) gives it a stdlib
+    and site-packages without Debian's numpy.  So drop those folders."""
+    env = dict(os.environ, PYTHONPATH=ROOT)
+    env.pop("PYTHONHOME", None)
+    prefixes = {os.path.realpath(p) for p in (sys.prefix, sys.base_prefix, sys.exec_prefix)}
+    keep = []
+    for d in env.get("PATH", "").split(os.pathsep):
+        real = os.path.realpath(d) if d else d
+        if any(real == p or real.startswith(p + os.sep) for p in prefixes if p != "/usr"):
+            continue
+        if os.path.isfile(os.path.join(os.path.dirname(real), "pyvenv.cfg")) or "/.pyenv/" in real:
+            continue
+        keep.append(d)
+    env["PATH"] = os.pathsep.join(keep)
+    return env
+
+
 class Runner:
     """How to start the command line, and how to run a snippet of Python
     in the same Blender."""
@@ -60,7 +80,7 @@ class Runner:
 
     def cli(self, *args, timeout=300):
         args = [str(a) for a in args]
-        env = dict(os.environ, PYTHONPATH=ROOT)
+        env = dict(os.environ, PYTHONPATH=ROOT) if self.kind == "bpy-module" else blender_env()
         if self.kind == "bpy-module":
             cmd = [self.exe, "-m", "blender_addon.cli", *args]
         else:
@@ -74,7 +94,7 @@ class Runner:
         script = os.path.join(self.tmp, "snippet_%d.py" % abs(hash(code)))
         with open(script, "w") as f:
             f.write(textwrap.dedent(code))
-        env = dict(os.environ, PYTHONPATH=ROOT)
+        env = dict(os.environ, PYTHONPATH=ROOT) if self.kind == "bpy-module" else blender_env()
         if self.kind == "bpy-module":
             cmd = [self.exe, script, *map(str, args)]
         else:
@@ -191,7 +211,9 @@ def batch_run(runner, tmp_path_factory):
     out = str(tmp_path_factory.mktemp("out-" + runner.kind))
     proc = runner.cli("roughness", folder, "-o", out, "--formats", "ply,npz,blend,png",
                       "--epsilon", EPS * 100, "--iterations", ITER, "--png-size", "200x150")
-    with open(os.path.join(out, "summary.json")) as fh:
+    summary = os.path.join(out, "summary.json")
+    assert os.path.isfile(summary), proc.stdout[-3000:] + proc.stderr[-3000:]
+    with open(summary) as fh:
         doc = json.load(fh)
     rows = {(os.path.basename(r["file"]), r["object"] or ""): r for r in doc["rows"]}
     return dict(folder=folder, out=out, proc=proc, doc=doc, rows=rows, **extra)
