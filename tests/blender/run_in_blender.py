@@ -14,6 +14,9 @@ add-on the way a user of Blender 3.x installs it.
   any failed.
 
 Needs only Blender and the numpy it runs with (Debian: ``python3-numpy``).
+Debian's blender finds its Python through PATH: with a pyenv or venv Python
+first on PATH it cannot import numpy, so run it with ``/usr/bin`` first
+(``test_blender_binary.py`` does).
 """
 
 import importlib

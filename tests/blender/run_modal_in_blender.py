@@ -6,11 +6,13 @@ mesh as it was; the view switches to the attribute colours.
 Needs a display; on a headless machine run it under Xvfb:
 
     xvfb-run -a -s "-screen 0 1280x800x24" blender --factory-startup \\
-        --enable-event-simulate --python tests/blender/run_modal_in_blender.py \\
-        -- --result /tmp/modal.json
+        --enable-event-simulate --python-exit-code 1 \\
+        --python tests/blender/run_modal_in_blender.py -- --result /tmp/modal.json
 
 ``--enable-event-simulate`` makes Blender ignore the real input, so the
-script's simulated Esc is the only key press.  The script writes its
+script's simulated Esc is the only key press.  ``--python-exit-code 1``
+makes an error in the script itself quit Blender instead of leaving its
+window open.  The script writes its
 findings as JSON to ``--result`` and quits; ``test_blender_binary.py`` reads
 it.  Everything is driven from ``bpy.app.timers``, since the modal operator
 only runs while Blender's event loop does.
@@ -79,9 +81,19 @@ def tick():
         return None
 
 
+#: Give up (and quit, so that no Blender is left running) after this long.
+WATCHDOG_SECONDS = 420
+
+
 def step():
     s = state
     s["ticks"] += 1
+    if time.perf_counter() - STARTED > WATCHDOG_SECONDS:
+        if compute.active_job is not None:
+            compute.active_job.cancel()
+        out["errors"].append("watchdog: still at step %r after %d s" % (s["step"], WATCHDOG_SECONDS))
+        finish(1)
+        return None
     job = compute.active_job
     if s["step"] == "start":
         blender_addon.register()
@@ -150,4 +162,5 @@ def step():
     return None
 
 
+STARTED = time.perf_counter()
 bpy.app.timers.register(tick, first_interval=0.5)
