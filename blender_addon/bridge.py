@@ -262,3 +262,28 @@ def _readable_mesh(obj):
         yield tmp
     finally:
         _remove_mesh(tmp)
+
+
+def write_vertex_group(obj, name, mask, weight=1.0):
+    """Make vertex group ``name`` of ``obj`` hold exactly the vertices where
+    ``mask`` (N,) is true, with ``weight``; an existing group of that name is
+    emptied first.  The object must be in Object mode.  Returns the group.
+
+    (``VertexGroup.add`` takes the index list in one call: no Python loop
+    over the vertices.)"""
+    if obj.mode == 'EDIT':
+        raise BridgeError("%s is in Edit mode: write inside bridge.object_mode()" % obj.name)
+    mask = np.asarray(mask, dtype=bool).ravel()
+    n = len(obj.data.vertices)
+    if mask.size != n:
+        raise BridgeError("%s: the mesh has %d vertices but the mask has %d values"
+                          % (obj.name, n, mask.size))
+    group = obj.vertex_groups.get(name)
+    if group is None:
+        group = obj.vertex_groups.new(name=name)
+    else:
+        group.remove(list(range(n)))
+    indices = np.flatnonzero(mask)
+    if indices.size:
+        group.add(indices.tolist(), float(weight), 'REPLACE')
+    return group

@@ -608,3 +608,19 @@ def test_panels_draw_settings_and_results_without_computing(clean):
     bpy.ops.object.mode_set(mode='EDIT')
     assert panels.VIEW3D_PT_roughness.poll(bpy.context)
     draw_panel(panels.VIEW3D_PT_roughness)
+
+
+def test_bridge_vertex_group_holds_the_mask(clean):
+    obj = add_suzanne()
+    n = len(obj.data.vertices)
+    mask = np.zeros(n, bool)
+    mask[::3] = True
+    group = bridge.write_vertex_group(obj, "rough", mask)
+    assert group.name == "rough"
+    member = np.array([any(g.group == group.index for g in v.groups) for v in obj.data.vertices])
+    np.testing.assert_array_equal(member, mask)
+    mask2 = ~mask
+    bridge.write_vertex_group(obj, "rough", mask2)  # rewritten, not added to
+    member = np.array([any(g.group == group.index for g in v.groups) for v in obj.data.vertices])
+    np.testing.assert_array_equal(member, mask2)
+    assert len(obj.vertex_groups) == 1
