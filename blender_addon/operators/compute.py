@@ -34,7 +34,10 @@ from ..core.colormap import auto_range, roughness_colors
 try:  # the masking module lands separately; the share is optional until then
     from ..core import classify_rough
 except ImportError:  # pragma: no cover - depends on the state of the core
-    classify_rough = None
+    try:
+        from ..core.masking import classify_rough
+    except ImportError:
+        classify_rough = None
 
 #: Below this many vertices in total, invoke() computes synchronously.
 SYNC_VERTEX_LIMIT = 20000
