@@ -1,0 +1,170 @@
+"""Visual masking: rough/smooth classification and the masking noise (paper §6, spec §5).
+
+- :func:`two_means_1d` / :func:`classify_rough`: the exact global optimum of
+  2-means on the roughness values. In one dimension the optimal clusters
+  are the two sides of a threshold, so sorting and scanning every
+  threshold with prefix sums finds it; no seed, no iterations.
+- :func:`masking_noise`: uniform noise on the vertices of one cluster.
+- :func:`equal_count_masks`: the fair comparison of spec §5, the same
+  number of vertices drawn from each cluster.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+from typing import Optional, Tuple
+
+import numpy as np
+
+__all__ = ["TwoMeans", "classify_rough", "equal_count_masks", "masking_noise", "two_means_1d"]
+
+
+@dataclass(frozen=True)
+class TwoMeans:
+    """The optimal split of a set of values into two clusters.
+
+    ``high`` (N,) is True for the members of the higher-mean cluster;
+    ``member`` (N,) for the values that took part (valid and finite).
+    Members with a value ``> threshold`` are in the high cluster. Where
+    fewer than two distinct values took part there is no split: ``high`` is
+    all False, ``threshold`` is NaN and ``split`` False.
+    """
+
+    high: np.ndarray
+    member: np.ndarray
+    threshold: float
+    low_mean: float
+    high_mean: float
+    within_ss: float
+    split: bool
+
+
+def _members(values, valid):
+    x = np.asarray(values, dtype=np.float64)
+    if x.ndim != 1:
+        raise ValueError(f"values must be one-dimensional, got shape {x.shape}")
+    member = np.isfinite(x)
+    if valid is not None:
+        valid = np.asarray(valid, dtype=bool)
+        if valid.shape != x.shape:
+            raise ValueError(f"valid has shape {valid.shape}, values {x.shape}")
+        member &= valid
+    return x, member
+
+
+def two_means_1d(values, valid=None) -> TwoMeans:
+    """Exact 1-D 2-means (spec §5): the threshold minimising the within-cluster sum of squares.
+
+    With the values sorted, ``x_1 <= ... <= x_n``, the split after ``k``
+    minimises ``SSE(k) = sum (x - mean_low)^2 + sum (x - mean_high)^2``, which
+    is the same as maximising the between-cluster term
+
+        n_low n_high / n * (mean_low - mean_high)^2 = n / (k (n - k)) * S_k^2
+
+    where ``S_k`` is the prefix sum of the centred values. Every ``k`` is
+    scanned at once. Splits fall only between distinct values, so equal
+    values always share a cluster; among equally good splits the lowest
+    threshold wins, so the result is deterministic.
+
+    Values that are NaN or infinite, or where ``valid`` is False (vertices
+    referenced by no triangle), take no part and are never in the high
+    cluster.
+    """
+    x, member = _members(values, valid)
+    idx = np.flatnonzero(member)
+    high = np.zeros(x.shape, dtype=bool)
+    vals = np.sort(x[idx])
+    n = len(vals)
+    nothing = TwoMeans(high, member, float("nan"), float(vals.mean()) if n else float("nan"),
+                       float("nan"), float(((vals - vals.mean()) ** 2).sum()) if n else 0.0, False)
+    if n < 2 or vals[0] == vals[-1]:
+        return nothing
+    # Centring keeps the prefix sums small, so the scan loses no precision
+    # to a large common offset.
+    centred = vals - vals.mean()
+    prefix = np.cumsum(centred)[:-1]
+    k = np.arange(1, n, dtype=np.float64)
+    between = prefix * prefix * (n / (k * (n - k)))
+    between[vals[1:] == vals[:-1]] = -np.inf  # no split inside a run of equal values
+    best = int(np.argmax(between))  # the first maximum: the lowest threshold
+    threshold = float(vals[best])
+    high[idx] = x[idx] > threshold
+    low_vals, high_vals = vals[: best + 1], vals[best + 1:]
+    within = float(((low_vals - low_vals.mean()) ** 2).sum() + ((high_vals - high_vals.mean()) ** 2).sum())
+    return TwoMeans(high, member, threshold, float(low_vals.mean()), float(high_vals.mean()), within, True)
+
+
+def classify_rough(roughness, valid=None) -> np.ndarray:
+    """(N,) bool, True for the rough cluster: exact 1-D 2-means on the roughness (spec §5).
+
+    The rough cluster is the one with the higher mean. ``valid`` (N,) bool
+    marks the vertices that take part (e.g. ``MeshTopology.referenced``);
+    the others, and NaN or infinite values, are never rough. Constant input
+    has no split: no vertex is rough. See :func:`two_means_1d`.
+    """
+    return two_means_1d(roughness, valid).high
+
+
+def _maxdim(vertices):
+    if len(vertices) == 0:
+        return 0.0
+    return float((vertices.max(axis=0) - vertices.min(axis=0)).max())
+
+
+def masking_noise(vertices, mask=None, amplitude: float = 0.0015, seed: Optional[int] = 0,
+                  absolute: bool = False, maxdim: Optional[float] = None) -> np.ndarray:
+    """A new (N, 3) array: the vertices of ``mask`` moved by uniform noise (spec §5).
+
+    Each masked vertex moves by a vector with independent components drawn
+    uniformly in ``[-a, a]``; ``a = amplitude * D`` (``D`` the bounding box's
+    largest side, or ``maxdim`` when given), or ``a = amplitude`` in model
+    units when ``absolute``. ``mask`` is an (N,) bool array (None: every
+    vertex). The generator is ``numpy.random.default_rng(seed)``, so the same
+    seed gives the same noise. A displacement is drawn for every vertex and
+    applied to the masked ones only: vertex ``i`` moves by the same vector
+    whichever cluster is noised, so the rough and smooth variants differ in
+    where the noise is, not in its draw.
+    """
+    v = np.array(vertices, dtype=np.float64, copy=True)
+    if v.ndim != 2 or v.shape[1] != 3:
+        raise ValueError(f"vertices must have shape (N, 3), got {v.shape}")
+    if mask is None:
+        mask = np.ones(len(v), dtype=bool)
+    mask = np.asarray(mask)
+    if mask.dtype != bool or mask.shape != (len(v),):
+        raise ValueError(f"mask must be a bool array of shape ({len(v)},), got {mask.dtype} {mask.shape}")
+    amp = float(amplitude)
+    if not (np.isfinite(amp) and amp >= 0):
+        raise ValueError(f"amplitude must be finite and >= 0, got {amplitude}")
+    a = amp if absolute else amp * (_maxdim(v) if maxdim is None else float(maxdim))
+    noise = np.random.default_rng(seed).uniform(-a, a, size=v.shape)
+    v[mask] += noise[mask]
+    return v
+
+
+def equal_count_masks(rough, valid=None, seed: Optional[int] = 0,
+                      count: Optional[int] = None) -> Tuple[np.ndarray, np.ndarray]:
+    """``(rough_pick, smooth_pick)``: the same number of vertices drawn from each cluster.
+
+    The fair comparison of spec §5: the clusters differ in size, and noise
+    on fewer vertices lowers every distortion measure by itself. ``count``
+    vertices (default: the size of the smaller cluster) are drawn at random,
+    without replacement, from the rough cluster and from the smooth one
+    (the valid vertices that are not rough). Seeded, so reproducible.
+    """
+    rough = np.asarray(rough, dtype=bool)
+    valid = np.ones(rough.shape, dtype=bool) if valid is None else np.asarray(valid, dtype=bool)
+    if valid.shape != rough.shape:
+        raise ValueError(f"valid has shape {valid.shape}, rough {rough.shape}")
+    rough_idx = np.flatnonzero(rough & valid)
+    smooth_idx = np.flatnonzero(~rough & valid)
+    k = min(len(rough_idx), len(smooth_idx)) if count is None else int(count)
+    if k < 0 or k > min(len(rough_idx), len(smooth_idx)):
+        raise ValueError(f"count {k} exceeds a cluster: {len(rough_idx)} rough, {len(smooth_idx)} smooth")
+    rng = np.random.default_rng(seed)
+    out = []
+    for idx in (rough_idx, smooth_idx):
+        pick = np.zeros(rough.shape, dtype=bool)
+        pick[rng.choice(idx, size=k, replace=False)] = True
+        out.append(pick)
+    return out[0], out[1]
