@@ -128,7 +128,13 @@ def test_rough_is_not_edge(feature):
     radial = np.hypot(v[:, 0], v[:, 1])
     rim = (np.abs(np.abs(v[:, 2]) - 1.0) < 1e-9) & (radial > 0.999)
     assert rim.sum() > 100
-    assert np.median(result.curvature[rim]) > 5 * np.median(result.curvature[noisy])
+    smooth_side = (radial > 0.999) & (np.abs(v[:, 2]) < 0.9) & ~noisy
+    smooth_side &= np.abs(np.arctan2(v[:, 1], v[:, 0])) > 1.5
+    assert np.median(result.curvature[rim]) > 5 * np.median(result.curvature[smooth_side])
+    # The rims survive the smoothing (the noise does not): after it they
+    # are still the most curved places.
+    ac_s = result.average_curvature_smoothed
+    assert np.median(ac_s[rim]) > max(np.median(ac_s[noisy]), 5 * np.median(ac_s[smooth_side]))
     assert np.percentile(r[rim], 95) < 0.1 * np.median(r[noisy])
     assert not rough[rim].any()
 

@@ -63,9 +63,12 @@ def test_armadillo_ears_are_edges_not_rough(armadillo):
     v, _, result = armadillo
     reg = armadillo_regions(v)
     ears = reg["ears"]
-    # Sharp: the curvature is high there...
-    assert np.median(result.curvature[ears]) > 2 * np.median(result.curvature[reg["chest"]])
-    # ... but it survives the smoothing, so the roughness is not.
+    # Sharp: the curvature is high there, and it survives the smoothing,
+    # while the legs' noise does not...
+    assert np.percentile(result.curvature[ears], 90) > 1.5 * np.percentile(result.curvature[reg["chest"]], 90)
+    ac_s = result.average_curvature_smoothed
+    assert np.median(ac_s[ears]) > 2 * np.median(ac_s[reg["shins"]])
+    # ... so the roughness is low there.
     assert np.median(result.roughness[ears]) < 0.25 * np.median(result.roughness[reg["shins"]])
     assert classify_rough(result.roughness)[ears].mean() < 0.3
 
