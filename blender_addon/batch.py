@@ -708,7 +708,7 @@ def _masking(item, rough, valid, opts, outputs):
     out = {"amplitude": opts.masking_amplitude, "seed": opts.seed, "maxdim": d,
            "rough_vertices": int(rough.sum()), "smooth_vertices": int((valid & ~rough).sum())}
     for cluster, mask, path in (("rough", rough, outputs[0]), ("smooth", valid & ~rough, outputs[1])):
-        noisy = masking_noise(v, mask, amplitude=opts.masking_amplitude, seed=opts.seed)
+        noisy = masking_noise(v, mask, amplitude=opts.masking_amplitude, seed=opts.seed, maxdim=d)
         with atomic_output(path) as tmp:
             save_ply(tmp, noisy, f)
         h = float(hausdorff_mean(v, f, noisy, f))
