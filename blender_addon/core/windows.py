@@ -136,6 +136,7 @@ def iter_local_windows(
     if len(sources) > 1:
         sources = sources[morton_order(*(c[sources] for c in xyz))]
     r = float(radius)
+    index = _SlabIndex(xyz)
     size = chunk_size or CHUNK_SOURCES
     degree = np.diff(topology.indptr)
     total = len(sources)
@@ -149,9 +150,9 @@ def iter_local_windows(
         scratch = scratches.get()
         t0 = time.perf_counter()
         try:
-            return [_bfs_chunk(xyz, topology.indptr, topology.indices, degree, src, r, scratch,
+            return [_bfs_chunk(xyz, topology.indptr, topology.indices, degree, src, box, r, scratch,
                                edge_vectors, inside_edges)
-                    for src in _fit_chunks(xyz, sources[start : start + size], r)]
+                    for src, box in _fit_chunks(index, sources[start : start + size], r)]
         finally:
             with _search_lock:
                 _search_seconds[0] += time.perf_counter() - t0
@@ -202,32 +203,45 @@ class _Scratch:
         return self.seen, self.claim
 
 
-def _box(xyz, src, r):
-    lo = [c[src].min() - r for c in xyz]
-    hi = [c[src].max() + r for c in xyz]
-    inside = (xyz[0] >= lo[0]) & (xyz[0] <= hi[0])
-    for c in (1, 2):
-        inside &= (xyz[c] >= lo[c]) & (xyz[c] <= hi[c])
-    return np.flatnonzero(inside)
+class _SlabIndex:
+    """Vertices sorted along x, so that a box query scans one slab, not the mesh."""
+
+    def __init__(self, xyz):
+        self.xyz = xyz
+        self.order = np.argsort(xyz[0], kind="stable")
+        self.xs = xyz[0][self.order]
+
+    def box(self, src, r):
+        """Indices of the vertices in the bounding box of ``src`` grown by ``r``."""
+        lo = [c[src].min() - r for c in self.xyz]
+        hi = [c[src].max() + r for c in self.xyz]
+        i0 = np.searchsorted(self.xs, lo[0], side="left")
+        i1 = np.searchsorted(self.xs, hi[0], side="right")
+        cand = self.order[i0:i1]
+        y, z = self.xyz[1][cand], self.xyz[2][cand]
+        return cand[(y >= lo[1]) & (y <= hi[1]) & (z >= lo[2]) & (z <= hi[2])]
 
 
-def _fit_chunks(xyz, src, r):
-    """Split ``src`` until each part's matrices (sources x box vertices) fit the budget."""
-    if len(src) <= 1 or len(src) * (len(_box(xyz, src, r)) + 1) <= STAMP_BUDGET:
-        yield src
+def _fit_chunks(index, src, r):
+    """Split ``src`` until each part's matrices (sources x box vertices) fit the budget.
+
+    Yields each part with its box.
+    """
+    box = index.box(src, r)
+    if len(src) <= 1 or len(src) * (len(box) + 1) <= STAMP_BUDGET:
+        yield src, box
         return
     half = len(src) // 2
-    yield from _fit_chunks(xyz, src[:half], r)
-    yield from _fit_chunks(xyz, src[half:], r)
+    yield from _fit_chunks(index, src[:half], r)
+    yield from _fit_chunks(index, src[half:], r)
 
 
-def _bfs_chunk(xyz, indptr, indices, degree, src, r, scratch, edge_vectors, inside_edges):
+def _bfs_chunk(xyz, indptr, indices, degree, src, box, r, scratch, edge_vectors, inside_edges):
     x, y, z = xyz
     r2 = r * r
     s_count = len(src)
     # Every window vertex lies in the ball, so in the sources' box grown by r:
     # the matrices need a column for those vertices only.
-    box = _box(xyz, src, r)
     cols = len(box) + 1
     local = scratch.local
     local[box] = np.arange(cols - 1)
