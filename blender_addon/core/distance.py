@@ -1,0 +1,774 @@
+"""Distances between triangle meshes: closest points, Hausdorff mean, MSDM2 (spec §6).
+
+Everything is vectorised numpy, processed in chunks so that memory stays
+bounded:
+
+- :class:`TriangleBVH` is a bounding-volume hierarchy over the triangles
+  (leaves of a few triangles in Morton order, an implicit binary tree above
+  them). It answers exact closest-point queries for many points at once: an
+  upper bound from the point's Morton neighbours, then a level-by-level
+  traversal of (point, node) pairs that prunes every box farther than it,
+  then bounding-sphere tests before the exact point-triangle distances.
+- :func:`radius_pairs` finds every pair of points closer than a radius with
+  a grid hash: columns of side r/2 on two axes, sorted on the third.
+- :func:`hausdorff_mean` / :func:`surface_distance` measure the mean and
+  maximum point-to-surface distances both ways.
+- :func:`msdm2` is Lavoué's multiscale metric (SGP 2011) as spec §6 fixes it.
+
+The metrics work for meshes of different connectivity: every comparison is
+point to surface, never vertex to vertex.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+from typing import Callable, Iterator, Optional, Tuple
+
+import numpy as np
+
+from .mesh import maxdim as bbox_maxdim, validate_mesh
+
+__all__ = [
+    "ClosestPoints",
+    "MSDM2Result",
+    "SurfaceDistance",
+    "TriangleBVH",
+    "closest_points",
+    "closest_point_on_triangles",
+    "hausdorff_mean",
+    "MSDM2_RADII",
+    "NEIGHBOURHOODS",
+    "msdm2",
+    "msdm2_directed",
+    "radius_pairs",
+    "surface_distance",
+]
+
+# Work arrays are sized by these many (point, triangle) or (point, point)
+# candidates; ~2M keeps every temporary under a few tens of MB.
+_CANDIDATE_BUDGET = 1 << 21
+_QUERY_CHUNK = 1 << 15
+
+
+def _dot(x, y):
+    return np.einsum("ij,ij->i", x, y)
+
+
+def _dot3(x):
+    """Squared norm along the last axis."""
+    return np.einsum("...i,...i->...", x, x)
+
+
+# ---------------------------------------------------------------------------
+# Point-triangle closest point
+# ---------------------------------------------------------------------------
+
+
+def closest_point_on_triangles(p, a, b, c):
+    """Closest point of each ``p[k]`` on triangle ``(a[k], b[k], c[k])``.
+
+    Voronoi-region classification of the point against the triangle's
+    vertices, edges and face (Ericson, *Real-Time Collision Detection*,
+    §5.1.5), written for arrays. Returns ``(bary, d2)``: the barycentric
+    coordinates (K, 3) of the closest point ``bary[:,0] a + bary[:,1] b +
+    bary[:,2] c``, and the squared distance (K,). At a vertex region the
+    coordinates are exactly ``(1, 0, 0)`` (or a permutation), so a value
+    interpolated there equals the vertex value bit for bit.
+
+    Zero-area triangles (collinear or coincident corners) are handled as the
+    union of their three edges.
+    """
+    p = np.asarray(p, dtype=np.float64)
+    ab = b - a
+    ac = c - a
+    ap = p - a
+    bp = p - b
+    cp = p - c
+    d1 = _dot(ab, ap)
+    d2 = _dot(ac, ap)
+    d3 = _dot(ab, bp)
+    d4 = _dot(ac, bp)
+    d5 = _dot(ab, cp)
+    d6 = _dot(ac, cp)
+    va = d3 * d6 - d5 * d4
+    vb = d5 * d2 - d1 * d6
+    vc = d1 * d4 - d3 * d2
+    k = len(p)
+    bary = np.empty((k, 3))
+    with np.errstate(divide="ignore", invalid="ignore"):
+        # Face region first; every later region overrides it, in the
+        # reverse of Ericson's order so that his first test wins.
+        denom = va + vb + vc
+        v = vb / denom
+        w = vc / denom
+        bary[:, 0] = 1.0 - v - w
+        bary[:, 1] = v
+        bary[:, 2] = w
+        e43 = d4 - d3
+        e56 = d5 - d6
+        m = (va <= 0) & (e43 >= 0) & (e56 >= 0)
+        t = e43[m] / (e43[m] + e56[m])
+        bary[m] = np.stack([np.zeros_like(t), 1.0 - t, t], axis=1)
+        m = (vb <= 0) & (d2 >= 0) & (d6 <= 0)
+        t = d2[m] / (d2[m] - d6[m])
+        bary[m] = np.stack([1.0 - t, np.zeros_like(t), t], axis=1)
+        m = (d6 >= 0) & (d5 <= d6)
+        bary[m] = (0.0, 0.0, 1.0)
+        m = (vc <= 0) & (d1 >= 0) & (d3 <= 0)
+        t = d1[m] / (d1[m] - d3[m])
+        bary[m] = np.stack([1.0 - t, t, np.zeros_like(t)], axis=1)
+        m = (d3 >= 0) & (d4 <= d3)
+        bary[m] = (0.0, 1.0, 0.0)
+        m = (d1 <= 0) & (d2 <= 0)
+        bary[m] = (1.0, 0.0, 0.0)
+    # A (near) zero-area triangle makes the divisions above meaningless;
+    # |ab x ac|^2 against the squared edge lengths tells which ones.
+    ab2 = _dot(ab, ab)
+    ac2 = _dot(ac, ac)
+    degenerate = ~(denom > 1e-12 * ab2 * ac2) | ~np.isfinite(bary).all(axis=1)
+    if degenerate.any():
+        bary[degenerate] = _closest_on_edges(p[degenerate], a[degenerate], b[degenerate], c[degenerate])
+    q = bary[:, 0:1] * a + bary[:, 1:2] * b + bary[:, 2:3] * c
+    diff = p - q
+    return bary, _dot(diff, diff)
+
+
+def _closest_on_edges(p, a, b, c):
+    """Barycentric coordinates of the closest point on the three edges (degenerate triangles)."""
+    best = np.full(len(p), np.inf)
+    bary = np.zeros((len(p), 3))
+    for i, j, x, y in ((0, 1, a, b), (1, 2, b, c), (2, 0, c, a)):
+        e = y - x
+        e2 = _dot(e, e)
+        with np.errstate(divide="ignore", invalid="ignore"):
+            t = np.where(e2 > 0, _dot(p - x, e) / e2, 0.0)
+        t = np.clip(t, 0.0, 1.0)
+        diff = p - (x + t[:, None] * e)
+        d2 = _dot(diff, diff)
+        better = d2 < best
+        best[better] = d2[better]
+        row = np.zeros((int(better.sum()), 3))
+        row[:, i] = 1.0 - t[better]
+        row[:, j] = t[better]
+        bary[better] = row
+    return bary
+
+
+# ---------------------------------------------------------------------------
+# Bounding-volume hierarchy
+# ---------------------------------------------------------------------------
+
+
+def _spread_bits(x):
+    """Insert two zero bits between the low 21 bits of ``x`` (Morton encoding)."""
+    x = x.astype(np.uint64) & np.uint64(0x1FFFFF)
+    for shift, mask in ((32, 0x1F00000000FFFF), (16, 0x1F0000FF0000FF), (8, 0x100F00F00F00F00F),
+                        (4, 0x10C30C30C30C30C3), (2, 0x1249249249249249)):
+        x = (x | (x << np.uint64(shift))) & np.uint64(mask)
+    return x
+
+
+class _Morton:
+    """Morton (Z-order) codes on a 2^21 grid over the bounding cube of some points."""
+
+    def __init__(self, points):
+        self.lo = points.min(axis=0)
+        span = float((points.max(axis=0) - self.lo).max())
+        self.scale = (2**21 - 1) / span if span > 0 else 0.0
+
+    def codes(self, points):
+        q = np.clip(np.floor((points - self.lo) * self.scale), 0, 2**21 - 1).astype(np.int64)
+        one, two = np.uint64(1), np.uint64(2)
+        return _spread_bits(q[:, 0]) | (_spread_bits(q[:, 1]) << one) | (_spread_bits(q[:, 2]) << two)
+
+
+def _morton_order(points):
+    return np.argsort(_Morton(points).codes(points), kind="stable")
+
+
+def _box_dist2(p, lo, hi):
+    """Squared distance from points to axis-aligned boxes (0 inside)."""
+    g = np.maximum(np.maximum(lo - p, p - hi), 0.0)
+    return _dot(g, g)
+
+
+@dataclass(frozen=True)
+class ClosestPoints:
+    """Closest points of query points on a triangle mesh.
+
+    ``distance`` (Q,), ``face`` (Q,) the index of the closest triangle in the
+    mesh's face array, ``bary`` (Q, 3) barycentric coordinates on that
+    triangle, ``points`` (Q, 3) the closest points themselves.
+    """
+
+    distance: np.ndarray
+    face: np.ndarray
+    bary: np.ndarray
+    points: np.ndarray
+
+    def interpolate(self, faces, values):
+        """Barycentric interpolation of per-vertex ``values`` at the closest points."""
+        values = np.asarray(values, dtype=np.float64)
+        tri = np.asarray(faces)[self.face]
+        return np.einsum("qk,qk...->q...", self.bary, values[tri])
+
+
+class TriangleBVH:
+    """Bounding-volume hierarchy over a triangle mesh, for closest-point queries.
+
+    Triangles are sorted by the Morton code of their centroids and grouped
+    ``leaf_size`` at a time; node ``j`` of a level covers nodes ``2j`` and
+    ``2j + 1`` of the level below, up to a single root. The tree is implicit:
+    each level is a pair of (n, 3) box arrays.
+    """
+
+    def __init__(self, vertices, faces, leaf_size: int = 8):
+        v, f = validate_mesh(vertices, faces)
+        self.vertices = v
+        self.faces = f
+        centroids = v[f].mean(axis=1)
+        self._morton = _Morton(centroids)
+        codes = self._morton.codes(centroids)
+        order = np.argsort(codes, kind="stable")
+        self._codes = codes[order]
+        m = len(order)
+        self.leaf_size = int(leaf_size)
+        n_leaves = -(-m // self.leaf_size)
+        # Pad with copies of the last triangle so that every leaf is full;
+        # a copy gives the same distance and maps to the same face.
+        pad = n_leaves * self.leaf_size - m
+        order = np.concatenate([order, np.full(pad, order[-1])])
+        self._face_of_slot = order
+        corners = v[f[order]]  # (slots, 3, 3)
+        self._a = np.ascontiguousarray(corners[:, 0])
+        self._b = np.ascontiguousarray(corners[:, 1])
+        self._c = np.ascontiguousarray(corners[:, 2])
+        # Bounding spheres (centroid, farthest corner): a cheap lower bound
+        # on the distance that spares most exact evaluations.
+        self._centre = corners.mean(axis=1)
+        self._radius = np.sqrt(_dot3(corners - self._centre[:, None, :]).max(axis=1))
+        lo = corners.min(axis=1).reshape(n_leaves, self.leaf_size, 3).min(axis=1)
+        hi = corners.max(axis=1).reshape(n_leaves, self.leaf_size, 3).max(axis=1)
+        levels = [(lo, hi)]
+        while len(lo) > 1:
+            if len(lo) % 2:
+                lo = np.concatenate([lo, lo[-1:]])
+                hi = np.concatenate([hi, hi[-1:]])
+            lo = np.minimum(lo[0::2], lo[1::2])
+            hi = np.maximum(hi[0::2], hi[1::2])
+            levels.append((lo, hi))
+        # Root first; level l has n_l nodes, the padding repeats the last
+        # child so that children 2j and 2j + 1 always exist.
+        self._levels = levels[::-1]
+        self._sizes = [len(lv[0]) for lv in self._levels]
+
+    def _children(self, level, node):
+        n_child = self._sizes[level + 1]
+        child = np.stack([2 * node, np.minimum(2 * node + 1, n_child - 1)], axis=1)
+        return child
+
+    def _query_chunk(self, p):
+        """Exact closest triangle of each point.
+
+        1. An upper bound: among the triangles next to the point in Morton
+           order, the one whose bounding sphere is nearest, evaluated exactly.
+        2. A level-by-level descent keeps the (point, node) pairs whose box
+           is no farther than the bound.
+        3. In the surviving leaves, the triangles whose bounding sphere is no
+           farther than the bound are evaluated exactly.
+
+        Pruning only drops what is provably farther than a triangle already
+        found, so the answer is exact; the relative slack of 1e-9 absorbs
+        rounding in the distances compared.
+        """
+        nq = len(p)
+        best_d2, best_slot, best_bary = self._morton_guess(p)
+        bound = best_d2 * (1.0 + 1e-9)
+        q = np.arange(nq)
+        node = np.zeros(nq, dtype=np.int64)
+        for level in range(len(self._levels) - 1):
+            lo, hi = self._levels[level + 1]
+            # Pairs stay sorted by query: children are interleaved per parent.
+            q = np.repeat(q, 2)
+            child = self._children(level, node).ravel()
+            keep = _box_dist2(p[q], lo[child], hi[child]) <= bound[q]
+            # Where a level has an odd count, the last parent's second child
+            # is a copy of its first.
+            keep[1::2] &= child[1::2] != child[0::2]
+            q, node = q[keep], child[keep]
+        b = self.leaf_size
+        step = max(1, _CANDIDATE_BUDGET // b)
+        for start in range(0, len(q), step):
+            qq = np.repeat(q[start:start + step], b)
+            slot = (node[start:start + step, None] * b + np.arange(b)).ravel()
+            gap = np.sqrt(_dot3(p[qq] - self._centre[slot])) - self._radius[slot]
+            near = (gap <= 0) | (gap * gap <= bound[qq])
+            qq, slot = qq[near], slot[near]
+            if len(qq) == 0:
+                continue
+            bary, d2 = closest_point_on_triangles(p[qq], self._a[slot], self._b[slot], self._c[slot])
+            # Per query (qq is sorted), the first candidate of least distance.
+            starts = np.flatnonzero(np.r_[True, qq[1:] != qq[:-1]])
+            seg_min = np.minimum.reduceat(d2, starts)
+            hit = np.flatnonzero(d2 == np.repeat(seg_min, np.diff(np.r_[starts, len(qq)])))
+            hit = hit[np.r_[True, qq[hit][1:] != qq[hit][:-1]]]
+            better = hit[d2[hit] < best_d2[qq[hit]]]
+            qb = qq[better]
+            best_d2[qb] = d2[better]
+            best_slot[qb] = slot[better]
+            best_bary[qb] = bary[better]
+        return best_d2, best_slot, best_bary
+
+    def _morton_guess(self, p, window: int = 8):
+        """A near triangle for each point, found among its neighbours in Morton order.
+
+        Near the surface, triangles whose centroid codes neighbour the
+        point's code are near it. Of those, the one with the nearest
+        bounding sphere is evaluated exactly: its distance bounds the
+        search from the root down.
+        """
+        nq = len(p)
+        pos = np.searchsorted(self._codes, self._morton.codes(p))
+        slot = np.clip(pos[:, None] + np.arange(-window, window), 0, len(self._codes) - 1)
+        gap = np.sqrt(_dot3(p[:, None, :] - self._centre[slot])) - self._radius[slot]
+        slot = slot[np.arange(nq), np.argmin(gap, axis=1)]
+        bary, d2 = closest_point_on_triangles(p, self._a[slot], self._b[slot], self._c[slot])
+        return d2, slot, bary
+
+    def closest(self, points, chunk: int = _QUERY_CHUNK) -> ClosestPoints:
+        """Closest point on the mesh of every query point (exact, see the class doc)."""
+        pts = np.ascontiguousarray(points, dtype=np.float64).reshape(-1, 3)
+        if not np.isfinite(pts).all():
+            raise ValueError("query points must be finite")
+        nq = len(pts)
+        d2 = np.empty(nq)
+        slot = np.empty(nq, dtype=np.int64)
+        bary = np.empty((nq, 3))
+        # Morton-sorted queries make neighbouring queries share nodes and
+        # cache lines; the answers go back to the caller's order.
+        order = _morton_order(pts) if nq > 1 else np.arange(nq)
+        for start in range(0, nq, chunk):
+            idx = order[start:start + chunk]
+            d2[idx], slot[idx], bary[idx] = self._query_chunk(pts[idx])
+        face = self._face_of_slot[slot]
+        tri = self.vertices[self.faces[face]]
+        closest = np.einsum("qk,qkj->qj", bary, tri)
+        return ClosestPoints(np.sqrt(d2), face, bary, closest)
+
+
+def closest_points(vertices, faces, points) -> ClosestPoints:
+    """Closest point on the triangle mesh ``(vertices, faces)`` of each query point."""
+    return TriangleBVH(vertices, faces).closest(points)
+
+
+# ---------------------------------------------------------------------------
+# Fixed-radius neighbours
+# ---------------------------------------------------------------------------
+
+def radius_pairs(points, radius: float, budget: int = _CANDIDATE_BUDGET
+                 ) -> Iterator[Tuple[np.ndarray, np.ndarray, np.ndarray]]:
+    """Every ordered pair ``(i, j)`` with ``|p_i - p_j| <= radius``, ``i == j`` included.
+
+    Yields chunks ``(i, j, d2)``; each source ``i`` appears in exactly one
+    chunk, with all its neighbours. See :func:`_radius_chunks` for the grid.
+    """
+    for sources, i_local, j, d2 in _radius_chunks(points, radius, budget):
+        yield sources[i_local], j, d2
+
+
+# Columns of side r/2 within reach of a point: offsets -2..2 on both axes.
+_COLUMN_OFFSETS = np.array([(i, j) for i in range(-2, 3) for j in range(-2, 3)], dtype=np.int64)
+
+
+def _radius_chunks(points, radius, budget=_CANDIDATE_BUDGET):
+    """:func:`radius_pairs` by chunks of sources: ``(sources, i_local, j, d2)``.
+
+    A grid hash on two axes and a sorted third: the points are bucketed in
+    vertical columns of side ``r/2`` and sorted by (column, height). The
+    neighbours of ``p`` in a column at horizontal distance ``d_h`` lie in the
+    height range ``|z - z_p| <= sqrt(r^2 - d_h^2)``, one contiguous run of the
+    sorted points found by binary search. The candidates hug the ball, so
+    few are rejected by the exact test. ``sources`` are the chunk's source
+    indices and ``i_local`` indexes into them, so that per-source sums need
+    a bincount of the chunk's size only.
+    """
+    pts = np.ascontiguousarray(points, dtype=np.float64)
+    n = len(pts)
+    if n == 0:
+        return
+    r = float(radius)
+    if not (r > 0 and np.isfinite(r)):
+        raise ValueError(f"radius must be positive and finite, got {radius}")
+    lo = pts.min(axis=0)
+    # The longest axis is the sorted one: fewer, fuller columns.
+    z_axis = int(np.argmax(pts.max(axis=0) - lo))
+    xy_axes = [k for k in range(3) if k != z_axis]
+    side = 0.5 * r
+    xy = pts[:, xy_axes] - lo[xy_axes]
+    z = pts[:, z_axis] - lo[z_axis]
+    col = np.floor(xy / side).astype(np.int64) + 2  # two empty columns each side
+    ny = int(col[:, 1].max()) + 3
+    ckey = col[:, 0] * ny + col[:, 1]
+    order = np.lexsort((z, ckey))
+    ukey, ucount = np.unique(ckey[order], return_counts=True)
+    rank = np.repeat(np.arange(len(ukey)), ucount)  # column rank of each sorted point
+    # One sorted key for (column, height); columns are spaced by more than
+    # the widest height range, so a run never spills into the next column.
+    span = float(z.max()) + 2.0 * r + 1.0
+    skey = rank * span + z[order]
+    sxy, sz, spts = xy[order], z[order], pts[order]
+    off = _COLUMN_OFFSETS[:, 0] * ny + _COLUMN_OFFSETS[:, 1]
+    nkey = ukey[:, None] + off[None, :]
+    pos = np.minimum(np.searchsorted(ukey, nkey), len(ukey) - 1)
+    nrank = np.where(ukey[pos] == nkey, pos, -1)  # (columns, 25)
+    ucol = np.stack([ukey // ny, ukey % ny], axis=1)
+    r2 = r * r
+    # Height ranges are widened by a relative 1e-9 and a few ulps of the key,
+    # so rounding can only add candidates, which the exact test removes.
+    slack = 1e-9 * r + 8.0 * np.finfo(float).eps * (len(ukey) * span)
+    n_off = len(_COLUMN_OFFSETS)
+    src_step = max(1, budget // 512)
+    for s0 in range(0, n, src_step):
+        s1 = min(n, s0 + src_step)
+        cr = rank[s0:s1]
+        nb = nrank[cr]  # (S, 25)
+        ccol = (ucol[cr][:, None, :] + _COLUMN_OFFSETS[None, :, :] - 2).astype(np.float64) * side
+        # Horizontal distance from each point to each neighbour column.
+        pxy = sxy[s0:s1, None, :]
+        gap = np.maximum(np.maximum(ccol - pxy, pxy - (ccol + side)), 0.0)
+        h2 = r2 - np.einsum("sok,sok->so", gap, gap)
+        ok = (nb >= 0) & (h2 >= 0)
+        hz = np.sqrt(np.maximum(h2, 0.0)) + slack
+        base = nb * span + sz[s0:s1, None]
+        first = np.searchsorted(skey, np.where(ok, base - hz, 0.0), side="left")
+        last = np.searchsorted(skey, np.where(ok, base + hz, 0.0), side="right")
+        cnt = np.where(ok, last - first, 0).ravel()
+        first = first.ravel()
+        per_source = cnt.reshape(s1 - s0, n_off).sum(axis=1)
+        cum = np.cumsum(per_source)
+        a = 0
+        while a < s1 - s0:
+            prev = cum[a - 1] if a else 0
+            b = max(int(np.searchsorted(cum, prev + budget, side="right")), a + 1)
+            c = cnt[a * n_off:b * n_off]
+            seg = np.cumsum(c) - c
+            total = int(cum[b - 1] - prev)
+            # Runs of the sorted points: the gathers read memory almost in order.
+            js = np.repeat(first[a * n_off:b * n_off] - seg, c) + np.arange(total)
+            i_local = np.repeat(np.arange(b - a), per_source[a:b])
+            diff = np.repeat(spts[s0 + a:s0 + b], per_source[a:b], axis=0)
+            diff -= spts[js]
+            d2 = _dot(diff, diff)
+            keep = d2 <= r2
+            yield order[s0 + a:s0 + b], i_local[keep], order[js[keep]], d2[keep]
+            a = b
+
+
+# ---------------------------------------------------------------------------
+# Hausdorff mean distance
+# ---------------------------------------------------------------------------
+
+
+def _referenced(n, faces):
+    mask = np.zeros(n, dtype=bool)
+    mask[faces.ravel()] = True
+    return mask
+
+
+@dataclass(frozen=True)
+class SurfaceDistance:
+    """Point-to-surface distances between two meshes, both ways (spec §6).
+
+    ``d12`` (N1,): distance of each vertex of mesh 1 to surface 2, NaN for
+    vertices referenced by no triangle; ``d21`` likewise. Means and maxima
+    are over the referenced vertices. ``mean`` / ``max`` are the larger of
+    the two directions, in model units; ``maxdim`` is ``D`` of mesh 1, and
+    ``mean_relative`` / ``max_relative`` are ``mean / D`` and ``max / D``.
+    """
+
+    d12: np.ndarray
+    d21: np.ndarray
+    mean_12: float
+    mean_21: float
+    max_12: float
+    max_21: float
+    maxdim: float
+
+    @property
+    def mean(self) -> float:
+        return max(self.mean_12, self.mean_21)
+
+    @property
+    def max(self) -> float:
+        return max(self.max_12, self.max_21)
+
+    @property
+    def mean_relative(self) -> float:
+        return self.mean / self.maxdim if self.maxdim > 0 else float("nan")
+
+    @property
+    def max_relative(self) -> float:
+        return self.max / self.maxdim if self.maxdim > 0 else float("nan")
+
+
+def _one_way(v_from, f_from, bvh_to):
+    used = _referenced(len(v_from), f_from)
+    d = np.full(len(v_from), np.nan)
+    d[used] = bvh_to.closest(v_from[used]).distance
+    return d, float(d[used].mean()), float(d[used].max())
+
+
+def surface_distance(v1, f1, v2, f2) -> SurfaceDistance:
+    """Mean and maximum vertex-to-surface distance both ways (spec §6, Hausdorff mean).
+
+    ``mean_12 = mean over the vertices x of mesh 1 of min over y in surface 2 of |x - y|``
+    (point to triangle, not point to vertex), and the same from 2 to 1.
+    """
+    v1, f1 = validate_mesh(v1, f1)
+    v2, f2 = validate_mesh(v2, f2)
+    d12, m12, x12 = _one_way(v1, f1, TriangleBVH(v2, f2))
+    d21, m21, x21 = _one_way(v2, f2, TriangleBVH(v1, f1))
+    return SurfaceDistance(d12, d21, m12, m21, x12, x21, bbox_maxdim(v1, _referenced(len(v1), f1)))
+
+
+def hausdorff_mean(v1, f1, v2, f2) -> float:
+    """Symmetric Hausdorff mean distance in model units: the larger of the two mean distances.
+
+    See :func:`surface_distance` for both directions, the maximum and the
+    values relative to ``D``.
+    """
+    return surface_distance(v1, f1, v2, f2).mean
+
+
+# ---------------------------------------------------------------------------
+# MSDM2
+# ---------------------------------------------------------------------------
+
+#: Curvature radii of the three MSDM2 scales, as fractions of D (spec §6).
+MSDM2_RADII = (0.002, 0.003, 0.004)
+#: Window radius over curvature radius.
+MSDM2_WINDOW = 5.0
+#: Neighbourhoods the MSDM2 statistics can be taken over (see :func:`msdm2`).
+NEIGHBOURHOODS = ("window", "ball")
+
+
+@dataclass(frozen=True)
+class MSDM2Result:
+    """MSDM2 both ways (spec §6).
+
+    ``value`` is the symmetric global score, the mean of ``dist_to_ref``
+    (each distorted vertex matched to the reference surface) and
+    ``ref_to_dist``. ``local_dist`` (N_dist,) and ``local_ref`` (N_ref,) are
+    the per-vertex local scores (mean over the scales) of the two
+    directions; vertices referenced by no triangle take no part and get 0.
+    ``maxdim`` is the ``D`` every radius was scaled by.
+    """
+
+    value: float
+    dist_to_ref: float
+    ref_to_dist: float
+    local_dist: np.ndarray
+    local_ref: np.ndarray
+    maxdim: float
+
+
+def _moments(n, loc, w, dx, dy):
+    """Weighted sums ``W, Sx, Sy, Sxx, Syy, Sxy`` per source of the deviations ``dx, dy``."""
+    wx = w * dx
+    wy = w * dy
+    return np.stack([np.bincount(loc, weights=v, minlength=n)
+                     for v in (w, wx, wy, wx * dx, wy * dy, wx * dy)])
+
+
+def _ball_moments(points, x_curv, y_curv, windows):
+    """Sums over the sampled vertices within ``h`` of each vertex (Euclidean ball)."""
+    n = len(points)
+    sums = np.zeros((len(windows), 6, n))
+    for sources, i_local, j, d2 in _radius_chunks(points, max(windows)):
+        i = sources[i_local]
+        for s, h in enumerate(windows):
+            m = d2 <= h * h
+            w = np.exp(d2[m] * (-2.0 / (h * h)))
+            sums[s][:, sources] = _moments(len(sources), i_local[m], w,
+                                           x_curv[s, j[m]] - x_curv[s, i[m]],
+                                           y_curv[s, j[m]] - y_curv[s, i[m]])
+    return sums
+
+
+def _window_moments(points, faces, x_curv, y_curv, windows):
+    """Sums over the members of the local windows ``W(x, h)`` of spec §1.
+
+    The members are the window vertices (the connected part of the ball)
+    and the edge points where the mesh edges leave the sphere, with both
+    curvatures interpolated there as in the paper's eq. (2). Edge points lie
+    on the sphere, at distance ``h``.
+    """
+    from .mesh import MeshTopology
+    from .windows import iter_local_windows
+
+    n = len(points)
+    topo = MeshTopology.build(n, faces)
+    sums = np.zeros((len(windows), 6, n))
+    for s, h in enumerate(windows):
+        x, y = x_curv[s], y_curv[s]
+        w_edge = np.exp(-2.0)  # d = h, sigma = h / 2
+        for chunk in iter_local_windows(topo, points, h):
+            src = chunk.sources
+            diff = points[chunk.vert] - points[src[chunk.vert_src]]
+            w = np.exp(_dot(diff, diff) * (-2.0 / (h * h)))
+            cx, cy = x[src], y[src]
+            part = _moments(len(src), chunk.vert_src, w,
+                            x[chunk.vert] - cx[chunk.vert_src], y[chunk.vert] - cy[chunk.vert_src])
+            t = chunk.ep_t
+            ex = (1.0 - t) * x[chunk.ep_a] + t * x[chunk.ep_b]
+            ey = (1.0 - t) * y[chunk.ep_a] + t * y[chunk.ep_b]
+            part += _moments(len(src), chunk.ep_src, np.full(len(t), w_edge),
+                             ex - cx[chunk.ep_src], ey - cy[chunk.ep_src])
+            sums[s][:, src] = part
+    return sums
+
+
+def _local_scores(sums, x_curv, y_curv):
+    """Local MSDM2 of each vertex from its weighted sums, mean over the scales (spec §6).
+
+    ``L = |mu_X - mu_Y| / (max(mu_X, mu_Y) + 1)``,
+    ``C = |s_X - s_Y| / (max(s_X, s_Y) + 1)``,
+    ``S = |s_X s_Y - s_XY| / (s_X s_Y + 1)``, local = ``(L + C + 0.5 S) / 2.5``.
+
+    The sums are of deviations from the centre vertex's own values: that
+    keeps the one-pass variance accurate, and X == Y gives bit-identical
+    sigma_X, sigma_Y and sigma_XY, hence 0.
+    """
+    wsum, sx_, sy_, sxx, syy, sxy = (sums[:, k] for k in range(6))
+    mx = sx_ / wsum
+    my = sy_ / wsum
+    sig_x = np.sqrt(np.maximum(sxx / wsum - mx * mx, 0.0))
+    sig_y = np.sqrt(np.maximum(syy / wsum - my * my, 0.0))
+    cov = sxy / wsum - mx * my
+    mu_x = mx + x_curv
+    mu_y = my + y_curv
+    lum = np.abs(mu_x - mu_y) / (np.maximum(mu_x, mu_y) + 1.0)
+    con = np.abs(sig_x - sig_y) / (np.maximum(sig_x, sig_y) + 1.0)
+    struct = np.abs(sig_x * sig_y - cov) / (sig_x * sig_y + 1.0)
+    return ((lum + con + 0.5 * struct) / 2.5).mean(axis=0)
+
+
+def _pool(local):
+    """Minkowski pooling of spec §6: ``(mean local^3)^(1/3)``."""
+    return float(np.cbrt(np.mean(local ** 3))) if len(local) else 0.0
+
+
+def _scale_curvatures(v, f, d, curvature_fn):
+    return np.stack([np.asarray(curvature_fn(v, f, r * d, maxdim=d), dtype=np.float64)
+                     for r in MSDM2_RADII])
+
+
+def _default_curvature():
+    from .curvature import mesh_curvature
+    return mesh_curvature
+
+
+def _directed(samp_v, samp_f, samp_curv, tgt_bvh, tgt_curv, d, neighbourhood):
+    """One direction: every vertex of the sampled mesh against the target surface."""
+    used = _referenced(len(samp_v), samp_f)
+    y = np.zeros_like(samp_curv)
+    # Barycentric interpolation of the target's curvature, every scale at once.
+    y[:, used] = tgt_bvh.closest(samp_v[used]).interpolate(tgt_bvh.faces, tgt_curv.T).T
+    windows = [MSDM2_WINDOW * r * d for r in MSDM2_RADII]
+    if neighbourhood == "window":
+        sums = _window_moments(samp_v, samp_f, samp_curv, y, windows)[:, :, used]
+    else:
+        sums = _ball_moments(samp_v[used], samp_curv[:, used], y[:, used], windows)
+    local = np.zeros(len(samp_v))
+    local[used] = _local_scores(sums, samp_curv[:, used], y[:, used])
+    return _pool(local[used]), local
+
+
+def _resolve_maxdim(dist_v, dist_f, maxdim):
+    d = bbox_maxdim(dist_v, _referenced(len(dist_v), dist_f)) if maxdim is None else float(maxdim)
+    if not (np.isfinite(d) and d > 0):
+        raise ValueError(f"maxdim must be positive and finite, got {d}")
+    return d
+
+
+def _check_neighbourhood(neighbourhood):
+    if neighbourhood not in NEIGHBOURHOODS:
+        raise ValueError(f"neighbourhood must be one of {NEIGHBOURHOODS}, got {neighbourhood!r}")
+
+
+def msdm2_directed(ref_v, ref_f, dist_v, dist_f, *, maxdim: Optional[float] = None,
+                   neighbourhood: str = "window", curvature_fn: Optional[Callable] = None):
+    """MSDM2 of one direction: each vertex of the distorted mesh matched to the reference.
+
+    Returns ``(global, local)``, the global score and the (N_dist,) local
+    map; see :func:`msdm2` for the definition and the parameters.
+    """
+    _check_neighbourhood(neighbourhood)
+    ref_v, ref_f = validate_mesh(ref_v, ref_f)
+    dist_v, dist_f = validate_mesh(dist_v, dist_f)
+    d = _resolve_maxdim(dist_v, dist_f, maxdim)
+    fn = curvature_fn or _default_curvature()
+    return _directed(dist_v, dist_f, _scale_curvatures(dist_v, dist_f, d, fn),
+                     TriangleBVH(ref_v, ref_f), _scale_curvatures(ref_v, ref_f, d, fn), d,
+                     neighbourhood)
+
+
+def msdm2(ref_v, ref_f, dist_v, dist_f, return_local: bool = False, *,
+          maxdim: Optional[float] = None, neighbourhood: str = "window",
+          curvature_fn: Optional[Callable] = None):
+    """Symmetric MSDM2 (Lavoué, SGP 2011) as spec §6 fixes it; 0 for identical meshes.
+
+    At each scale ``i = 0, 1, 2``: the curvature ``C`` of spec §2 with
+    radius ``rho_i = (0.002 + 0.001 i) D`` on both meshes; every vertex
+    ``x`` of one mesh is matched to its closest point on the other surface,
+    where the curvature is interpolated barycentrically; around ``x``, within
+    ``h_i = 5 rho_i``, weights ``exp(-d^2 / (2 sigma^2))``, ``sigma = h_i / 2``,
+    give the means, deviations and covariance of the two curvatures, and
+
+        L = |mu_X - mu_Y| / (max(mu_X, mu_Y) + 1)
+        C = |s_X - s_Y| / (max(s_X, s_Y) + 1)
+        S = |s_X s_Y - s_XY| / (s_X s_Y + 1)
+        local_i = (L + C + 0.5 S) / 2.5
+
+    The local score is the mean of ``local_i`` over the scales, the global
+    score of a direction ``(mean local^3)^(1/3)``, and the result the mean of
+    the two directions.
+
+    ``neighbourhood`` says what "within h" holds:
+
+    - ``"window"`` (default): the local window ``W(x, h)`` of spec §1, the
+      connected vertices of the ball and the edge points on its sphere with
+      interpolated curvatures, as in Lavoué's MSDM2 and MEPP2. Where edges
+      are about as long as ``h`` (Bimba: 0.018 D against h = 0.010 D to
+      0.020 D) most vertices have no other vertex in the ball, and the
+      edge points are what carries the deviations and covariance.
+    - ``"ball"``: spec §6 read literally, the vertices within Euclidean
+      distance ``h`` (a grid hash). It reads about 15% lower than MEPP2 on
+      Bimba, because of the above.
+
+    ``D`` is ``maxdim`` of the *distorted* mesh (``dist_v``), as MEPP2 takes
+    it, and the same ``D`` serves both directions and both meshes, so that
+    the curvatures are computed once per mesh and scale. Pass ``maxdim`` to
+    fix it (e.g. for exact invariance under a general rotation, which
+    changes the bounding box). Vertices referenced by no triangle take no
+    part. ``curvature_fn(v, f, radius, maxdim=)`` replaces the spec §2
+    curvature (default :func:`.curvature.mesh_curvature`).
+
+    Returns the global score, or with ``return_local`` an
+    :class:`MSDM2Result` holding both directions and their local maps.
+    """
+    _check_neighbourhood(neighbourhood)
+    ref_v, ref_f = validate_mesh(ref_v, ref_f)
+    dist_v, dist_f = validate_mesh(dist_v, dist_f)
+    d = _resolve_maxdim(dist_v, dist_f, maxdim)
+    fn = curvature_fn or _default_curvature()
+    c_ref = _scale_curvatures(ref_v, ref_f, d, fn)
+    c_dist = _scale_curvatures(dist_v, dist_f, d, fn)
+    bvh_ref = TriangleBVH(ref_v, ref_f)
+    bvh_dist = TriangleBVH(dist_v, dist_f)
+    g_dr, l_dr = _directed(dist_v, dist_f, c_dist, bvh_ref, c_ref, d, neighbourhood)
+    g_rd, l_rd = _directed(ref_v, ref_f, c_ref, bvh_dist, c_dist, d, neighbourhood)
+    value = 0.5 * (g_dr + g_rd)
+    if not return_local:
+        return value
+    return MSDM2Result(value, g_dr, g_rd, l_dr, l_rd, d)
