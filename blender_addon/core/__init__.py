@@ -5,17 +5,28 @@ imported, tested and benchmarked in a plain Python that has numpy.
 """
 
 from .curvature import mesh_curvature, normal_cycle_curvature, principal_curvatures
+from .distance import MSDM2Result, SurfaceDistance, closest_points, hausdorff_mean, msdm2, surface_distance
+from .io import MeshFormatError, load_mesh, save_obj, save_off, save_ply
+from .masking import classify_rough, equal_count_masks, masking_noise, two_means_1d
 from .mesh import MeshError, MeshTopology, dihedral_angles, maxdim, validate_mesh
 from .roughness import ComputationCancelled, RoughnessError, RoughnessResult, compute_roughness
 from .smoothing import adaptive_smoothing, laplacian_smoothing
 from .windows import average_curvature, iter_local_windows, local_window
 
-try:  # written alongside; optional until it lands
-    from .io import MeshFormatError, load_mesh
-except ImportError:  # pragma: no cover
-    pass
-
 __all__ = [
+    "MSDM2Result",
+    "SurfaceDistance",
+    "classify_rough",
+    "closest_points",
+    "equal_count_masks",
+    "hausdorff_mean",
+    "masking_noise",
+    "msdm2",
+    "save_obj",
+    "save_off",
+    "save_ply",
+    "surface_distance",
+    "two_means_1d",
     "ComputationCancelled",
     "MeshError",
     "MeshFormatError",
