@@ -923,17 +923,24 @@ def process_file(job: FileJob, opts: Options) -> List[dict]:
         done = []
         is_blend = job.path.lower().endswith(".blend")
         file_level = file_outputs(opts, job)
-        all_skipped = True
+
+        def base_of(item):
+            return mesh_base(job, item.object_name if is_blend else None)
+
+        complete = {id(item): opts.skip_existing and _all_exist(mesh_outputs(opts, base_of(item)))
+                    for item in items}
+        if file_level and not (all(complete.values()) and _all_exist(file_level)):
+            # The blend and png outputs hold every mesh of the file: redo them all.
+            complete = dict.fromkeys(complete, False)
         for item in entries:
             if isinstance(item, dict):  # an object that cannot be done
                 rows.append(item)
                 continue
             t_item = time.perf_counter()
-            base = mesh_base(job, item.object_name if is_blend else None)
-            if opts.skip_existing and _all_exist(mesh_outputs(opts, base)) and _all_exist(file_level):
+            base = base_of(item)
+            if complete[id(item)]:
                 rows.append(_skipped_row(job, opts, base, item.object_name if is_blend else ""))
                 continue
-            all_skipped = False
             try:
                 row, result, valid = compute_item(job, item, opts, bpy)
             except Exception as exc:  # noqa: BLE001 - a writer's failure is this mesh's
@@ -946,7 +953,7 @@ def process_file(job: FileJob, opts: Options) -> List[dict]:
             rows.append(row)
             if result is not None:
                 done.append((item, result, valid, row))
-        if bpy is not None and done and not (all_skipped and _all_exist(file_level)):
+        if bpy is not None and done:
             t_w = time.perf_counter()
             try:
                 write_blender_outputs(bpy, job, [(i, r, v) for i, r, v, _ in done], opts)

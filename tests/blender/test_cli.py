@@ -382,7 +382,11 @@ def test_skip_existing_after_an_interruption(batch_run, runner, tmp_path):
         rows = {(os.path.basename(r["file"]), r["object"]): r for r in json.load(fh)["rows"]}
     assert rows[("cube.obj", "")]["status"] == "ok"
     assert rows[("scene.blend", "Suzanne")]["status"] == "ok"
-    assert rows[("scene.blend", "Ball")]["status"] == "skipped"
+    # The .blend output holds every object of the file: they are all redone,
+    # so that the new one has the attributes on each.
+    assert rows[("scene.blend", "Ball")]["status"] == "ok"
+    info = runner.python(READ_BLEND, os.path.join(out, "scene_roughness.blend"))
+    assert all(info["objects"][n]["roughness"] for n in ("Suzanne", "Ball"))
     assert rows[("sphere.ply", "")]["status"] == "skipped"
     assert rows[("sphere.ply", "")]["vertices"] > 0
     assert rows[("broken.obj", "")]["status"] == "failed"
