@@ -458,6 +458,51 @@ def _op_props(op):
         return set()
 
 
+class _Captured:
+    text = ""
+
+    def tail(self, n=3):
+        lines = [ln.strip() for ln in self.text.splitlines() if ln.strip()]
+        return " | ".join(lines[-n:])
+
+
+@contextmanager
+def quiet_blender():
+    """Send what Blender's operators print (importers' notes, "Saved ...",
+    render times, EGL warnings) to a temporary file instead of the batch's
+    progress; the text is kept for the error message when the block fails.
+    Works on the file descriptors, since Blender writes from C."""
+    captured = _Captured()
+    if os.environ.get("ROUGHNESS_VERBOSE"):
+        yield captured
+        return
+    sys.stdout.flush()
+    sys.stderr.flush()
+    saved = []
+    try:
+        saved = [os.dup(1), os.dup(2)]
+    except OSError:
+        yield captured
+        return
+    with tempfile.TemporaryFile(mode="w+b") as sink:
+        try:
+            os.dup2(sink.fileno(), 1)
+            os.dup2(sink.fileno(), 2)
+            yield captured
+        finally:
+            try:
+                sys.stdout.flush()
+                sys.stderr.flush()
+            except Exception:  # noqa: BLE001
+                pass
+            os.dup2(saved[0], 1)
+            os.dup2(saved[1], 2)
+            for fd in saved:
+                os.close(fd)
+            sink.seek(0)
+            captured.text = sink.read()[-20000:].decode("utf-8", "replace")
+
+
 def _importer(bpy, ext):
     """The Blender import operator for ``ext`` and its keyword arguments
     that keep the file's coordinates (no axis change, scale 1)."""
@@ -556,7 +601,8 @@ def read_blender_mesh_file(bpy, job: FileJob, opts: Options) -> List[MeshItem]:
     before = set(bpy.data.objects)
     error = None
     try:
-        op(filepath=job.path, **kw)
+        with quiet_blender():
+            op(filepath=job.path, **kw)
     except Exception as exc:  # noqa: BLE001 - importers raise RuntimeError and others
         error = str(exc).strip().splitlines()[-1] if str(exc).strip() else type(exc).__name__
     new = [o for o in bpy.data.objects if o not in before]
@@ -612,7 +658,8 @@ def read_blend_file(bpy, job: FileJob, opts: Options):
     from . import bridge
 
     try:
-        bpy.ops.wm.open_mainfile(filepath=job.path, load_ui=False)
+        with quiet_blender():
+            bpy.ops.wm.open_mainfile(filepath=job.path, load_ui=False)
     except Exception as exc:  # noqa: BLE001
         msg = str(exc).strip().splitlines()
         raise InputError("Blender cannot open it (%s)" % (msg[-1] if msg else type(exc).__name__))
@@ -861,12 +908,14 @@ def write_blender_outputs(bpy, job, done, opts):
     _setup_view(bpy, objects, opts)
     if "blend" in outputs:
         with atomic_output(outputs["blend"]) as tmp:
-            bpy.ops.wm.save_as_mainfile(filepath=tmp, copy=True, check_existing=False)
+            with quiet_blender():
+                bpy.ops.wm.save_as_mainfile(filepath=tmp, copy=True, check_existing=False)
     if "png" in outputs:
         scene = bpy.context.scene
         with atomic_output(outputs["png"]) as tmp:
             scene.render.filepath = tmp
-            bpy.ops.render.render(write_still=True)
+            with quiet_blender():
+                bpy.ops.render.render(write_still=True)
 
 
 # ---------------------------------------------------------------------------
