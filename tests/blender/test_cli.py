@@ -431,3 +431,22 @@ def test_cli_command_registration(runner):
     """, out)
     assert info["registered"] == info["has"]
     assert info["code"] == 0 and info["npz"] and info["bad"] == 2 and info["after"]
+
+
+def test_skip_existing_redoes_one_object_of_a_blend(batch_run, runner, tmp_path):
+    """Without a blend or png output, each object of a .blend stands alone."""
+    blend = os.path.join(batch_run["folder"], "scene.blend")
+    out = str(tmp_path)
+    args = ("roughness", blend, "-o", out, "--formats", "npz", "-q")
+    assert runner.cli(*args).returncode == 0
+    ball = os.path.join(out, "scene_Ball_roughness.npz")
+    mtime = os.stat(ball).st_mtime_ns
+    os.remove(os.path.join(out, "scene_Suzanne_roughness.npz"))
+    proc = runner.cli(*args, "--skip-existing")
+    assert proc.returncode == 0, proc.stdout[-2000:] + proc.stderr[-2000:]
+    with open(os.path.join(out, "summary.json")) as fh:
+        rows = {r["object"]: r for r in json.load(fh)["rows"]}
+    assert rows["Suzanne"]["status"] == "ok" and rows["Ball"]["status"] == "skipped"
+    assert rows["Ball"]["vertices"] > 0
+    assert os.stat(ball).st_mtime_ns == mtime
+    assert os.path.isfile(os.path.join(out, "scene_Suzanne_roughness.npz"))
