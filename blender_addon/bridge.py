@@ -38,6 +38,12 @@ __all__ = [
     "read_point_float",
     "read_point_color",
     "write_roughness",
+    "write_vertex_group",
+    "write_point_color",
+    "write_positions",
+    "referenced_vertices",
+    "new_mesh_object",
+    "set_smooth_shading",
 ]
 
 #: Name of the float POINT attribute holding the raw roughness values.
@@ -287,3 +293,104 @@ def write_vertex_group(obj, name, mask, weight=1.0):
     if indices.size:
         group.add(indices.tolist(), float(weight), 'REPLACE')
     return group
+
+
+def referenced_vertices(n, faces):
+    """(N,) bool: the vertices that some triangle of ``faces`` uses."""
+    mask = np.zeros(n, dtype=bool)
+    if len(faces):
+        mask[np.asarray(faces).ravel()] = True
+    return mask
+
+
+def write_point_color(obj, name, colors, make_active=True):
+    """Write (N, 4) scene-linear RGBA ``colors`` as the FLOAT_COLOR POINT
+    attribute ``name`` (replacing an attribute of that name and another
+    type), made the active and render colour when ``make_active``.  The
+    object must be in Object mode."""
+    if obj.mode == 'EDIT':
+        raise BridgeError("%s is in Edit mode: write inside bridge.object_mode()" % obj.name)
+    me = obj.data
+    colors = np.ascontiguousarray(colors, dtype=np.float32).ravel()
+    if colors.size != 4 * len(me.vertices):
+        raise BridgeError("%s: the mesh has %d vertices but %d colours were given"
+                          % (obj.name, len(me.vertices), colors.size // 4))
+    attr = _color_attribute(me, name)
+    attr.data.foreach_set("color", colors)
+    if make_active:
+        _make_active_color(me, name)
+    me.update()
+    return attr
+
+
+def write_positions(obj, vertices):
+    """Move the vertices of ``obj``'s mesh to ``vertices`` (N, 3), in place.
+
+    With shape keys, the same displacement is added to every key block (the
+    basis and the keys), so that each key keeps its offset from the basis and
+    the displayed shape moves by the displacement whatever the key values
+    (writing the mesh alone would be hidden, or undone, by the keys).  The
+    object must be in Object mode.  Returns the number of key blocks moved.
+    """
+    if obj.mode == 'EDIT':
+        raise BridgeError("%s is in Edit mode: write inside bridge.object_mode()" % obj.name)
+    me = obj.data
+    n = len(me.vertices)
+    new = np.asarray(vertices, dtype=np.float64)
+    if new.shape != (n, 3):
+        raise BridgeError("%s: the mesh has %d vertices but %d positions were given"
+                          % (obj.name, n, len(new)))
+    delta = new - read_vertices(me)
+    me.vertices.foreach_set("co", np.ascontiguousarray(new, dtype=np.float32).ravel())
+    moved = 0
+    key = me.shape_keys
+    if key is not None:
+        co = np.empty(3 * n, dtype=np.float32)
+        for block in key.key_blocks:
+            block.data.foreach_get("co", co)
+            block.data.foreach_set(
+                "co", (co.reshape(n, 3).astype(np.float64) + delta).astype(np.float32).ravel())
+            moved += 1
+    me.update()
+    return moved
+
+
+def new_mesh_object(name, vertices, faces, collection):
+    """A new mesh object ``name`` holding the triangles ``faces`` (M, 3) on
+    ``vertices`` (N, 3), linked to ``collection``; the vertex order is kept
+    (Blender's ``validate`` never reorders or removes vertices)."""
+    me = bpy.data.meshes.new(name)
+    vertices = np.ascontiguousarray(vertices, dtype=np.float32)
+    faces = np.ascontiguousarray(faces, dtype=np.int32)
+    n, m = len(vertices), len(faces)
+    me.vertices.add(n)
+    me.vertices.foreach_set("co", vertices.ravel())
+    me.loops.add(3 * m)
+    me.loops.foreach_set("vertex_index", faces.ravel())
+    me.polygons.add(m)
+    me.polygons.foreach_set("loop_start", np.arange(0, 3 * m, 3, dtype=np.int32))
+    try:  # writable up to 3.x, derived from loop_start from 4.0 on
+        me.polygons.foreach_set("loop_total", np.full(m, 3, dtype=np.int32))
+    except (AttributeError, TypeError, RuntimeError):
+        pass
+    me.update(calc_edges=True)
+    me.validate(clean_customdata=False)
+    obj = bpy.data.objects.new(name, me)
+    collection.objects.link(obj)
+    return obj
+
+
+def set_smooth_shading(me, sharp_angle=None):
+    """Smooth shading on every face of ``me``; edges whose faces meet at more
+    than ``sharp_angle`` (radians) stay sharp (3.x: auto smooth; 4.1+: sharp
+    edges from the angle)."""
+    if hasattr(me, "shade_smooth"):  # 4.1+
+        me.shade_smooth()
+        if sharp_angle is not None and hasattr(me, "set_sharp_from_angle"):
+            me.set_sharp_from_angle(angle=sharp_angle)
+    else:
+        me.polygons.foreach_set("use_smooth", np.ones(len(me.polygons), dtype=bool))
+        if sharp_angle is not None and hasattr(me, "use_auto_smooth"):
+            me.use_auto_smooth = True
+            me.auto_smooth_angle = sharp_angle
+    me.update()

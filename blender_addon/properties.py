@@ -17,6 +17,36 @@ from bpy.props import (
 from bpy.types import PropertyGroup
 
 
+#: Which cluster the masking noise goes on (operator and settings).
+MASKING_TARGETS = (
+    ('ROUGH', "Rough", "Noise on the rough cluster, where the paper says it is masked"),
+    ('SMOOTH', "Smooth", "Noise on the smooth cluster, where it shows"),
+    ('ALL', "All", "Noise on every vertex"),
+)
+#: Which vertices of the cluster are moved.
+MASKING_SELECTIONS = (
+    ('CLUSTER', "Whole Cluster",
+     "Every vertex of the cluster: the paper's experiment (the clusters differ in size)"),
+    ('EQUAL_COUNT', "Equal Count",
+     "As many vertices as the smaller cluster has, drawn at random (seeded) from the "
+     "target cluster: the fair comparison, the same number of vertices whichever cluster "
+     "is noised"),
+)
+#: Where the noisy mesh goes.
+MASKING_OUTPUTS = (
+    ('NEW_OBJECT', "New Object",
+     "A noisy copy beside the original, named after it and the cluster; the original "
+     "is left as it is"),
+    ('IN_PLACE', "In Place", "Move the vertices of the object itself (undo restores them)"),
+)
+#: Variants of the Figure-7 demo.
+DEMO_VARIANTS = (
+    ('CLUSTER', "Whole Clusters", "Noise on the whole rough and the whole smooth cluster, as in the paper"),
+    ('EQUAL_COUNT', "Equal Count",
+     "Noise on the same number of vertices drawn from each cluster (the fair comparison)"),
+)
+
+
 class RoughnessSettings(PropertyGroup):
     # -- Parameters of the measure -------------------------------------------
     epsilon_percent: FloatProperty(
@@ -121,6 +151,66 @@ class RoughnessSettings(PropertyGroup):
     )
     last_epsilon_percent: FloatProperty(name="Epsilon Used", default=0.0)
     last_object_names: StringProperty(name="Objects Done", default="")
+
+    # -- Visual masking ---------------------------------------------------------
+    masking_target: EnumProperty(name="Cluster", description="Which cluster the noise goes on",
+                                 items=MASKING_TARGETS, default='ROUGH')
+    masking_amplitude_percent: FloatProperty(
+        name="Amplitude",
+        description=(
+            "Largest displacement along each axis, as a percentage of the largest side of "
+            "the object's bounding box (the paper: 0.15%). Each component of each moved "
+            "vertex is drawn uniformly in [-a, a]"
+        ),
+        default=0.15, min=0.0, max=10.0, soft_max=2.0, step=1, precision=3,
+        subtype='PERCENTAGE',
+    )
+    masking_seed: IntProperty(name="Seed", description="Seed of the random noise (and draw)",
+                              default=0, min=0)
+    masking_selection: EnumProperty(name="Vertices", description="Which vertices of the cluster move",
+                                    items=MASKING_SELECTIONS, default='CLUSTER')
+    masking_output: EnumProperty(name="Output", description="Where the noisy mesh goes",
+                                 items=MASKING_OUTPUTS, default='NEW_OBJECT')
+    masking_measure: BoolProperty(
+        name="Measure",
+        description=(
+            "Measure the distortion against the original (Hausdorff mean distance and "
+            "MSDM2). Takes about as long as the roughness itself"
+        ),
+        default=True,
+    )
+    demo_variant: EnumProperty(name="Variant", description="Which vertices the demo's noise moves",
+                               items=DEMO_VARIANTS, default='CLUSTER')
+
+    # -- Results of the last classification / noise / demo (shown, not edited) --
+    has_classes: BoolProperty(name="Has Classes", default=False)
+    last_classes_object: StringProperty(name="Classified", default="")
+    last_rough_count: IntProperty(name="Rough Vertices", default=0)
+    last_smooth_count: IntProperty(name="Smooth Vertices", default=0)
+    last_rough_threshold: FloatProperty(name="Threshold", default=0.0, precision=5)
+
+    has_masking: BoolProperty(name="Has Masking Result", default=False)
+    last_masking_source: StringProperty(name="Original", default="")
+    last_masking_object: StringProperty(name="Noisy Object", default="")
+    last_masking_target: StringProperty(name="Cluster", default="")
+    last_masking_selection: StringProperty(name="Vertices", default="")
+    last_masking_moved: IntProperty(name="Moved Vertices", default=0)
+    last_masking_amplitude_percent: FloatProperty(name="Amplitude Used", default=0.0, precision=3)
+    last_masking_measured: BoolProperty(name="Measured", default=False)
+    last_hausdorff_relative: FloatProperty(
+        name="Hausdorff Mean", description="Hausdorff mean distance over the bounding-box side",
+        default=0.0, precision=6)
+    last_hausdorff_max_relative: FloatProperty(name="Hausdorff Max", default=0.0, precision=6)
+    last_msdm2: FloatProperty(name="MSDM2", default=0.0, precision=4)
+    last_masking_seconds: FloatProperty(name="Seconds", default=0.0)
+
+    has_demo: BoolProperty(name="Has Demo", default=False)
+    last_demo_scene: StringProperty(name="Demo Scene", default="")
+    last_demo_variant: StringProperty(name="Demo Variant", default="")
+    last_demo_hausdorff_smooth: FloatProperty(name="Hausdorff (smooth)", default=0.0, precision=6)
+    last_demo_hausdorff_rough: FloatProperty(name="Hausdorff (rough)", default=0.0, precision=6)
+    last_demo_msdm2_smooth: FloatProperty(name="MSDM2 (smooth)", default=0.0, precision=4)
+    last_demo_msdm2_rough: FloatProperty(name="MSDM2 (rough)", default=0.0, precision=4)
 
 
 classes = (RoughnessSettings,)
