@@ -1,6 +1,6 @@
 """The add-on's operators, one module per user action."""
 
-from . import compute
+from . import classify, compute, demo, masking
 
 #: Every operator class, in registration order.
-classes = compute.classes
+classes = compute.classes + classify.classes + masking.classes + demo.classes
