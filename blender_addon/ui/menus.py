@@ -3,7 +3,10 @@ Blender 4.0, only lists operators that are in a menu)."""
 
 import bpy
 
+from ..operators.classify import MESH_OT_roughness_classify
 from ..operators.compute import MESH_OT_roughness_compute
+from ..operators.demo import MESH_OT_roughness_masking_demo
+from ..operators.masking import MESH_OT_roughness_masking_noise
 
 _MENUS = ("VIEW3D_MT_object", "VIEW3D_MT_edit_mesh")
 
@@ -12,6 +15,10 @@ def draw_compute_entry(self, context):
     layout = self.layout
     layout.separator()
     layout.operator(MESH_OT_roughness_compute.bl_idname, icon='MOD_NOISE')
+    layout.operator(MESH_OT_roughness_classify.bl_idname, icon='GROUP_VERTEX')
+    if context.mode == 'OBJECT':
+        layout.operator(MESH_OT_roughness_masking_noise.bl_idname, icon='RNDCURVE')
+        layout.operator(MESH_OT_roughness_masking_demo.bl_idname, icon='SCENE_DATA')
 
 
 def register_menus():

@@ -7,7 +7,10 @@ computes anything, so it stays cheap on any mesh.
 import bpy
 from bpy.types import Panel
 
+from ..operators.classify import MESH_OT_roughness_classify
 from ..operators.compute import MESH_OT_roughness_compute
+from ..operators.demo import MESH_OT_roughness_masking_demo, format_hausdorff
+from ..operators.masking import MESH_OT_roughness_masking_noise
 
 
 class RoughnessPanelMixin:
@@ -105,4 +108,70 @@ class VIEW3D_PT_roughness_advanced(RoughnessPanelMixin, Panel):
                       % (settings.last_color_min, settings.last_color_max))
 
 
-classes = (VIEW3D_PT_roughness, VIEW3D_PT_roughness_advanced)
+_TARGET_TEXT = {"ROUGH": "rough cluster", "SMOOTH": "smooth cluster", "ALL": "all vertices"}
+
+
+class VIEW3D_PT_roughness_masking(RoughnessPanelMixin, Panel):
+    """Paper §6: classify, put noise on one cluster, compare (Figure 7)."""
+
+    bl_label = "Visual Masking"
+    bl_parent_id = "VIEW3D_PT_roughness"
+
+    def draw(self, context):
+        layout = self.layout
+        layout.use_property_split = True
+        layout.use_property_decorate = False
+        settings = context.scene.roughness
+
+        layout.operator(MESH_OT_roughness_classify.bl_idname, icon='GROUP_VERTEX')
+        if settings.has_classes:
+            n = max(settings.last_rough_count + settings.last_smooth_count, 1)
+            row = layout.row()
+            row.alignment = 'RIGHT'
+            row.label(text="%s: %s rough (%.1f%%), %s smooth" % (
+                settings.last_classes_object, format(settings.last_rough_count, ","),
+                100.0 * settings.last_rough_count / n, format(settings.last_smooth_count, ",")))
+
+        layout.separator()
+        col = layout.column()
+        col.prop(settings, "masking_target", text="Cluster")
+        col.prop(settings, "masking_amplitude_percent", text="Amplitude")
+        col.prop(settings, "masking_seed", text="Seed")
+        col.prop(settings, "masking_selection", text="Vertices")
+        col.prop(settings, "masking_output", text="Output")
+        col.prop(settings, "masking_measure", text="Measure Distortion")
+        layout.operator(MESH_OT_roughness_masking_noise.bl_idname, icon='RNDCURVE')
+
+        if settings.has_masking:
+            box = layout.box()
+            col = box.column(align=True)
+            col.label(text="%s: noise on the %s" % (
+                settings.last_masking_object,
+                _TARGET_TEXT.get(settings.last_masking_target, settings.last_masking_target)))
+            col.label(text="%s vertices moved, %s%.3g%% of the box, %.2f s" % (
+                format(settings.last_masking_moved, ","), "\u00b1",
+                settings.last_masking_amplitude_percent, settings.last_masking_seconds))
+            if settings.last_masking_measured:
+                col.label(text="Hausdorff mean: %s of the box" %
+                          format_hausdorff(settings.last_hausdorff_relative))
+                col.label(text="MSDM2: %.3f" % settings.last_msdm2)
+            else:
+                col.label(text="Distortion not measured")
+
+        layout.separator()
+        col = layout.column()
+        col.prop(settings, "demo_variant", text="Demo")
+        layout.operator(MESH_OT_roughness_masking_demo.bl_idname, icon='SCENE_DATA')
+        if settings.has_demo:
+            box = layout.box()
+            col = box.column(align=True)
+            col.label(text="Scene: %s" % settings.last_demo_scene)
+            col.label(text="Smooth noised: Hausdorff %s, MSDM2 %.3f" % (
+                format_hausdorff(settings.last_demo_hausdorff_smooth),
+                settings.last_demo_msdm2_smooth))
+            col.label(text="Rough noised: Hausdorff %s, MSDM2 %.3f" % (
+                format_hausdorff(settings.last_demo_hausdorff_rough),
+                settings.last_demo_msdm2_rough))
+
+
+classes = (VIEW3D_PT_roughness, VIEW3D_PT_roughness_advanced, VIEW3D_PT_roughness_masking)
