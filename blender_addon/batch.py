@@ -1247,11 +1247,27 @@ def cli_script_path():
     return os.path.join(os.path.dirname(os.path.abspath(__file__)), "cli.py")
 
 
-def _run_blender_subprocesses(jobs, opts, n, on_done, log):
-    """Inside Blender's executable: ``n`` background Blenders, each running
+def _worker_command(plan):
+    """The command line of a worker process running cli.py on ``plan``: a
+    background Blender inside Blender's executable, this Python (which has
+    the bpy module) otherwise."""
+    if in_blender_binary():
+        return [_bpy().app.binary_path, "--background", "--factory-startup",
+                "--python-exit-code", "1", "--python", cli_script_path(), "--",
+                "roughness", "--worker-plan", plan]
+    return [sys.executable, cli_script_path(), "roughness", "--worker-plan", plan]
+
+
+def _run_subprocesses(jobs, opts, n, on_done, log):
+    """``n`` worker processes (see :func:`_worker_command`), each running
     cli.py on a share of the files and printing one marked JSON line per
-    file; this process prints the progress and writes the summary."""
-    bpy = _bpy()
+    file; this process prints the progress and writes the summary.
+
+    Used with Blender, where a process pool cannot be: Blender's executable
+    is no Python interpreter, and a pool's workers re-run the parent's main
+    script and inherit its ``sys.path`` (with the bpy module, that breaks
+    ``import bpy``; in an installed extension, the package is not even
+    importable by its name)."""
     by_path = {job.path: job for job in jobs}
     shares = _balance(jobs, n)
     tmpdir = tempfile.mkdtemp(prefix="roughness-jobs-")
@@ -1263,9 +1279,7 @@ def _run_blender_subprocesses(jobs, opts, n, on_done, log):
         plan = os.path.join(tmpdir, "plan-%d.json" % k)
         with open(plan, "w") as f:
             json.dump({"options": opts.to_dict(), "jobs": [asdict(j) for j in share]}, f)
-        cmd = [bpy.app.binary_path, "--background", "--factory-startup", "--python-exit-code", "1",
-               "--python", cli_script_path(), "--", "roughness", "--worker-plan", plan]
-        p = subprocess.Popen(cmd, stdout=subprocess.PIPE, stderr=subprocess.STDOUT, text=True,
+        p = subprocess.Popen(_worker_command(plan), stdout=subprocess.PIPE, stderr=subprocess.STDOUT, text=True,
                              errors="replace", bufsize=1)
         procs.append((p, share))
 
@@ -1319,7 +1333,7 @@ def _run_blender_subprocesses(jobs, opts, n, on_done, log):
 
 
 def run_worker_plan(plan_path):
-    """The child side of :func:`_run_blender_subprocesses`."""
+    """The child side of :func:`_run_subprocesses`."""
     with open(plan_path) as f:
         plan = json.load(f)
     opts = Options.from_dict(plan["options"])
@@ -1388,10 +1402,10 @@ def run_batch(inputs, opts: Options, recursive=False, jobs=1, quiet=False, argv=
     if n > 1 and len(file_jobs) > 1:
         n = min(n, len(file_jobs))
         if opts.use_blender and in_blender_binary():
-            runner, mode = _run_blender_subprocesses, "%d Blender processes" % n
+            runner, mode = _run_subprocesses, "%d Blender processes" % n
         elif opts.use_blender and "bpy" in sys.modules and not getattr(
                 sys.modules["bpy"].app, "binary_path", ""):
-            runner, mode = _run_pool, "%d processes (bpy module)" % n
+            runner, mode = _run_subprocesses, "%d processes (bpy module)" % n
         elif not opts.use_blender:
             runner, mode = _run_pool, "%d processes" % n
         else:

@@ -151,16 +151,21 @@ def _float(text):
 
 
 def build_parser(prog=None):
-    """The argument parser: ``PROG roughness IN... [options]``."""
+    """The top-level parser (``PROG COMMAND ...``), for its help."""
     parser = _Parser(prog=prog or _prog(), description="Batch mesh roughness (Lavoue 2007).",
                      formatter_class=argparse.RawDescriptionHelpFormatter,
                      epilog="Run '%(prog)s roughness --help' for the options.")
     sub = parser.add_subparsers(dest="command", metavar="COMMAND", parser_class=_Parser)
-    p = sub.add_parser(COMMAND, help="compute the roughness map of mesh files",
-                       description=DESCRIPTION, epilog=EPILOG,
-                       formatter_class=argparse.RawDescriptionHelpFormatter)
-    add_roughness_arguments(p)
+    sub.add_parser(COMMAND, help="compute the roughness map of mesh files")
     return parser
+
+
+def build_roughness_parser(prog=None):
+    """The parser of ``PROG roughness IN... [options]``."""
+    p = _Parser(prog="%s %s" % (prog or _prog(), COMMAND), description=DESCRIPTION,
+                epilog=EPILOG, formatter_class=argparse.RawDescriptionHelpFormatter)
+    add_roughness_arguments(p)
+    return p
 
 
 def add_roughness_arguments(p):
@@ -255,15 +260,21 @@ def main(argv=None, prog=None):
     if argv is None:
         argv = script_argv()
     argv = list(argv)
-    parser = build_parser(prog)
+    prog = prog or _prog()
+    where = prog
     try:
+        if not argv or argv[0] in ("-h", "--help"):
+            build_parser(prog).print_help()
+            return 0 if argv else 2
+        if argv[0] != COMMAND:
+            raise UsageError("unknown command %r (the command is %r)" % (argv[0], COMMAND))
+        where = "%s %s" % (prog, COMMAND)
+        parser = build_roughness_parser(prog)
         try:
-            args = parser.parse_args(argv)
+            # Options and inputs in any order: `roughness a.obj -o out b.ply`.
+            args = parser.parse_intermixed_args(argv[1:])
         except SystemExit as exc:  # --help
             return int(exc.code or 0)
-        if args.command is None:
-            parser.print_help()
-            return 2
         if args.worker_plan:
             return batch.run_worker_plan(args.worker_plan)
         if not args.inputs:
@@ -272,7 +283,7 @@ def main(argv=None, prog=None):
         return batch.run_batch(args.inputs, opts, recursive=args.recursive, jobs=args.jobs,
                                quiet=args.quiet, argv=argv)
     except (UsageError, batch.BatchUsageError) as exc:
-        sys.stderr.write("%s %s: error: %s\n" % (parser.prog, COMMAND, exc))
+        sys.stderr.write("%s: error: %s\n" % (where, exc))
         sys.stderr.flush()
         return 2
 

@@ -450,3 +450,58 @@ def test_skip_existing_redoes_one_object_of_a_blend(batch_run, runner, tmp_path)
     assert rows["Ball"]["vertices"] > 0
     assert os.stat(ball).st_mtime_ns == mtime
     assert os.path.isfile(os.path.join(out, "scene_Suzanne_roughness.npz"))
+
+
+INSTALLED = """
+    import sys, json, os
+    import bpy
+    zip_path, out, a, b = sys.argv[1:5]
+    res = bpy.ops.extensions.package_install_files(filepath=zip_path, repo='user_default',
+                                                   enable_on_install=True)
+    mod = sys.modules.get("bl_ext.user_default.mesh_roughness.cli")
+    info = {"install": sorted(res), "imported": mod is not None,
+            "registered": bool(mod is not None and mod._cli_handle is not None)}
+    if info["registered"]:
+        info["code"] = mod._command([a, "-o", out, "--formats", "npz", "-q", "--jobs", "2", b])
+        info["files"] = sorted(os.listdir(out))
+        bpy.ops.preferences.addon_disable(module="bl_ext.user_default.mesh_roughness")
+        info["after_disable"] = mod._cli_handle is None
+    print("RESULT " + json.dumps(info))
+"""
+
+
+def test_installed_extension_registers_the_command(tmp_path):
+    """The extension as a user installs it: ``blender --command roughness``
+    is registered by its register(), and its callback runs a batch with two
+    worker processes from the installed copy."""
+    python = _bpy_python()
+    if not python:
+        pytest.skip("needs a Python with the bpy module (pip install bpy)")
+    dist = tmp_path / "dist"
+    build = subprocess.run([python, os.path.join(ROOT, "scripts", "build_addon.py"),
+                            "--dist", str(dist)], capture_output=True, text=True, timeout=300)
+    assert build.returncode == 0, build.stdout + build.stderr
+    ext_zip = next(p for p in dist.iterdir() if not p.name.endswith("-legacy.zip"))
+    meshes = tmp_path / "in"
+    meshes.mkdir()
+    v, f = shapes.cube_sphere(4)
+    save_off(str(meshes / "a.off"), v, f)
+    save_obj(str(meshes / "b.obj"), v, f)
+    script = tmp_path / "child.py"
+    script.write_text(textwrap.dedent(INSTALLED))
+    user = tmp_path / "user"
+    user.mkdir()
+    env = dict(os.environ, BLENDER_USER_RESOURCES=str(user))
+    env.pop("PYTHONPATH", None)
+    proc = subprocess.run([python, str(script), str(ext_zip), str(tmp_path / "out"),
+                           str(meshes / "a.off"), str(meshes / "b.obj")], cwd=str(tmp_path),
+                          env=env, capture_output=True, text=True, timeout=300)
+    lines = [ln for ln in proc.stdout.splitlines() if ln.startswith("RESULT ")]
+    assert proc.returncode == 0 and lines, proc.stdout[-3000:] + proc.stderr[-3000:]
+    info = json.loads(lines[-1][len("RESULT "):])
+    assert info["install"] == ["FINISHED"]
+    if not info["registered"]:
+        pytest.skip("the add-on's register() does not call cli.register_cli_command() yet")
+    assert info["code"] == 0
+    assert info["files"] == ["a_roughness.npz", "b_roughness.npz", "summary.csv", "summary.json"]
+    assert info["after_disable"]

@@ -198,8 +198,9 @@ def test_summary_json_and_csv(first_run):
 
 def test_all_good_exits_0_and_globs(inputs, tmp_path):
     folder, _ = inputs
-    proc = run_cli("roughness", os.path.join(folder, "*.off"), os.path.join(folder, "s*.ply"),
-                   "-o", tmp_path, "-q", "--formats", "npz")
+    # Inputs before and after the options.
+    proc = run_cli("roughness", os.path.join(folder, "*.off"), "-o", tmp_path, "-q",
+                   os.path.join(folder, "s*.ply"), "--formats", "npz")
     assert proc.returncode == 0, proc.stdout + proc.stderr
     names = sorted(os.listdir(tmp_path))
     assert names == ["feature_roughness.npz", "sphere_roughness.npz", "summary.csv",
@@ -215,7 +216,7 @@ def test_all_good_exits_0_and_globs(inputs, tmp_path):
     (["roughness", "x.off", "--no-such-option"], "unrecognized arguments"),
     (["roughness", "x.off", "--jobs", "-3"], "--jobs"),
     (["roughness"], "no input"),
-    (["frobnicate"], "invalid choice"),
+    (["frobnicate"], "unknown command"),
 ])
 def test_usage_errors_exit_2_with_one_line(args, needle, tmp_path):
     proc = run_cli(*args, cwd=str(tmp_path))
