@@ -27,6 +27,7 @@ import argparse
 import importlib.util
 import json
 import os
+import resource
 import shutil
 import subprocess
 import sys
@@ -75,12 +76,22 @@ def modes():
     return out
 
 
+def _children_cpu():
+    ru = resource.getrusage(resource.RUSAGE_CHILDREN)
+    return ru.ru_utime + ru.ru_stime
+
+
 def timed(cmd, env, repeat=1):
+    """Best wall time of ``repeat`` runs; the CPU time (user + system, all
+    the descendants the command waited for) of the last one is in
+    ``timed.cpu``."""
     best = None
     for _ in range(repeat):
         t0 = time.perf_counter()
+        c0 = _children_cpu()
         proc = subprocess.run(cmd, cwd=ROOT, env=env, capture_output=True, text=True)
         dt = time.perf_counter() - t0
+        timed.cpu = _children_cpu() - c0
         if proc.returncode != 0:
             raise RuntimeError("%s failed:\n%s\n%s" % (cmd, proc.stdout[-2000:], proc.stderr[-2000:]))
         best = dt if best is None else min(best, dt)
@@ -91,9 +102,10 @@ def run_batch(prefix, env, extra, files, jobs, formats, out):
     cmd = prefix + ["roughness", *files, "-o", out, "--formats", formats, "--jobs", str(jobs),
                     "-q", *extra]
     wall, proc = timed(cmd, env)
+    cpu = timed.cpu
     with open(os.path.join(out, "summary.json")) as f:
         doc = json.load(f)
-    return wall, doc
+    return wall, cpu, doc
 
 
 def main(argv=None):
@@ -126,9 +138,11 @@ def main(argv=None):
     available = modes()
     results = []
     print("batch: %d files: %s" % (len(files), ", ".join(os.path.basename(f) for f in files)))
+    print("load average before: %.2f (on %d CPUs): with other work on the machine, --jobs 2 "
+          "cannot scale" % (os.getloadavg()[0], os.cpu_count() or 1))
     print("| mode | jobs | files | vertices | wall s | files/s | vertices/s | start-up s | "
-          "import s | roughness s | writing s | other s |")
-    print("|---|---|---|---|---|---|---|---|---|---|---|---|")
+          "import s | roughness s | writing s | other s | CPU s |")
+    print("|---|---|---|---|---|---|---|---|---|---|---|---|---|")
     for mode in args.modes.split(","):
         if mode not in available:
             print("| %s | - | skipped: not found here |" % mode)
@@ -138,7 +152,7 @@ def main(argv=None):
         for jobs in (int(j) for j in args.jobs.split(",")):
             out = tempfile.mkdtemp(prefix="bench-batch-")
             try:
-                wall, doc = run_batch(prefix, env, extra, files, jobs, args.formats, out)
+                wall, cpu, doc = run_batch(prefix, env, extra, files, jobs, args.formats, out)
             finally:
                 shutil.rmtree(out, ignore_errors=True)
             rows = [r for r in doc["rows"] if r["status"] == "ok"]
@@ -149,7 +163,8 @@ def main(argv=None):
             # With several jobs the work overlaps: "other" is what the wall
             # time has beyond one start-up and the work shared by the jobs.
             other = wall - startup - (read + rough + write) / jobs
-            res = dict(mode=mode, jobs=jobs, files=len(rows), vertices=nv, wall=wall,
+            res = dict(mode=mode, jobs=jobs, files=len(rows), vertices=nv, wall=wall, cpu=cpu,
+                       load=os.getloadavg()[0],
                        files_per_s=len(rows) / wall, vertices_per_s=nv / wall, startup=startup,
                        read=read, roughness=rough, write=write, other=other,
                        blender=doc["environment"].get("blender"),
@@ -157,10 +172,10 @@ def main(argv=None):
                            k: r[k] for k in ("vertices", "read_seconds", "roughness_seconds",
                                              "write_seconds", "seconds")} for r in rows})
             results.append(res)
-            print("| %s | %d | %d | %s | %.2f | %.2f | %s | %.2f | %.2f | %.2f | %.2f | %.2f |" % (
+            print("| %s | %d | %d | %s | %.2f | %.2f | %s | %.2f | %.2f | %.2f | %.2f | %.2f | %.2f |" % (
                 mode + (" %s" % res["blender"] if res["blender"] else ""), jobs, len(rows),
                 format(nv, ","), wall, res["files_per_s"], format(int(res["vertices_per_s"]), ","),
-                startup, read, rough, write, other))
+                startup, read, rough, write, other, cpu))
             sys.stdout.flush()
     shutil.rmtree(links, ignore_errors=True)
     if args.json:
