@@ -48,6 +48,8 @@ __all__ = [
 # candidates; ~2M keeps every temporary under a few tens of MB.
 _CANDIDATE_BUDGET = 1 << 21
 _QUERY_CHUNK = 1 << 15
+# Tighten the traversal's bound when the frontier exceeds this many nodes per query.
+_WIDE_FRONTIER = 24
 
 
 def _dot(x, y):
@@ -291,11 +293,26 @@ class TriangleBVH:
             # Pairs stay sorted by query: children are interleaved per parent.
             q = np.repeat(q, 2)
             child = self._children(level, node).ravel()
-            keep = _box_dist2(p[q], lo[child], hi[child]) <= bound[q]
+            pq, blo, bhi = p[q], lo[child], hi[child]
+            keep = _box_dist2(pq, blo, bhi) <= bound[q]
             # Where a level has an odd count, the last parent's second child
             # is a copy of its first.
             keep[1::2] &= child[1::2] != child[0::2]
             q, node = q[keep], child[keep]
+            if len(q) > _WIDE_FRONTIER * nq:
+                # The Morton guess was poor (points far from the surface):
+                # every box holds a triangle corner, so its farthest point
+                # bounds the distance too, and that bound tightens as the
+                # boxes shrink.
+                far = np.maximum(np.abs(pq[keep] - blo[keep]), np.abs(pq[keep] - bhi[keep]))
+                first = np.flatnonzero(np.r_[True, q[1:] != q[:-1]])
+                tight = np.minimum.reduceat(_dot(far, far), first) * (1.0 + 1e-9)
+                bound[q[first]] = np.minimum(bound[q[first]], tight)
+            if len(q) > _CANDIDATE_BUDGET and nq > 1:
+                # Too many pairs for one pass: halve the queries.
+                half = nq // 2
+                parts = [self._query_chunk(p[:half]), self._query_chunk(p[half:])]
+                return tuple(np.concatenate([a, b]) for a, b in zip(*parts))
         b = self.leaf_size
         step = max(1, _CANDIDATE_BUDGET // b)
         for start in range(0, len(q), step):
@@ -573,11 +590,24 @@ class MSDM2Result:
 
 
 def _moments(n, loc, w, dx, dy):
-    """Weighted sums ``W, Sx, Sy, Sxx, Syy, Sxy`` per source of the deviations ``dx, dy``."""
+    """Weighted sums ``W, Sx, Sy, Sxx, Syy, Sxy`` (6, n) per source of the deviations ``dx, dy``."""
     wx = w * dx
     wy = w * dy
     return np.stack([np.bincount(loc, weights=v, minlength=n)
                      for v in (w, wx, wy, wx * dx, wy * dy, wx * dy)])
+
+
+def _sorted_moments(n, loc, w, dx, dy):
+    """:func:`_moments` where ``loc`` is sorted and holds every source (one reduceat)."""
+    terms = np.empty((6, len(w)))
+    terms[0] = w
+    np.multiply(w, dx, out=terms[1])
+    np.multiply(w, dy, out=terms[2])
+    np.multiply(terms[1], dx, out=terms[3])
+    np.multiply(terms[2], dy, out=terms[4])
+    np.multiply(terms[1], dy, out=terms[5])
+    starts = np.flatnonzero(np.r_[True, loc[1:] != loc[:-1]])
+    return np.add.reduceat(terms, starts, axis=1)
 
 
 def _ball_moments(points, x_curv, y_curv, windows):
@@ -585,13 +615,16 @@ def _ball_moments(points, x_curv, y_curv, windows):
     n = len(points)
     sums = np.zeros((len(windows), 6, n))
     for sources, i_local, j, d2 in _radius_chunks(points, max(windows)):
-        i = sources[i_local]
         for s, h in enumerate(windows):
             m = d2 <= h * h
+            loc = i_local[m]  # still sorted, and each source has itself
+            jm = j[m]
             w = np.exp(d2[m] * (-2.0 / (h * h)))
-            sums[s][:, sources] = _moments(len(sources), i_local[m], w,
-                                           x_curv[s, j[m]] - x_curv[s, i[m]],
-                                           y_curv[s, j[m]] - y_curv[s, i[m]])
+            dx = x_curv[s, jm]
+            dx -= x_curv[s, sources][loc]
+            dy = y_curv[s, jm]
+            dy -= y_curv[s, sources][loc]
+            sums[s][:, sources] = _sorted_moments(len(sources), loc, w, dx, dy)
     return sums
 
 

@@ -388,3 +388,17 @@ def test_msdm2_against_mepp2_on_bimba(bimba, name):
 def test_msdm2_bimba_with_itself(bimba):
     v0, f0 = bimba
     assert msdm2(v0, f0, v0, f0) <= 1e-12
+
+
+def test_bvh_far_queries_and_split_chunks(monkeypatch):
+    # Far from the surface the Morton guess is poor and the frontier wide:
+    # force the bound tightening and the halving of the query chunks.
+    from blender_addon.core import distance
+
+    monkeypatch.setattr(distance, "_WIDE_FRONTIER", 1)
+    monkeypatch.setattr(distance, "_CANDIDATE_BUDGET", 64)
+    v, f = bumpy_sphere(2)
+    rng = np.random.default_rng(9)
+    pts = np.concatenate([rng.normal(scale=8.0, size=(120, 3)), v[:30] * 1.01])
+    res = TriangleBVH(v, f, leaf_size=4).closest(pts)
+    np.testing.assert_allclose(res.distance ** 2, brute_closest(v, f, pts), rtol=1e-9, atol=1e-14)

@@ -1,0 +1,145 @@
+"""Time of the distortion metrics (Hausdorff mean, MSDM2) on pairs of meshes; prints a table.
+
+    python3 benchmarks/bench_distance.py                  # generated pairs, and the real meshes
+    python3 benchmarks/bench_distance.py --only armadillo
+    python3 benchmarks/bench_distance.py --neighbourhood ball
+
+Each pair runs in a fresh subprocess so that its peak resident memory
+(ru_maxrss) is its own. The distorted mesh is the reference with the
+masking noise of spec §5 on every vertex (a = 0.0015 D, seed 0), except
+the "remeshed" pair, which compares two tessellations of one sphere.
+MSDM2's time includes its six curvature maps (three scales, two meshes);
+the columns after it split it into curvature, closest points and the
+local statistics.
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+import resource
+import subprocess
+import sys
+import time
+from pathlib import Path
+
+ROOT = Path(__file__).resolve().parents[1]
+SHARED = ROOT.parent / "shared" / "meshes"
+sys.path.insert(0, str(ROOT))
+
+# name: (reference, distorted); cube_sphere(n) has 6 n^2 + 2 vertices.
+GENERATED = {
+    "sphere-10K": ("cube_sphere:41", "noise"),
+    "sphere-40K": ("cube_sphere:82", "noise"),
+    "sphere-160K": ("cube_sphere:163", "noise"),
+    "remeshed-40K": ("icosphere:6", "cube_sphere:82"),
+}
+REAL = {
+    "armadillo": ("armadillo.obj", "noise"),
+    "dragon": ("dragon_vrip.ply", "noise"),
+}
+
+
+def load(spec):
+    from blender_addon.core.io import load_mesh
+    from blender_addon.core.shapes import cube_sphere, displace, icosphere
+
+    if ":" in spec:
+        kind, n = spec.split(":")
+        v, f = {"cube_sphere": cube_sphere, "icosphere": icosphere}[kind](int(n))
+        # A bumpy cap, so that the curvature is not constant.
+        return displace(v, f, v[:, 2] > 0.5, 0.005, 0.02, seed=0), f
+    return load_mesh(SHARED / spec)
+
+
+class _Clock:
+    """Accumulates the time spent in some functions of the distance module."""
+
+    def __init__(self, module, names):
+        self.total = dict.fromkeys(names, 0.0)
+        for name in names:
+            setattr(module, name, self._wrap(name, getattr(module, name)))
+
+    def _wrap(self, name, fn):
+        def timed(*args, **kwargs):
+            t0 = time.perf_counter()
+            try:
+                return fn(*args, **kwargs)
+            finally:
+                self.total[name] += time.perf_counter() - t0
+        return timed
+
+
+def run_one(name, neighbourhood):
+    from blender_addon.core import distance
+    from blender_addon.core.masking import masking_noise
+
+    ref_spec, dist_spec = {**GENERATED, **REAL}[name]
+    v, f = load(ref_spec)
+    if dist_spec == "noise":
+        w, g = masking_noise(v, None, 0.0015, seed=0), f
+    else:
+        w, g = load(dist_spec)
+    t0 = time.perf_counter()
+    h = distance.surface_distance(v, f, w, g)
+    t_h = time.perf_counter() - t0
+    clock = _Clock(distance, ["_scale_curvatures", "_window_moments", "_ball_moments"])
+    closest = distance.TriangleBVH.closest
+    spent = [0.0]
+
+    def timed_closest(self, points, *a, **k):
+        t = time.perf_counter()
+        try:
+            return closest(self, points, *a, **k)
+        finally:
+            spent[0] += time.perf_counter() - t
+
+    distance.TriangleBVH.closest = timed_closest
+    t0 = time.perf_counter()
+    m = distance.msdm2(v, f, w, g, neighbourhood=neighbourhood)
+    t_m = time.perf_counter() - t0
+    c = clock.total
+    print(json.dumps({
+        "pair": name, "ref": len(v), "dist": len(w), "hausdorff_s": t_h, "msdm2_s": t_m,
+        "curvature_s": c["_scale_curvatures"], "closest_s": spent[0],
+        "stats_s": c["_window_moments"] + c["_ball_moments"],
+        "hausdorff_rel": h.mean_relative, "msdm2": m,
+        "peak_mb": resource.getrusage(resource.RUSAGE_SELF).ru_maxrss / 1024.0,
+    }))
+
+
+def main():
+    ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    ap.add_argument("--only", nargs="*", help="pair names (default: all)")
+    ap.add_argument("--neighbourhood", default="window", choices=("window", "ball"))
+    ap.add_argument("--one", help=argparse.SUPPRESS)
+    args = ap.parse_args()
+    if args.one:
+        run_one(args.one, args.neighbourhood)
+        return
+    names = list(GENERATED)
+    if SHARED.is_dir():
+        names += list(REAL)
+    else:
+        print(f"# {SHARED} is absent: generated pairs only")
+    if args.only:
+        names = [n for n in names if n in args.only]
+    head = ("pair", "ref", "dist", "hausdorff s", "msdm2 s", "curv s", "closest s", "stats s",
+            "hausdorff/D", "msdm2", "peak MB")
+    print(f"# MSDM2 neighbourhood: {args.neighbourhood}; times in seconds")
+    print("| " + " | ".join(head) + " |")
+    print("|" + "---|" * len(head))
+    for name in names:
+        out = subprocess.run([sys.executable, __file__, "--one", name, "--neighbourhood", args.neighbourhood],
+                             capture_output=True, text=True)
+        if out.returncode:
+            print(f"| {name} | failed: {out.stderr.strip().splitlines()[-1]} |")
+            continue
+        r = json.loads(out.stdout.strip().splitlines()[-1])
+        print(f"| {r['pair']} | {r['ref']:,} | {r['dist']:,} | {r['hausdorff_s']:.2f} | {r['msdm2_s']:.2f} "
+              f"| {r['curvature_s']:.2f} | {r['closest_s']:.2f} | {r['stats_s']:.2f} "
+              f"| {r['hausdorff_rel']:.3e} | {r['msdm2']:.4f} | {r['peak_mb']:.0f} |", flush=True)
+
+
+if __name__ == "__main__":
+    main()
