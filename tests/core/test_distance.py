@@ -365,15 +365,16 @@ def bimba():
 def test_msdm2_against_mepp2_on_bimba(bimba, name):
     """Within 2% per direction and 1% symmetric of MEPP2.
 
-    What remains is definitional, not numerical: MEPP2 weighs the reference
-    statistics by distances between the *matched* points and divides the
-    covariance by the distorted weights' sum, interpolates the matched
-    curvature from the vertex (Heron areas) rather than from its closest
-    point, and its window skips the edges that point back to the centre;
-    our curvature also differs from MEPP2's on a few percent of Bimba's
-    vertices (see the reference README). Each of these moves a direction
-    by about a percent; the two directions err in opposite senses, so the
-    symmetric value agrees better.
+    We measure -1.0% / +1.3% / +0.1% (noise) and -0.7% / +1.4% / +0.4%
+    (deformed) for dist->ref / ref->dist / symmetric. The gap is one of
+    definition, not of precision. Most of it is the matched curvature:
+    spec §6 interpolates it barycentrically at the closest point, MEPP2
+    weighs the triangle's corners by Heron areas measured from the vertex
+    itself, off the surface; with MEPP2's rule both directions come within
+    -0.5% (measured). The rest (under 0.6%) is MEPP2's weighting of the
+    reference statistics by distances between matched points (under 0.1%),
+    its window skipping edges that point back to the centre, and the few
+    vertices where the curvatures differ (see the reference README).
     """
     from blender_addon.core.io import load_mesh
     v0, f0 = bimba
