@@ -18,7 +18,8 @@ from typing import Callable, Dict, Optional
 import numpy as np
 
 from .curvature import normal_cycle_curvature
-from .mesh import MeshError, MeshTopology, maxdim as bbox_maxdim, mean_edge_length, validate_mesh
+from .mesh import (DIHEDRAL_CONVENTIONS, MeshError, MeshTopology, maxdim as bbox_maxdim, mean_edge_length,
+                   validate_mesh)
 from .smoothing import TAUBIN_LAMBDA, TAUBIN_MU, adaptive_smoothing
 from .windows import average_curvature, search_seconds
 
@@ -124,6 +125,8 @@ def compute_roughness(
         raise RoughnessError(f"iterations must be an integer, got {iterations!r}") from None
     if not 0 <= iterations <= MAX_ITERATIONS:
         raise RoughnessError(f"iterations must be between 0 and {MAX_ITERATIONS}, got {iterations}")
+    if dihedral not in DIHEDRAL_CONVENTIONS:
+        raise RoughnessError(f"dihedral convention must be one of {DIHEDRAL_CONVENTIONS}, got {dihedral!r}")
     topo = topology or MeshTopology.build(len(v), f)
     d = bbox_maxdim(v, topo.referenced)
     if d <= 0:
