@@ -26,9 +26,16 @@ def validate_mesh(vertices, faces):
     """
     try:
         v = np.ascontiguousarray(vertices, dtype=np.float64)
-        f = np.ascontiguousarray(faces, dtype=np.int64)
+        raw = np.asarray(faces)
+        if raw.size and raw.dtype.kind == "f" and not np.array_equal(raw, np.round(raw)):
+            raise MeshError("face indices must be integers, got fractional values")
+        f = np.ascontiguousarray(raw, dtype=np.int64)
     except (TypeError, ValueError) as exc:
+        if isinstance(exc, MeshError):
+            raise
         raise MeshError(f"vertices and faces must be numeric arrays: {exc}") from None
+    if v.size == 0:
+        raise MeshError("the mesh is empty: it has no vertices")
     if f.size == 0:
         f = f.reshape(0, 3)
     if v.ndim != 2 or v.shape[1] != 3:
