@@ -389,3 +389,18 @@ def test_cancel_in_the_middle_of_the_smoothing():
         compute_roughness(v, f, progress=progress, **K)
     assert 0.3 <= calls[-1] < 0.62  # inside the smoothing's share
     assert all(x < 0.3 for x in calls[:-1])
+
+
+def test_empty_lists_say_the_mesh_is_empty():
+    with pytest.raises(RoughnessError, match="empty"):
+        compute_roughness([], [])
+
+
+def test_fractional_face_indices_are_an_error():
+    v = np.array([[0.0, 0, 0], [1, 0, 0], [0, 1, 0]])
+    with pytest.raises(RoughnessError, match="integers"):
+        compute_roughness(v, np.array([[0, 1, 1.5]]))
+    # Integral floats (as some readers give) are taken as the integers they are.
+    grid_v = np.array([[0.0, 0, 0], [1, 0, 0], [0, 1, 0], [1, 1, 0]])
+    r = compute_roughness(grid_v, np.array([[0.0, 1, 2], [1, 3, 2]]), epsilon=0.3, curvature_radius=0.2)
+    assert np.array_equal(r.roughness, np.zeros(4))
