@@ -186,6 +186,18 @@ def make_inputs(folder, runner):
             fh.write("%r %r %r\n" % tuple(p))
         for t in f.tolist():
             fh.write("3 %d %d %d\n" % tuple(t))
+    # Quads (a wavy grid): Blender's polygons are fan-triangulated like the core's.
+    n = 12
+    t = np.linspace(-1.0, 1.0, n + 1)
+    x, y = np.meshgrid(t, t, indexing="ij")
+    grid = np.stack([x.ravel(), y.ravel(), 0.05 * np.sin(5 * x.ravel()) * np.cos(3 * y.ravel())], 1)
+    with open(os.path.join(folder, "quads.obj"), "w") as fh:
+        for p in grid.tolist():
+            fh.write("v %r %r %r\n" % tuple(p))
+        for i in range(n):
+            for j in range(n):
+                a = i * (n + 1) + j + 1
+                fh.write("f %d %d %d %d\n" % (a, a + n + 1, a + n + 2, a + 1))
     stl = write_stl(os.path.join(folder, "part.stl"), *shapes.cube_sphere(4))
     with open(os.path.join(folder, "broken.obj"), "w") as fh:
         fh.write("v 0 0 0\nv 1 0 0\nf 1 2 7\n")
@@ -219,7 +231,8 @@ def batch_run(runner, tmp_path_factory):
     return dict(folder=folder, out=out, proc=proc, doc=doc, rows=rows, **extra)
 
 
-MESH_FILES = ["feature.off", "loose.obj", "cube.obj", "sphere.ply", "ascii.ply", "part.stl"]
+MESH_FILES = ["feature.off", "loose.obj", "cube.obj", "quads.obj", "sphere.ply", "ascii.ply",
+              "part.stl"]
 
 
 def npz(out, base):
@@ -252,7 +265,7 @@ def test_exit_code_outputs_and_rows(batch_run, runner):
 def test_readers_and_vertex_order(batch_run):
     folder, out, rows = batch_run["folder"], batch_run["out"], batch_run["rows"]
     # Blender's importers, whose meshes keep the file's vertices one for one.
-    for name in ("cube.obj", "sphere.ply", "ascii.ply"):
+    for name in ("cube.obj", "quads.obj", "sphere.ply", "ascii.ply"):
         assert rows[(name, "")]["reader"].startswith("blender:"), rows[(name, "")]
         v, f = load_mesh(os.path.join(folder, name))
         d = npz(out, os.path.splitext(name)[0])
