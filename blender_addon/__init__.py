@@ -39,13 +39,17 @@ def register():
         bpy.utils.register_class(cls)
     properties.register_properties()
     ui.register_menus()
+    from . import cli
+
+    cli.register_cli_command()  # `blender --command roughness ...` on 4.2+
 
 
 def unregister():
     import bpy
 
-    from . import properties, ui
+    from . import cli, properties, ui
 
+    cli.unregister_cli_command()
     ui.unregister_menus()
     properties.unregister_properties()
     for cls in reversed(_classes()):
