@@ -43,7 +43,7 @@ __all__ = [
     "write_positions",
     "referenced_vertices",
     "new_mesh_object",
-    "set_smooth_shading",
+    "set_shading",
 ]
 
 #: Name of the float POINT attribute holding the raw roughness values.
@@ -380,11 +380,16 @@ def new_mesh_object(name, vertices, faces, collection):
     return obj
 
 
-def set_smooth_shading(me, sharp_angle=None):
-    """Smooth shading on every face of ``me``; edges whose faces meet at more
-    than ``sharp_angle`` (radians) stay sharp (3.x: auto smooth; 4.1+: sharp
-    edges from the angle)."""
-    if hasattr(me, "shade_smooth"):  # 4.1+
+def set_shading(me, smooth=True, sharp_angle=None):
+    """Smooth or flat shading on every face of ``me``.  When smooth, edges
+    whose faces meet at more than ``sharp_angle`` (radians) stay sharp (3.x:
+    auto smooth; 4.1+: sharp edges from the angle)."""
+    if not smooth:
+        if hasattr(me, "shade_flat"):  # 4.1+
+            me.shade_flat()
+        else:
+            me.polygons.foreach_set("use_smooth", np.zeros(len(me.polygons), dtype=bool))
+    elif hasattr(me, "shade_smooth"):  # 4.1+
         me.shade_smooth()
         if sharp_angle is not None and hasattr(me, "set_sharp_from_angle"):
             me.set_sharp_from_angle(angle=sharp_angle)

@@ -197,7 +197,9 @@ def run(args):
 
     out_dir = os.path.abspath(args.output_dir)
     os.makedirs(out_dir, exist_ok=True)
-    bpy.ops.wm.read_factory_settings(use_empty=True)
+    # An empty scene; read_homefile keeps the preferences and the enabled
+    # add-ons (read_factory_settings would disable an installed copy).
+    bpy.ops.wm.read_homefile(use_empty=True)
     _register(bpy)
     scene = bpy.context.scene
     settings = scene.roughness
@@ -340,7 +342,24 @@ def main(argv=None):
     return 0
 
 
-if __name__ == "__main__":
-    code = main()
+def _exit(code):
+    """Leave with ``code``.  In the bpy module (no Blender binary around it)
+    the outputs are written and flushed, then the process ends without
+    Python's teardown: bpy 4.2 crashes there (SIGSEGV at exit once an add-on
+    is registered, with or without this demo), which would turn a finished
+    run into exit code 139.  Inside Blender, ``sys.exit`` as usual."""
+    try:
+        import bpy
+        in_module = not bpy.app.binary_path
+    except ImportError:
+        in_module = False
+    if in_module:
+        sys.stdout.flush()
+        sys.stderr.flush()
+        os._exit(code)
     if code:
         sys.exit(code)
+
+
+if __name__ == "__main__":
+    _exit(main())

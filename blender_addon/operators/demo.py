@@ -43,8 +43,12 @@ NEUTRAL_COLOR = (0.80, 0.80, 0.80)   # sRGB
 BACKGROUND_COLOR = (0.06, 0.06, 0.07)  # scene-linear (Workbench's world colour)
 #: The camera looks along +y, tilted down by this many degrees.
 ELEVATION_DEGREES = 12.0
-#: Edges sharper than this stay sharp in the copies' smooth shading.
-SHARP_ANGLE = math.radians(60.0)
+#: The copies are flat shaded: each face's own normal shows a displacement
+#: of a vertex fully, where smooth shading averages it away (with flat
+#: shading the noise of the paper's amplitude is plain to see on a smooth
+#: surface, and on the generated shape the fine detail of the smooth-noised
+#: copy's smooth parts is 4 times that of the rough-noised copy's).
+FLAT_SHADING = True
 DEFAULT_WIDTH = 1800
 
 
@@ -261,7 +265,7 @@ def _figure_copy(obj, scene, name):
     copy.parent = None
     copy.matrix_world = obj.matrix_world.copy()
     _own(copy, scene)
-    bridge.set_smooth_shading(copy.data, SHARP_ANGLE)
+    bridge.set_shading(copy.data, smooth=not FLAT_SHADING)
     return copy
 
 
@@ -359,7 +363,7 @@ def build_figure7(context, obj, amplitude_percent=0.15, seed=0, variant='CLUSTER
         copy.parent = None
         copy.matrix_world = obj.matrix_world.copy()
         _own(copy, scene)
-        bridge.set_smooth_shading(copy.data, SHARP_ANGLE)
+        bridge.set_shading(copy.data, smooth=not FLAT_SHADING)
         _neutral(copy)
         results[target] = res
         copies[target] = copy
@@ -464,12 +468,11 @@ distortions (Hausdorff mean, MSDM2), labels, camera and light"""
             return False
         return True
 
+    SETTINGS = (("amplitude_percent", "masking_amplitude_percent"), ("seed", "masking_seed"),
+                ("variant", "demo_variant"))
+
     def invoke(self, context, event):
-        settings = context.scene.roughness
-        for prop, setting in (("amplitude_percent", "masking_amplitude_percent"),
-                              ("seed", "masking_seed"), ("variant", "demo_variant")):
-            if not self.properties.is_property_set(prop):
-                setattr(self, prop, getattr(settings, setting))
+        masking.fill_from_settings(self.properties, context.scene.roughness, self.SETTINGS)
         return self.execute(context)
 
     def execute(self, context):

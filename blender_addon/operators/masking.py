@@ -254,6 +254,14 @@ def _offset_matrix(obj):
     return Matrix.Translation((1.2 * width if width > 0 else 1.0, 0.0, 0.0))
 
 
+def fill_from_settings(properties, settings, mapping):
+    """Set each operator property of ``mapping`` (pairs of property and
+    setting names) that the caller did not set from the Scene's settings."""
+    for prop, setting in mapping:
+        if not properties.is_property_set(prop):
+            setattr(properties, prop, getattr(settings, setting))
+
+
 def store_result(settings, result):
     settings.has_masking = True
     settings.last_masking_source = result.source_name
@@ -305,15 +313,14 @@ measure the distortion against the original (Hausdorff mean distance, MSDM2)"""
             return False
         return True
 
+    #: Operator property -> Scene setting, for :meth:`invoke`.
+    SETTINGS = (("target", "masking_target"), ("amplitude_percent", "masking_amplitude_percent"),
+                ("seed", "masking_seed"), ("selection", "masking_selection"),
+                ("output", "masking_output"), ("measure", "masking_measure"))
+
     def invoke(self, context, event):
-        # From the panel or F3: the Scene's settings, unless the caller set them.
-        settings = context.scene.roughness
-        for prop, setting in (("target", "masking_target"),
-                              ("amplitude_percent", "masking_amplitude_percent"),
-                              ("seed", "masking_seed"), ("selection", "masking_selection"),
-                              ("output", "masking_output"), ("measure", "masking_measure")):
-            if not self.properties.is_property_set(prop):
-                setattr(self, prop, getattr(settings, setting))
+        # From the panel or F3 (a script's call runs execute() directly).
+        fill_from_settings(self.properties, context.scene.roughness, self.SETTINGS)
         return self.execute(context)
 
     def execute(self, context):
@@ -333,7 +340,8 @@ measure the distortion against the original (Hausdorff mean distance, MSDM2)"""
         if result.output == 'NEW_OBJECT':
             new = bpy.data.objects[result.object_name]
             for o in context.view_layer.objects:
-                o.select_set(False)
+                if o is not None:  # a base of the replaced copy, until the next update
+                    o.select_set(False)
             if new.name in context.view_layer.objects:
                 new.select_set(True)
                 context.view_layer.objects.active = new
