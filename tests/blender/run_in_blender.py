@@ -272,6 +272,141 @@ def modifiers(addon):
     np.testing.assert_array_equal(point_float(obj.data), before)
 
 
+# -- visual masking (classify, noise, demo) -------------------------------------------
+
+
+def add_shape(addon, name="Shape", n=20):
+    shapes = importlib.import_module(MODULE + ".core.shapes")
+    bridge = importlib.import_module(MODULE + ".bridge")
+    v, f, _ = shapes.feature_shape(n, epsilon=0.01)
+    obj = bridge.new_mesh_object(name, v, f, bpy.context.scene.collection)
+    select_only(obj)
+    return obj
+
+
+def group_mask(obj, name):
+    index = obj.vertex_groups[name].index
+    return np.array([any(g.group == index and g.weight == 1.0 for g in v.groups)
+                     for v in obj.data.vertices])
+
+
+def core_classes(addon, obj):
+    values = point_float(obj.data).astype(np.float64)
+    _, faces = arrays(obj.data)
+    valid = np.zeros(len(values), bool)
+    valid[faces.ravel()] = True
+    return addon.core.classify_rough(values, valid), valid
+
+
+@check
+def classify_groups_and_colours(addon):
+    obj = add_shape(addon)
+    assert bpy.ops.mesh.roughness_classify() == {'FINISHED'}
+    rough, valid = core_classes(addon, obj)
+    assert 0 < rough.sum() < valid.sum()
+    assert (group_mask(obj, "rough") == rough).all()
+    assert (group_mask(obj, "smooth") == (valid & ~rough)).all()
+    me = obj.data
+    assert me.color_attributes.active_color.name == "roughness_classes"
+    col = np.empty(4 * len(me.vertices), np.float32)
+    me.attributes["roughness_classes"].data.foreach_get("color", col)
+    col = col.reshape(-1, 4)
+    assert (col[rough, 1] > col[rough, 2]).all() and (col[~rough, 2] > col[~rough, 1]).all()
+
+
+@check
+def noise_on_one_cluster_and_metrics(addon):
+    obj = add_shape(addon)
+    before, _ = arrays(obj.data)
+    assert bpy.ops.mesh.roughness_masking_noise(target='SMOOTH', seed=1) == {'FINISHED'}
+    copy = bpy.data.objects["Shape_noise_smooth"]
+    after, _ = arrays(copy.data)
+    rough, valid = core_classes(addon, obj)
+    moved = np.any(after != before, axis=1)
+    assert (moved == (valid & ~rough)).all()
+    a = 0.0015 * float(np.ptp(before, axis=0).max())
+    assert np.abs(after - before).max() <= a * (1 + 1e-5)
+    assert (arrays(obj.data)[0] == before).all()       # the original is left alone
+    s = bpy.context.scene.roughness
+    assert s.has_masking and s.last_masking_moved == (valid & ~rough).sum()
+    assert 0.0 < s.last_hausdorff_relative < 0.0015 and 0.0 < s.last_msdm2 < 1.0
+
+    select_only(obj)
+    assert bpy.ops.mesh.roughness_masking_noise(target='ROUGH', selection='EQUAL_COUNT') == {'FINISHED'}
+    moved = np.any(arrays(bpy.data.objects["Shape_noise_rough_equal"].data)[0] != before, axis=1)
+    assert moved.sum() == min(rough.sum(), (valid & ~rough).sum()) and not (moved & ~rough).any()
+
+
+@check
+def noise_in_place_and_undo(addon):
+    obj = add_shape(addon)
+    before, _ = arrays(obj.data)
+    bpy.ops.ed.undo_push(message="start")
+    assert bpy.ops.mesh.roughness_masking_noise('EXEC_DEFAULT', True, output='IN_PLACE') == {'FINISHED'}
+    assert np.any(arrays(bpy.data.objects["Shape"].data)[0] != before)
+    assert bpy.ops.ed.undo() == {'FINISHED'}
+    assert (arrays(bpy.data.objects["Shape"].data)[0] == before).all()
+
+
+@check
+def masking_effect_equal_count(addon):
+    masking = importlib.import_module(MODULE + ".operators.masking")
+    obj = add_shape(addon, n=24)
+    got = {}
+    for target in ('ROUGH', 'SMOOTH'):
+        got[target] = masking.apply_masking_noise(bpy.context, obj, target=target,
+                                                  selection='EQUAL_COUNT').distortion
+    assert got['ROUGH'].msdm2 < 0.6 * got['SMOOTH'].msdm2, got
+    ratio = got['ROUGH'].hausdorff_relative / got['SMOOTH'].hausdorff_relative
+    assert 0.5 < ratio < 2.0, ratio
+
+
+@check
+def demo_scene_renders_with_workbench(addon):
+    demo = importlib.import_module(MODULE + ".operators.demo")
+    add_shape(addon)
+    assert bpy.ops.mesh.roughness_masking_demo() == {'FINISHED'}
+    fig = bpy.data.scenes["Figure 7 - Shape"]
+    assert len([o for o in fig.objects if o.type == 'FONT']) >= 5
+    tmp = tempfile.mkdtemp()
+    try:
+        fig.render.resolution_x, fig.render.resolution_y = 600, 280
+        path = demo.render_scene(fig, os.path.join(tmp, "figure7.png"))
+        img = bpy.data.images.load(path)
+        w, h = img.size
+        px = np.empty(w * h * 4, np.float32)
+        img.pixels.foreach_get(px)
+        px = px.reshape(h, w, 4)[::-1, :, :3]
+        assert (w, h) == (600, 280)
+        top = px[: h // 8]                                  # the labels' band
+        assert (top.mean(axis=2) > 0.4).mean() > 0.01       # light text on the dark ground
+        left = px[:, : w // 3]
+        assert (left[..., 2] > left[..., 0] + 0.3).mean() > 0.1   # blue smooth class
+    finally:
+        shutil.rmtree(tmp, ignore_errors=True)
+
+
+@check
+def headless_demo_main_job(addon):
+    import json
+
+    job = importlib.import_module(MODULE + ".demo")
+    tmp = tempfile.mkdtemp()
+    try:
+        assert job.main(["--shape-n", "16", "--width", "500", "-o", tmp]) == 0
+        for name in ("figure7.png", "figure7_equal_count.png", "roughness.png", "masking.json",
+                     "roughness.npz"):
+            assert os.path.isfile(os.path.join(tmp, name)), name
+        with open(os.path.join(tmp, "masking.json")) as fh:
+            data = json.load(fh)
+        for variant in ("cluster", "equal_count"):
+            v = data["variants"][variant]
+            assert v["rough"]["msdm2"] < v["smooth"]["msdm2"], v
+        assert data["blender"].startswith(bpy.app.version_string.split()[0])
+    finally:
+        shutil.rmtree(tmp, ignore_errors=True)
+
+
 # -- main --------------------------------------------------------------------------
 
 
