@@ -553,3 +553,67 @@ def test_python_m_blender_addon_demo_runs(tmp_path):
     assert proc.returncode == 0, proc.stderr[-3000:]
     assert "figure7.png" in proc.stdout and (out / "figure7.png").is_file()
     assert (out / "masking.json").is_file()
+
+
+# -- the panel ----------------------------------------------------------------------------
+
+
+class FakeLayout:
+    """Records what a panel draws."""
+
+    def __init__(self, log):
+        self.log = log
+        self.use_property_split = False
+        self.use_property_decorate = True
+        self.enabled = True
+        self.alert = False
+        self.alignment = 'EXPAND'
+
+    def _child(self, *args, **kwargs):
+        return FakeLayout(self.log)
+
+    column = row = box = split = _child
+
+    def prop(self, data, name, **kwargs):
+        assert hasattr(data, name), name
+        self.log.append(("prop", name))
+
+    def operator(self, idname, **kwargs):
+        self.log.append(("operator", idname))
+
+    def label(self, text="", **kwargs):
+        self.log.append(("label", text))
+
+    def separator(self, **kwargs):
+        pass
+
+
+def draw_masking_panel():
+    from blender_addon.ui import panels
+
+    log = []
+    panels.VIEW3D_PT_roughness_masking.draw(type("P", (), {"layout": FakeLayout(log)})(), bpy.context)
+    return log
+
+
+def test_panel_draws_the_buttons_and_the_last_figures(clean):
+    obj, _ = add_shape()
+    log = draw_masking_panel()
+    for op in ("mesh.roughness_classify", "mesh.roughness_masking_noise",
+               "mesh.roughness_masking_demo"):
+        assert ("operator", op) in log
+    for prop in ("masking_target", "masking_amplitude_percent", "masking_seed",
+                 "masking_selection", "masking_output", "demo_variant"):
+        assert ("prop", prop) in log
+    assert not any("MSDM2" in t for kind, t in log if kind == "label")
+
+    assert noise_op(target='SMOOTH') == {'FINISHED'}
+    s = bpy.context.scene.roughness
+    labels = [t for kind, t in draw_masking_panel() if kind == "label"]
+    assert "MSDM2: %.3f" % s.last_msdm2 in labels
+    assert any(t.startswith("Hausdorff mean: %s" % demo.format_hausdorff(s.last_hausdorff_relative))
+               for t in labels)
+    select_only(obj)
+    assert bpy.ops.mesh.roughness_classify() == {'FINISHED'}
+    labels = [t for kind, t in draw_masking_panel() if kind == "label"]
+    assert any(t.startswith("Shape: %s rough (" % format(s.last_rough_count, ",")) for t in labels)
