@@ -221,7 +221,9 @@ class TriangleBVH:
     Triangles are sorted by the Morton code of their centroids and grouped
     ``leaf_size`` at a time; node ``j`` of a level covers nodes ``2j`` and
     ``2j + 1`` of the level below, up to a single root. The tree is implicit:
-    each level is a pair of (n, 3) box arrays.
+    each level is a pair of (n, 3) box arrays. Queries are exact (the
+    closest triangle, ties to the first found); see :meth:`_query_chunk`
+    for the search.
     """
 
     def __init__(self, vertices, faces, leaf_size: int = 8):
@@ -353,7 +355,7 @@ class TriangleBVH:
         return d2, slot, bary
 
     def closest(self, points, chunk: int = _QUERY_CHUNK) -> ClosestPoints:
-        """Closest point on the mesh of every query point (exact, see the class doc)."""
+        """Closest point on the mesh of every query point, vectorised in chunks of queries."""
         pts = np.ascontiguousarray(points, dtype=np.float64).reshape(-1, 3)
         if not np.isfinite(pts).all():
             raise ValueError("query points must be finite")
