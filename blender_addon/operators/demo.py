@@ -375,10 +375,10 @@ def build_figure7(context, obj, amplitude_percent=0.15, seed=0, variant='CLUSTER
              "green: rough, %s vertices (%.0f%%)\nblue: smooth, %s vertices" % (
                  format(classes.n_rough, ","), share, format(classes.n_smooth, ","))),
         Slot(copies['SMOOTH'], world_points(obj, vertices),
-             "Noise on smooth vertices (equal count)" if equal else "Noise on the smooth cluster",
+             "Noise on smooth, equal count" if equal else "Noise on the smooth cluster",
              _caption(results['SMOOTH'])),
         Slot(copies['ROUGH'], world_points(obj, vertices),
-             "Noise on rough vertices (equal count)" if equal else "Noise on the rough cluster",
+             "Noise on rough, equal count" if equal else "Noise on the rough cluster",
              _caption(results['ROUGH'])),
     ]
     cam, texts = layout_row(scene, slots, name, resolution_width, elevation_degrees)
