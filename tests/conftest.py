@@ -25,3 +25,25 @@ def shared_dir():
     if not os.path.isdir(SHARED_DIR):
         pytest.skip("shared data folder %s is absent" % SHARED_DIR)
     return SHARED_DIR
+
+
+# The bpy 4.2 module crashes (SIGSEGV) while Python shuts down once an
+# operator class has been registered, even a trivial one that is unregistered
+# again: the tests pass, then the process dies with exit code 139. 4.5 and 5.0
+# exit cleanly. Under 4.2 only, the test run ends with os._exit and the
+# session's own exit status, after pytest has printed and closed everything.
+_exit_status = []
+
+
+def pytest_sessionfinish(session, exitstatus):
+    _exit_status.append(int(exitstatus))
+
+
+@pytest.hookimpl(trylast=True)
+def pytest_unconfigure(config):
+    bpy = sys.modules.get("bpy")
+    version = getattr(getattr(bpy, "app", None), "version", None)
+    if version is not None and tuple(version[:2]) == (4, 2) and _exit_status:
+        sys.stdout.flush()
+        sys.stderr.flush()
+        os._exit(_exit_status[-1])
