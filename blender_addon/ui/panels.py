@@ -63,20 +63,24 @@ class VIEW3D_PT_roughness(RoughnessPanelMixin, Panel):
             return
         box = layout.box()
         col = box.column(align=True)
-        col.label(text="Last run: %d object%s, %s vertices, %.2f s" % (
+        # Short lines: the sidebar is narrow by default and cuts long labels.
+        col.label(text="%d object%s, %s vertices" % (
             settings.last_objects, "" if settings.last_objects == 1 else "s",
-            format(settings.last_vertices, ","), settings.last_seconds))
+            format(settings.last_vertices, ",")))
+        col.label(text="Time: %.2f s" % settings.last_seconds)
         col.label(text="Range: %.4g - %.4g" % (settings.last_min, settings.last_max))
         if settings.last_rough_share >= 0.0:
-            col.label(text="Rough cluster: %.1f%% of the vertices"
-                      % (100.0 * settings.last_rough_share))
+            col.label(text="Rough cluster: %.1f%%" % (100.0 * settings.last_rough_share))
         else:
             col.label(text="Rough cluster: not available")
-        col.label(text="Mean edge: %.2f%% of the box" % settings.last_mean_edge_percent)
+        col.label(text="Mean edge: %.2f%%" % settings.last_mean_edge_percent)
         if settings.last_mean_edge_percent > settings.last_epsilon_percent > 0.0:
             row = col.row()
             row.alert = True
-            row.label(text="Edges longer than epsilon: coarse mesh", icon='ERROR')
+            row.label(text="Edges longer than ε", icon='ERROR')
+            row = col.row()
+            row.alert = True
+            row.label(text="Subdivide, or raise ε")
 
 
 class VIEW3D_PT_roughness_advanced(RoughnessPanelMixin, Panel):
@@ -126,11 +130,11 @@ class VIEW3D_PT_roughness_masking(RoughnessPanelMixin, Panel):
         layout.operator(MESH_OT_roughness_classify.bl_idname, icon='GROUP_VERTEX')
         if settings.has_classes:
             n = max(settings.last_rough_count + settings.last_smooth_count, 1)
-            row = layout.row()
-            row.alignment = 'RIGHT'
-            row.label(text="%s: %s rough (%.1f%%), %s smooth" % (
-                settings.last_classes_object, format(settings.last_rough_count, ","),
-                100.0 * settings.last_rough_count / n, format(settings.last_smooth_count, ",")))
+            col = layout.box().column(align=True)
+            col.label(text=settings.last_classes_object)
+            col.label(text="Rough: %s (%.1f%%)" % (
+                format(settings.last_rough_count, ","), 100.0 * settings.last_rough_count / n))
+            col.label(text="Smooth: %s" % format(settings.last_smooth_count, ","))
 
         layout.separator()
         col = layout.column()
@@ -148,12 +152,11 @@ class VIEW3D_PT_roughness_masking(RoughnessPanelMixin, Panel):
             col.label(text="%s: noise on the %s" % (
                 settings.last_masking_object,
                 _TARGET_TEXT.get(settings.last_masking_target, settings.last_masking_target)))
-            col.label(text="%s vertices moved, %s%.3g%% of the box, %.2f s" % (
-                format(settings.last_masking_moved, ","), "\u00b1",
-                settings.last_masking_amplitude_percent, settings.last_masking_seconds))
+            col.label(text="%s vertices moved" % format(settings.last_masking_moved, ","))
+            col.label(text="Noise %s%.3g%%, %.2f s" % (
+                "\u00b1", settings.last_masking_amplitude_percent, settings.last_masking_seconds))
             if settings.last_masking_measured:
-                col.label(text="Hausdorff mean: %s of the box" %
-                          format_hausdorff(settings.last_hausdorff_relative))
+                col.label(text="Hausdorff mean / box: %s" % format_hausdorff(settings.last_hausdorff_relative))
                 col.label(text="MSDM2: %.3f" % settings.last_msdm2)
             else:
                 col.label(text="Distortion not measured")
@@ -166,12 +169,12 @@ class VIEW3D_PT_roughness_masking(RoughnessPanelMixin, Panel):
             box = layout.box()
             col = box.column(align=True)
             col.label(text="Scene: %s" % settings.last_demo_scene)
-            col.label(text="Smooth noised: Hausdorff %s, MSDM2 %.3f" % (
-                format_hausdorff(settings.last_demo_hausdorff_smooth),
-                settings.last_demo_msdm2_smooth))
-            col.label(text="Rough noised: Hausdorff %s, MSDM2 %.3f" % (
-                format_hausdorff(settings.last_demo_hausdorff_rough),
-                settings.last_demo_msdm2_rough))
+            col.label(text="Noise on smooth:")
+            col.label(text="  Hausdorff %s, MSDM2 %.3f" % (
+                format_hausdorff(settings.last_demo_hausdorff_smooth), settings.last_demo_msdm2_smooth))
+            col.label(text="Noise on rough:")
+            col.label(text="  Hausdorff %s, MSDM2 %.3f" % (
+                format_hausdorff(settings.last_demo_hausdorff_rough), settings.last_demo_msdm2_rough))
 
 
 classes = (VIEW3D_PT_roughness, VIEW3D_PT_roughness_advanced, VIEW3D_PT_roughness_masking)

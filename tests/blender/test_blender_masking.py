@@ -611,9 +611,10 @@ def test_panel_draws_the_buttons_and_the_last_figures(clean):
     s = bpy.context.scene.roughness
     labels = [t for kind, t in draw_masking_panel() if kind == "label"]
     assert "MSDM2: %.3f" % s.last_msdm2 in labels
-    assert any(t.startswith("Hausdorff mean: %s" % demo.format_hausdorff(s.last_hausdorff_relative))
-               for t in labels)
+    assert "Hausdorff mean / box: %s" % demo.format_hausdorff(s.last_hausdorff_relative) in labels
     select_only(obj)
     assert bpy.ops.mesh.roughness_classify() == {'FINISHED'}
     labels = [t for kind, t in draw_masking_panel() if kind == "label"]
-    assert any(t.startswith("Shape: %s rough (" % format(s.last_rough_count, ",")) for t in labels)
+    assert "Shape" in labels
+    assert any(t.startswith("Rough: %s (" % format(s.last_rough_count, ",")) for t in labels)
+    assert "Smooth: %s" % format(s.last_smooth_count, ",") in labels
