@@ -27,6 +27,7 @@ from typing import Callable, Iterator, Optional, Tuple
 import numpy as np
 
 from .mesh import maxdim as bbox_maxdim, validate_mesh
+from .zorder import ZOrder, morton_order
 
 __all__ = [
     "ClosestPoints",
@@ -161,33 +162,6 @@ def _closest_on_edges(p, a, b, c):
 # ---------------------------------------------------------------------------
 
 
-def _spread_bits(x):
-    """Insert two zero bits between the low 21 bits of ``x`` (Morton encoding)."""
-    x = x.astype(np.uint64) & np.uint64(0x1FFFFF)
-    for shift, mask in ((32, 0x1F00000000FFFF), (16, 0x1F0000FF0000FF), (8, 0x100F00F00F00F00F),
-                        (4, 0x10C30C30C30C30C3), (2, 0x1249249249249249)):
-        x = (x | (x << np.uint64(shift))) & np.uint64(mask)
-    return x
-
-
-class _Morton:
-    """Morton (Z-order) codes on a 2^21 grid over the bounding cube of some points."""
-
-    def __init__(self, points):
-        self.lo = points.min(axis=0)
-        span = float((points.max(axis=0) - self.lo).max())
-        self.scale = (2**21 - 1) / span if span > 0 else 0.0
-
-    def codes(self, points):
-        q = np.clip(np.floor((points - self.lo) * self.scale), 0, 2**21 - 1).astype(np.int64)
-        one, two = np.uint64(1), np.uint64(2)
-        return _spread_bits(q[:, 0]) | (_spread_bits(q[:, 1]) << one) | (_spread_bits(q[:, 2]) << two)
-
-
-def _morton_order(points):
-    return np.argsort(_Morton(points).codes(points), kind="stable")
-
-
 def _box_dist2(p, lo, hi):
     """Squared distance from points to axis-aligned boxes (0 inside)."""
     g = np.maximum(np.maximum(lo - p, p - hi), 0.0)
@@ -231,7 +205,7 @@ class TriangleBVH:
         self.vertices = v
         self.faces = f
         centroids = v[f].mean(axis=1)
-        self._morton = _Morton(centroids)
+        self._morton = ZOrder(centroids)
         codes = self._morton.codes(centroids)
         order = np.argsort(codes, kind="stable")
         self._codes = codes[order]
@@ -365,7 +339,7 @@ class TriangleBVH:
         bary = np.empty((nq, 3))
         # Morton-sorted queries make neighbouring queries share nodes and
         # cache lines; the answers go back to the caller's order.
-        order = _morton_order(pts) if nq > 1 else np.arange(nq)
+        order = morton_order(pts) if nq > 1 else np.arange(nq)
         for start in range(0, nq, chunk):
             idx = order[start:start + chunk]
             d2[idx], slot[idx], bary[idx] = self._query_chunk(pts[idx])

@@ -25,8 +25,10 @@ from typing import Callable, Iterator, Optional
 import numpy as np
 
 from .mesh import MeshTopology
+from .zorder import morton_order
 
-# Entries of a chunk's (sources x box vertices) int32 stamp matrix: 64 MB.
+# Entries of a chunk's (sources x box vertices) matrices: 4 MB of "seen" bytes
+# and 16 MB of int32 claims, whatever the size of the mesh.
 STAMP_BUDGET = 1 << 22
 # Sources searched together: large enough that numpy's per-call cost vanishes.
 CHUNK_SOURCES = 4096
@@ -74,23 +76,6 @@ def split_axes(positions):
     return tuple(np.ascontiguousarray(p[:, c]) for c in range(3))
 
 
-def morton_order(x, y, z):
-    """Indices that sort points along a Z-order curve (10 bits per axis).
-
-    Consecutive sources in this order are close in space, so a chunk of
-    them has a small bounding box and touches few vertices.
-    """
-    pts = np.stack([x, y, z], axis=1)
-    lo = pts.min(axis=0)
-    span = max(float((pts.max(axis=0) - lo).max()), 1e-300)
-    q = np.clip(((pts - lo) / span * 1023.0).astype(np.int64), 0, 1023)
-    code = np.zeros(len(pts), dtype=np.int64)
-    for bit in range(10):
-        for axis in range(3):
-            code |= ((q[:, axis] >> bit) & 1) << (3 * bit + axis)
-    return np.argsort(code, kind="stable")
-
-
 def sphere_crossing(ux, uy, uz, wx, wy, wz, r2):
     """Parameter ``t`` in (0, 1] where ``u + t w`` meets the sphere of radius ``r``.
 
@@ -134,7 +119,9 @@ def iter_local_windows(
         sources = np.arange(n, dtype=np.int64)
     sources = np.asarray(sources, dtype=np.int64)
     if len(sources) > 1:
-        sources = sources[morton_order(*(c[sources] for c in xyz))]
+        # Consecutive sources in Z-order are close in space: a chunk of them
+        # has a small box and touches few vertices.
+        sources = sources[morton_order(np.stack([c[sources] for c in xyz], axis=1))]
     r = float(radius)
     index = _SlabIndex(xyz)
     size = chunk_size or CHUNK_SOURCES

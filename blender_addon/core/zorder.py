@@ -1,0 +1,35 @@
+"""Z-order (Morton) codes: points that are close in space get close codes.
+
+Sorting by them makes chunks of sources spatially compact (the window
+search) and orders the triangles of the closest-point tree (distance).
+"""
+
+import numpy as np
+
+
+def _spread_bits(x):
+    """Insert two zero bits between the low 21 bits of ``x`` (Morton encoding)."""
+    x = x.astype(np.uint64) & np.uint64(0x1FFFFF)
+    for shift, mask in ((32, 0x1F00000000FFFF), (16, 0x1F0000FF0000FF), (8, 0x100F00F00F00F00F),
+                        (4, 0x10C30C30C30C30C3), (2, 0x1249249249249249)):
+        x = (x | (x << np.uint64(shift))) & np.uint64(mask)
+    return x
+
+
+class ZOrder:
+    """Morton (Z-order) codes on a 2^21 grid over the bounding cube of some points."""
+
+    def __init__(self, points):
+        self.lo = points.min(axis=0)
+        span = float((points.max(axis=0) - self.lo).max())
+        self.scale = (2**21 - 1) / span if span > 0 else 0.0
+
+    def codes(self, points):
+        q = np.clip(np.floor((points - self.lo) * self.scale), 0, 2**21 - 1).astype(np.int64)
+        one, two = np.uint64(1), np.uint64(2)
+        return _spread_bits(q[:, 0]) | (_spread_bits(q[:, 1]) << one) | (_spread_bits(q[:, 2]) << two)
+
+
+def morton_order(points):
+    """Indices that sort ``points`` (N, 3) along the Z-order curve."""
+    return np.argsort(ZOrder(points).codes(points), kind="stable")
