@@ -456,14 +456,9 @@ distortions (Hausdorff mean, MSDM2), labels, camera and light"""
 
     @classmethod
     def poll(cls, context):
-        if context.mode != 'OBJECT':
-            cls.poll_message_set("Works in Object mode")
+        if not masking.poll_active_mesh(cls, context):
             return False
-        obj = context.active_object
-        if obj is None or obj.type != 'MESH':
-            cls.poll_message_set("Make a mesh object active")
-            return False
-        if obj.get(FIGURE_PROPERTY):
+        if context.active_object.get(FIGURE_PROPERTY):
             cls.poll_message_set("This object belongs to a figure: use the original")
             return False
         return True

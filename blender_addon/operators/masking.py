@@ -136,6 +136,18 @@ class NoiseResult:
         return out
 
 
+def poll_active_mesh(cls, context):
+    """The operators that work on the active mesh object, in Object mode."""
+    if context.mode != 'OBJECT':
+        cls.poll_message_set("Works in Object mode")
+        return False
+    obj = context.active_object
+    if obj is None or obj.type != 'MESH':
+        cls.poll_message_set("Make a mesh object active")
+        return False
+    return True
+
+
 def copy_name(source_name, target, selection):
     name = "%s_noise_%s" % (source_name, target.lower())
     if selection == 'EQUAL_COUNT' and target != 'ALL':
@@ -304,14 +316,7 @@ measure the distortion against the original (Hausdorff mean distance, MSDM2)"""
 
     @classmethod
     def poll(cls, context):
-        if context.mode != 'OBJECT':
-            cls.poll_message_set("Works in Object mode")
-            return False
-        obj = context.active_object
-        if obj is None or obj.type != 'MESH':
-            cls.poll_message_set("Make a mesh object active")
-            return False
-        return True
+        return poll_active_mesh(cls, context)
 
     #: Operator property -> Scene setting, for :meth:`invoke`.
     SETTINGS = (("target", "masking_target"), ("amplitude_percent", "masking_amplitude_percent"),
