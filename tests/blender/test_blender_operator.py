@@ -545,34 +545,7 @@ def test_use_modifiers_in_edit_mode(clean):
 # -- the panel -------------------------------------------------------------------
 
 
-class FakeLayout:
-    """Records what a panel draws; enough of UILayout for our panels."""
-
-    def __init__(self, log):
-        self.log = log
-        self.use_property_split = False
-        self.use_property_decorate = True
-        self.enabled = True
-        self.alert = False
-        self.alignment = 'EXPAND'
-
-    def _child(self, *args, **kwargs):
-        return FakeLayout(self.log)
-
-    column = row = box = split = _child
-
-    def prop(self, data, name, **kwargs):
-        assert hasattr(data, name), name
-        self.log.append(("prop", name))
-
-    def operator(self, idname, **kwargs):
-        self.log.append(("operator", idname))
-
-    def label(self, text="", **kwargs):
-        self.log.append(("label", text))
-
-    def separator(self, **kwargs):
-        pass
+from panel_fakes import FakeLayout  # noqa: E402
 
 
 def draw_panel(panel_cls):
