@@ -613,7 +613,7 @@ def _window_moments(points, faces, x_curv, y_curv, windows):
     on the sphere, at distance ``h``.
     """
     from .mesh import MeshTopology
-    from .windows import iter_local_windows
+    from .windows import edge_point_values, iter_local_windows
 
     n = len(points)
     topo = MeshTopology.build(n, faces)
@@ -628,10 +628,9 @@ def _window_moments(points, faces, x_curv, y_curv, windows):
             cx, cy = x[src], y[src]
             part = _moments(len(src), chunk.vert_src, w,
                             x[chunk.vert] - cx[chunk.vert_src], y[chunk.vert] - cy[chunk.vert_src])
-            t = chunk.ep_t
-            ex = (1.0 - t) * x[chunk.ep_a] + t * x[chunk.ep_b]
-            ey = (1.0 - t) * y[chunk.ep_a] + t * y[chunk.ep_b]
-            part += _moments(len(src), chunk.ep_src, np.full(len(t), w_edge),
+            ex = edge_point_values(chunk, x)
+            ey = edge_point_values(chunk, y)
+            part += _moments(len(src), chunk.ep_src, np.full(len(ex), w_edge),
                              ex - cx[chunk.ep_src], ey - cy[chunk.ep_src])
             sums[s][:, src] = part
     return sums

@@ -356,16 +356,23 @@ def local_window(topology: MeshTopology, positions, vertex: int, radius: float) 
     )
 
 
+def edge_point_values(chunk: WindowChunk, values: np.ndarray):
+    """``values`` known at the vertices, interpolated at the chunk's edge points.
+
+    The paper's eq. (2): ``f(e) = (1 - t) f(a) + t f(b)``.
+    """
+    t = chunk.ep_t
+    return (1.0 - t) * values[chunk.ep_a] + t * values[chunk.ep_b]
+
+
 def window_sums(chunk: WindowChunk, values: np.ndarray):
     """Sum and count of ``values`` over the members of the chunk's windows.
 
     Members are the window vertices and the edge points, whose value is
-    interpolated along the edge as in the paper's eq. (2):
-    ``f(e) = (1 - t) f(a) + t f(b)``.
+    interpolated along the edge (:func:`edge_point_values`).
     """
     s = len(chunk.sources)
-    t = chunk.ep_t
-    at_edge = (1.0 - t) * values[chunk.ep_a] + t * values[chunk.ep_b]
+    at_edge = edge_point_values(chunk, values)
     total = np.bincount(chunk.vert_src, weights=values[chunk.vert], minlength=s)
     total += np.bincount(chunk.ep_src, weights=at_edge, minlength=s)
     count = np.bincount(chunk.vert_src, minlength=s) + np.bincount(chunk.ep_src, minlength=s)
