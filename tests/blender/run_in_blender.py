@@ -34,6 +34,9 @@ HERE = os.path.dirname(os.path.abspath(__file__))
 ROOT = os.path.dirname(os.path.dirname(HERE))
 MODULE = "mesh_roughness"
 
+sys.path.insert(0, HERE)
+from blender_helpers import add_suzanne, select_only  # noqa: E402
+
 CHECKS = []
 
 
@@ -86,25 +89,6 @@ def reset():
     # read_homefile keeps the enabled add-ons (read_factory_settings would
     # reset the preferences and disable it).
     bpy.ops.wm.read_homefile(use_empty=True)
-
-
-def add_suzanne(name="Suzanne", subdivisions=0):
-    bpy.ops.mesh.primitive_monkey_add()
-    obj = bpy.context.active_object
-    obj.name = obj.data.name = name
-    if subdivisions:
-        mod = obj.modifiers.new("Subdivision", 'SUBSURF')
-        mod.levels = subdivisions
-        bpy.ops.object.modifier_apply(modifier=mod.name)
-    return obj
-
-
-def select_only(*objs):
-    for o in bpy.context.view_layer.objects:
-        o.select_set(False)
-    for o in objs:
-        o.select_set(True)
-    bpy.context.view_layer.objects.active = objs[0]
 
 
 def arrays(me):

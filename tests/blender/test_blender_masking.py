@@ -23,6 +23,7 @@ from blender_addon.core.distance import msdm2, surface_distance  # noqa: E402
 from blender_addon.core.masking import classify_rough, equal_count_masks, masking_noise  # noqa: E402
 from blender_addon.core.shapes import feature_shape  # noqa: E402
 from blender_addon.operators import classify, compute, demo, masking  # noqa: E402
+from blender_helpers import FakeLayout, select_only  # noqa: E402
 
 ROOT = os.path.dirname(os.path.dirname(os.path.dirname(os.path.abspath(__file__))))
 
@@ -35,14 +36,6 @@ def add_shape(name="Shape", n=20):
     obj = bridge.new_mesh_object(name, v, f, bpy.context.scene.collection)
     select_only(obj)
     return obj, noisy
-
-
-def select_only(*objs):
-    for o in bpy.context.view_layer.objects:
-        o.select_set(False)
-    for o in objs:
-        o.select_set(True)
-    bpy.context.view_layer.objects.active = objs[0] if objs else None
 
 
 def positions(obj):
@@ -558,7 +551,6 @@ def test_python_m_blender_addon_demo_runs(tmp_path):
 # -- the panel ----------------------------------------------------------------------------
 
 
-from panel_fakes import FakeLayout  # noqa: E402
 
 
 def draw_masking_panel():

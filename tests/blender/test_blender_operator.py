@@ -12,31 +12,12 @@ from blender_addon import bridge  # noqa: E402
 from blender_addon.core import compute_roughness  # noqa: E402
 from blender_addon.core.colormap import auto_range, roughness_colors  # noqa: E402
 from blender_addon.operators import compute  # noqa: E402
+from blender_helpers import FakeLayout, add_suzanne, select_only  # noqa: E402
 
 USER_ATTRIBUTES = ("roughness", "roughness_color")
 
 
 # -- helpers ------------------------------------------------------------------
-
-
-def add_suzanne(name="Suzanne", subdivisions=0):
-    bpy.ops.mesh.primitive_monkey_add()
-    obj = bpy.context.active_object
-    obj.name = name
-    obj.data.name = name
-    if subdivisions:
-        mod = obj.modifiers.new("Subdivision", 'SUBSURF')
-        mod.levels = subdivisions
-        bpy.ops.object.modifier_apply(modifier=mod.name)
-    return obj
-
-
-def select_only(*objs):
-    for o in bpy.context.view_layer.objects:
-        o.select_set(False)
-    for o in objs:
-        o.select_set(True)
-    bpy.context.view_layer.objects.active = objs[0] if objs else None
 
 
 def arrays(me):
@@ -545,7 +526,6 @@ def test_use_modifiers_in_edit_mode(clean):
 # -- the panel -------------------------------------------------------------------
 
 
-from panel_fakes import FakeLayout  # noqa: E402
 
 
 def draw_panel(panel_cls):
