@@ -18,7 +18,7 @@ from typing import Callable, Optional
 import numpy as np
 
 from .mesh import MeshTopology, dihedral_angles, maxdim as bbox_maxdim, validate_mesh
-from .windows import iter_local_windows
+from .windows import map_windows
 
 # Upper triangle of a symmetric 3x3 tensor, in the order the 6 columns are kept.
 _UPPER = ((0, 0), (0, 1), (0, 2), (1, 1), (1, 2), (2, 2))
@@ -41,21 +41,28 @@ def curvature_tensors(
     radius: float,
     progress: Optional[Callable[[float], None]] = None,
     dihedral: str = "angle",
+    workers=None,
 ):
     """The normal-cycle tensor ``T(v)`` of every vertex, as (N, 6) upper triangles."""
     positions = np.asarray(positions, dtype=np.float64)
     edge_t = edge_tensors(topology, positions, dihedral)
-    hedge = topology.halfedge_edge
-    out = np.zeros((topology.n_vertices, 6))
-    for chunk in iter_local_windows(topology, positions, radius, inside_edges=True, progress=progress):
-        s = len(chunk.sources)
-        # Whole edges are met twice (once from each end), clipped ones once.
-        src = np.concatenate([chunk.in_src, chunk.ep_src])
-        edge = hedge[np.concatenate([chunk.in_halfedge, chunk.ep_halfedge])]
-        weight = np.concatenate([np.full(len(chunk.in_src), 0.5), chunk.ep_t])
-        for c in range(6):
-            out[chunk.sources, c] = np.bincount(src, weights=weight * edge_t[edge, c], minlength=s)
+
+    out = map_windows(topology, positions, radius, _tensor_rows, 6, progress, workers,
+                      (edge_t,), inside_edges=True)
     out /= np.pi * float(radius) ** 2
+    return out
+
+
+def _tensor_rows(chunk, topology, edge_t):
+    s = len(chunk.sources)
+    hedge = topology.halfedge_edge
+    # Whole edges are met twice (once from each end), clipped ones once.
+    src = np.concatenate([chunk.in_src, chunk.ep_src])
+    edge = hedge[np.concatenate([chunk.in_halfedge, chunk.ep_halfedge])]
+    weight = np.concatenate([np.full(len(chunk.in_src), 0.5), chunk.ep_t])
+    out = np.zeros((s, 6))
+    for c in range(6):
+        out[:, c] = np.bincount(src, weights=weight * edge_t[edge, c], minlength=s)
     return out
 
 
@@ -78,12 +85,13 @@ def normal_cycle_curvature(
     maxdim: float,
     progress: Optional[Callable[[float], None]] = None,
     dihedral: str = "angle",
+    workers=None,
 ):
     """``C(v) = (|k1| + |k2|) / 2 * D`` with the window radius ``radius`` in model units.
 
     ``dihedral`` is the convention of :func:`~.mesh.dihedral_angles`.
     """
-    tensors = curvature_tensors(topology, positions, radius, progress, dihedral)
+    tensors = curvature_tensors(topology, positions, radius, progress, dihedral, workers)
     k1, k2 = principal_curvatures(tensors)
     return (np.abs(k1) + np.abs(k2)) * (0.5 * maxdim)
 

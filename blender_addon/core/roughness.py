@@ -21,6 +21,7 @@ from .curvature import normal_cycle_curvature
 from .mesh import (DIHEDRAL_CONVENTIONS, MeshError, MeshTopology, maxdim as bbox_maxdim, mean_edge_length,
                    validate_mesh)
 from .smoothing import TAUBIN_LAMBDA, TAUBIN_MU, adaptive_smoothing
+from .parallel import WorkerPool, resolve_workers
 from .windows import average_curvature, search_seconds
 
 # Relative radii beyond this are not a local measure any more.
@@ -104,6 +105,7 @@ def compute_roughness(
     progress: Optional[Callable[[float, str], Optional[bool]]] = None,
     topology: Optional[MeshTopology] = None,
     dihedral: str = "angle",
+    workers: Optional[int] = None,
 ) -> RoughnessResult:
     """Roughness map ``R`` of a triangle mesh (paper §5).
 
@@ -114,6 +116,9 @@ def compute_roughness(
     it returns ``False`` the computation stops with
     :class:`ComputationCancelled`. ``dihedral="mepp2"`` takes the dihedral
     angles as Lavoué's MEPP2 does (see :func:`~.mesh.dihedral_angles`).
+    ``workers`` processes share the window searches (default: one per core
+    outside Blender's user interface; see :mod:`~.parallel`); the result does
+    not depend on it.
     """
     try:
         v, f = validate_mesh(vertices, faces)
@@ -125,6 +130,13 @@ def compute_roughness(
         raise RoughnessError(f"iterations must be an integer, got {iterations!r}") from None
     if not 0 <= iterations <= MAX_ITERATIONS:
         raise RoughnessError(f"iterations must be between 0 and {MAX_ITERATIONS}, got {iterations}")
+    if workers is not None:
+        try:
+            workers = int(workers)
+        except (TypeError, ValueError):
+            raise RoughnessError(f"workers must be an integer, got {workers!r}") from None
+        if workers < 1:
+            raise RoughnessError(f"workers must be at least 1, got {workers}")
     if dihedral not in DIHEDRAL_CONVENTIONS:
         raise RoughnessError(f"dihedral convention must be one of {DIHEDRAL_CONVENTIONS}, got {dihedral!r}")
     topo = topology or MeshTopology.build(len(v), f)
@@ -159,17 +171,25 @@ def compute_roughness(
         timings[name] = time.perf_counter() - t0
         return out
 
+    count = resolve_workers(workers, len(v))
+    # One pool serves all the searches: each process pays its start-up once.
+    pool = WorkerPool(topo, v, count) if count > 1 else 1
     searched = search_seconds()
-    smooth = timed("smoothing", lambda p: adaptive_smoothing(
-        topo, v, eps, iterations, TAUBIN_LAMBDA, TAUBIN_MU, p))
-    # C is made dimensionless with D; with absolute radii D would make it
-    # depend on the orientation (the axis-aligned box turns), so it is then
-    # measured against one scene unit instead and every rigid motion keeps it.
-    scale = 1.0 if absolute else d
-    curv = timed("curvature", lambda p: normal_cycle_curvature(topo, v, rho, scale, p, dihedral))
-    curv_s = timed("curvature_smoothed", lambda p: normal_cycle_curvature(topo, smooth, rho, scale, p, dihedral))
-    ac = timed("average", lambda p: average_curvature(topo, v, curv, 2 * eps, p))
-    ac_s = timed("average_smoothed", lambda p: average_curvature(topo, smooth, curv_s, 2 * eps, p))
+    try:
+        smooth = timed("smoothing", lambda p: adaptive_smoothing(
+            topo, v, eps, iterations, TAUBIN_LAMBDA, TAUBIN_MU, p, pool))
+        # C is made dimensionless with D; with absolute radii D would make it
+        # depend on the orientation (the axis-aligned box turns), so it is then
+        # measured against one scene unit instead and every rigid motion keeps it.
+        scale = 1.0 if absolute else d
+        curv = timed("curvature", lambda p: normal_cycle_curvature(topo, v, rho, scale, p, dihedral, pool))
+        curv_s = timed("curvature_smoothed",
+                       lambda p: normal_cycle_curvature(topo, smooth, rho, scale, p, dihedral, pool))
+        ac = timed("average", lambda p: average_curvature(topo, v, curv, 2 * eps, p, pool))
+        ac_s = timed("average_smoothed", lambda p: average_curvature(topo, smooth, curv_s, 2 * eps, p, pool))
+    finally:
+        if count > 1:
+            pool.close()
 
     timings["windows"] = search_seconds() - searched
     rough = np.maximum(ac - ac_s, 0.0)

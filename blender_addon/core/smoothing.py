@@ -18,7 +18,7 @@ from typing import Callable, Optional
 import numpy as np
 
 from .mesh import MeshTopology
-from .windows import iter_local_windows
+from .windows import map_windows
 
 TAUBIN_LAMBDA = 0.6307
 TAUBIN_MU = -0.6732
@@ -29,21 +29,25 @@ def edge_point_umbrella(
     positions,
     epsilon: float,
     progress: Optional[Callable[[float], None]] = None,
+    workers=None,
 ):
     """``s(v)``: the mean of ``e_i - p_v`` over the edge points of ``W(v, epsilon)``.
 
     A vertex whose window has no edge point (a small component wholly
     inside the ball) gets ``s = 0`` and so does not move.
     """
-    out = np.zeros((topology.n_vertices, 3))
-    for chunk in iter_local_windows(topology, positions, epsilon, edge_vectors=True, progress=progress):
-        s = len(chunk.sources)
-        count = np.bincount(chunk.ep_src, minlength=s)
-        has = count > 0
-        for c in range(3):
-            total = np.bincount(chunk.ep_src, weights=chunk.ep_vec[:, c], minlength=s)
-            out[chunk.sources[has], c] = total[has] / count[has]
-    return out
+
+    return map_windows(topology, positions, epsilon, _umbrella_rows, 3, progress, workers, edge_vectors=True)
+
+
+def _umbrella_rows(chunk, topology):
+    count = np.bincount(chunk.ep_src, minlength=len(chunk.sources))
+    total = np.zeros((len(count), 3))
+    for c in range(3):
+        total[:, c] = np.bincount(chunk.ep_src, weights=chunk.ep_vec[:, c], minlength=len(count))
+    has = count > 0
+    total[has] /= count[has, None]
+    return total
 
 
 def adaptive_smoothing(
@@ -54,6 +58,7 @@ def adaptive_smoothing(
     lam: float = TAUBIN_LAMBDA,
     mu: float = TAUBIN_MU,
     progress: Optional[Callable[[float], None]] = None,
+    workers=None,
 ):
     """Smoothed copy of ``positions`` after ``iterations`` Taubin steps at scale ``epsilon``.
 
@@ -67,7 +72,7 @@ def adaptive_smoothing(
         sub = None
         if progress is not None:
             sub = lambda f, k=k: progress((k + f) / steps)  # noqa: E731
-        p += factor * edge_point_umbrella(topology, p, epsilon, sub)
+        p += factor * edge_point_umbrella(topology, p, epsilon, sub, workers)
     return p
 
 

@@ -25,6 +25,7 @@ from typing import Callable, Iterator, Optional
 import numpy as np
 
 from .mesh import MeshTopology
+from .parallel import map_vertices
 from .zorder import morton_order
 
 # Entries of a chunk's (sources x box vertices) matrices: 4 MB of "seen" bytes
@@ -379,17 +380,47 @@ def window_sums(chunk: WindowChunk, values: np.ndarray):
     return total, count
 
 
+def _window_task(topology, sources, out, report, positions, radius, reduce, reduce_args, options):
+    for chunk in iter_local_windows(topology, positions, radius, sources, progress=report, **options):
+        out[chunk.sources] = reduce(chunk, topology, *reduce_args)
+
+
+def map_windows(
+    topology: MeshTopology,
+    positions,
+    radius: float,
+    reduce: Callable[..., np.ndarray],
+    width: int,
+    progress: Optional[Callable[[float], None]] = None,
+    workers=None,
+    reduce_args: tuple = (),
+    **window_options,
+) -> np.ndarray:
+    """(N, width) rows: ``reduce(chunk, topology, *reduce_args)`` gives the rows of ``chunk.sources``.
+
+    The sources are shared among ``workers`` processes (a count or a
+    :class:`~.parallel.WorkerPool`), so ``reduce`` must be a module-level
+    function; the rows do not depend on the workers.
+    """
+    positions = np.ascontiguousarray(positions, dtype=np.float64)
+    return map_vertices(_window_task, topology, positions, width, progress, workers,
+                        positions=positions, radius=float(radius), reduce=reduce,
+                        reduce_args=tuple(reduce_args), options=window_options)
+
+
+def _mean_rows(chunk, topology, values):
+    total, count = window_sums(chunk, values)
+    return (total / count)[:, None]
+
+
 def average_curvature(
     topology: MeshTopology,
     positions,
     curvature,
     radius: float,
     progress: Optional[Callable[[float], None]] = None,
+    workers=None,
 ):
     """``AC(v)``: the mean of ``C`` over all members of ``W(v, radius)`` (spec §4.3)."""
     values = np.asarray(curvature, dtype=np.float64)
-    out = np.empty(topology.n_vertices)
-    for chunk in iter_local_windows(topology, positions, radius, progress=progress):
-        total, count = window_sums(chunk, values)
-        out[chunk.sources] = total / count
-    return out
+    return map_windows(topology, positions, radius, _mean_rows, 1, progress, workers, (values,))[:, 0]
