@@ -107,7 +107,8 @@ class WorkerPool:
     """``count`` processes (this one and ``count - 1`` forked children) for one mesh.
 
     :meth:`map` runs a task over every vertex of the mesh and returns its
-    rows. Use it as a context manager, or call :meth:`close`: children that
+    rows. Each process gets its sources in Z-order (``parts``); with
+    ``count=1`` nothing is forked and the pool only keeps that order. Use it as a context manager, or call :meth:`close`: children that
     outlive it are killed.
     """
 
@@ -244,6 +245,8 @@ def map_vertices(task: Task, topology, layout, width: int, progress=None, worker
                  **arguments) -> np.ndarray:
     """(N, width) rows of ``task(topology, sources, out, report, **arguments)``.
 
+    ``sources`` come in Z-order; ``out`` is written at their rows only.
+
     ``workers`` is a :class:`WorkerPool`, a process count, or ``None`` for
     the default (:func:`default_workers`); a count above 1 forks a pool for
     this call only, dealing the vertices by their ``layout`` positions.
@@ -251,9 +254,5 @@ def map_vertices(task: Task, topology, layout, width: int, progress=None, worker
     if isinstance(workers, WorkerPool):
         return workers.map(task, width, progress, **arguments)
     count = resolve_workers(workers, topology.n_vertices)
-    if count == 1:
-        out = np.zeros((topology.n_vertices, width))
-        task(topology, np.arange(topology.n_vertices, dtype=np.int64), out, progress, **arguments)
-        return out
     with WorkerPool(topology, layout, count) as pool:
         return pool.map(task, width, progress, **arguments)

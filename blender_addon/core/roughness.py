@@ -171,9 +171,9 @@ def compute_roughness(
         timings[name] = time.perf_counter() - t0
         return out
 
-    count = resolve_workers(workers, len(v))
-    # One pool serves all the searches: each process pays its start-up once.
-    pool = WorkerPool(topo, v, count) if count > 1 else 1
+    # One pool serves all the searches: each process pays its start-up once,
+    # and the Z-order of the sources is found once.
+    pool = WorkerPool(topo, v, resolve_workers(workers, len(v)))
     searched = search_seconds()
     try:
         smooth = timed("smoothing", lambda p: adaptive_smoothing(
@@ -188,8 +188,7 @@ def compute_roughness(
         ac = timed("average", lambda p: average_curvature(topo, v, curv, 2 * eps, p, pool))
         ac_s = timed("average_smoothed", lambda p: average_curvature(topo, smooth, curv_s, 2 * eps, p, pool))
     finally:
-        if count > 1:
-            pool.close()
+        pool.close()
 
     timings["windows"] = search_seconds() - searched
     rough = np.maximum(ac - ac_s, 0.0)

@@ -37,7 +37,8 @@ def edge_point_umbrella(
     inside the ball) gets ``s = 0`` and so does not move.
     """
 
-    return map_windows(topology, positions, epsilon, _umbrella_rows, 3, progress, workers, edge_vectors=True)
+    return map_windows(topology, positions, epsilon, _umbrella_rows, 3, progress, workers,
+                       edge_vectors=True, members=False, edge_ends=False)
 
 
 def _umbrella_rows(chunk, topology):

@@ -31,8 +31,9 @@ from .zorder import morton_order
 # Entries of a chunk's (sources x box vertices) matrices: 4 MB of "seen" bytes
 # and 16 MB of int32 claims, whatever the size of the mesh.
 STAMP_BUDGET = 1 << 22
-# Sources searched together: large enough that numpy's per-call cost vanishes.
-CHUNK_SOURCES = 4096
+# Sources searched together: large enough that numpy's per-call cost vanishes,
+# small enough that their box rarely needs splitting to fit STAMP_BUDGET.
+CHUNK_SOURCES = 1024
 # Worker threads for the chunks (ROUGHNESS_THREADS); one unless measured faster.
 THREADS = int(os.environ.get("ROUGHNESS_THREADS", 1))
 
@@ -105,13 +106,20 @@ def iter_local_windows(
     *,
     edge_vectors: bool = False,
     inside_edges: bool = False,
+    members: bool = True,
+    edge_ends: bool = True,
+    ordered: bool = False,
     chunk_size: Optional[int] = None,
     progress: Optional[Callable[[float], None]] = None,
 ) -> Iterator[WindowChunk]:
     """Yield the windows ``W(v, radius)`` of ``sources`` (default: all), chunk by chunk.
 
-    Chunks follow a Z-order of the sources; ``chunk.sources`` says which
-    ones each chunk holds.
+    Chunks follow a Z-order of the sources (or their given order, with
+    ``ordered=True``); ``chunk.sources`` says which ones each chunk holds.
+    ``members=False`` leaves out the window vertices and ``edge_ends=False``
+    the edges of the edge points (their ``ep_a``, ``ep_b``, ``ep_t``,
+    ``ep_halfedge`` are then empty): a caller that needs only the edge-point
+    vectors saves their cost.
     """
     n = topology.n_vertices
     # One contiguous array per axis: 1-D gathers are several times faster than row gathers.
@@ -119,7 +127,7 @@ def iter_local_windows(
     if sources is None:
         sources = np.arange(n, dtype=np.int64)
     sources = np.asarray(sources, dtype=np.int64)
-    if len(sources) > 1:
+    if len(sources) > 1 and not ordered:
         # Consecutive sources in Z-order are close in space: a chunk of them
         # has a small box and touches few vertices.
         sources = sources[morton_order(np.stack([c[sources] for c in xyz], axis=1))]
@@ -132,29 +140,38 @@ def iter_local_windows(
     workers = max(1, min(THREADS, len(starts)))
     scratches = queue.SimpleQueue()
     for _ in range(workers):
-        scratches.put(_Scratch(n))
+        scratches.put(_take_scratch(n))
 
     def run(start):
         scratch = scratches.get()
         t0 = time.perf_counter()
-        try:
-            return [_bfs_chunk(xyz, topology.indptr, topology.indices, degree, src, box, r, scratch,
-                               edge_vectors, inside_edges)
-                    for src, box in _fit_chunks(index, sources[start : start + size], r)]
-        finally:
-            with _search_lock:
-                _search_seconds[0] += time.perf_counter() - t0
-            scratches.put(scratch)
+        done = [_bfs_chunk(xyz, topology.indptr, topology.indices, degree, src, box, r, scratch,
+                           edge_vectors, inside_edges, members, edge_ends)
+                for src, box in _fit_chunks(index, sources[start : start + size], r)]
+        # Only a chunk that ran to its end leaves the scratch zero: after an
+        # error the scratch is dropped, never reused.
+        scratches.put(scratch)
+        with _search_lock:
+            _search_seconds[0] += time.perf_counter() - t0
+        return done
 
     def report(start):
         if progress is not None:
             progress(min(start + size, total) / max(total, 1))
 
-    if workers == 1:
-        for start in starts:
-            yield from run(start)
-            report(start)
-        return
+    try:
+        if workers == 1:
+            for start in starts:
+                yield from run(start)
+                report(start)
+            return
+        yield from _run_threaded(starts, run, report, workers)
+    finally:
+        while not scratches.empty():
+            _give_scratch(scratches.get())
+
+
+def _run_threaded(starts, run, report, workers):
     # numpy releases the GIL in its loops, so chunks run in parallel threads;
     # results are yielded in order, with a bounded number in flight.
     with ThreadPoolExecutor(max_workers=workers) as pool:
@@ -171,17 +188,36 @@ def iter_local_windows(
             report(first)
 
 
+_scratch_cache = []
+
+
+def _take_scratch(n):
+    """A zeroed scratch for ``n`` vertices, reused across searches when one is free."""
+    with _search_lock:
+        for i, scratch in enumerate(_scratch_cache):
+            if len(scratch.local) == n:
+                return _scratch_cache.pop(i)
+    return _Scratch(n)
+
+
+def _give_scratch(scratch):
+    # Kept for the next search: its pages are already mapped. Two at most (threads aside).
+    with _search_lock:
+        _scratch_cache.insert(0, scratch)
+        del _scratch_cache[2:]
+
+
 class _Scratch:
     """Per-thread buffers, kept zero between chunks (fresh ones would pay page faults).
 
-    ``local`` maps a global vertex to its column in the chunk's box, or -1.
-    ``seen`` (one byte) and ``claim`` (int32) are (sources x (box + 1))
+    ``local`` maps a global vertex to its column in the chunk's box (from 1),
+    or 0. ``seen`` (one byte) and ``claim`` (int32) are (sources x (box + 1))
     matrices; column 0 stands for every vertex outside the box, which is
     never inside a ball and so never written.
     """
 
     def __init__(self, n):
-        self.local = np.full(n, -1, dtype=np.int64)
+        self.local = np.zeros(n, dtype=np.int64)
         self.seen = np.zeros(STAMP_BUDGET + 1, dtype=np.uint8)
         self.claim = np.zeros(STAMP_BUDGET + 1, dtype=np.int32)
 
@@ -224,88 +260,130 @@ def _fit_chunks(index, src, r):
     yield from _fit_chunks(index, src[half:], r)
 
 
-def _bfs_chunk(xyz, indptr, indices, degree, src, box, r, scratch, edge_vectors, inside_edges):
+def _bfs_chunk(xyz, indptr, indices, degree, src, box, r, scratch, edge_vectors, inside_edges,
+               members=True, edge_ends=True):
+    """The windows of the sources ``src``, whose balls all lie in ``box``.
+
+    One BFS level at a time over (source, vertex) pairs: each frontier pair
+    expands to all the half-edges of its vertex. An expansion onto a vertex
+    already in that source's window is an inside edge; one onto a vertex out
+    of the ball gives an edge point; one onto a new vertex in the ball adds it
+    to the window, once, whichever frontier pair reached it.
+    """
     x, y, z = xyz
+    take = np.take
     r2 = r * r
     s_count = len(src)
     # Every window vertex lies in the ball, so in the sources' box grown by r:
-    # the matrices need a column for those vertices only.
+    # the matrices need a column for those vertices only. Column 0 stands for
+    # every vertex outside the box (never in a ball, never written).
     cols = len(box) + 1
     local = scratch.local
-    local[box] = np.arange(cols - 1)
+    local[box] = np.arange(1, cols)
     seen, claim = scratch.matrices(s_count * cols)
 
-    sx, sy, sz = x[src], y[src], z[src]
+    sx, sy, sz = take(x, src), take(y, src), take(z, src)
     fr_s = np.arange(s_count, dtype=np.int64)
-    fr_v = src.copy()
+    fr_v = src
     fr_u = (np.zeros(s_count), np.zeros(s_count), np.zeros(s_count))
-    seen[fr_s * cols + local[fr_v] + 1] = 1
+    fr_d2 = np.zeros(s_count)
+    keys = [fr_s * cols + take(local, src)]
+    seen[keys[0]] = 1
 
-    vert_src, vert = [fr_s], [fr_v]
+    vert_src, vert = ([fr_s], [fr_v]) if members else ([], [])
     ep = {k: [] for k in ("src", "a", "b", "t", "he", "vx", "vy", "vz")}
     in_src, in_he = [], []
+    first = True
     while len(fr_v):
-        deg = degree[fr_v]
+        deg = take(degree, fr_v)
         ends = np.cumsum(deg)
         total = int(ends[-1])
         if total == 0:
             break
         rep = np.repeat(np.arange(len(fr_v)), deg)
-        he = np.arange(total, dtype=np.int64) - np.repeat(ends - deg - indptr[fr_v], deg)
-        s = fr_s[rep]
-        b = indices[he]
-        key = s * cols + 1
-        key += local[b]
-        # Expansions onto vertices already in the window are inside edges and nothing more.
-        known = seen[key].view(bool)
-        if inside_edges:
-            in_src.append(s[known])
-            in_he.append(he[known])
-        new = np.flatnonzero(~known)
-        rep, s, b, he, key = rep[new], s[new], b[new], he[new], key[new]
-        dx = x[b] - sx[s]
-        dy = y[b] - sy[s]
-        dz = z[b] - sz[s]
-        inside = (dx * dx + dy * dy + dz * dz) < r2
+        he = np.repeat(take(indptr, fr_v) - ends + deg, deg)
+        he += np.arange(total, dtype=np.int64)
+        b = take(indices, he)
+        s = take(fr_s, rep)
+        if first:
+            # The one-ring of each source: distinct vertices, none of them seen yet.
+            key = s * cols
+            key += take(local, b)
+        else:
+            key = s * cols
+            key += take(local, b)
+            known = take(seen, key).view(bool)
+            if inside_edges:
+                in_src.append(s[known])
+                in_he.append(he[known])
+            new = np.flatnonzero(~known)
+            rep, s, b, he, key = take(rep, new), take(s, new), take(b, new), take(he, new), take(key, new)
+        dx = take(x, b)
+        dx -= take(sx, s)
+        dy = take(y, b)
+        dy -= take(sy, s)
+        dz = take(z, b)
+        dz -= take(sz, s)
+        d2 = dx * dx
+        d2 += dy * dy
+        d2 += dz * dz
+        inside = d2 < r2
 
         out = np.flatnonzero(~inside)
         if len(out):
-            ro = rep[out]
-            ux, uy, uz = fr_u[0][ro], fr_u[1][ro], fr_u[2][ro]
-            wx, wy, wz = dx[out] - ux, dy[out] - uy, dz[out] - uz
-            t = sphere_crossing(ux, uy, uz, wx, wy, wz, r2)
-            ep["src"].append(s[out])
-            ep["a"].append(fr_v[ro])
-            ep["b"].append(b[out])
-            ep["t"].append(t)
-            ep["he"].append(he[out])
+            ro = take(rep, out)
+            ux, uy, uz = take(fr_u[0], ro), take(fr_u[1], ro), take(fr_u[2], ro)
+            wx = take(dx, out)
+            wx -= ux
+            wy = take(dy, out)
+            wy -= uy
+            wz = take(dz, out)
+            wz -= uz
+            t = _crossing(ux, uy, uz, wx, wy, wz, take(fr_d2, ro), r2)
+            ep["src"].append(take(s, out))
+            if edge_ends:
+                ep["a"].append(take(fr_v, ro))
+                ep["b"].append(take(b, out))
+                ep["t"].append(t)
+                ep["he"].append(take(he, out))
             if edge_vectors:
-                ep["vx"].append(ux + t * wx)
-                ep["vy"].append(uy + t * wy)
-                ep["vz"].append(uz + t * wz)
+                wx *= t
+                wx += ux
+                wy *= t
+                wy += uy
+                wz *= t
+                wz += uz
+                ep["vx"].append(wx)
+                ep["vy"].append(wy)
+                ep["vz"].append(wz)
 
         ins = np.flatnonzero(inside)
         if inside_edges:
-            in_src.append(s[ins])
-            in_he.append(he[ins])
-        key = key[ins]
-        # Several frontier vertices may reach the same new vertex: the last
-        # write wins the claim, and only the winner enters the frontier.
-        ids = np.arange(1, len(key) + 1, dtype=np.int32)
-        claim[key] = ids
-        ins = ins[claim[key] == ids]
+            in_src.append(take(s, ins))
+            in_he.append(take(he, ins))
+        key = take(key, ins)
+        if not first:
+            # Several frontier pairs may reach the same new vertex: the last
+            # write wins the claim, and only the winner enters the frontier.
+            ids = np.arange(1, len(key) + 1, dtype=np.int32)
+            claim[key] = ids
+            win = np.flatnonzero(take(claim, key) == ids)
+            ins = take(ins, win)
+            key = take(key, win)
         seen[key] = 1
-        fr_s, fr_v = s[ins], b[ins]
-        fr_u = (dx[ins], dy[ins], dz[ins])
-        vert_src.append(fr_s)
-        vert.append(fr_v)
+        keys.append(key)
+        fr_s, fr_v = take(s, ins), take(b, ins)
+        fr_u = (take(dx, ins), take(dy, ins), take(dz, ins))
+        fr_d2 = take(d2, ins)
+        if members:
+            vert_src.append(fr_s)
+            vert.append(fr_v)
+        first = False
 
-    vert_src = np.concatenate(vert_src)
-    vert = np.concatenate(vert)
-    key = vert_src * cols + local[vert] + 1
-    seen[key] = 0
-    claim[key] = 0
-    local[box] = -1
+    keys = np.concatenate(keys)
+    seen[keys] = 0
+    claim[keys] = 0
+    local[box] = 0
 
     def cat(parts, dtype):
         return np.concatenate(parts) if parts else np.zeros(0, dtype=dtype)
@@ -315,8 +393,8 @@ def _bfs_chunk(xyz, indptr, indices, degree, src, box, r, scratch, edge_vectors,
         ep_vec = np.stack([cat(ep[k], np.float64) for k in ("vx", "vy", "vz")], axis=1)
     return WindowChunk(
         sources=src,
-        vert_src=vert_src,
-        vert=vert,
+        vert_src=cat(vert_src, np.int64),
+        vert=cat(vert, np.int64),
         ep_src=cat(ep["src"], np.int64),
         ep_a=cat(ep["a"], np.int64),
         ep_b=cat(ep["b"], np.int64),
@@ -326,6 +404,23 @@ def _bfs_chunk(xyz, indptr, indices, degree, src, box, r, scratch, edge_vectors,
         in_src=cat(in_src, np.int64) if inside_edges else None,
         in_halfedge=cat(in_he, np.int64) if inside_edges else None,
     )
+
+
+def _crossing(ux, uy, uz, wx, wy, wz, uu, r2):
+    """:func:`sphere_crossing` with ``|u|^2`` already known (the frontier's own distance)."""
+    a = wx * wx
+    a += wy * wy
+    a += wz * wz
+    b = ux * wx
+    b += uy * wy
+    b += uz * wz
+    c = uu - r2
+    disc = b * b
+    disc -= a * c
+    t = np.sqrt(disc, out=disc)
+    t -= b
+    t /= a
+    return np.clip(t, np.finfo(np.float64).tiny, 1.0, out=t)
 
 
 @dataclass
@@ -381,7 +476,9 @@ def window_sums(chunk: WindowChunk, values: np.ndarray):
 
 
 def _window_task(topology, sources, out, report, positions, radius, reduce, reduce_args, options):
-    for chunk in iter_local_windows(topology, positions, radius, sources, progress=report, **options):
+    # The workers deal the sources in Z-order already (parallel.deal_sources).
+    for chunk in iter_local_windows(topology, positions, radius, sources, progress=report, ordered=True,
+                                    **options):
         out[chunk.sources] = reduce(chunk, topology, *reduce_args)
 
 
