@@ -13,6 +13,8 @@ sign, and ``C(v) = (|k1| + |k2|) / 2 * D``.
 
 from __future__ import annotations
 
+import itertools
+import os
 from typing import Callable, Optional
 
 import numpy as np
@@ -91,9 +93,27 @@ def normal_cycle_curvature(
 
     ``dihedral`` is the convention of :func:`~.mesh.dihedral_angles`.
     """
-    tensors = curvature_tensors(topology, positions, radius, progress, dihedral, workers)
+    positions = np.asarray(positions, dtype=np.float64)
+    token = (next(_calls), os.getpid())
+    return map_windows(topology, positions, radius, _curvature_rows, 1, progress, workers,
+                       (token, positions, dihedral, float(radius), float(maxdim)), inside_edges=True)[:, 0]
+
+
+# Each process computes the edge tensors of a call once, on its first chunk,
+# rather than receiving them through a pipe.
+_calls = itertools.count()
+_edge_cache = {}
+
+
+def _curvature_rows(chunk, topology, token, positions, dihedral, radius, maxdim):
+    edge_t = _edge_cache.get(token)
+    if edge_t is None:
+        _edge_cache.clear()
+        edge_t = _edge_cache[token] = edge_tensors(topology, positions, dihedral)
+    tensors = _tensor_rows(chunk, topology, edge_t)
+    tensors /= np.pi * radius**2
     k1, k2 = principal_curvatures(tensors)
-    return (np.abs(k1) + np.abs(k2)) * (0.5 * maxdim)
+    return ((np.abs(k1) + np.abs(k2)) * (0.5 * maxdim))[:, None]
 
 
 def mesh_curvature(vertices, faces, radius: float, maxdim: Optional[float] = None,
