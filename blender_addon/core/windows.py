@@ -271,7 +271,6 @@ def _bfs_chunk(xyz, indptr, indices, degree, src, box, r, scratch, edge_vectors,
     to the window, once, whichever frontier pair reached it.
     """
     x, y, z = xyz
-    take = np.take
     r2 = r * r
     s_count = len(src)
     # Every window vertex lies in the ball, so in the sources' box grown by r:
@@ -282,12 +281,12 @@ def _bfs_chunk(xyz, indptr, indices, degree, src, box, r, scratch, edge_vectors,
     local[box] = np.arange(1, cols)
     seen, claim = scratch.matrices(s_count * cols)
 
-    sx, sy, sz = take(x, src), take(y, src), take(z, src)
+    sx, sy, sz = x.take(src), y.take(src), z.take(src)
     fr_s = np.arange(s_count, dtype=np.int64)
     fr_v = src
     fr_u = (np.zeros(s_count), np.zeros(s_count), np.zeros(s_count))
     fr_d2 = np.zeros(s_count)
-    keys = [fr_s * cols + take(local, src)]
+    keys = [fr_s * cols + local.take(src)]
     seen[keys[0]] = 1
 
     vert_src, vert = ([fr_s], [fr_v]) if members else ([], [])
@@ -295,35 +294,35 @@ def _bfs_chunk(xyz, indptr, indices, degree, src, box, r, scratch, edge_vectors,
     in_src, in_he = [], []
     first = True
     while len(fr_v):
-        deg = take(degree, fr_v)
+        deg = degree.take(fr_v)
         ends = np.cumsum(deg)
         total = int(ends[-1])
         if total == 0:
             break
         rep = np.repeat(np.arange(len(fr_v)), deg)
-        he = np.repeat(take(indptr, fr_v) - ends + deg, deg)
+        he = np.repeat(indptr.take(fr_v) - ends + deg, deg)
         he += np.arange(total, dtype=np.int64)
-        b = take(indices, he)
-        s = take(fr_s, rep)
+        b = indices.take(he)
+        s = fr_s.take(rep)
         if first:
             # The one-ring of each source: distinct vertices, none of them seen yet.
             key = s * cols
-            key += take(local, b)
+            key += local.take(b)
         else:
             key = s * cols
-            key += take(local, b)
-            known = take(seen, key).view(bool)
+            key += local.take(b)
+            known = seen.take(key).view(bool)
             if inside_edges:
                 in_src.append(s[known])
                 in_he.append(he[known])
             new = np.flatnonzero(~known)
-            rep, s, b, he, key = take(rep, new), take(s, new), take(b, new), take(he, new), take(key, new)
-        dx = take(x, b)
-        dx -= take(sx, s)
-        dy = take(y, b)
-        dy -= take(sy, s)
-        dz = take(z, b)
-        dz -= take(sz, s)
+            rep, s, b, he, key = rep.take(new), s.take(new), b.take(new), he.take(new), key.take(new)
+        dx = x.take(b)
+        dx -= sx.take(s)
+        dy = y.take(b)
+        dy -= sy.take(s)
+        dz = z.take(b)
+        dz -= sz.take(s)
         d2 = dx * dx
         d2 += dy * dy
         d2 += dz * dz
@@ -331,21 +330,21 @@ def _bfs_chunk(xyz, indptr, indices, degree, src, box, r, scratch, edge_vectors,
 
         out = np.flatnonzero(~inside)
         if len(out):
-            ro = take(rep, out)
-            ux, uy, uz = take(fr_u[0], ro), take(fr_u[1], ro), take(fr_u[2], ro)
-            wx = take(dx, out)
+            ro = rep.take(out)
+            ux, uy, uz = fr_u[0].take(ro), fr_u[1].take(ro), fr_u[2].take(ro)
+            wx = dx.take(out)
             wx -= ux
-            wy = take(dy, out)
+            wy = dy.take(out)
             wy -= uy
-            wz = take(dz, out)
+            wz = dz.take(out)
             wz -= uz
-            t = _crossing(ux, uy, uz, wx, wy, wz, take(fr_d2, ro), r2)
-            ep["src"].append(take(s, out))
+            t = _crossing(ux, uy, uz, wx, wy, wz, fr_d2.take(ro), r2)
+            ep["src"].append(s.take(out))
             if edge_ends:
-                ep["a"].append(take(fr_v, ro))
-                ep["b"].append(take(b, out))
+                ep["a"].append(fr_v.take(ro))
+                ep["b"].append(b.take(out))
                 ep["t"].append(t)
-                ep["he"].append(take(he, out))
+                ep["he"].append(he.take(out))
             if edge_vectors:
                 wx *= t
                 wx += ux
@@ -359,22 +358,22 @@ def _bfs_chunk(xyz, indptr, indices, degree, src, box, r, scratch, edge_vectors,
 
         ins = np.flatnonzero(inside)
         if inside_edges:
-            in_src.append(take(s, ins))
-            in_he.append(take(he, ins))
-        key = take(key, ins)
+            in_src.append(s.take(ins))
+            in_he.append(he.take(ins))
+        key = key.take(ins)
         if not first:
             # Several frontier pairs may reach the same new vertex: the last
             # write wins the claim, and only the winner enters the frontier.
             ids = np.arange(1, len(key) + 1, dtype=np.int32)
             claim[key] = ids
-            win = np.flatnonzero(take(claim, key) == ids)
-            ins = take(ins, win)
-            key = take(key, win)
+            win = np.flatnonzero(claim.take(key) == ids)
+            ins = ins.take(win)
+            key = key.take(win)
         seen[key] = 1
         keys.append(key)
-        fr_s, fr_v = take(s, ins), take(b, ins)
-        fr_u = (take(dx, ins), take(dy, ins), take(dz, ins))
-        fr_d2 = take(d2, ins)
+        fr_s, fr_v = s.take(ins), b.take(ins)
+        fr_u = (dx.take(ins), dy.take(ins), dz.take(ins))
+        fr_d2 = d2.take(ins)
         if members:
             vert_src.append(fr_s)
             vert.append(fr_v)
