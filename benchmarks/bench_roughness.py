@@ -3,10 +3,13 @@
     python3 benchmarks/bench_roughness.py                 # generated 10K..1M, and the real meshes
     python3 benchmarks/bench_roughness.py --max-vertices 200000
     python3 benchmarks/bench_roughness.py --only armadillo.obj
+    python3 benchmarks/bench_roughness.py --workers 1     # one process, no fork
 
 Each mesh runs in a fresh subprocess so that its peak resident memory
-(ru_maxrss) is its own. epsilon = 1 %, curvature radius = 0.5 % of the
-bounding-box side, 5 iterations, as in the paper.
+(ru_maxrss, its own plus its worker processes') is its own. epsilon = 1 %,
+curvature radius = 0.5 % of the bounding-box side, 5 iterations, as in the
+paper. The window searches use one process per core by default
+(core/parallel.py); "windows" is the search time of the main process.
 """
 
 from __future__ import annotations
@@ -40,22 +43,27 @@ def load(name):
     return load_mesh(SHARED / name)
 
 
-def run_one(name, epsilon, radius):
+def run_one(name, epsilon, radius, workers):
     from blender_addon.core import compute_roughness
+    from blender_addon.core.parallel import resolve_workers
 
     t0 = time.perf_counter()
     v, f = load(name)
     t_load = time.perf_counter() - t0
     t0 = time.perf_counter()
-    r = compute_roughness(v, f, epsilon=epsilon, curvature_radius=radius)
+    r = compute_roughness(v, f, epsilon=epsilon, curvature_radius=radius, workers=workers)
     total = time.perf_counter() - t0
+    # The worker processes' peak adds to this one's (an upper bound: their
+    # copy-on-write pages are counted twice).
+    peak = (resource.getrusage(resource.RUSAGE_SELF).ru_maxrss
+            + resource.getrusage(resource.RUSAGE_CHILDREN).ru_maxrss) / 1024.0
     t = r.timings
     print(json.dumps({
         "mesh": name, "vertices": len(v), "load": t_load,
         "windows": t["windows"], "curvature": t["curvature"] + t["curvature_smoothed"],
         "smoothing": t["smoothing"], "averages": t["average"] + t["average_smoothed"],
-        "total": total, "edge": r.mean_edge_length,
-        "peak_mb": resource.getrusage(resource.RUSAGE_SELF).ru_maxrss / 1024.0,
+        "total": total, "edge": r.mean_edge_length, "peak_mb": peak,
+        "workers": resolve_workers(workers, len(v)),
     }))
 
 
@@ -65,10 +73,12 @@ def main(argv=None):
     ap.add_argument("--only", nargs="*", help="mesh names (generated or files in ../shared/meshes)")
     ap.add_argument("--epsilon", type=float, default=0.01)
     ap.add_argument("--curvature-radius", type=float, default=0.005)
+    ap.add_argument("--workers", type=int, default=None,
+                    help="processes per mesh (default: one per core, as compute_roughness does)")
     ap.add_argument("--one", help=argparse.SUPPRESS)
     args = ap.parse_args(argv)
     if args.one:
-        return run_one(args.one, args.epsilon, args.curvature_radius)
+        return run_one(args.one, args.epsilon, args.curvature_radius, args.workers)
 
     names = args.only or [n for n, k in GENERATED.items() if 6 * k * k + 2 <= args.max_vertices]
     if not args.only:
@@ -76,18 +86,21 @@ def main(argv=None):
             names += [n for n in REAL if (SHARED / n).exists()]
         else:
             print(f"({SHARED} is absent: generated meshes only)")
-    cols = ("mesh", "vertices", "edge/D", "windows", "curvature", "smoothing", "averages", "total", "peak MB")
+    cols = ("mesh", "vertices", "edge/D", "workers", "windows", "curvature", "smoothing", "averages", "total",
+            "peak MB")
     print(" | ".join(cols))
     print(" | ".join("---" for _ in cols))
     for name in names:
-        out = subprocess.run([sys.executable, __file__, "--one", name, "--epsilon", str(args.epsilon),
-                              "--curvature-radius", str(args.curvature_radius)],
-                             capture_output=True, text=True)
+        cmd = [sys.executable, __file__, "--one", name, "--epsilon", str(args.epsilon),
+               "--curvature-radius", str(args.curvature_radius)]
+        if args.workers is not None:
+            cmd += ["--workers", str(args.workers)]
+        out = subprocess.run(cmd, capture_output=True, text=True)
         if out.returncode:
             print(f"{name} | failed: {out.stderr.strip().splitlines()[-1:]}")
             continue
         row = json.loads(out.stdout.strip().splitlines()[-1])
-        print(" | ".join([row["mesh"], f"{row['vertices']:,}", f"{row['edge']:.4f}"]
+        print(" | ".join([row["mesh"], f"{row['vertices']:,}", f"{row['edge']:.4f}", str(row["workers"])]
                          + [f"{row[k]:.2f} s" for k in ("windows", "curvature", "smoothing", "averages", "total")]
                          + [f"{row['peak_mb']:.0f}"]), flush=True)
 

@@ -51,7 +51,7 @@ import threading
 import time
 import traceback
 from contextlib import contextmanager
-from dataclasses import asdict, dataclass, field
+from dataclasses import asdict, dataclass, field, replace
 from typing import Dict, List, Optional, Sequence, Tuple
 
 import numpy as np
@@ -117,6 +117,9 @@ class Options:
     color_range: Optional[Tuple[float, float]] = None
     png_size: Tuple[int, int] = (640, 480)
     use_blender: bool = False  # decided by run_batch: read/write through bpy
+    # Processes for one mesh's window searches (core.parallel); None: one per
+    # core. run_batch sets 1 when the files themselves run in parallel.
+    workers: Optional[int] = None
 
     def to_dict(self):
         return asdict(self)
@@ -788,7 +791,7 @@ def compute_item(job, item, opts, bpy=None):
     try:
         result = compute_roughness(item.vertices, item.faces, epsilon=opts.epsilon,
                                    curvature_radius=opts.curvature_radius,
-                                   iterations=opts.iterations)
+                                   iterations=opts.iterations, workers=opts.workers)
     except RoughnessError as exc:
         row.update(status="failed", message=_join(item.note, str(exc)))
         row["roughness_seconds"] = time.perf_counter() - t0
@@ -1413,6 +1416,8 @@ def run_batch(inputs, opts: Options, recursive=False, jobs=1, quiet=False, argv=
             n = 1
     else:
         n = 1
+    if n > 1:
+        opts = replace(opts, workers=1)  # the cores already go to the files
     for row in problems:
         log("        %s: %s" % (row["file"], row["message"]))
     total_mb = sum(j.size for j in file_jobs) / 1e6
