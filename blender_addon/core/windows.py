@@ -132,8 +132,8 @@ def iter_local_windows(
         # has a small box and touches few vertices.
         sources = sources[morton_order(np.stack([c[sources] for c in xyz], axis=1))]
     r = float(radius)
-    index = _SlabIndex(xyz)
     size = chunk_size or CHUNK_SOURCES
+    index = _GridIndex(xyz, r, size)
     degree = np.diff(topology.indptr)
     total = len(sources)
     starts = range(0, total, size)
@@ -208,42 +208,76 @@ def _give_scratch(scratch):
 
 
 class _Scratch:
-    """Per-thread buffers, kept zero between chunks (fresh ones would pay page faults).
+    """Per-thread buffers, reused between chunks (fresh ones would pay page faults).
 
     ``local`` maps a global vertex to its column in the chunk's box (from 1),
     or 0. ``seen`` (one byte) and ``claim`` (int32) are (sources x (box + 1))
     matrices; column 0 stands for every vertex outside the box, which is
-    never inside a ball and so never written.
+    never inside a ball and so never written. ``local`` and ``seen`` are
+    zero between chunks; ``claim`` is always written before it is read.
     """
 
     def __init__(self, n):
         self.local = np.zeros(n, dtype=np.int64)
         self.seen = np.zeros(STAMP_BUDGET + 1, dtype=np.uint8)
-        self.claim = np.zeros(STAMP_BUDGET + 1, dtype=np.int32)
+        self.claim = np.empty(STAMP_BUDGET + 1, dtype=np.int32)
 
     def matrices(self, size):
         if len(self.seen) < size:  # a single source whose box exceeds the budget
-            return np.zeros(size, dtype=np.uint8), np.zeros(size, dtype=np.int32)
+            return np.zeros(size, dtype=np.uint8), np.empty(size, dtype=np.int32)
         return self.seen, self.claim
 
 
-class _SlabIndex:
-    """Vertices sorted along x, so that a box query scans one slab, not the mesh."""
+class _GridIndex:
+    """Vertices bucketed in a uniform grid, so that a box query reads only the cells it meets.
 
-    def __init__(self, xyz):
+    The cells are about a quarter of a chunk's box (the chunk's extent plus
+    ``2 r``), so a query reads some tens of cells and little beyond the box.
+    """
+
+    MAX_CELLS = 1 << 21
+
+    def __init__(self, xyz, r, chunk):
         self.xyz = xyz
-        self.order = np.argsort(xyz[0], kind="stable")
-        self.xs = xyz[0][self.order]
+        self.lo = np.array([c.min() for c in xyz])
+        span = np.array([c.max() for c in xyz]) - self.lo
+        n = len(xyz[0])
+        # A chunk of Z-ordered sources covers about chunk/n of the surface.
+        extent = float(span.max()) * min(1.0, 2.0 * np.sqrt(chunk / max(n, 1)))
+        cell = max((extent + 2.0 * r) / 4.0, np.finfo(np.float64).tiny)
+        while np.prod(np.floor(span / cell) + 1) > self.MAX_CELLS:
+            cell *= 1.5
+        self.cell = cell
+        self.dims = (np.floor(span / cell) + 1).astype(np.int64)
+        ids = self._cells(xyz)
+        self.order = np.argsort(ids, kind="stable")
+        counts = np.bincount(ids, minlength=int(np.prod(self.dims)))
+        self.start = np.concatenate([[0], np.cumsum(counts)])
+
+    def _coord(self, values, axis):
+        q = np.floor((values - self.lo[axis]) / self.cell).astype(np.int64)
+        return np.clip(q, 0, self.dims[axis] - 1)
+
+    def _cells(self, xyz):
+        cx, cy, cz = (self._coord(c, a) for a, c in enumerate(xyz))
+        return (cx * self.dims[1] + cy) * self.dims[2] + cz
 
     def box(self, src, r):
         """Indices of the vertices in the bounding box of ``src`` grown by ``r``."""
         lo = [c[src].min() - r for c in self.xyz]
         hi = [c[src].max() + r for c in self.xyz]
-        i0 = np.searchsorted(self.xs, lo[0], side="left")
-        i1 = np.searchsorted(self.xs, hi[0], side="right")
-        cand = self.order[i0:i1]
-        y, z = self.xyz[1][cand], self.xyz[2][cand]
-        return cand[(y >= lo[1]) & (y <= hi[1]) & (z >= lo[2]) & (z <= hi[2])]
+        ranges = [np.arange(self._coord(np.float64(lo[a]), a), self._coord(np.float64(hi[a]), a) + 1)
+                  for a in range(3)]
+        cells = ((ranges[0][:, None, None] * self.dims[1] + ranges[1][None, :, None]) * self.dims[2]
+                 + ranges[2][None, None, :]).ravel()
+        first, last = self.start[cells], self.start[cells + 1]
+        count = last - first
+        ends = np.cumsum(count)
+        cand = np.repeat(first - ends + count, count)
+        cand += np.arange(int(ends[-1]), dtype=np.int64)
+        cand = self.order[cand]
+        x, y, z = (c[cand] for c in self.xyz)
+        return cand[(x >= lo[0]) & (x <= hi[0]) & (y >= lo[1]) & (y <= hi[1]) & (z >= lo[2]) & (z <= hi[2])]
 
 
 def _fit_chunks(index, src, r):
@@ -380,8 +414,9 @@ def _bfs_chunk(xyz, indptr, indices, degree, src, box, r, scratch, edge_vectors,
         first = False
 
     keys = np.concatenate(keys)
+    # ``claim`` needs no clearing: an entry is only read right after the same
+    # level wrote it.
     seen[keys] = 0
-    claim[keys] = 0
     local[box] = 0
 
     def cat(parts, dtype):
