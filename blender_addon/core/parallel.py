@@ -27,11 +27,13 @@ from __future__ import annotations
 
 import mmap
 import os
+import pickle
+import select
 import signal
+import struct
 import sys
 import time
 import traceback
-from multiprocessing import Pipe
 from typing import Callable, Optional
 
 import numpy as np
@@ -103,6 +105,55 @@ def deal_sources(positions: np.ndarray, count: int):
 Task = Callable[..., None]  # task(topology, sources, out, report, **arguments)
 
 
+class _Channel:
+    """Pickled messages over a pair of pipes, one way each.
+
+    (Not ``multiprocessing``: once imported, Blender 3.4 crashes on exit.)
+    """
+
+    _HEADER = struct.Struct("<Q")
+
+    def __init__(self, read_fd, write_fd):
+        self.read_fd, self.write_fd = read_fd, write_fd
+
+    @classmethod
+    def pair(cls):
+        """Two connected ends: what one sends, the other receives."""
+        a_read, b_write = os.pipe()
+        b_read, a_write = os.pipe()
+        return cls(a_read, a_write), cls(b_read, b_write)
+
+    def send(self, message):
+        data = pickle.dumps(message, protocol=pickle.HIGHEST_PROTOCOL)
+        view = memoryview(self._HEADER.pack(len(data)) + data)
+        while view:
+            view = view[os.write(self.write_fd, view):]
+
+    def _read(self, size):
+        parts = []
+        while size:
+            chunk = os.read(self.read_fd, min(size, 1 << 20))
+            if not chunk:
+                raise EOFError("the other end closed its pipe")
+            parts.append(chunk)
+            size -= len(chunk)
+        return b"".join(parts)
+
+    def recv(self):
+        (size,) = self._HEADER.unpack(self._read(self._HEADER.size))
+        return pickle.loads(self._read(size))
+
+    def poll(self) -> bool:
+        return bool(select.select([self.read_fd], [], [], 0)[0])
+
+    def close(self):
+        for fd in (self.read_fd, self.write_fd):
+            try:
+                os.close(fd)
+            except OSError:
+                pass
+
+
 class WorkerPool:
     """``count`` processes (this one and ``count - 1`` forked children) for one mesh.
 
@@ -124,7 +175,7 @@ class WorkerPool:
         self._children = []  # (pid, connection)
         try:
             for w in range(1, self.count):
-                mine, theirs = Pipe()
+                mine, theirs = _Channel.pair()
                 pid = os.fork()
                 if pid == 0:  # pragma: no cover - runs in the child
                     mine.close()

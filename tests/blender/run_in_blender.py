@@ -283,6 +283,27 @@ def core_classes(addon, obj):
 
 
 @check
+def worker_processes_in_background_blender(addon):
+    """blender --background may fork: the installed core's workers give the same map."""
+    from importlib import import_module
+    parallel = import_module(MODULE + ".core.parallel")
+    shapes = import_module(MODULE + ".core.shapes")
+    assert parallel.default_workers() >= 1
+    v, f = shapes.cube_sphere(24)
+    v = shapes.displace(v, f, v[:, 2] > 0.3, 0.01, 0.05, seed=3)
+    old = parallel.BLOCK_SOURCES
+    parallel.BLOCK_SOURCES = 300
+    try:
+        one = addon.core.compute_roughness(v, f, epsilon=0.04, curvature_radius=0.02, workers=1)
+        two = addon.core.compute_roughness(v, f, epsilon=0.04, curvature_radius=0.02, workers=2)
+    finally:
+        parallel.BLOCK_SOURCES = old
+    assert one.roughness.max() > 0
+    assert np.array_equal(one.roughness, two.roughness)
+    assert np.array_equal(one.smoothed_vertices, two.smoothed_vertices)
+
+
+@check
 def classify_groups_and_colours(addon):
     obj = add_shape(addon)
     assert bpy.ops.mesh.roughness_classify() == {'FINISHED'}
