@@ -45,10 +45,10 @@ MIN_PARALLEL_SOURCES = 8192
 # Sources are dealt round-robin in Z-ordered blocks, so that every worker gets
 # a fair share of the dense and of the sparse parts of the mesh. A block is
 # one chunk of the window search (windows.CHUNK_SOURCES).
-BLOCK_SOURCES = 4096
+BLOCK_SOURCES = 1024
 # Columns of shared result rows a pool can return at most.
 MAX_WIDTH = 8
-_POLL_SECONDS = 0.005
+_POLL_SECONDS = 0.05
 
 
 class WorkerError(RuntimeError):
@@ -222,22 +222,21 @@ class WorkerPool:
         return np.array(out)
 
     def _collect(self, progress):
-        pending = dict(self._children)
+        pending = {conn.read_fd: conn for _, conn in self._children}
         failure = None
         while pending:
-            for pid, conn in list(pending.items()):
-                if conn.poll():
-                    try:
-                        status, text = conn.recv()
-                    except EOFError:
-                        status, text = "error", "the worker died"
-                    del pending[pid]
-                    if status != "ok" and failure is None:
-                        failure = text
-            if pending:
-                if progress is not None:
-                    progress(float(self._fractions.mean()))
-                time.sleep(_POLL_SECONDS)
+            # Wake as soon as a worker answers, and now and then for the progress.
+            ready, _, _ = select.select(list(pending), [], [], _POLL_SECONDS)
+            for fd in ready:
+                conn = pending.pop(fd)
+                try:
+                    status, text = conn.recv()
+                except EOFError:
+                    status, text = "error", "the worker died"
+                if status != "ok" and failure is None:
+                    failure = text
+            if pending and progress is not None:
+                progress(float(self._fractions.mean()))
         if failure is not None:
             raise WorkerError(f"a worker process failed:\n{failure}")
 
