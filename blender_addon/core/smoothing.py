@@ -38,14 +38,11 @@ def edge_point_umbrella(
     """
 
     return map_windows(topology, positions, epsilon, _umbrella_rows, 3, progress, workers,
-                       edge_vectors=True, members=False, edge_ends=False)
+                       edge_vectors=True, members=False, edge_ends=False, vector_sums=True)
 
 
 def _umbrella_rows(chunk, topology):
-    count = np.bincount(chunk.ep_src, minlength=len(chunk.sources))
-    total = np.zeros((len(count), 3))
-    for c in range(3):
-        total[:, c] = np.bincount(chunk.ep_src, weights=chunk.ep_vec[:, c], minlength=len(count))
+    total, count = chunk.ep_vec_sum, chunk.ep_count
     has = count > 0
     total[has] /= count[has, None]
     return total

@@ -56,7 +56,9 @@ class WindowChunk:
     ``(ep_a, ep_b)`` (``ep_a`` inside the window), its CSR half-edge and the
     crossing parameter ``ep_t`` in (0, 1]; ``ep_vec`` is ``e - p_v`` when
     asked for. ``in_src``/``in_halfedge`` are the directed edges whose two
-    ends lie in the window: each undirected one appears twice.
+    ends lie in the window: each undirected one appears twice. With
+    ``vector_sums`` the edge points come only as ``ep_vec_sum`` and
+    ``ep_count`` per source (the umbrella operator needs nothing else).
     """
 
     sources: np.ndarray
@@ -70,6 +72,8 @@ class WindowChunk:
     ep_vec: Optional[np.ndarray] = None
     in_src: Optional[np.ndarray] = None
     in_halfedge: Optional[np.ndarray] = None
+    ep_vec_sum: Optional[np.ndarray] = None  # (sources, 3): the sum of ep_vec per source
+    ep_count: Optional[np.ndarray] = None  # (sources,): edge points per source
 
 
 def split_axes(positions):
@@ -108,6 +112,7 @@ def iter_local_windows(
     inside_edges: bool = False,
     members: bool = True,
     edge_ends: bool = True,
+    vector_sums: bool = False,
     ordered: bool = False,
     chunk_size: Optional[int] = None,
     progress: Optional[Callable[[float], None]] = None,
@@ -119,7 +124,8 @@ def iter_local_windows(
     ``members=False`` leaves out the window vertices and ``edge_ends=False``
     the edges of the edge points (their ``ep_a``, ``ep_b``, ``ep_t``,
     ``ep_halfedge`` are then empty): a caller that needs only the edge-point
-    vectors saves their cost.
+    vectors saves their cost. ``vector_sums=True`` gives, instead of the
+    edge points, the sum of their ``e - p_v`` and their count per source.
     """
     n = topology.n_vertices
     # One contiguous array per axis: 1-D gathers are several times faster than row gathers.
@@ -146,7 +152,7 @@ def iter_local_windows(
         scratch = scratches.get()
         t0 = time.perf_counter()
         done = [_bfs_chunk(xyz, topology.indptr, topology.indices, degree, src, box, r, scratch,
-                           edge_vectors, inside_edges, members, edge_ends)
+                           edge_vectors, inside_edges, members, edge_ends, vector_sums)
                 for src, box in _fit_chunks(index, sources[start : start + size], r)]
         # Only a chunk that ran to its end leaves the scratch zero: after an
         # error the scratch is dropped, never reused.
@@ -295,7 +301,7 @@ def _fit_chunks(index, src, r):
 
 
 def _bfs_chunk(xyz, indptr, indices, degree, src, box, r, scratch, edge_vectors, inside_edges,
-               members=True, edge_ends=True):
+               members=True, edge_ends=True, vector_sums=False):
     """The windows of the sources ``src``, whose balls all lie in ``box``.
 
     One BFS level at a time over (source, vertex) pairs: each frontier pair
@@ -322,6 +328,9 @@ def _bfs_chunk(xyz, indptr, indices, degree, src, box, r, scratch, edge_vectors,
     fr_d2 = np.zeros(s_count)
     keys = [fr_s * cols + local.take(src)]
     seen[keys[0]] = 1
+    if vector_sums:
+        vec_sum = np.zeros((s_count, 3))
+        vec_count = np.zeros(s_count, dtype=np.int64)
 
     vert_src, vert = ([fr_s], [fr_v]) if members else ([], [])
     ep = {k: [] for k in ("src", "a", "b", "t", "he", "vx", "vy", "vz")}
@@ -373,7 +382,9 @@ def _bfs_chunk(xyz, indptr, indices, degree, src, box, r, scratch, edge_vectors,
             wz = dz.take(out)
             wz -= uz
             t = _crossing(ux, uy, uz, wx, wy, wz, fr_d2.take(ro), r2)
-            ep["src"].append(s.take(out))
+            ep_s = s.take(out)
+            if not vector_sums:
+                ep["src"].append(ep_s)
             if edge_ends:
                 ep["a"].append(fr_v.take(ro))
                 ep["b"].append(b.take(out))
@@ -386,9 +397,14 @@ def _bfs_chunk(xyz, indptr, indices, degree, src, box, r, scratch, edge_vectors,
                 wy += uy
                 wz *= t
                 wz += uz
-                ep["vx"].append(wx)
-                ep["vy"].append(wy)
-                ep["vz"].append(wz)
+                if vector_sums:
+                    for c, w in enumerate((wx, wy, wz)):
+                        vec_sum[:, c] += np.bincount(ep_s, weights=w, minlength=s_count)
+                    vec_count += np.bincount(ep_s, minlength=s_count)
+                else:
+                    ep["vx"].append(wx)
+                    ep["vy"].append(wy)
+                    ep["vz"].append(wz)
 
         ins = np.flatnonzero(inside)
         if inside_edges:
@@ -423,7 +439,7 @@ def _bfs_chunk(xyz, indptr, indices, degree, src, box, r, scratch, edge_vectors,
         return np.concatenate(parts) if parts else np.zeros(0, dtype=dtype)
 
     ep_vec = None
-    if edge_vectors:
+    if edge_vectors and not vector_sums:
         ep_vec = np.stack([cat(ep[k], np.float64) for k in ("vx", "vy", "vz")], axis=1)
     return WindowChunk(
         sources=src,
@@ -437,6 +453,8 @@ def _bfs_chunk(xyz, indptr, indices, degree, src, box, r, scratch, edge_vectors,
         ep_vec=ep_vec,
         in_src=cat(in_src, np.int64) if inside_edges else None,
         in_halfedge=cat(in_he, np.int64) if inside_edges else None,
+        ep_vec_sum=vec_sum if vector_sums else None,
+        ep_count=vec_count if vector_sums else None,
     )
 
 
