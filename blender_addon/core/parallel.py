@@ -45,7 +45,7 @@ MIN_PARALLEL_SOURCES = 8192
 # Sources are dealt round-robin in Z-ordered blocks, so that every worker gets
 # a fair share of the dense and of the sparse parts of the mesh. A block is
 # one chunk of the window search (windows.CHUNK_SOURCES).
-BLOCK_SOURCES = 1024
+BLOCK_SOURCES = 512
 # Columns of shared result rows a pool can return at most.
 MAX_WIDTH = 8
 _POLL_SECONDS = 0.05

@@ -33,7 +33,7 @@ from .zorder import morton_order
 STAMP_BUDGET = 1 << 22
 # Sources searched together: large enough that numpy's per-call cost vanishes,
 # small enough that their box rarely needs splitting to fit STAMP_BUDGET.
-CHUNK_SOURCES = 1024
+CHUNK_SOURCES = 512
 # Worker threads for the chunks (ROUGHNESS_THREADS); one unless measured faster.
 THREADS = int(os.environ.get("ROUGHNESS_THREADS", 1))
 
