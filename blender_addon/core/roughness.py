@@ -22,6 +22,7 @@ from .mesh import (DIHEDRAL_CONVENTIONS, MeshError, MeshTopology, maxdim as bbox
                    validate_mesh)
 from .smoothing import TAUBIN_LAMBDA, TAUBIN_MU, adaptive_smoothing
 from .parallel import WorkerPool, resolve_workers
+from .zorder import morton_order
 from .windows import average_curvature, search_seconds
 
 # Relative radii beyond this are not a local measure any more.
@@ -95,6 +96,12 @@ _STAGE_WEIGHTS = (("smoothing", 0.62), ("curvature", 0.04), ("curvature_smoothed
                   ("average", 0.15), ("average_smoothed", 0.15))
 
 
+def _unpermute(values, order):
+    out = np.empty_like(values)
+    out[order] = values
+    return out
+
+
 def compute_roughness(
     vertices,
     faces,
@@ -139,6 +146,16 @@ def compute_roughness(
             raise RoughnessError(f"workers must be at least 1, got {workers}")
     if dihedral not in DIHEDRAL_CONVENTIONS:
         raise RoughnessError(f"dihedral convention must be one of {DIHEDRAL_CONVENTIONS}, got {dihedral!r}")
+    order = None
+    if topology is None:
+        # Vertices renumbered along a Z-order curve: neighbours in space get
+        # near indices, so every gather of the searches stays in cache and a
+        # chunk of sources is a run of indices. The results are put back in
+        # the caller's order at the end.
+        order = morton_order(v)
+        inverse = np.empty_like(order)
+        inverse[order] = np.arange(len(order))
+        v, f = v[order], inverse[f]
     topo = topology or MeshTopology.build(len(v), f)
     d = bbox_maxdim(v, topo.referenced)
     if d <= 0:
@@ -195,6 +212,8 @@ def compute_roughness(
     rough[~topo.referenced] = 0.0
     if progress is not None and progress(1.0, "done") is False:
         raise ComputationCancelled("cancelled at the end")
+    if order is not None:
+        rough, curv, curv_s, ac, ac_s, smooth = (_unpermute(a, order) for a in (rough, curv, curv_s, ac, ac_s, smooth))
     return RoughnessResult(
         roughness=rough,
         curvature=curv,
