@@ -240,7 +240,10 @@ def test_loose_vertices_get_zero_and_change_nothing_else(sphere):
     assert np.all(res.roughness[n:] == 0.0)
     assert np.all(res.curvature[n:] == 0.0)
     assert np.array_equal(res.smoothed_vertices[n:], loose)
-    np.testing.assert_allclose(res.roughness[:n], base.roughness, rtol=1e-12, atol=1e-15)
+    # Equal up to round-off: R is a difference of window averages, and the
+    # loose vertices change the order in which those are summed.
+    scale = np.abs(base.average_curvature).max()
+    np.testing.assert_allclose(res.roughness[:n], base.roughness, rtol=0, atol=1e-12 * scale)
     np.testing.assert_allclose(res.curvature[:n], base.curvature, rtol=1e-12)
     np.testing.assert_allclose(res.smoothed_vertices[:n], base.smoothed_vertices, rtol=0, atol=1e-14)
 
@@ -248,7 +251,7 @@ def test_loose_vertices_get_zero_and_change_nothing_else(sphere):
     v3 = np.concatenate([loose, v])
     res3 = compute_roughness(v3, f + len(loose), **K)
     assert np.all(res3.roughness[:len(loose)] == 0.0)
-    np.testing.assert_allclose(res3.roughness[len(loose):], base.roughness, rtol=1e-12, atol=1e-15)
+    np.testing.assert_allclose(res3.roughness[len(loose):], base.roughness, rtol=0, atol=1e-12 * scale)
 
 
 def test_open_cylinder_boundaries():
