@@ -15,9 +15,9 @@ through shared memory.
 
 The worker count comes from, in order: the ``workers`` argument, the
 ``ROUGHNESS_WORKERS`` environment variable, and ``os.cpu_count()``. It is 1
-where ``os.fork`` does not exist (Windows) and inside Blender's user
-interface, where forking the whole application is not safe;
-``blender --background`` may fork.
+where ``os.fork`` does not exist (Windows), by default on macOS (whose
+frameworks are not fork-safe), and inside Blender's user interface, where
+forking the whole application is not safe; ``blender --background`` may fork.
 
 A source's result does not depend on which other sources share its chunk,
 so the rows are bit for bit those of a single process.
@@ -73,6 +73,10 @@ def default_workers() -> int:
             return max(1, int(env))
         except ValueError:
             raise ValueError(f"ROUGHNESS_WORKERS must be an integer, got {env!r}") from None
+    if sys.platform == "darwin":
+        # Apple's frameworks (numpy's Accelerate LAPACK among them) are not
+        # safe in a forked child: fork there only when asked to.
+        return 1
     return max(1, min(os.cpu_count() or 1, 8))
 
 

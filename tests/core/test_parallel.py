@@ -113,6 +113,7 @@ def test_a_pool_serves_many_tasks_and_covers_every_vertex(bumpy, small_blocks):
 
 
 def test_default_worker_count(monkeypatch):
+    monkeypatch.setattr(sys, "platform", "linux")
     monkeypatch.setenv("ROUGHNESS_WORKERS", "3")
     assert parallel.default_workers() == 3
     assert parallel.resolve_workers(None, 100) == 1  # too small to be worth a fork
@@ -128,6 +129,11 @@ def test_default_worker_count(monkeypatch):
     assert parallel.default_workers() == 1
     fake.app.background = True
     assert parallel.default_workers() == max(1, min(os.cpu_count() or 1, 8))
+    # macOS: no fork unless asked for.
+    monkeypatch.setattr(sys, "platform", "darwin")
+    assert parallel.default_workers() == 1
+    monkeypatch.setenv("ROUGHNESS_WORKERS", "2")
+    assert parallel.default_workers() == 2
 
 
 def test_bad_worker_count_is_a_clear_error(bumpy):
