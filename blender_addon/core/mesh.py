@@ -203,16 +203,20 @@ def dihedral_angles(topology: MeshTopology, positions, convention: str = "angle"
     ok = ef[:, 0] >= 0
     ok[ok] = ~(degenerate[ef[ok, 0]] | degenerate[ef[ok, 1]])
     e = np.flatnonzero(ok)
-    n0 = normals[ef[e, 0]]
-    n1 = normals[ef[e, 1]]
-    cos = np.einsum("ij,ij->i", n0, n1)
-    sin = np.linalg.norm(np.cross(n0, n1), axis=1)
-    angle = np.arctan2(sin, cos)
+    f0, f1 = ef[e, 0], ef[e, 1]
+    # Per component: gathers of one float each are much faster than of rows.
+    n0 = [np.ascontiguousarray(normals[:, c]).take(f0) for c in range(3)]
+    n1 = [np.ascontiguousarray(normals[:, c]).take(f1) for c in range(3)]
+    cos = n0[0] * n1[0] + n0[1] * n1[1] + n0[2] * n1[2]
+    cx = n0[1] * n1[2] - n0[2] * n1[1]
+    cy = n0[2] * n1[0] - n0[0] * n1[2]
+    cz = n0[0] * n1[1] - n0[1] * n1[0]
+    angle = np.arctan2(np.sqrt(cx * cx + cy * cy + cz * cz), cos)
     # Convex where the far vertex of the second face lies below the plane of the first.
     a = topology.edges[e, 0]
     b = topology.edges[e, 1]
-    far = topology.faces[ef[e, 1]].sum(axis=1) - a - b
-    side = np.einsum("ij,ij->i", n0, positions[far] - positions[a])
+    far = topology.faces[f1].sum(axis=1) - a - b
+    side = sum(n0[c] * (positions[far, c] - positions[a, c]) for c in range(3))
     beta[e] = np.where(side > 0, -angle, angle)
     if convention == "mepp2":
         beta = np.arcsin(np.sin(beta))
