@@ -610,30 +610,37 @@ def _window_moments(points, faces, x_curv, y_curv, windows):
     The members are the window vertices (the connected part of the ball)
     and the edge points where the mesh edges leave the sphere, with both
     curvatures interpolated there as in the paper's eq. (2). Edge points lie
-    on the sphere, at distance ``h``.
+    on the sphere, at distance ``h``. The searches are shared among worker
+    processes (:func:`~.windows.map_windows`).
     """
     from .mesh import MeshTopology
-    from .windows import edge_point_values, iter_local_windows
+    from .windows import map_windows
 
     n = len(points)
     topo = MeshTopology.build(n, faces)
     sums = np.zeros((len(windows), 6, n))
     for s, h in enumerate(windows):
-        x, y = x_curv[s], y_curv[s]
-        w_edge = np.exp(-2.0)  # d = h, sigma = h / 2
-        for chunk in iter_local_windows(topo, points, h):
-            src = chunk.sources
-            diff = points[chunk.vert] - points[src[chunk.vert_src]]
-            w = np.exp(_dot(diff, diff) * (-2.0 / (h * h)))
-            cx, cy = x[src], y[src]
-            part = _moments(len(src), chunk.vert_src, w,
-                            x[chunk.vert] - cx[chunk.vert_src], y[chunk.vert] - cy[chunk.vert_src])
-            ex = edge_point_values(chunk, x)
-            ey = edge_point_values(chunk, y)
-            part += _moments(len(src), chunk.ep_src, np.full(len(ex), w_edge),
-                             ex - cx[chunk.ep_src], ey - cy[chunk.ep_src])
-            sums[s][:, src] = part
+        rows = map_windows(topo, points, h, _window_moment_rows, 6, None, None,
+                           (points, x_curv[s], y_curv[s], float(h)))
+        sums[s] = rows.T
     return sums
+
+
+def _window_moment_rows(chunk, topology, points, x, y, h):
+    from .windows import edge_point_values
+
+    src = chunk.sources
+    diff = points[chunk.vert] - points[src[chunk.vert_src]]
+    w = np.exp(_dot(diff, diff) * (-2.0 / (h * h)))
+    cx, cy = x[src], y[src]
+    part = _moments(len(src), chunk.vert_src, w,
+                    x[chunk.vert] - cx[chunk.vert_src], y[chunk.vert] - cy[chunk.vert_src])
+    ex = edge_point_values(chunk, x)
+    ey = edge_point_values(chunk, y)
+    w_edge = np.exp(-2.0)  # d = h, sigma = h / 2
+    part += _moments(len(src), chunk.ep_src, np.full(len(ex), w_edge),
+                     ex - cx[chunk.ep_src], ey - cy[chunk.ep_src])
+    return part.T
 
 
 def _local_scores(sums, x_curv, y_curv):
