@@ -421,3 +421,33 @@ def test_progress_of_the_window_search_reaches_one(random_mesh):
     assert len(seen) >= 6
     assert all(0 <= x <= 1 for x in seen)
     assert seen == sorted(seen) and seen[-1] == 1.0
+
+
+@pytest.mark.parametrize("r", [0.09, 0.3, 0.7, 1.3])
+def test_lighter_outputs_are_the_same_windows(random_mesh, r):
+    """``members=False``, ``edge_ends=False`` and ``vector_sums=True`` leave out
+    parts of the windows, and change nothing in what they keep."""
+    v, f, topo = random_mesh
+    full = {}
+    for ch in iter_local_windows(topo, v, r, edge_vectors=True, chunk_size=40):
+        s = len(ch.sources)
+        for k, src in enumerate(ch.sources):
+            mine = ch.ep_src == k
+            full[int(src)] = (np.sort(ch.vert[ch.vert_src == k]), ch.ep_vec[mine].sum(axis=0), int(mine.sum()))
+        assert s > 0
+    seen = set()
+    for ch in iter_local_windows(topo, v, r, edge_vectors=True, members=False, edge_ends=False,
+                                 vector_sums=True, chunk_size=40):
+        assert len(ch.vert) == len(ch.vert_src) == 0
+        assert len(ch.ep_a) == len(ch.ep_b) == len(ch.ep_t) == len(ch.ep_halfedge) == 0
+        assert ch.ep_vec is None
+        for k, src in enumerate(ch.sources):
+            _, total, count = full[int(src)]
+            assert ch.ep_count[k] == count
+            np.testing.assert_allclose(ch.ep_vec_sum[k], total, rtol=0, atol=1e-12)
+            seen.add(int(src))
+    assert seen == set(full) == set(range(len(v)))
+    # Window vertices alone, without the edge ends: the same sets.
+    for ch in iter_local_windows(topo, v, r, edge_ends=False, chunk_size=40):
+        for k, src in enumerate(ch.sources):
+            assert np.array_equal(np.sort(ch.vert[ch.vert_src == k]), full[int(src)][0])
