@@ -59,6 +59,8 @@ class WindowChunk:
     ends lie in the window: each undirected one appears twice. With
     ``vector_sums`` the edge points come only as ``ep_vec_sum`` and
     ``ep_count`` per source (the umbrella operator needs nothing else).
+    With ``values``, ``value_sum`` and ``member_count`` sum a per-vertex value
+    over all the members, interpolated at the edge points as in eq. (2).
     """
 
     sources: np.ndarray
@@ -74,6 +76,8 @@ class WindowChunk:
     in_halfedge: Optional[np.ndarray] = None
     ep_vec_sum: Optional[np.ndarray] = None  # (sources, 3): the sum of ep_vec per source
     ep_count: Optional[np.ndarray] = None  # (sources,): edge points per source
+    value_sum: Optional[np.ndarray] = None  # (sources,): sum of the values over all members
+    member_count: Optional[np.ndarray] = None  # (sources,): window vertices + edge points
 
 
 def split_axes(positions):
@@ -113,6 +117,7 @@ def iter_local_windows(
     members: bool = True,
     edge_ends: bool = True,
     vector_sums: bool = False,
+    values: Optional[np.ndarray] = None,
     ordered: bool = False,
     chunk_size: Optional[int] = None,
     progress: Optional[Callable[[float], None]] = None,
@@ -126,6 +131,8 @@ def iter_local_windows(
     ``ep_halfedge`` are then empty): a caller that needs only the edge-point
     vectors saves their cost. ``vector_sums=True`` gives, instead of the
     edge points, the sum of their ``e - p_v`` and their count per source.
+    ``values`` (one per vertex) gives their sum over the members of each
+    window, and the member count (see :func:`window_sums`).
     """
     n = topology.n_vertices
     # One contiguous array per axis: 1-D gathers are several times faster than row gathers.
@@ -138,6 +145,8 @@ def iter_local_windows(
         # has a small box and touches few vertices.
         sources = sources[morton_order(np.stack([c[sources] for c in xyz], axis=1))]
     r = float(radius)
+    if values is not None:
+        values = np.ascontiguousarray(values, dtype=np.float64)
     size = chunk_size or CHUNK_SOURCES
     index = _GridIndex(xyz, r, size)
     degree = np.diff(topology.indptr)
@@ -152,7 +161,7 @@ def iter_local_windows(
         scratch = scratches.get()
         t0 = time.perf_counter()
         done = [_bfs_chunk(xyz, topology.indptr, topology.indices, degree, src, box, r, scratch,
-                           edge_vectors, inside_edges, members, edge_ends, vector_sums)
+                           edge_vectors, inside_edges, members, edge_ends, vector_sums, values)
                 for src, box in _fit_chunks(index, sources[start : start + size], r)]
         # Only a chunk that ran to its end leaves the scratch zero: after an
         # error the scratch is dropped, never reused.
@@ -301,7 +310,7 @@ def _fit_chunks(index, src, r):
 
 
 def _bfs_chunk(xyz, indptr, indices, degree, src, box, r, scratch, edge_vectors, inside_edges,
-               members=True, edge_ends=True, vector_sums=False):
+               members=True, edge_ends=True, vector_sums=False, values=None):
     """The windows of the sources ``src``, whose balls all lie in ``box``.
 
     One BFS level at a time over (source, vertex) pairs: each frontier pair
@@ -331,6 +340,9 @@ def _bfs_chunk(xyz, indptr, indices, degree, src, box, r, scratch, edge_vectors,
     if vector_sums:
         vec_sum = np.zeros((s_count, 3))
         vec_count = np.zeros(s_count, dtype=np.int64)
+    if values is not None:
+        value_sum = values.take(src)  # each source is a member of its own window
+        member_count = np.ones(s_count, dtype=np.int64)
 
     vert_src, vert = ([fr_s], [fr_v]) if members else ([], [])
     ep = {k: [] for k in ("src", "a", "b", "t", "he", "vx", "vy", "vz")}
@@ -385,6 +397,10 @@ def _bfs_chunk(xyz, indptr, indices, degree, src, box, r, scratch, edge_vectors,
             ep_s = s.take(out)
             if not vector_sums:
                 ep["src"].append(ep_s)
+            if values is not None:
+                at_edge = (1.0 - t) * values.take(fr_v.take(ro)) + t * values.take(b.take(out))
+                value_sum += np.bincount(ep_s, weights=at_edge, minlength=s_count)
+                member_count += np.bincount(ep_s, minlength=s_count)
             if edge_ends:
                 ep["a"].append(fr_v.take(ro))
                 ep["b"].append(b.take(out))
@@ -427,6 +443,9 @@ def _bfs_chunk(xyz, indptr, indices, degree, src, box, r, scratch, edge_vectors,
         if members:
             vert_src.append(fr_s)
             vert.append(fr_v)
+        if values is not None:
+            value_sum += np.bincount(fr_s, weights=values.take(fr_v), minlength=s_count)
+            member_count += np.bincount(fr_s, minlength=s_count)
         first = False
 
     keys = np.concatenate(keys)
@@ -455,6 +474,8 @@ def _bfs_chunk(xyz, indptr, indices, degree, src, box, r, scratch, edge_vectors,
         in_halfedge=cat(in_he, np.int64) if inside_edges else None,
         ep_vec_sum=vec_sum if vector_sums else None,
         ep_count=vec_count if vector_sums else None,
+        value_sum=value_sum if values is not None else None,
+        member_count=member_count if values is not None else None,
     )
 
 
@@ -557,9 +578,8 @@ def map_windows(
                         reduce_args=tuple(reduce_args), options=window_options)
 
 
-def _mean_rows(chunk, topology, values):
-    total, count = window_sums(chunk, values)
-    return (total / count)[:, None]
+def _mean_rows(chunk, topology):
+    return (chunk.value_sum / chunk.member_count)[:, None]
 
 
 def average_curvature(
@@ -572,4 +592,5 @@ def average_curvature(
 ):
     """``AC(v)``: the mean of ``C`` over all members of ``W(v, radius)`` (spec §4.3)."""
     values = np.asarray(curvature, dtype=np.float64)
-    return map_windows(topology, positions, radius, _mean_rows, 1, progress, workers, (values,))[:, 0]
+    return map_windows(topology, positions, radius, _mean_rows, 1, progress, workers,
+                       members=False, edge_ends=False, values=values)[:, 0]

@@ -451,3 +451,21 @@ def test_lighter_outputs_are_the_same_windows(random_mesh, r):
     for ch in iter_local_windows(topo, v, r, edge_ends=False, chunk_size=40):
         for k, src in enumerate(ch.sources):
             assert np.array_equal(np.sort(ch.vert[ch.vert_src == k]), full[int(src)][0])
+
+
+@pytest.mark.parametrize("r", [0.09, 0.3, 0.7, 1.3])
+def test_value_sums_in_the_search_equal_window_sums(random_mesh, r):
+    """``values=`` sums over the members during the search, as window_sums does after it."""
+    v, f, topo = random_mesh
+    values = np.random.default_rng(5).random(len(v))
+    plain = {}
+    for ch in iter_local_windows(topo, v, r, chunk_size=40):
+        total, count = windows_mod.window_sums(ch, values)
+        plain.update({int(s): (t, c) for s, t, c in zip(ch.sources, total, count)})
+    n = 0
+    for ch in iter_local_windows(topo, v, r, members=False, edge_ends=False, values=values, chunk_size=40):
+        for s, t, c in zip(ch.sources, ch.value_sum, ch.member_count):
+            assert c == plain[int(s)][1]
+            assert abs(t - plain[int(s)][0]) <= 1e-12 * max(1.0, abs(t))
+            n += 1
+    assert n == len(v)
