@@ -92,18 +92,10 @@ def sphere_crossing(ux, uy, uz, wx, wy, wz, r2):
     Solves ``|u + t w|^2 = r^2`` with ``|u| < r <= |u + w|``: the positive
     root of ``(w.w) t^2 + 2 (u.w) t + (u.u - r^2)``.
     """
-    a = wx * wx + wy * wy + wz * wz
-    b = ux * wx + uy * wy + uz * wz
-    c = (ux * ux + uy * uy + uz * uz) - r2
-    # a > 0 (the two ends are on either side of the sphere) and c < 0, so the
-    # root is real and positive; where b > 0 the subtraction loses relative
-    # precision only when t is tiny, and t's absolute error stays at round-off.
-    disc = b * b
-    disc -= a * c
-    t = np.sqrt(disc, out=disc)
-    t -= b
-    t /= a
-    return np.clip(t, np.finfo(np.float64).tiny, 1.0, out=t)
+    uu = ux * ux
+    uu += uy * uy
+    uu += uz * uz
+    return _crossing(ux, uy, uz, wx, wy, wz, uu, r2)
 
 
 def iter_local_windows(
@@ -481,6 +473,9 @@ def _bfs_chunk(xyz, indptr, indices, degree, src, box, r, scratch, edge_vectors,
 
 def _crossing(ux, uy, uz, wx, wy, wz, uu, r2):
     """:func:`sphere_crossing` with ``|u|^2`` already known (the frontier's own distance)."""
+    # a > 0 (the two ends are on either side of the sphere) and c < 0, so the
+    # root is real and positive; where b > 0 the subtraction loses relative
+    # precision only when t is tiny, and t's absolute error stays at round-off.
     a = wx * wx
     a += wy * wy
     a += wz * wz
