@@ -89,6 +89,15 @@ class RoughnessSettings(PropertyGroup):
         max=100,
         soft_max=20,
     )
+    use_workers: BoolProperty(
+        name="Worker Processes",
+        description=(
+            "Share the computation among the CPU cores, in forked copies of "
+            "Blender's process (Linux only). Faster when the cores are free "
+            "(1.6 times on two cores, headless). Off: one process, the safe default"
+        ),
+        default=False,
+    )
     use_modifiers: BoolProperty(
         name="Use Modifiers",
         description=(

@@ -19,6 +19,8 @@ The work is split in three steps so that cancelling is clean:
 ``execute()`` and the tests call.
 """
 
+import os
+import sys
 import threading
 import time
 from dataclasses import dataclass, field
@@ -70,6 +72,9 @@ class Params:
     range_mode: str = 'AUTO'
     color_min: float = 0.0
     color_max: float = 1.0
+    # Processes for the window searches; None lets the core decide (one
+    # inside Blender's user interface, one per core in --background).
+    workers: Optional[int] = None
 
     @classmethod
     def from_settings(cls, settings):
@@ -81,7 +86,15 @@ class Params:
             range_mode=settings.color_range_mode,
             color_min=settings.color_min,
             color_max=settings.color_max,
+            workers=worker_count(settings.use_workers),
         )
+
+
+def worker_count(use_workers):
+    """One process per core when the user asked for it on Linux, else the core's default."""
+    if use_workers and sys.platform.startswith("linux"):
+        return max(1, min(os.cpu_count() or 1, 8))
+    return None
 
 
 @dataclass
@@ -231,6 +244,7 @@ class RoughnessJob:
                         iterations=self.params.iterations,
                         absolute=False,
                         progress=self._make_progress(i),
+                        workers=self.params.workers,
                     )
                 except RoughnessError as exc:
                     task.error = str(exc)

@@ -4,6 +4,8 @@ Drawing only reads settings and the figures the operator stored: it never
 computes anything, so it stays cheap on any mesh.
 """
 
+import sys
+
 import bpy
 from bpy.types import Panel
 
@@ -97,6 +99,8 @@ class VIEW3D_PT_roughness_advanced(RoughnessPanelMixin, Panel):
         col = layout.column()
         col.prop(settings, "curvature_radius_percent", text="Curvature Radius")
         col.prop(settings, "iterations", text="Iterations")
+        if sys.platform.startswith("linux"):
+            col.prop(settings, "use_workers", text="Worker Processes")
 
         layout.separator()
         col = layout.column()

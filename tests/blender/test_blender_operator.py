@@ -2,6 +2,9 @@
 operator, its attributes, undo, cancel, skipped objects, Edit mode and
 modifiers.  Every test starts from an empty factory scene (``clean``)."""
 
+import os
+import sys
+
 import numpy as np
 import pytest
 
@@ -472,6 +475,43 @@ def evaluated_arrays(obj):
         ev.to_mesh_clear()
 
 
+def test_worker_processes_write_the_same_map(clean, monkeypatch):
+    """The opt-in worker processes fork (on Linux) and write the same attributes."""
+    from blender_addon.core import parallel
+
+    monkeypatch.setattr(parallel, "BLOCK_SOURCES", 100)  # Suzanne in several blocks
+    obj = add_suzanne()
+    s = bpy.context.scene.roughness
+    assert not s.use_workers
+    assert compute.Params.from_settings(s).workers is None
+    assert run_operator() == {'FINISHED'}
+    one = point_float(obj.data, "roughness").copy()
+    colors = obj.data.attributes["roughness_color"]
+    one_color = np.empty(4 * len(obj.data.vertices), np.float32)
+    colors.data.foreach_get("color", one_color)
+
+    forks = []
+    real_fork = os.fork
+
+    def counting_fork():
+        pid = real_fork()
+        if pid:
+            forks.append(pid)
+        return pid
+
+    monkeypatch.setattr(os, "fork", counting_fork)
+    s.use_workers = True
+    linux = sys.platform.startswith("linux")
+    assert (compute.Params.from_settings(s).workers is not None) == linux
+    assert run_operator() == {'FINISHED'}
+    if linux and (os.cpu_count() or 1) > 1:
+        assert forks
+    np.testing.assert_array_equal(point_float(obj.data, "roughness"), one)
+    two_color = np.empty_like(one_color)
+    obj.data.attributes["roughness_color"].data.foreach_get("color", two_color)
+    np.testing.assert_array_equal(two_color, one_color)
+
+
 def test_use_modifiers_computes_on_the_evaluated_mesh(clean):
     obj = add_suzanne()
     mod = obj.modifiers.new("Smooth", 'SMOOTH')
@@ -551,6 +591,7 @@ def test_panels_draw_settings_and_results_without_computing(clean):
     for name in ("curvature_radius_percent", "iterations", "color_range_mode",
                  "color_min", "color_max"):
         assert ("prop", name) in advanced
+    assert (("prop", "use_workers") in advanced) == sys.platform.startswith("linux")
 
     assert run_operator() == {'FINISHED'}
     log = draw_panel(panels.VIEW3D_PT_roughness)
