@@ -614,15 +614,17 @@ def _window_moments(points, faces, x_curv, y_curv, windows):
     processes (:func:`~.windows.map_windows`).
     """
     from .mesh import MeshTopology
+    from .parallel import shared_pool
     from .windows import map_windows
 
     n = len(points)
     topo = MeshTopology.build(n, faces)
     sums = np.zeros((len(windows), 6, n))
-    for s, h in enumerate(windows):
-        rows = map_windows(topo, points, h, _window_moment_rows, 6, None, None,
-                           (points, x_curv[s], y_curv[s], float(h)))
-        sums[s] = rows.T
+    with shared_pool(topo, points) as pool:  # one for all the scales
+        for s, h in enumerate(windows):
+            rows = map_windows(topo, points, h, _window_moment_rows, 6, None, pool,
+                               (points, x_curv[s], y_curv[s], float(h)))
+            sums[s] = rows.T
     return sums
 
 

@@ -34,6 +34,7 @@ import struct
 import sys
 import time
 import traceback
+from contextlib import contextmanager
 from typing import Callable, Optional
 
 import numpy as np
@@ -82,8 +83,6 @@ def default_workers() -> int:
 
 def resolve_workers(workers: Optional[int], n_sources: int) -> int:
     """How many processes to use for ``n_sources`` sources."""
-    if isinstance(workers, WorkerPool):
-        return workers.count
     w = default_workers() if workers is None else int(workers)
     if w < 1:
         raise ValueError(f"workers must be at least 1, got {w}")
@@ -295,18 +294,28 @@ class WorkerPool:
             os._exit(code)
 
 
+@contextmanager
+def shared_pool(topology, layout, workers=None):
+    """A :class:`WorkerPool` for several tasks on one mesh, closed at the end.
+
+    ``workers`` is a pool (used as it is, and left open), a process count,
+    or ``None`` for the default (:func:`default_workers`); the vertices are
+    dealt by their ``layout`` positions.
+    """
+    if isinstance(workers, WorkerPool):
+        yield workers
+        return
+    with WorkerPool(topology, layout, resolve_workers(workers, topology.n_vertices)) as pool:
+        yield pool
+
+
 def map_vertices(task: Task, topology, layout, width: int, progress=None, workers=None,
                  **arguments) -> np.ndarray:
     """(N, width) rows of ``task(topology, sources, out, report, **arguments)``.
 
     ``sources`` come in Z-order; ``out`` is written at their rows only.
-
-    ``workers`` is a :class:`WorkerPool`, a process count, or ``None`` for
-    the default (:func:`default_workers`); a count above 1 forks a pool for
-    this call only, dealing the vertices by their ``layout`` positions.
+    ``workers`` is as for :func:`shared_pool`: a count forks a pool for this
+    call only, so a caller with several tasks opens one itself.
     """
-    if isinstance(workers, WorkerPool):
-        return workers.map(task, width, progress, **arguments)
-    count = resolve_workers(workers, topology.n_vertices)
-    with WorkerPool(topology, layout, count) as pool:
+    with shared_pool(topology, layout, workers) as pool:
         return pool.map(task, width, progress, **arguments)

@@ -21,7 +21,7 @@ from .curvature import normal_cycle_curvature
 from .mesh import (DIHEDRAL_CONVENTIONS, MeshError, MeshTopology, maxdim as bbox_maxdim, mean_edge_length,
                    validate_mesh)
 from .smoothing import TAUBIN_LAMBDA, TAUBIN_MU, adaptive_smoothing
-from .parallel import WorkerPool, resolve_workers
+from .parallel import shared_pool
 from .zorder import morton_order
 from .windows import average_curvature, search_seconds
 
@@ -188,11 +188,10 @@ def compute_roughness(
         timings[name] = time.perf_counter() - t0
         return out
 
+    searched = search_seconds()
     # One pool serves all the searches: each process pays its start-up once,
     # and the Z-order of the sources is found once.
-    pool = WorkerPool(topo, v, resolve_workers(workers, len(v)))
-    searched = search_seconds()
-    try:
+    with shared_pool(topo, v, workers) as pool:
         smooth = timed("smoothing", lambda p: adaptive_smoothing(
             topo, v, eps, iterations, TAUBIN_LAMBDA, TAUBIN_MU, p, pool))
         # C is made dimensionless with D; with absolute radii D would make it
@@ -204,8 +203,6 @@ def compute_roughness(
                        lambda p: normal_cycle_curvature(topo, smooth, rho, scale, p, dihedral, pool))
         ac = timed("average", lambda p: average_curvature(topo, v, curv, 2 * eps, p, pool))
         ac_s = timed("average_smoothed", lambda p: average_curvature(topo, smooth, curv_s, 2 * eps, p, pool))
-    finally:
-        pool.close()
 
     timings["windows"] = search_seconds() - searched
     rough = np.maximum(ac - ac_s, 0.0)

@@ -18,6 +18,7 @@ from typing import Callable, Optional
 import numpy as np
 
 from .mesh import MeshTopology
+from .parallel import shared_pool
 from .windows import map_windows
 
 TAUBIN_LAMBDA = 0.6307
@@ -65,12 +66,14 @@ def adaptive_smoothing(
     """
     p = np.array(positions, dtype=np.float64, copy=True)
     steps = 2 * int(iterations)
-    for k in range(steps):
-        factor = lam if k % 2 == 0 else mu
-        sub = None
-        if progress is not None:
-            sub = lambda f, k=k: progress((k + f) / steps)  # noqa: E731
-        p += factor * edge_point_umbrella(topology, p, epsilon, sub, workers)
+    # One pool for all the half-steps: each process pays its start-up once.
+    with shared_pool(topology, p, workers) as pool:
+        for k in range(steps):
+            factor = lam if k % 2 == 0 else mu
+            sub = None
+            if progress is not None:
+                sub = lambda f, k=k: progress((k + f) / steps)  # noqa: E731
+            p += factor * edge_point_umbrella(topology, p, epsilon, sub, pool)
     return p
 
 
