@@ -351,13 +351,11 @@ def _bfs_chunk(xyz, indptr, indices, degree, src, box, r, scratch, edge_vectors,
         he += np.arange(total, dtype=np.int64)
         b = indices.take(he)
         s = fr_s.take(rep)
-        if first:
-            # The one-ring of each source: distinct vertices, none of them seen yet.
-            key = s * cols
-            key += local.take(b)
-        else:
-            key = s * cols
-            key += local.take(b)
+        key = s * cols
+        key += local.take(b)
+        # On the first level (the one-ring of each source: distinct vertices,
+        # none of them seen yet) nothing is known.
+        if not first:
             known = seen.take(key).view(bool)
             if inside_edges:
                 in_src.append(s[known])
@@ -389,13 +387,15 @@ def _bfs_chunk(xyz, indptr, indices, degree, src, box, r, scratch, edge_vectors,
             ep_s = s.take(out)
             if not vector_sums:
                 ep["src"].append(ep_s)
+            if values is not None or edge_ends:
+                ep_a, ep_b = fr_v.take(ro), b.take(out)
             if values is not None:
-                at_edge = (1.0 - t) * values.take(fr_v.take(ro)) + t * values.take(b.take(out))
+                at_edge = interpolate_at_edges(values, ep_a, ep_b, t)
                 value_sum += np.bincount(ep_s, weights=at_edge, minlength=s_count)
                 member_count += np.bincount(ep_s, minlength=s_count)
             if edge_ends:
-                ep["a"].append(fr_v.take(ro))
-                ep["b"].append(b.take(out))
+                ep["a"].append(ep_a)
+                ep["b"].append(ep_b)
                 ep["t"].append(t)
                 ep["he"].append(he.take(out))
             if edge_vectors:
@@ -520,13 +520,17 @@ def local_window(topology: MeshTopology, positions, vertex: int, radius: float) 
     )
 
 
-def edge_point_values(chunk: WindowChunk, values: np.ndarray):
-    """``values`` known at the vertices, interpolated at the chunk's edge points.
+def interpolate_at_edges(values: np.ndarray, a, b, t):
+    """``values`` known at the vertices, at ``t`` along the edges ``(a, b)``.
 
     The paper's eq. (2): ``f(e) = (1 - t) f(a) + t f(b)``.
     """
-    t = chunk.ep_t
-    return (1.0 - t) * values[chunk.ep_a] + t * values[chunk.ep_b]
+    return (1.0 - t) * values[a] + t * values[b]
+
+
+def edge_point_values(chunk: WindowChunk, values: np.ndarray):
+    """``values`` known at the vertices, interpolated at the chunk's edge points (eq. 2)."""
+    return interpolate_at_edges(values, chunk.ep_a, chunk.ep_b, chunk.ep_t)
 
 
 def window_sums(chunk: WindowChunk, values: np.ndarray):
