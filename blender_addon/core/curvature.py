@@ -47,12 +47,30 @@ def curvature_tensors(
 ):
     """The normal-cycle tensor ``T(v)`` of every vertex, as (N, 6) upper triangles."""
     positions = np.asarray(positions, dtype=np.float64)
-    edge_t = edge_tensors(topology, positions, dihedral)
+    return map_windows(topology, positions, radius, _window_tensor_rows, 6, progress, workers,
+                       _tensor_arguments(positions, dihedral, radius), inside_edges=True)
 
-    out = map_windows(topology, positions, radius, _tensor_rows, 6, progress, workers,
-                      (edge_t,), inside_edges=True)
-    out /= np.pi * float(radius) ** 2
-    return out
+
+# Each process computes the edge tensors of a call once, on its first chunk,
+# rather than receiving them through a pipe.
+_calls = itertools.count()
+_edge_cache = {}
+
+
+def _tensor_arguments(positions, dihedral, radius):
+    """What :func:`_window_tensor_rows` needs, with a token naming this call."""
+    return ((next(_calls), os.getpid()), positions, dihedral, float(radius))
+
+
+def _window_tensor_rows(chunk, topology, token, positions, dihedral, radius):
+    """``T(v)`` of the chunk's sources."""
+    edge_t = _edge_cache.get(token)
+    if edge_t is None:
+        _edge_cache.clear()
+        edge_t = _edge_cache[token] = edge_tensors(topology, positions, dihedral)
+    tensors = _tensor_rows(chunk, topology, edge_t)
+    tensors /= np.pi * radius**2
+    return tensors
 
 
 def _tensor_rows(chunk, topology, edge_t):
@@ -94,25 +112,13 @@ def normal_cycle_curvature(
     ``dihedral`` is the convention of :func:`~.mesh.dihedral_angles`.
     """
     positions = np.asarray(positions, dtype=np.float64)
-    token = (next(_calls), os.getpid())
     return map_windows(topology, positions, radius, _curvature_rows, 1, progress, workers,
-                       (token, positions, dihedral, float(radius), float(maxdim)), inside_edges=True)[:, 0]
-
-
-# Each process computes the edge tensors of a call once, on its first chunk,
-# rather than receiving them through a pipe.
-_calls = itertools.count()
-_edge_cache = {}
+                       _tensor_arguments(positions, dihedral, radius) + (float(maxdim),),
+                       inside_edges=True)[:, 0]
 
 
 def _curvature_rows(chunk, topology, token, positions, dihedral, radius, maxdim):
-    edge_t = _edge_cache.get(token)
-    if edge_t is None:
-        _edge_cache.clear()
-        edge_t = _edge_cache[token] = edge_tensors(topology, positions, dihedral)
-    tensors = _tensor_rows(chunk, topology, edge_t)
-    tensors /= np.pi * radius**2
-    k1, k2 = principal_curvatures(tensors)
+    k1, k2 = principal_curvatures(_window_tensor_rows(chunk, topology, token, positions, dihedral, radius))
     return ((np.abs(k1) + np.abs(k2)) * (0.5 * maxdim))[:, None]
 
 
