@@ -135,26 +135,27 @@ def _has_visible_modifiers(obj):
     return any(m.show_viewport and (m.show_in_editmode or not edit) for m in obj.modifiers)
 
 
-def _float_attribute(me, name):
-    """The float POINT attribute ``name`` of ``me``, created or replaced so
-    that rerunning never piles up attributes."""
+def _point_attribute(me, name, data_type, collection):
+    """The POINT attribute ``name`` of ``me`` with ``data_type``, kept if it
+    has that type, else created (in ``collection``) or replaced, so that
+    rerunning never piles up attributes."""
     attr = me.attributes.get(name)
-    if attr is not None and (attr.data_type != 'FLOAT' or attr.domain != 'POINT'):
+    if attr is not None and (attr.data_type != data_type or attr.domain != 'POINT'):
         me.attributes.remove(attr)
         attr = None
     if attr is None:
-        attr = me.attributes.new(name, 'FLOAT', 'POINT')
+        attr = collection.new(name, data_type, 'POINT')
     return attr
+
+
+def _float_attribute(me, name):
+    """The float POINT attribute ``name`` of ``me`` (see :func:`_point_attribute`)."""
+    return _point_attribute(me, name, 'FLOAT', me.attributes)
 
 
 def _color_attribute(me, name):
-    attr = me.attributes.get(name)
-    if attr is not None and (attr.data_type != 'FLOAT_COLOR' or attr.domain != 'POINT'):
-        me.attributes.remove(attr)
-        attr = None
-    if attr is None:
-        attr = me.color_attributes.new(name, 'FLOAT_COLOR', 'POINT')
-    return attr
+    """The colour POINT attribute ``name`` of ``me``, made through ``color_attributes``."""
+    return _point_attribute(me, name, 'FLOAT_COLOR', me.color_attributes)
 
 
 def _write_attributes(me, roughness, colors, roughness_name, color_name):
