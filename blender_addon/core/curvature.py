@@ -26,11 +26,15 @@ from .windows import map_windows
 _UPPER = ((0, 0), (0, 1), (0, 2), (1, 1), (1, 2), (2, 2))
 
 
-def edge_tensors(topology: MeshTopology, positions, dihedral: str = "angle"):
-    """``beta(e) * |e| * e_hat e_hat^T`` of every edge, as (E, 6) upper triangles."""
+def edge_tensors(topology: MeshTopology, positions, dihedral: str = "mepp2", reference=None,
+                 fold_guard: bool = True):
+    """``beta(e) * |e| * e_hat e_hat^T`` of every edge, as (E, 6) upper triangles.
+
+    ``reference`` and ``fold_guard`` are those of :func:`~.mesh.dihedral_angles`.
+    """
     vec = positions[topology.edges[:, 1]] - positions[topology.edges[:, 0]]
     length = np.linalg.norm(vec, axis=1)
-    beta = dihedral_angles(topology, positions, dihedral)
+    beta = dihedral_angles(topology, positions, dihedral, reference, fold_guard)
     # beta * l * e_hat e_hat^T == beta / l * vec vec^T; zero-length edges weigh nothing.
     with np.errstate(divide="ignore", invalid="ignore"):
         scale = np.where(length > 0, beta / length, 0.0)
@@ -42,13 +46,16 @@ def curvature_tensors(
     positions,
     radius: float,
     progress: Optional[Callable[[float], None]] = None,
-    dihedral: str = "angle",
+    dihedral: str = "mepp2",
     workers=None,
+    reference=None,
+    fold_guard: bool = True,
 ):
     """The normal-cycle tensor ``T(v)`` of every vertex, as (N, 6) upper triangles."""
     positions = np.asarray(positions, dtype=np.float64)
     return map_windows(topology, positions, radius, _window_tensor_rows, 6, progress, workers,
-                       _tensor_arguments(positions, dihedral, radius), inside_edges=True)
+                       _tensor_arguments(positions, dihedral, radius, reference, fold_guard),
+                       inside_edges=True)
 
 
 # Each process computes the edge tensors of a call once, on its first chunk,
@@ -57,17 +64,17 @@ _calls = itertools.count()
 _edge_cache = {}
 
 
-def _tensor_arguments(positions, dihedral, radius):
+def _tensor_arguments(positions, dihedral, radius, reference=None, fold_guard=True):
     """What :func:`_window_tensor_rows` needs, with a token naming this call."""
-    return ((next(_calls), os.getpid()), positions, dihedral, float(radius))
+    return ((next(_calls), os.getpid()), positions, (dihedral, reference, fold_guard), float(radius))
 
 
 def _window_tensor_rows(chunk, topology, token, positions, dihedral, radius):
-    """``T(v)`` of the chunk's sources."""
+    """``T(v)`` of the chunk's sources; ``dihedral`` is (convention, reference, fold_guard)."""
     edge_t = _edge_cache.get(token)
     if edge_t is None:
         _edge_cache.clear()
-        edge_t = _edge_cache[token] = edge_tensors(topology, positions, dihedral)
+        edge_t = _edge_cache[token] = edge_tensors(topology, positions, *dihedral)
     tensors = _tensor_rows(chunk, topology, edge_t)
     tensors /= np.pi * radius**2
     return tensors
@@ -104,16 +111,21 @@ def normal_cycle_curvature(
     radius: float,
     maxdim: float,
     progress: Optional[Callable[[float], None]] = None,
-    dihedral: str = "angle",
+    dihedral: str = "mepp2",
     workers=None,
+    reference=None,
+    fold_guard: bool = True,
 ):
     """``C(v) = (|k1| + |k2|) / 2 * D`` with the window radius ``radius`` in model units.
 
-    ``dihedral`` is the convention of :func:`~.mesh.dihedral_angles`.
+    ``dihedral`` is the convention of :func:`~.mesh.dihedral_angles`;
+    ``reference`` (the input's positions, for its smoothed copy) turns on
+    the fold guard, unless ``fold_guard=False``.
     """
     positions = np.asarray(positions, dtype=np.float64)
     return map_windows(topology, positions, radius, _curvature_rows, 1, progress, workers,
-                       _tensor_arguments(positions, dihedral, radius) + (float(maxdim),),
+                       _tensor_arguments(positions, dihedral, radius, reference, fold_guard)
+                       + (float(maxdim),),
                        inside_edges=True)[:, 0]
 
 
@@ -123,7 +135,7 @@ def _curvature_rows(chunk, topology, token, positions, dihedral, radius, maxdim)
 
 
 def mesh_curvature(vertices, faces, radius: float, maxdim: Optional[float] = None,
-                   dihedral: str = "angle"):
+                   dihedral: str = "mepp2"):
     """``C`` of a mesh given as arrays, the radius in model units (spec §2)."""
     v, f = validate_mesh(vertices, faces)
     topo = MeshTopology.build(len(v), f)

@@ -63,6 +63,13 @@ def validate_mesh(vertices, faces):
     return v, f
 
 
+def referenced_vertices(n_vertices: int, faces) -> np.ndarray:
+    """(N,) bool: the vertices that at least one face uses."""
+    used = np.zeros(int(n_vertices), dtype=bool)
+    used[np.asarray(faces).reshape(-1)] = True
+    return used
+
+
 def maxdim(vertices, mask=None) -> float:
     """``D``: the largest side of the axis-aligned bounding box (spec, Notation)."""
     v = vertices if mask is None else vertices[mask]
@@ -88,6 +95,10 @@ class MeshTopology:
         ``-1`` where the edge has one face (boundary) or more than two
         (non-manifold): both count ``beta = 0``.
     referenced : (N,) bool, vertices used by at least one face
+    face_flip : (M,) bool, the faces whose winding disagrees with their
+        neighbours': negating their normals orients every connected
+        component consistently (spec §2, Orientation), the majority of each
+        component keeping its own winding.
     """
 
     n_vertices: int
@@ -99,6 +110,7 @@ class MeshTopology:
     halfedge_source: np.ndarray
     edge_faces: np.ndarray
     referenced: np.ndarray
+    face_flip: np.ndarray
 
     @classmethod
     def build(cls, n_vertices: int, faces: np.ndarray) -> "MeshTopology":
@@ -136,6 +148,10 @@ class MeshTopology:
         idx = np.flatnonzero(two)[distinct]
         edge_faces[idx, 0] = f0[distinct]
         edge_faces[idx, 1] = f1[distinct]
+        # Consistently wound neighbours run their shared edge in opposite
+        # directions; the same direction in both says one of them is flipped.
+        forward = (a < b)[order]
+        same_way = forward[starts[two]][distinct] == forward[starts[two] + 1][distinct]
 
         # CSR over both directions of every undirected edge.
         src = np.concatenate([edges[:, 0], edges[:, 1]])
@@ -147,8 +163,7 @@ class MeshTopology:
         indptr = np.zeros(n + 1, dtype=np.int64)
         np.cumsum(np.bincount(src, minlength=n), out=indptr[1:])
 
-        referenced = np.zeros(n, dtype=bool)
-        referenced[faces.reshape(-1)] = True
+        referenced = referenced_vertices(n, faces)
         return cls(
             n_vertices=n,
             faces=faces,
@@ -159,11 +174,65 @@ class MeshTopology:
             halfedge_source=src[order],
             edge_faces=edge_faces,
             referenced=referenced,
+            face_flip=_face_orientation(m, f0[distinct], f1[distinct], same_way),
         )
 
     @property
     def degree(self) -> np.ndarray:
         return np.diff(self.indptr)
+
+
+def _face_orientation(n_faces, f0, f1, same_way):
+    """Which faces to flip so that each connected component is consistently wound.
+
+    A breadth-first search over the faces, through the manifold edges
+    ``(f0, f1)``: a neighbour across an edge that runs the same way in both
+    faces gets the opposite flip. Each component then keeps the winding of
+    the majority of its faces, so a consistently oriented mesh flips nothing.
+    A non-orientable component (a Moebius strip) keeps the search's answer.
+    """
+    flip = np.zeros(n_faces, dtype=bool)
+    if not len(f0) or not same_way.any():
+        return flip
+    # Face adjacency as CSR, both directions of every manifold edge.
+    src = np.concatenate([f0, f1])
+    dst = np.concatenate([f1, f0])
+    odd = np.concatenate([same_way, same_way])
+    order = np.argsort(src, kind="stable")
+    dst, odd = dst[order], odd[order]
+    indptr = np.zeros(n_faces + 1, dtype=np.int64)
+    np.cumsum(np.bincount(src, minlength=n_faces), out=indptr[1:])
+    degree = np.diff(indptr)
+    component = np.full(n_faces, -1, dtype=np.int64)
+    component[degree == 0] = -2  # faces alone: nothing to agree with
+    seed = 0
+    label = 0
+    while True:
+        unseen = np.flatnonzero(component[seed:] == -1)
+        if not len(unseen):
+            break
+        seed += int(unseen[0])
+        component[seed] = label
+        frontier = np.array([seed])
+        while len(frontier):
+            deg = degree[frontier]
+            ends = np.cumsum(deg)
+            slot = np.repeat(indptr[frontier] - ends + deg, deg) + np.arange(int(ends[-1]))
+            parent = np.repeat(frontier, deg)
+            nb = dst[slot]
+            fresh = component[nb] == -1
+            nb, parent, slot = nb[fresh], parent[fresh], slot[fresh]
+            nb, first = np.unique(nb, return_index=True)
+            flip[nb] = flip[parent[first]] ^ odd[slot[first]]
+            component[nb] = label
+            frontier = nb
+        label += 1
+    inside = component >= 0
+    flipped = np.bincount(component[inside], weights=flip[inside], minlength=label)
+    total = np.bincount(component[inside], minlength=label)
+    minority = flipped * 2 > total
+    flip[inside] ^= minority[component[inside]]
+    return flip
 
 
 def face_normals(positions, faces):
@@ -172,32 +241,58 @@ def face_normals(positions, faces):
     cross = np.cross(positions[faces[:, 1]] - p0, positions[faces[:, 2]] - p0)
     norm = np.linalg.norm(cross, axis=1)
     area = 0.5 * norm
-    scale = float(np.abs(positions).max()) if len(positions) else 1.0
-    # A face whose double area is at round-off level of the coordinates has no normal.
-    degenerate = norm <= 1e-12 * max(scale, 1e-300) ** 2
+    # The round-off of a cross product follows the size of the mesh itself
+    # (the box of the vertices its faces use), not the distance from the
+    # origin: a scan in survey coordinates (+5e6) is as well-conditioned as
+    # the same scan at the origin, and a far loose vertex changes nothing.
+    scale = maxdim(positions, referenced_vertices(len(positions), faces))
+    # A face whose double area is at round-off level of the mesh's size has no normal.
+    degenerate = norm <= 1e-12 * scale * scale
+    degenerate |= ~np.isfinite(norm)
     safe = np.where(degenerate, 1.0, norm)
     normals = cross / safe[:, None]
     normals[degenerate] = 0.0
     return normals, area, degenerate
 
 
+# A face of the smoothed mesh that turned this far from the input (cos 60°) is folded.
+FOLD_COS = 0.5
+
+
 DIHEDRAL_CONVENTIONS = ("angle", "mepp2")
 
 
-def dihedral_angles(topology: MeshTopology, positions, convention: str = "angle"):
-    """Signed dihedral angle ``beta(e)`` of every edge, positive where convex.
+def oriented_face_normals(topology: MeshTopology, positions):
+    """:func:`face_normals` with the flipped faces' normals negated (spec §2, Orientation)."""
+    normals, area, degenerate = face_normals(positions, topology.faces)
+    normals[topology.face_flip] *= -1.0
+    return normals, area, degenerate
 
-    ``beta`` is the angle between the normals of the edge's two faces
-    (spec §2), in [-pi, pi]. Boundary and non-manifold edges and edges next
-    to a zero-area face get ``beta = 0``.
 
-    ``convention="mepp2"`` gives ``asin(sin beta)`` instead, as Lavoué's
-    MEPP2 does: a fold of nearly pi (a flipped triangle) then counts as a
-    nearly flat edge. It reproduces MEPP2's curvature vertex by vertex.
+def dihedral_angles(topology: MeshTopology, positions, convention: str = "mepp2", reference=None,
+                    fold_guard: bool = True):
+    """Signed dihedral angle ``beta(e)`` of every edge, positive where convex (spec §2).
+
+    ``theta`` is the angle between the normals of the edge's two faces, the
+    normals taken as if the faces were consistently oriented
+    (``topology.face_flip``). ``convention="mepp2"`` (the default) gives
+    ``beta = asin(sin theta)``, as Lavoué's MEPP2 does: a fold of nearly pi
+    then counts as a nearly flat edge. ``convention="angle"`` gives
+    ``theta`` itself, in [-pi, pi]. Boundary and non-manifold edges and edges
+    next to a zero-area face get ``beta = 0``.
+
+    ``reference`` (positions of the same topology: the input mesh, when
+    ``positions`` is its smoothed copy) applies the fold guard: an edge
+    counts ``beta = 0`` where either of its faces has turned by 60 degrees
+    or more against the same face of the reference. ``fold_guard=False``
+    ignores the reference.
     """
     if convention not in DIHEDRAL_CONVENTIONS:
         raise ValueError(f"dihedral convention must be one of {DIHEDRAL_CONVENTIONS}, got {convention!r}")
-    normals, _, degenerate = face_normals(positions, topology.faces)
+    normals, _, degenerate = oriented_face_normals(topology, positions)
+    if reference is not None and fold_guard:
+        ref_normals, _, _ = oriented_face_normals(topology, np.asarray(reference, dtype=np.float64))
+        degenerate = degenerate | (np.einsum("ij,ij->i", normals, ref_normals) < FOLD_COS)
     ef = topology.edge_faces
     beta = np.zeros(len(topology.edges))
     ok = ef[:, 0] >= 0

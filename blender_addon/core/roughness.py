@@ -111,8 +111,9 @@ def compute_roughness(
     absolute: bool = False,
     progress: Optional[Callable[[float, str], Optional[bool]]] = None,
     topology: Optional[MeshTopology] = None,
-    dihedral: str = "angle",
+    dihedral: str = "mepp2",
     workers: Optional[int] = None,
+    fold_guard: bool = True,
 ) -> RoughnessResult:
     """Roughness map ``R`` of a triangle mesh (paper §5).
 
@@ -121,8 +122,11 @@ def compute_roughness(
     ``absolute=True``; then ``C`` and ``R`` are per scene unit rather than
     per ``maxdim``, so that every rigid motion leaves them unchanged. ``progress(fraction, stage)`` is called often; when
     it returns ``False`` the computation stops with
-    :class:`ComputationCancelled`. ``dihedral="mepp2"`` takes the dihedral
-    angles as Lavoué's MEPP2 does (see :func:`~.mesh.dihedral_angles`).
+    :class:`ComputationCancelled`. ``dihedral`` is the convention of the
+    dihedral angles (default ``"mepp2"``, ``asin(sin theta)`` as Lavoué's
+    MEPP2; ``"angle"``, the angle itself, is the old rule); ``fold_guard``
+    zeroes the dihedral angles of the smoothed mesh's folded faces (spec §2;
+    ``False`` is the old rule). See :func:`~.mesh.dihedral_angles`.
     ``workers`` processes share the window searches (default: one per core
     outside Blender's user interface; see :mod:`~.parallel`); the result does
     not depend on it.
@@ -200,7 +204,8 @@ def compute_roughness(
         scale = 1.0 if absolute else d
         curv = timed("curvature", lambda p: normal_cycle_curvature(topo, v, rho, scale, p, dihedral, pool))
         curv_s = timed("curvature_smoothed",
-                       lambda p: normal_cycle_curvature(topo, smooth, rho, scale, p, dihedral, pool))
+                       lambda p: normal_cycle_curvature(topo, smooth, rho, scale, p, dihedral, pool,
+                                                        reference=v, fold_guard=fold_guard))
         ac = timed("average", lambda p: average_curvature(topo, v, curv, 2 * eps, p, pool))
         ac_s = timed("average_smoothed", lambda p: average_curvature(topo, smooth, curv_s, 2 * eps, p, pool))
 
