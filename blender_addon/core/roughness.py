@@ -63,6 +63,9 @@ class RoughnessResult:
     mean_edge_length: float
     # Seconds per stage; "windows" is the part of them spent searching windows.
     timings: Dict[str, float] = field(default_factory=dict)
+    # Which backend ran the window sums ("native" or "numpy") and on how many threads.
+    backend: str = "numpy"
+    threads: int = 1
 
     @property
     def epsilon_abs(self) -> float:
@@ -114,6 +117,8 @@ def compute_roughness(
     dihedral: str = "mepp2",
     workers: Optional[int] = None,
     fold_guard: bool = True,
+    backend: str = "auto",
+    threads: Optional[int] = None,
 ) -> RoughnessResult:
     """Roughness map ``R`` of a triangle mesh (paper §5).
 
