@@ -13,7 +13,7 @@ The package works in two ways:
 bl_info = {
     "name": "Mesh Roughness",
     "author": "Mesh Roughness contributors",
-    "version": (0, 1, 0),
+    "version": (0, 2, 0),
     "blender": (3, 4, 0),
     "location": "View3D > Sidebar > Roughness",
     "description": "Perceptual roughness map of a mesh (Lavoué 2007), as a float "
