@@ -12,6 +12,7 @@ is in :mod:`.batch`.
 """
 
 import argparse
+import math
 import os
 import sys
 
@@ -38,16 +39,17 @@ COMMAND = "roughness"
 
 DESCRIPTION = """\
 Compute Lavoue's perceptual roughness map (APGV 2007) of mesh files, without
-Blender's window.  Inputs are files, folders or glob patterns: OBJ, PLY and
-STL (read by Blender's own importers when Blender is there, by the core's
-readers otherwise; STL needs Blender), OFF (the core's reader) and .blend
-(every mesh object in it; needs Blender).  Per-vertex outputs follow the
-file's vertex order.  Each output is written under a temporary name and
-renamed when complete; a summary table is printed and written to
-OUTPUT_DIR/summary.json and summary.csv.
+Blender's window.  Inputs are files, folders or glob patterns: OBJ, PLY, STL
+and OFF (read by the core's readers, float64, in the file's vertex order, in
+every context) and .blend (every mesh object in it; needs Blender; each
+.blend is opened with its scripts off, in a child process, so that a crash
+of Blender costs that file only).  Each output is written under a temporary
+name and renamed when complete; a summary table is printed and written to
+OUTPUT_DIR/summary.json and summary.csv, also when the batch is interrupted.
 
 Exit code: 0 when every file succeeded, 1 when some failed, 2 for a usage
-error, 130 when interrupted."""
+error (nothing computed), 130 when interrupted by SIGINT (Ctrl-C), 143 by
+SIGTERM."""
 
 EPILOG = """\
 output formats (--formats, comma-separated; outputs are OUTPUT_DIR/NAME_roughness.EXT):
@@ -59,7 +61,8 @@ output formats (--formats, comma-separated; outputs are OUTPUT_DIR/NAME_roughnes
   blend  Blender file with the 'roughness' float attribute and the
          'roughness_color' colour attribute on each mesh, attribute colours
          in the viewport and a camera (needs Blender)
-  png    Workbench render of the colour map (needs Blender)
+  png    Workbench render of the colour map on a grey background (needs
+         Blender); --up says which axis of the file points up
   With --masking, also NAME_noise_rough.ply and NAME_noise_smooth.ply (the
   same noise on the rough and on the smooth cluster) and NAME_masking.json
   with their Hausdorff mean distance (relative to the bounding-box side) and
@@ -145,9 +148,22 @@ def _size(text):
 
 def _float(text):
     try:
-        return float(text)
+        value = float(text)
     except ValueError:
         raise argparse.ArgumentTypeError("%r is not a number" % text)
+    if not math.isfinite(value):
+        raise argparse.ArgumentTypeError("%r is not a finite number" % text)
+    return value
+
+
+def _seed(text):
+    try:
+        value = int(text)
+    except ValueError:
+        raise argparse.ArgumentTypeError("%r is not an integer" % text)
+    if value < 0:
+        raise argparse.ArgumentTypeError("%d: the seed must be >= 0" % value)
+    return value
 
 
 def build_parser(prog=None):
@@ -174,12 +190,6 @@ def add_roughness_arguments(p):
     g = p.add_argument_group("inputs")
     g.add_argument("-r", "--recursive", action="store_true",
                    help="also look in the sub-folders of folder inputs; '**' in patterns")
-    g.add_argument("--reader", choices=("auto", "core", "blender"), default="auto",
-                   help="how OBJ and PLY are read: 'auto' (default) uses Blender's importers when "
-                        "Blender is there and falls back to the core's reader when Blender's "
-                        "mesh does not keep the file's vertices (e.g. an OBJ with vertices no "
-                        "face uses), the core's reader otherwise; 'core' always the core's "
-                        "reader; 'blender' only Blender's importers")
     g = p.add_argument_group("the measure")
     g.add_argument("-e", "--epsilon", type=lambda t: _percent(t, name="epsilon"), default=1.0,
                    metavar="PERCENT",
@@ -203,6 +213,9 @@ def add_roughness_arguments(p):
                         "99th percentiles of each mesh)")
     g.add_argument("--png-size", type=_size, default=(640, 480), metavar="WxH",
                    help="size of the png render (default 640x480)")
+    g.add_argument("--up", choices=batch.UP_AXES, default="auto",
+                   help="the axis that points up in the png and blend outputs: 'auto' (default) "
+                        "Y for OBJ/PLY/OFF/STL files (their usual convention), Z for .blend")
     g.add_argument("--masking", action="store_true",
                    help="also write the two noised variants (noise on the rough cluster, on the "
                         "smooth cluster) and their Hausdorff mean and MSDM2")
@@ -210,7 +223,7 @@ def add_roughness_arguments(p):
                    metavar="PERCENT",
                    help="noise amplitude for --masking, percent of the bounding-cube side "
                         "(default 0.15, the paper's)")
-    g.add_argument("--seed", type=int, default=0, help="seed of the masking noise (default 0)")
+    g.add_argument("--seed", type=_seed, default=0, help="seed of the masking noise (default 0)")
     g = p.add_argument_group("running")
     g.add_argument("-j", "--jobs", type=_jobs, default=1, metavar="N",
                    help="files in N parallel processes (default 1; 0: one per CPU). In Blender "
@@ -218,7 +231,10 @@ def add_roughness_arguments(p):
     g.add_argument("--skip-existing", action="store_true",
                    help="skip the files whose outputs all exist, to resume an interrupted batch")
     g.add_argument("-q", "--quiet", action="store_true", help="no per-file progress lines")
-    g.add_argument("--worker-plan", help=argparse.SUPPRESS)
+    g.add_argument("--backend", choices=("auto", "native", "numpy"), default="auto",
+                   help="the roughness kernel: 'auto' (default) the native one where it is "
+                        "built, else numpy")
+    g.add_argument("--worker", action="store_true", help=argparse.SUPPRESS)
 
 
 def _prog():
@@ -248,7 +264,8 @@ def options_from_args(args):
         masking_amplitude=args.masking_amplitude / 100.0,
         seed=args.seed,
         skip_existing=args.skip_existing,
-        reader=args.reader,
+        up=args.up,
+        backend=args.backend,
         color_range=tuple(args.color_range) if args.color_range else None,
         png_size=tuple(args.png_size),
     )
@@ -275,8 +292,8 @@ def main(argv=None, prog=None):
             args = parser.parse_intermixed_args(argv[1:])
         except SystemExit as exc:  # --help
             return int(exc.code or 0)
-        if args.worker_plan:
-            return batch.run_worker_plan(args.worker_plan)
+        if args.worker:
+            return batch.worker_main()
         if not args.inputs:
             raise UsageError("no input: give mesh files, folders or patterns (see --help)")
         opts = options_from_args(args)

@@ -1,0 +1,168 @@
+"""The batch from start to end: checks, files, scheduling, summary.
+
+Everything that can be checked is checked before the first file is read
+(options, ``ROUGHNESS_THREADS``, the output folder, the input folders), and
+fails with one line and exit code 2.  Past that point the summary is always
+written, and says what happened to each file: ok, skipped, failed (with the
+reason) or not run (interrupted).
+"""
+
+from __future__ import annotations
+
+import datetime
+import os
+import signal
+import sys
+import time
+from dataclasses import replace
+from typing import Dict, List
+
+from .inputs import discover, is_blend
+from .options import (BLENDER_FORMATS, EXIT_FAILED, EXIT_OK, EXIT_SIGINT, EXIT_SIGTERM,
+                      BatchUsageError, Interrupted, Options, check_environment,
+                      check_output_dir, check_values)
+from .outputs import remove_temporaries
+from .pipeline import skip_whole_file
+from .reading import have_bpy
+from .schedulers import clean_for_json, run_serial, run_workers, signals_raise
+from .summary import Progress, _fmt_seconds, environment_info, format_table, write_summary
+
+NEEDS_BLENDER = ("needs Blender: run under `blender --background --python "
+                 "blender_addon/cli.py -- roughness ...` or in a Python with the bpy module")
+
+
+def prepare(inputs, opts: Options, recursive=False):
+    """The checks, then the files: ``(opts, jobs, problem rows)``; raises
+    :class:`BatchUsageError` before anything is computed or written."""
+    check_environment()
+    check_values(opts)
+    blender_formats = [f for f in opts.formats if f in BLENDER_FORMATS]
+    bpy_here = have_bpy()
+    if blender_formats and not bpy_here:
+        raise BatchUsageError("--formats %s %s" % (",".join(blender_formats), NEEDS_BLENDER))
+    check_output_dir(opts.output_dir)
+    jobs, problems = discover(inputs, recursive, opts.output_dir)
+    use_blender = bpy_here and bool(blender_formats or any(is_blend(j.path) for j in jobs))
+    return replace(opts, use_blender=use_blender), jobs, problems
+
+
+def _mode(n, opts):
+    if n == 1:
+        return "in this process"
+    return "%d %s" % (n, "Blender processes" if opts.use_blender else "processes")
+
+
+def run_batch(inputs, opts: Options, recursive=False, jobs=1, quiet=False, argv=None,
+              stream=None) -> int:
+    """Run the batch and write the summary; return the exit code (0 all
+    succeeded, 1 some failed, 130/143 interrupted by SIGINT/SIGTERM)."""
+    stream = stream or sys.stdout
+    t0 = time.perf_counter()
+    started = datetime.datetime.now().astimezone().isoformat(timespec="seconds")
+    opts, file_jobs, problems = prepare(inputs, opts, recursive)
+    remove_temporaries(opts.output_dir)  # what a killed earlier run left
+
+    def log(msg):
+        if not quiet:
+            stream.write(msg + "\n")
+            stream.flush()
+
+    n = max(1, min(int(jobs), len(file_jobs)))
+    if n > 1:
+        opts = replace(opts, threads=1)  # the cores already go to the files
+    for row in problems:
+        log("        %s: %s" % (row["file"], row["message"]))
+    log("roughness: %d file%s (%.1f MB) -> %s, %s, epsilon %g%%, curvature radius %g%%, "
+        "%d iteration%s" % (len(file_jobs), "" if len(file_jobs) == 1 else "s",
+                            sum(j.size for j in file_jobs) / 1e6, opts.output_dir,
+                            _mode(n, opts), 100 * opts.epsilon, 100 * opts.curvature_radius,
+                            opts.iterations, "" if opts.iterations == 1 else "s"))
+
+    rows_by_path: Dict[str, List[dict]] = {}
+    progress = Progress(file_jobs, stream, quiet)
+
+    def on_done(job, rows):
+        rows_by_path[job.path] = rows
+        progress.file_done(job, rows)
+
+    interrupted = None
+    with signals_raise():
+        try:
+            todo = []
+            for job in file_jobs:
+                skipped = skip_whole_file(job, opts)
+                if skipped is not None:
+                    on_done(job, skipped)
+                else:
+                    todo.append(job)
+            if n > 1 and len(todo) > 1:
+                run_workers(todo, opts, n, on_done)
+            else:
+                # A .blend is opened in a child process: a crash of Blender
+                # there costs that file, never the batch.
+                isolated = [j for j in todo if is_blend(j.path) and opts.use_blender]
+                run_serial([j for j in todo if j not in isolated], opts, on_done)
+                if isolated:
+                    run_workers(isolated, opts, 1, on_done)
+        except Interrupted as exc:
+            interrupted = exc.signum
+        except KeyboardInterrupt:
+            interrupted = signal.SIGINT
+        if interrupted is not None:
+            log("interrupted (%s): the summary lists the files done so far"
+                % signal.Signals(interrupted).name)
+
+        rows = list(problems)
+        for job in file_jobs:
+            if job.path in rows_by_path:
+                rows.extend(rows_by_path[job.path])
+            else:
+                rows.append({"file": job.display, "object": "", "status": "not run",
+                             "message": "the batch was interrupted"})
+        rows = clean_for_json(rows)
+        n_ok = sum(r.get("status") == "ok" for r in rows)
+        n_skip = sum(r.get("status") == "skipped" for r in rows)
+        n_not_run = sum(r.get("status") == "not run" for r in rows)
+        n_fail = len(rows) - n_ok - n_skip - n_not_run
+        wall = time.perf_counter() - t0
+        info = {
+            "command": [os.fsdecode(a) for a in argv] if argv is not None else None,
+            "started": started,
+            "wall_seconds": wall,
+            "environment": dict(environment_info(), jobs=n),
+            "parameters": {"epsilon_percent": 100 * opts.epsilon,
+                           "curvature_radius_percent": 100 * opts.curvature_radius,
+                           "iterations": opts.iterations, "formats": list(opts.formats),
+                           "masking": opts.masking,
+                           "masking_amplitude_percent": 100 * opts.masking_amplitude,
+                           "seed": opts.seed, "up": opts.up, "backend": opts.backend,
+                           "color_range": list(opts.color_range) if opts.color_range else None},
+            "totals": {"files": len(file_jobs), "rows": len(rows), "ok": n_ok,
+                       "skipped": n_skip, "failed": n_fail, "not_run": n_not_run,
+                       "vertices": int(sum(r.get("vertices") or 0 for r in rows
+                                           if r.get("status") == "ok")),
+                       "interrupted": interrupted is not None},
+        }
+        # A second signal while the summary is written must not lose it.
+        signal_names = {signal.SIGINT: EXIT_SIGINT, signal.SIGTERM: EXIT_SIGTERM}
+        json_path, csv_path = _write_summary_shielded(opts, rows, info)
+        stream.write("\n" + format_table(rows, opts.masking) + "\n\n")
+        stream.write("%d ok, %d skipped, %d failed, %d not run in %s; summary: %s, %s\n" % (
+            n_ok, n_skip, n_fail, n_not_run, _fmt_seconds(wall), json_path, csv_path))
+        stream.flush()
+    if interrupted is not None:
+        return signal_names.get(interrupted, EXIT_SIGINT)
+    return EXIT_OK if n_fail == 0 else EXIT_FAILED
+
+
+def _write_summary_shielded(opts, rows, info):
+    import threading
+
+    if threading.current_thread() is not threading.main_thread():
+        return write_summary(opts, rows, info)
+    saved = {s: signal.signal(s, signal.SIG_IGN) for s in (signal.SIGINT, signal.SIGTERM)}
+    try:
+        return write_summary(opts, rows, info)
+    finally:
+        for s, h in saved.items():
+            signal.signal(s, h)

@@ -1,0 +1,238 @@
+"""Running the files: in this process, or in worker processes that the
+batch starts, feeds one file at a time and kills when interrupted.
+
+A worker is this same program (``cli.py roughness --worker``: a background
+Blender inside Blender's binary, this Python otherwise) in a session of its
+own, so that a Ctrl-C of the terminal reaches the batch only, which then
+kills every worker it started, takes back the outputs of the files they
+had in hand, and reports those files as not run.  A worker that dies (a
+crash of Blender on a .blend, a kill) costs its file only: the file fails
+with the signal, and a new worker takes the rest.
+
+Protocol: the first line of a worker's stdin is the options (JSON), each
+further line a file (JSON); the worker answers on stdout with one marked
+line per output renamed and one per file done.  stdin's end ends it.
+"""
+
+from __future__ import annotations
+
+import collections
+import json
+import os
+import queue
+import signal
+import subprocess
+import sys
+import threading
+import time
+from dataclasses import asdict
+from typing import Callable, List
+
+from .inputs import FileJob, is_blend
+from .options import Interrupted, Options
+from .outputs import Journal, remove_all, remove_temporaries
+from .pipeline import process_file
+from .reading import bpy_module, in_blender_binary
+
+ROW_MARKER = "@@ROUGHNESS-ROW "
+WROTE_MARKER = "@@ROUGHNESS-WROTE "
+
+
+def _failed_row(display, message):
+    return {"file": display, "object": "", "status": "failed", "message": message}
+
+
+def run_serial(jobs: List[FileJob], opts: Options, on_done: Callable):
+    for job in jobs:
+        on_done(job, process_file(job, opts))
+
+
+def cli_script_path():
+    return os.path.join(os.path.dirname(os.path.dirname(os.path.abspath(__file__))), "cli.py")
+
+
+def worker_command():
+    if in_blender_binary():
+        return [bpy_module().app.binary_path, "--background", "--factory-startup",
+                "--python-exit-code", "1", "--python", cli_script_path(), "--",
+                "roughness", "--worker"]
+    return [sys.executable, cli_script_path(), "roughness", "--worker"]
+
+
+class _Worker:
+    def __init__(self, events, opts_line, env):
+        self.proc = subprocess.Popen(
+            worker_command(), stdin=subprocess.PIPE, stdout=subprocess.PIPE,
+            stderr=subprocess.STDOUT, text=True, encoding="utf-8", errors="replace", bufsize=1,
+            start_new_session=True, env=env)
+        self.job = None
+        self.sent_at = 0.0
+        self.written: List[str] = []
+        self.tail = collections.deque(maxlen=20)
+        self.proc.stdin.write(opts_line + "\n")
+        self.proc.stdin.flush()
+        threading.Thread(target=self._read, args=(events,), daemon=True).start()
+
+    def _read(self, events):
+        for line in self.proc.stdout:
+            for marker, kind in ((ROW_MARKER, "rows"), (WROTE_MARKER, "wrote")):
+                at = line.find(marker)
+                if at >= 0:
+                    events.put((self, kind, json.loads(line[at + len(marker):])))
+                    break
+            else:
+                if line.strip():
+                    self.tail.append(line.rstrip("\n"))
+        events.put((self, "exit", self.proc.wait()))
+
+    def send(self, job):
+        self.job = job
+        self.written = []
+        self.sent_at = time.monotonic()
+        self.proc.stdin.write(json.dumps(asdict(job)) + "\n")
+        self.proc.stdin.flush()
+
+    def close(self):
+        try:
+            self.proc.stdin.close()
+        except OSError:
+            pass
+
+    def kill(self):
+        if self.proc.poll() is None:
+            try:
+                os.killpg(self.proc.pid, signal.SIGKILL)
+            except (ProcessLookupError, PermissionError):
+                self.proc.kill()
+        self.proc.wait()
+
+
+def _death(job, code, tail):
+    if code is not None and code < 0:
+        try:
+            name = signal.Signals(-code).name
+        except ValueError:
+            name = "signal %d" % -code
+        what = ("Blender crashed reading the file" if is_blend(job.path)
+                else "the worker process died")
+        return "%s (signal %d, %s)" % (what, -code, name)
+    detail = " | ".join(list(tail)[-3:])
+    return "the worker process exited with code %s on this file%s" % (
+        code, ": " + detail if detail else "")
+
+
+def run_workers(jobs: List[FileJob], opts: Options, n: int, on_done: Callable):
+    """``n`` workers, one file each at a time, the largest files first."""
+    events: "queue.Queue" = queue.Queue()
+    opts_line = json.dumps(dict(opts.to_dict(), isolate_blend=False))
+    # The files already run in parallel: one thread each (and no forked pool).
+    env = dict(os.environ, ROUGHNESS_WORKERS="1")
+    pending = collections.deque(sorted(jobs, key=lambda j: -j.size))
+    workers: List[_Worker] = []
+
+    def start():
+        w = _Worker(events, opts_line, env)
+        workers.append(w)
+        feed(w)
+
+    def feed(w):
+        if pending:
+            w.send(pending.popleft())
+        else:
+            w.job = None
+            w.close()
+
+    try:
+        for _ in range(min(n, len(pending))):
+            start()
+        while workers:
+            try:
+                w, kind, data = events.get(timeout=0.2)
+            except queue.Empty:
+                continue
+            if kind == "wrote":
+                w.written.append(data)
+            elif kind == "rows":
+                job, w.job = w.job, None
+                on_done(job, data)
+                feed(w)
+            elif kind == "exit":
+                workers.remove(w)
+                if w.job is not None:
+                    remove_temporaries(opts.output_dir, {w.proc.pid})
+                    remove_all(w.written)
+                    on_done(w.job, [_failed_row(w.job.display, _death(w.job, data, w.tail))])
+                    w.job = None
+                    if pending:
+                        start()
+    finally:
+        # An interrupt (or any error here): no worker outlives the batch,
+        # and no file it had in hand keeps a part of its outputs.
+        for w in workers:
+            w.kill()
+        for w in workers:
+            remove_temporaries(opts.output_dir, {w.proc.pid})
+            remove_all(w.written)
+
+
+def worker_main(stdin=None, stdout=None):
+    """The worker's side of :func:`run_workers`."""
+    stdin = stdin or sys.stdin
+    stdout = stdout or sys.stdout
+    first = stdin.readline()
+    if not first:
+        return 0
+    opts = Options.from_dict(json.loads(first))
+    if opts.use_blender:
+        bpy_module()
+
+    def tell(path):
+        stdout.write("\n" + WROTE_MARKER + json.dumps(path) + "\n")
+        stdout.flush()
+
+    for line in stdin:
+        if not line.strip():
+            continue
+        job = FileJob(**json.loads(line))
+        rows = process_file(job, opts, Journal(tell))
+        # A newline first: what Blender printed may have left a line open.
+        stdout.write("\n" + ROW_MARKER + json.dumps(clean_for_json(rows), default=str) + "\n")
+        stdout.flush()
+    return 0
+
+
+def clean_for_json(rows):
+    import math
+
+    for row in rows:
+        for k, v in list(row.items()):
+            if isinstance(v, float) and not math.isfinite(v):
+                row[k] = None
+            elif hasattr(v, "item"):  # numpy scalars
+                row[k] = v.item()
+    return rows
+
+
+class signals_raise:
+    """SIGINT and SIGTERM raise :class:`Interrupted` in the main thread
+    while the block runs (a no-op elsewhere)."""
+
+    def __enter__(self):
+        self.saved = {}
+        if threading.current_thread() is not threading.main_thread():
+            return self
+        for sig in (signal.SIGINT, signal.SIGTERM):
+            try:
+                self.saved[sig] = signal.signal(sig, self._raise)
+            except (ValueError, OSError):
+                pass
+        return self
+
+    @staticmethod
+    def _raise(signum, frame):
+        raise Interrupted(signum)
+
+    def __exit__(self, *exc):
+        for sig, handler in self.saved.items():
+            signal.signal(sig, handler)
+        return False
