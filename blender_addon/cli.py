@@ -235,6 +235,9 @@ def add_roughness_arguments(p):
                    help="the roughness kernel: 'auto' (default) the native one where it is "
                         "built, else numpy")
     g.add_argument("--worker", action="store_true", help=argparse.SUPPRESS)
+    # Kept so that scripts written for earlier versions still run: the core
+    # reads every mesh format now, Blender's importers are no longer used.
+    g.add_argument("--reader", choices=("auto", "core"), help=argparse.SUPPRESS)
 
 
 def _prog():

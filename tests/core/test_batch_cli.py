@@ -65,11 +65,8 @@ def make_inputs(folder):
 
 
 def run_cli(*args, cwd=ROOT, timeout=120):
-    """``python -m blender_addon.cli ARGS``.  ``--reader core`` is added so
-    that a Python that has the bpy module runs these tests the same way."""
+    """``python -m blender_addon.cli ARGS``."""
     args = list(args)
-    if args[:1] == ["roughness"] and len(args) > 1 and "--reader" not in args:
-        args += ["--reader", "core"]
     env = dict(os.environ, PYTHONPATH=ROOT)
     proc = subprocess.run([sys.executable, "-m", "blender_addon.cli", *map(str, args)],
                           cwd=cwd, env=env, capture_output=True, text=True, timeout=timeout)
@@ -202,7 +199,7 @@ def test_all_good_exits_0_and_globs(inputs, tmp_path):
     proc = run_cli("roughness", os.path.join(folder, "*.off"), "-o", tmp_path, "-q",
                    os.path.join(folder, "s*.ply"), "--formats", "npz")
     assert proc.returncode == 0, proc.stdout + proc.stderr
-    names = sorted(os.listdir(tmp_path))
+    names = sorted(n for n in os.listdir(tmp_path) if not n.startswith("."))  # not the records
     assert names == ["feature_roughness.npz", "sphere_roughness.npz", "summary.csv",
                      "summary.json"]
     assert "[1/" not in proc.stdout  # --quiet: no progress lines, only the table
@@ -234,13 +231,15 @@ def test_help_is_complete():
     text = proc.stdout
     for option in ("--epsilon", "--curvature-radius", "--iterations", "--output-dir",
                    "--formats", "--masking", "--jobs", "--skip-existing", "--recursive",
-                   "--reader", "--color-range", "--png-size", "--seed"):
+                   "--up", "--color-range", "--png-size", "--seed"):
         assert option in text, option
     assert "examples:" in text
     assert "blender --background --python-exit-code 1 --python blender_addon/cli.py" in text
     assert "blender --command roughness" in text
     assert "python -m blender_addon.cli roughness" in text
-    assert "--worker-plan" not in text
+    assert "--worker" not in text and "--reader" not in text
+    for code in ("0 when", "1 when", "2 for", "130", "143"):
+        assert code in text, code
     top = run_cli("--help")
     assert top.returncode == 0 and "roughness" in top.stdout
 
@@ -263,9 +262,11 @@ def test_blender_only_things_say_they_need_blender(inputs, tmp_path):
     doc, _ = read_summary(str(out))
     status = {os.path.basename(r["file"]): r for r in doc["rows"]}
     assert status["sphere.ply"]["status"] == "ok"
-    for name in ("part.stl", "scene.blend"):
-        assert status[name]["status"] == "failed"
-        assert "needs Blender" in status[name]["message"]
+    assert status["scene.blend"]["status"] == "failed"
+    assert "needs Blender" in status["scene.blend"]["message"]
+    # STL is the core's to read (an empty one is a failed row, never "needs Blender").
+    assert status["part.stl"]["status"] == "failed"
+    assert "needs Blender" not in status["part.stl"]["message"]
 
 
 def test_missing_and_unsupported_inputs_are_rows(inputs, tmp_path):
@@ -329,7 +330,7 @@ def test_skip_existing_redoes_only_the_missing_files(inputs, tmp_path):
     # killed half-way and left its temporary file.
     os.remove(os.path.join(out, out_name("sphere.ply", "npz")))
     os.remove(os.path.join(out, out_name("sub/deep.obj", "ply")))
-    stale = os.path.join(out, ".sphere_roughness.partial-99999.npz")
+    stale = os.path.join(out, ".rtmp-999999-0.npz")  # pid 999999 runs no more
     with open(stale, "wb") as f:
         f.write(b"PK\x03\x04 half")
     os.utime(os.path.join(out, out_name("feature.off", "npz")), ns=(1, 1))
@@ -357,24 +358,22 @@ def test_skip_existing_redoes_only_the_missing_files(inputs, tmp_path):
 
 def test_a_writer_failing_half_way_leaves_no_file(inputs, tmp_path, monkeypatch, capsys):
     folder, _ = inputs
-    real = batch._write_npz
+    from blender_addon.batch import writers
 
     def broken_writer(path, *a, **k):
         with open(path, "wb") as f:
             f.write(b"half an npz")
         raise OSError("disk full (simulated)")
 
-    monkeypatch.setattr(batch, "_write_npz", broken_writer)
+    monkeypatch.setitem(writers.WRITERS, "npz", broken_writer)
     out = str(tmp_path)
     code = cli.main(["roughness", os.path.join(folder, "feature.off"),
-                     os.path.join(folder, "sphere.ply"), "-o", out, "--formats", "ply,npz",
-                     "--reader", "core"])
+                     os.path.join(folder, "sphere.ply"), "-o", out, "--formats", "ply,npz"])
     assert code == 1
     names = os.listdir(out)
-    assert not [n for n in names if n.endswith(".npz") or ".partial-" in n], names
+    assert not [n for n in names if n.endswith(".npz") or n.startswith(".rtmp-")], names
     doc, _ = read_summary(out)
     assert all(r["status"] == "failed" and "disk full" in r["message"] for r in doc["rows"])
-    monkeypatch.setattr(batch, "_write_npz", real)
     capsys.readouterr()
 
 
@@ -395,17 +394,22 @@ def test_discover_names_and_collisions(tmp_path):
     assert [j.base for j in jobs] == ["x"] and not problems
     jobs, problems = batch.discover([str(tmp_path / "out")], recursive=False,
                                     output_dir=str(tmp_path / "out"))
+    # The output folder as the input: its outputs are never inputs.
     assert not jobs and problems and "no mesh file" in problems[0]["message"]
+    (tmp_path / "out" / "scan.obj").write_text("")
+    jobs, problems = batch.discover([str(tmp_path / "out")], recursive=False,
+                                    output_dir=str(tmp_path / "out"))
+    assert [j.base for j in jobs] == ["scan"] and not problems
 
 
-def test_core_reader_option_and_script_mode(inputs, tmp_path):
+def test_script_mode(inputs, tmp_path):
     """`python blender_addon/cli.py` works as a plain script too."""
     folder, _ = inputs
     env = dict(os.environ)
     env.pop("PYTHONPATH", None)
     proc = subprocess.run([sys.executable, os.path.join(ROOT, "blender_addon", "cli.py"),
                            "roughness", os.path.join(folder, "sphere.ply"), "-o", str(tmp_path),
-                           "--reader", "core", "--formats", "npz"],
+                           "--formats", "npz"],
                           cwd=str(tmp_path), env=env, capture_output=True, text=True, timeout=120)
     assert proc.returncode == 0, proc.stdout + proc.stderr
     assert os.path.isfile(tmp_path / "sphere_roughness.npz")
