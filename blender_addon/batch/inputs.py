@@ -89,8 +89,8 @@ def _scan_dir(root, recursive, output_dir):
         name = os.path.basename(p)
         if name.startswith(".") or os.path.splitext(name)[1].lower() not in MESH_EXTENSIONS:
             continue
-        if not os.path.isfile(p):
-            continue
+        if os.path.isdir(p):
+            continue  # a FIFO or a device is kept: its row will say why it is not read
         if (in_output or out_inside) and _inside(p, output_dir) and looks_like_output(name):
             continue
         files.append(p)

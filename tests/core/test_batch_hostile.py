@@ -1,0 +1,250 @@
+"""The batch against hostile inputs and users: interrupts of a real
+process, names that collide, options that cannot work, odd file names.
+Each test states the property it checks; all run in plain Python."""
+
+import json
+import os
+import signal
+import subprocess
+import sys
+import time
+
+import numpy as np
+import pytest
+
+from blender_addon import batch
+from blender_addon.core import shapes
+from blender_addon.core.io import save_obj, save_off
+
+ROOT = os.path.dirname(os.path.dirname(os.path.dirname(os.path.abspath(__file__))))
+
+
+def run_cli(*args, env=None, timeout=120, **kw):
+    env = dict(os.environ if env is None else env, PYTHONPATH=ROOT)
+    return subprocess.run([sys.executable, "-m", "blender_addon.cli", *map(os.fsdecode, args)],
+                          cwd=ROOT, env=env, capture_output=True, timeout=timeout, **kw)
+
+
+def summary(out):
+    with open(os.path.join(out, "summary.json")) as f:
+        return json.load(f)
+
+
+def small_mesh(path, n=2):
+    v, f = shapes.icosphere(n)
+    (save_obj if str(path).endswith(".obj") else save_off)(str(path), v, f)
+
+
+@pytest.fixture(scope="module")
+def many(tmp_path_factory):
+    """Eight meshes heavy enough that a batch of them takes seconds."""
+    folder = tmp_path_factory.mktemp("many")
+    for k in range(8):
+        v, f = shapes.icosphere(5)
+        v = v * (1 + 0.01 * k)
+        save_off(str(folder / ("m%d.off" % k)), v, f)
+    return folder
+
+
+def _outputs_on_disk(out):
+    names = os.listdir(out)
+    assert not [n for n in names if n.startswith(".rtmp-")], names  # no partial file
+    return {n[:-len("_roughness.npz")] for n in names if n.endswith("_roughness.npz")}
+
+
+@pytest.mark.parametrize("jobs", ["1", "2"])
+@pytest.mark.parametrize("sig, code", [(signal.SIGINT, 130), (signal.SIGTERM, 143)])
+def test_an_interrupt_stops_within_a_second_and_the_summary_is_true(many, tmp_path, jobs, sig, code):
+    """A signal stops the batch within a second, kills its workers, leaves no
+    partial file, and the summary's ok rows are exactly the outputs on disk."""
+    out = tmp_path / "out"
+    env = dict(os.environ, PYTHONPATH=ROOT)
+    proc = subprocess.Popen([sys.executable, "-m", "blender_addon.cli", "roughness", str(many),
+                             "-o", str(out), "--formats", "npz", "--jobs", jobs,
+                             "--iterations", "5"],
+                            cwd=ROOT, env=env, stdout=subprocess.PIPE, stderr=subprocess.PIPE,
+                            text=True)
+    # Wait for the first file done, so that some are done and some are not.
+    deadline = time.monotonic() + 60
+    while time.monotonic() < deadline and not (out.is_dir() and any(
+            n.endswith("_roughness.npz") for n in os.listdir(out))):
+        time.sleep(0.05)
+    children = _children(proc.pid)
+    t0 = time.monotonic()
+    proc.send_signal(sig)
+    stdout, stderr = proc.communicate(timeout=30)
+    assert time.monotonic() - t0 < 1.5, "took %.1f s" % (time.monotonic() - t0)
+    assert proc.returncode == code, stderr[-2000:]
+    assert "Traceback" not in stderr
+    for pid in children:  # no orphan
+        assert not _running(pid), pid
+    doc = summary(out)
+    status = {os.path.splitext(os.path.basename(r["file"]))[0]: r["status"] for r in doc["rows"]}
+    assert len(status) == 8 and set(status.values()) <= {"ok", "not run"}
+    assert "not run" in status.values(), "the batch ended before the signal"
+    assert {k for k, s in status.items() if s == "ok"} == _outputs_on_disk(str(out))
+    assert doc["totals"]["interrupted"] is True
+
+
+def _children(pid):
+    try:
+        with open("/proc/%d/task/%d/children" % (pid, pid)) as f:
+            return [int(p) for p in f.read().split()]
+    except OSError:
+        return []
+
+
+def _running(pid):
+    try:
+        with open("/proc/%d/stat" % pid) as f:
+            return f.read().split(")")[-1].split()[0] != "Z"
+    except OSError:
+        return False
+
+
+@pytest.mark.parametrize("args, needle", [
+    (["--color-range", "0", "inf"], "finite"),
+    (["--seed", "-5"], "seed"),
+    (["--up", "x"], "--up"),
+])
+def test_bad_values_exit_2_with_one_line(tmp_path, args, needle):
+    """A bad value: exit 2, one line, nothing written."""
+    src = tmp_path / "a.off"
+    small_mesh(src)
+    proc = run_cli("roughness", src, "-o", tmp_path / "out", *args, text=True)
+    assert proc.returncode == 2 and needle in proc.stderr, proc.stderr
+    assert len(proc.stderr.strip().splitlines()) == 1 and "Traceback" not in proc.stderr
+    assert not (tmp_path / "out").exists()
+
+
+def test_output_folder_problems_are_found_before_computing(tmp_path):
+    """-o naming a file, a path under a file, or a folder that cannot be
+    written: exit 2 with one line before any file is computed."""
+    src = tmp_path / "a.off"
+    small_mesh(src)
+    afile = tmp_path / "file.txt"
+    afile.write_text("x")
+    for target in (afile, afile / "under"):
+        proc = run_cli("roughness", src, "-o", target, text=True)
+        assert proc.returncode == 2 and "is a file" in proc.stderr, proc.stderr
+        assert len(proc.stderr.strip().splitlines()) == 1
+    if os.geteuid() == 0:
+        pytest.skip("root writes into any folder: the unwritable case cannot be made here")
+    locked = tmp_path / "locked"
+    locked.mkdir(mode=0o500)
+    proc = run_cli("roughness", src, "-o", locked, text=True)
+    assert proc.returncode == 2 and "cannot be written" in proc.stderr
+
+
+def test_roughness_threads_not_a_number_is_a_usage_error(tmp_path):
+    src = tmp_path / "a.off"
+    small_mesh(src)
+    env = dict(os.environ, ROUGHNESS_THREADS="abc")
+    proc = run_cli("roughness", src, "-o", tmp_path / "out", env=env, text=True)
+    assert proc.returncode == 2 and "ROUGHNESS_THREADS" in proc.stderr, proc.stderr
+    assert "Traceback" not in proc.stderr
+
+
+def test_unreadable_input_folder_is_a_usage_error(tmp_path):
+    if os.geteuid() == 0:
+        pytest.skip("root reads any folder: an unreadable one cannot be made here")
+    d = tmp_path / "closed"
+    d.mkdir(mode=0o000)
+    proc = run_cli("roughness", d, "-o", tmp_path / "out", text=True)
+    assert proc.returncode == 2 and "cannot be read" in proc.stderr
+
+
+def test_a_name_that_is_not_utf8_still_gets_a_summary(tmp_path):
+    """A file name with a byte that is not UTF-8: computed, and named with a
+    \\xNN escape in summary.csv and summary.json."""
+    folder = tmp_path / "in"
+    folder.mkdir()
+    name = os.fsencode(str(folder)) + b"/caf\xe9.off"
+    small_mesh(os.fsdecode(name))
+    out = tmp_path / "out"
+    proc = run_cli("roughness", str(folder), "-o", out, "--formats", "npz")
+    assert proc.returncode == 0, proc.stderr
+    doc = summary(out)
+    assert doc["rows"][0]["status"] == "ok" and doc["rows"][0]["file"].endswith("caf\\xe9.off")
+    assert "caf\\xe9" in (out / "summary.csv").read_text(encoding="utf-8")
+
+
+def test_a_stem_of_240_characters_works(tmp_path):
+    """The temporary name is never longer than the final one's limit."""
+    stem = "s" * 240
+    src = tmp_path / (stem + ".off")
+    small_mesh(src)
+    out = tmp_path / "out"
+    proc = run_cli("roughness", src, "-o", out, "--formats", "ply,npz", text=True)
+    assert proc.returncode == 0, proc.stdout + proc.stderr
+    assert (out / (stem + "_roughness.npz")).is_file()
+
+
+def test_output_folder_equal_to_the_input_folder(tmp_path):
+    """-o the input folder: the outputs of a first run are not inputs of the second."""
+    small_mesh(tmp_path / "a.off")
+    for _ in range(2):
+        proc = run_cli("roughness", tmp_path, "-o", tmp_path, "--formats", "ply,npz", text=True)
+        assert proc.returncode == 0, proc.stdout + proc.stderr
+        rows = summary(tmp_path)["rows"]
+        assert [os.path.basename(r["file"]) for r in rows] == ["a.off"]
+
+
+def test_names_do_not_depend_on_the_order_of_the_arguments(tmp_path):
+    """Same-stem inputs get the same names whatever their order, and
+    --skip-existing never credits one input's outputs to another."""
+    (tmp_path / "x").mkdir()
+    (tmp_path / "y").mkdir()
+    small_mesh(tmp_path / "x" / "part.off", 2)
+    small_mesh(tmp_path / "y" / "part.off", 3)
+    a, b = str(tmp_path / "x" / "part.off"), str(tmp_path / "y" / "part.off")
+    one, _ = batch.discover([a, b])
+    two, _ = batch.discover([b, a])
+    assert {j.path: j.base for j in one} == {j.path: j.base for j in two}
+    assert len({j.base for j in one}) == 2
+    out = tmp_path / "out"
+    assert run_cli("roughness", a, "-o", out, "--formats", "npz").returncode == 0
+    # `a` alone was named `part`; with `b` beside it, neither is `part` any more,
+    # and a file at `part`'s name is never taken for b's.
+    proc = run_cli("roughness", b, "-o", out, "--formats", "npz", "--skip-existing", text=True)
+    rows = summary(out)["rows"]
+    assert rows[0]["status"] == "ok" and rows[0]["vertices"] == 642, proc.stdout
+    # Same name, other input: the record says it is b's outputs now, so a is redone.
+    proc = run_cli("roughness", a, "-o", out, "--formats", "npz", "--skip-existing", text=True)
+    assert summary(out)["rows"][0]["status"] == "ok"
+    proc = run_cli("roughness", a, "-o", out, "--formats", "npz", "--skip-existing", text=True)
+    assert summary(out)["rows"][0]["status"] == "skipped"
+    with np.load(out / "part_roughness.npz") as d:
+        assert len(d["roughness"]) == 162
+
+
+def test_blend_object_names_that_would_collide_get_a_hash():
+    """`Part A` and `Part_A` of one .blend, or `scene.blend:Cube` and
+    `scene_Cube.obj`: distinct bases, known before anything is written."""
+    from blender_addon.batch.reading import object_bases
+
+    job = batch.FileJob(path="/x/s.blend", base="s")
+    bases = object_bases(job, ["Part A", "Part_A", "Cube"])
+    assert bases["Part_A"] == "s_Part_A" and bases["Cube"] == "s_Cube"
+    assert bases["Part A"].startswith("s_Part_A_") and len(set(bases.values())) == 3
+    jobs, _ = batch.discover([])
+    scene = batch.FileJob(path="/x/scene.blend", base="scene")
+    other = batch.FileJob(path="/x/scene_Cube.obj", base="scene_Cube")
+    from blender_addon.batch.inputs import _mark_blend_risks
+
+    _mark_blend_risks([scene, other])
+    assert scene.hash_objects
+    assert object_bases(scene, ["Cube"])["Cube"] != "scene_Cube"
+
+
+def test_special_files_are_not_read(tmp_path):
+    """A FIFO named like a mesh is a failed row, never a hang."""
+    fifo = tmp_path / "x.obj"
+    os.mkfifo(fifo)
+    small_mesh(tmp_path / "a.off")
+    proc = run_cli("roughness", tmp_path, "-o", tmp_path / "out", "--formats", "npz",
+                   text=True, timeout=60)
+    assert proc.returncode == 1
+    rows = {os.path.basename(r["file"]): r for r in summary(tmp_path / "out")["rows"]}
+    assert rows["a.off"]["status"] == "ok"
+    assert rows["x.obj"]["status"] == "failed" and "regular file" in rows["x.obj"]["message"]
