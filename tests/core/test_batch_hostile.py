@@ -248,3 +248,30 @@ def test_special_files_are_not_read(tmp_path):
     rows = {os.path.basename(r["file"]): r for r in summary(tmp_path / "out")["rows"]}
     assert rows["a.off"]["status"] == "ok"
     assert rows["x.obj"]["status"] == "failed" and "regular file" in rows["x.obj"]["message"]
+
+
+def test_a_worker_that_crashes_costs_its_file_only(many, tmp_path):
+    """A worker killed by SIGSEGV (what a Blender crash on a .blend is): its
+    file fails with the signal, a new worker does the rest, exit 1."""
+    out = tmp_path / "out"
+    env = dict(os.environ, PYTHONPATH=ROOT)
+    proc = subprocess.Popen([sys.executable, "-m", "blender_addon.cli", "roughness", str(many),
+                             "-o", str(out), "--formats", "npz", "--jobs", "2"],
+                            cwd=ROOT, env=env, stdout=subprocess.PIPE, stderr=subprocess.PIPE,
+                            text=True)
+    deadline = time.monotonic() + 60
+    children = []
+    while time.monotonic() < deadline and len(children) < 2:
+        children = _children(proc.pid)
+        time.sleep(0.05)
+    time.sleep(0.5)
+    os.kill(children[0], signal.SIGSEGV)
+    stdout, stderr = proc.communicate(timeout=120)
+    assert proc.returncode == 1, stdout[-2000:] + stderr[-2000:]
+    rows = summary(out)["rows"]
+    failed = [r for r in rows if r["status"] == "failed"]
+    assert len(rows) == 8 and len(failed) == 1, rows
+    assert "signal 11" in failed[0]["message"]
+    name = os.path.splitext(os.path.basename(failed[0]["file"]))[0]
+    assert name not in _outputs_on_disk(str(out))
+    assert len(_outputs_on_disk(str(out))) == 7
