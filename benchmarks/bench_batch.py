@@ -60,7 +60,7 @@ def modes():
     out = {}
     env = dict(os.environ, PYTHONPATH=ROOT)
     out["python"] = ([sys.executable, "-m", "blender_addon.cli"],
-                     [sys.executable, "-c", "import numpy, blender_addon.core"], env, ["--reader", "core"])
+                     [sys.executable, "-c", "import numpy, blender_addon.core"], env, [])
     bpy_python = (sys.executable if importlib.util.find_spec("bpy") is not None
                   else os.environ.get("ROUGHNESS_BPY_PYTHON"))
     if bpy_python:
