@@ -165,4 +165,4 @@ def _write_summary_shielded(opts, rows, info):
         return write_summary(opts, rows, info)
     finally:
         for s, h in saved.items():
-            signal.signal(s, h)
+            signal.signal(s, signal.SIG_DFL if h is None else h)

@@ -234,5 +234,6 @@ class signals_raise:
 
     def __exit__(self, *exc):
         for sig, handler in self.saved.items():
-            signal.signal(sig, handler)
+            # None: a handler set from C (Blender's), which Python cannot put back.
+            signal.signal(sig, signal.SIG_DFL if handler is None else handler)
         return False
