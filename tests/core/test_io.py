@@ -411,8 +411,8 @@ def test_dispatch_and_error_type(tmp_path):
     path = write(tmp_path, "UPPER.OFF", "OFF\n3 1 0\n0 0 0\n1 0 0\n0 1 0\n3 0 1 2\n")
     assert load_mesh(path)[1].tolist() == [[0, 1, 2]]
     assert load_mesh(str(path))[1].tolist() == [[0, 1, 2]]
-    with pytest.raises(MeshFormatError, match=r"^model\.stl: unknown mesh format '\.stl'"):
-        load_mesh(tmp_path / "model.stl")
+    with pytest.raises(MeshFormatError, match=r"^model\.xyz: unknown mesh format .\.xyz."):
+        load_mesh(tmp_path / "model.xyz")
     with pytest.raises(MeshFormatError, match=r"^noext: unknown mesh format ''"):
         load_mesh(tmp_path / "noext")
     with pytest.raises(FileNotFoundError):
