@@ -24,8 +24,8 @@ NUMBER_BYTE = np.zeros(256, dtype=bool)
 NUMBER_BYTE[list(b"0123456789+-.eE")] = True
 _NUMBER_OR_SPACE = NUMBER_BYTE | WHITESPACE
 
-_INT_BYTES = re.compile(rb"\+?[0-9]{1,30}")
-_INT_STR = re.compile(r"\+?[0-9]{1,30}", re.ASCII)
+_INT_BYTES = re.compile(rb"\+?[0-9]{1,100}")
+_INT_STR = re.compile(r"\+?[0-9]{1,100}", re.ASCII)
 _COMMENT = re.compile(rb"#[^\n]*")
 BOM = b"\xef\xbb\xbf"
 
@@ -33,7 +33,7 @@ BOM = b"\xef\xbb\xbf"
 def ascii_int(token):
     """The value of an ASCII decimal integer token (str or bytes), or None.
 
-    Thirty digits are far beyond any count a file can honour; the callers
+    A hundred digits are far beyond any count a file can honour; the callers
     compare the value with what the file holds before allocating anything.
     """
     pattern = _INT_BYTES if isinstance(token, bytes) else _INT_STR
@@ -101,7 +101,7 @@ def show(token):
 def number(value):
     """A parsed number as the file most likely spelt it, for messages."""
     value = float(value)
-    return str(int(value)) if value.is_integer() else repr(value)
+    return str(int(value)) if value.is_integer() and abs(value) < 1e16 else repr(value)
 
 
 def arguments_only(a, starts, ends, first, count, kept):
