@@ -87,8 +87,8 @@ def _read_ascii(data):
         j = int(wrong[0])
         want = _FACET[j % len(_FACET)].decode()
         if j >= body.size:
-            raise Fail(f"truncated: the last facet has no '{want}' line")
-        raise Fail(f"expected a '{want}' line", int(lines[body[j]]))
+            raise Fail(f"truncated: the last facet has no line '{want}'")
+        raise Fail(f"expected a line '{want}'", int(lines[body[j]]))
     for word, (low, high) in _ARITY.items():
         rows = body[code[body] == words.index(word)]
         bad = np.flatnonzero((count[rows] < low) | (count[rows] > high))
