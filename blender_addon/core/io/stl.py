@@ -148,10 +148,11 @@ def save_stl(path, vertices, faces, *, ascii=False):
     """
     vertices, faces = check_mesh(vertices, faces)
     corners = vertices[_triangles(faces)]
-    normal = np.cross(corners[:, 1] - corners[:, 0], corners[:, 2] - corners[:, 0])
-    length = np.linalg.norm(normal, axis=1, keepdims=True)
-    with np.errstate(divide="ignore", invalid="ignore"):
-        normal = np.where(length > 0, normal / length, 0.0)
+    with np.errstate(all="ignore"):  # readers ignore the normals: overflow costs nothing
+        normal = np.cross(corners[:, 1] - corners[:, 0], corners[:, 2] - corners[:, 0])
+        length = np.linalg.norm(normal, axis=1, keepdims=True)
+        normal = np.where((length > 0) & np.isfinite(length), normal / length, 0.0)
+        normal = np.where(np.isfinite(normal), normal, 0.0)
     if ascii:
         rows = np.concatenate([normal, corners.reshape(-1, 9)], axis=1)
         facet = ("facet normal %r %r %r\n outer loop\n" + "  vertex %r %r %r\n" * 3
