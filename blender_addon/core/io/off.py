@@ -165,8 +165,9 @@ def _read_off_binary(data, pos, ncoord, extra):
     row = 4 * (ncoord + extra)
     if len(data) - pos < nv * row:
         raise Fail(f"truncated: expected {nv} vertices, found {(len(data) - pos) // row}")
-    vertices = np.frombuffer(data, ">f4", nv * (ncoord + extra), pos).reshape(nv, -1)[:, :ncoord]
-    vertices = vertices.astype(np.float64)
+    vertices = np.frombuffer(data, ">f4", nv * (ncoord + extra), pos).reshape(nv, ncoord + extra)[:, :ncoord]
+    with np.errstate(invalid="ignore"):  # a signalling NaN: refused as non-finite later
+        vertices = vertices.astype(np.float64)
     if ncoord == 4:
         with np.errstate(divide="ignore", invalid="ignore"):  # w = 0 is refused as non-finite
             vertices = vertices[:, :3] / vertices[:, 3:]

@@ -82,7 +82,8 @@ def read_ply(data):
         at, fields = read_element(reader, element, at, wanted)
         found[element.name].update(fields)
     reader.check_end(at)
-    vertices = np.stack([found["vertex"][k].astype(np.float64) for k in "xyz"], axis=1)
+    with np.errstate(invalid="ignore"):  # a signalling NaN: refused as non-finite later
+        vertices = np.stack([found["vertex"][k].astype(np.float64) for k in "xyz"], axis=1)
     if face is None:
         return vertices, np.zeros(0, np.int64), np.zeros(0, np.int64)
 

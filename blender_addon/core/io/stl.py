@@ -40,7 +40,8 @@ def read_stl(data):
         n = int(np.frombuffer(data, "<u4", 1, 80)[0])
         if len(data) == 84 + 50 * n:
             corners = np.frombuffer(data, _BINARY, n, 84)["corners"].reshape(-1, 3)
-            return merge_corners(corners.astype(np.float64))
+            with np.errstate(invalid="ignore"):  # a signalling NaN: refused as non-finite later
+                return merge_corners(corners.astype(np.float64))
     text = strip_bom(data)
     if not text.lstrip().startswith(b"solid"):
         size = f"84 + 50 * {n} = {84 + 50 * n}" if len(data) >= 84 else "at least 84"
