@@ -27,10 +27,16 @@ import tracemalloc
 from pathlib import Path
 
 import numpy as np
-import pytest
 
 from blender_addon.core import shapes
-from blender_addon.core.io import MeshFormatError, load_mesh, save_obj, save_off, save_ply, save_stl
+from blender_addon.core.io import (
+    MeshFormatError,
+    load_mesh,
+    save_obj,
+    save_off,
+    save_ply,
+    save_stl,
+)
 
 SHARED = Path(__file__).resolve().parents[2].parent / "shared" / "meshes"
 # Memory bound: a multiple of the file's size plus a constant for the
@@ -227,7 +233,7 @@ def _outcome(path, size):
         vertices, faces = load_mesh(path)
     except MeshFormatError as e:
         result = "refused" if str(e).startswith(path.name + ": ") else f"error without the name: {e}"
-    except Exception as e:  # the fuzzer's purpose: anything else is a defect
+    except Exception as e:  # noqa: BLE001 - the fuzzer exists to catch anything else, as a defect
         result = f"{type(e).__name__}: {e}"
     else:
         result = _valid(vertices, faces)

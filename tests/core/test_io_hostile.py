@@ -74,7 +74,7 @@ def test_huge_element_counts_are_checked_against_the_body_before_allocating(tmp_
 def test_huge_vertex_counts_in_ply_and_off(tmp_path):
     for fmt in ("ascii", "binary_little_endian"):
         path = write(tmp_path, "v.ply", PLY_HEAD.format(fmt=fmt, nv=10**15) + "end_header\n0 0 0\n")
-        assert peak_bytes(lambda: refused(path, r"truncated: element 'vertex' expects 10+ instances")) < 2**20
+        assert peak_bytes(lambda p=path: refused(p, r"truncated: element 'vertex' expects 10+ instances")) < 2**20
     path = write(tmp_path, "v.off", "OFF\n1000000000000 1 0\n0 0 0\n")
     refused(path, "truncated: expected 1000000000000 vertices, found 1")
     # binary OFF: the face count is bounded by the words left before anything is allocated
@@ -98,13 +98,13 @@ def test_element_and_off_counts_take_ascii_digits_only(tmp_path, count):
     head = PLY_HEAD.format(fmt="ascii", nv=count)
     refused(write(tmp_path, "c.ply", (head + "end_header\n0 0 0\n").encode("utf-8")),
             r"line 3: bad element count")
-    refused(write(tmp_path, "c.off", f"OFF\n{count} 0 0\n0 0 0\n".encode("utf-8")),
+    refused(write(tmp_path, "c.off", f"OFF\n{count} 0 0\n0 0 0\n".encode()),
             r"line 2: bad vertex count")
 
 
 @pytest.mark.parametrize("token", ["1_0", "nan", "inf", "-Infinity", "1/2", "0x1p3", "\u0661", "1e5e3", "1-2", "--1"])
 def test_numbers_follow_a_strict_ascii_grammar(tmp_path, token):
-    refused(write(tmp_path, "v.obj", f"v {token} 0 0\nv 1 0 0\nv 0 1 0\nf 1 2 3\n".encode("utf-8")),
+    refused(write(tmp_path, "v.obj", f"v {token} 0 0\nv 1 0 0\nv 0 1 0\nf 1 2 3\n".encode()),
             r"^v\.obj: line 1: bad vertex coordinate")
     refused(write(tmp_path, "v.off", TRIANGLE_OFF.replace("1 0 0", f"{token} 0 0").encode("utf-8")),
             r"^v\.off: line 4: bad number")
@@ -160,7 +160,7 @@ def test_binary_ply_list_types_of_every_size_in_both_byte_orders(tmp_path, e, co
     body = struct.pack(e + "12f", 0, 0, 0, 1, 0, 0, 1, 1, 0, 0, 1, 0)
     body += struct.pack(e + codes[count_type] + 3 * codes[index_type], 3, 0, 1, 2)
     body += struct.pack(e + codes[count_type] + 4 * codes[index_type], 4, 0, 2, 3, 1)  # varying lengths
-    vertices, faces = load_mesh(write(tmp_path, "t.ply", head.encode() + body))
+    _, faces = load_mesh(write(tmp_path, "t.ply", head.encode() + body))
     np.testing.assert_array_equal(faces, [[0, 1, 2], [0, 2, 3], [0, 3, 1]])
 
 
@@ -188,7 +188,7 @@ def test_off_counts_must_match_the_body(tmp_path):
     refused(write(tmp_path, "c.off", TRIANGLE_OFF.replace("3 0 1 2", "3 0 1 2 1 1")),
             r"line 6: face 0: 3 vertex indices and 2 more numbers")
     # comments and blank lines after the faces are fine, and so is a colour
-    vertices, faces = load_mesh(write(tmp_path, "k.off", TRIANGLE_OFF.replace("3 0 1 2", "3 0 1 2 0.5 0.5 0.5") + "\n# end\n\n"))
+    _, faces = load_mesh(write(tmp_path, "k.off", TRIANGLE_OFF.replace("3 0 1 2", "3 0 1 2 0.5 0.5 0.5") + "\n# end\n\n"))
     assert faces.tolist() == [[0, 1, 2]]
 
 

@@ -12,12 +12,19 @@ import tempfile
 import numpy as np
 import pytest
 
-from blender_addon.core.io import load_mesh, load_mesh_polygons, save_obj, save_off, save_ply, save_stl
+from blender_addon.core.io import (
+    load_mesh,
+    load_mesh_polygons,
+    save_obj,
+    save_off,
+    save_ply,
+    save_stl,
+)
 
 hypothesis = pytest.importorskip("hypothesis", reason="hypothesis is not installed (pip install hypothesis)")
-from hypothesis import given, settings  # noqa: E402
-from hypothesis import strategies as st  # noqa: E402
-from hypothesis.extra import numpy as hnp  # noqa: E402
+from hypothesis import given, settings
+from hypothesis import strategies as st
+from hypothesis.extra import numpy as hnp
 
 ROUND_TRIP = settings(max_examples=40, deadline=None)
 

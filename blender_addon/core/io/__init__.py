@@ -38,9 +38,9 @@ from .stl import read_stl, save_stl
 from .text import ranges
 
 __all__ = [
-    "MeshFormatError",
     "READERS",
     "WRITERS",
+    "MeshFormatError",
     "load_mesh",
     "load_mesh_polygons",
     "save_mesh",

@@ -46,7 +46,8 @@ def _join_continued_lines(data):
 
 
 def _blank_after_slash(numbers, starts, ends, face_tokens):
-    """Keep only the ``v`` of each face token ``v/vt/vn``; returns a token starting with '/'."""
+    """Blank the ``/vt/vn`` of each face token in place; returns the first face
+    token that starts with a slash (no vertex index at all), or None."""
     slash = np.flatnonzero(numbers == 47)
     if not slash.size:
         return None

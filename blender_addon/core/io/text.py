@@ -42,7 +42,7 @@ def ascii_int(token):
 
 def strip_bom(data):
     # A UTF-8 byte-order mark would glue itself to the first token.
-    return data[len(BOM):] if data.startswith(BOM) else data
+    return data.removeprefix(BOM)
 
 
 def ranges(begin, counts, step=1):
