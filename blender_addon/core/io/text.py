@@ -23,6 +23,7 @@ WHITESPACE[list(b" \t\n\r\x0b\x0c")] = True  # the set bytes.split() uses
 NUMBER_BYTE = np.zeros(256, dtype=bool)
 NUMBER_BYTE[list(b"0123456789+-.eE")] = True
 _NUMBER_OR_SPACE = NUMBER_BYTE | WHITESPACE
+_NUMBER_OR_SPACE_BYTES = bytes(np.flatnonzero(_NUMBER_OR_SPACE).astype(np.uint8))
 
 _INT_BYTES = re.compile(rb"\+?[0-9]{1,100}")
 _INT_STR = re.compile(r"\+?[0-9]{1,100}", re.ASCII)
@@ -120,9 +121,9 @@ def parse_floats(buf, ntokens):
     """All tokens of ``buf`` as float64; raises BadToken for the first non-number."""
     if ntokens == 0:
         return np.zeros(0, dtype=np.float64)
-    a = np.frombuffer(buf, dtype=np.uint8)
-    stray = ~_NUMBER_OR_SPACE[a]
-    if stray.any():
+    # bytes.translate deletes the allowed bytes at C speed: anything left is stray.
+    if buf.translate(None, _NUMBER_OR_SPACE_BYTES):
+        stray = ~_NUMBER_OR_SPACE[np.frombuffer(buf, dtype=np.uint8)]
         starts, ends = token_bounds(buf)
         i = int(np.searchsorted(starts, int(np.argmax(stray)), side="right")) - 1
         raise BadToken(i, buf[starts[i] : ends[i]])
