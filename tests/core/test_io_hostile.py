@@ -95,11 +95,17 @@ def test_absurd_ascii_list_lengths(tmp_path, length):
 
 @pytest.mark.parametrize("count", ["\u00b2", "\u0661", "1_0", "+-3", "0x10", "1e3", "3.0"])
 def test_element_and_off_counts_take_ascii_digits_only(tmp_path, count):
-    head = PLY_HEAD.format(fmt="ascii", nv=count)
-    refused(write(tmp_path, "c.ply", (head + "end_header\n0 0 0\n").encode("utf-8")),
-            r"line 3: bad element count")
-    refused(write(tmp_path, "c.off", f"OFF\n{count} 0 0\n0 0 0\n".encode()),
-            r"line 2: bad vertex count")
+    # str.isdigit() accepts '²' (one byte in latin-1); int() takes Arabic digits and '1_0'
+    for encoding in ("utf-8", "latin-1"):
+        try:
+            count.encode(encoding)
+        except UnicodeEncodeError:
+            continue
+        head = PLY_HEAD.format(fmt="ascii", nv=count)
+        refused(write(tmp_path, "c.ply", (head + "end_header\n0 0 0\n").encode(encoding)),
+                r"line 3: bad element count")
+        refused(write(tmp_path, "c.off", f"OFF\n{count} 0 0\n0 0 0\n".encode(encoding)),
+                r"line 2: bad vertex count")
 
 
 @pytest.mark.parametrize("token", ["1_0", "nan", "inf", "-Infinity", "1/2", "0x1p3", "\u0661", "1e5e3", "1-2", "--1"])
