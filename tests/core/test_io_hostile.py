@@ -253,3 +253,8 @@ def test_polygons_of_a_bom_obj(tmp_path):
     path = write(tmp_path, "q.obj", b"\xef\xbb\xbfv 0 0 0\nv 1 0 0\nv 1 1 0\nv 0 1 0\nf 1 2 3 4\n")
     _, (indices, counts) = load_mesh_polygons(path)
     assert indices.tolist() == [0, 1, 2, 3] and counts.tolist() == [4]
+
+
+def test_a_nul_in_the_name_is_a_format_error(tmp_path):
+    with pytest.raises(MeshFormatError, match=r"bad file name"):
+        load_mesh(str(tmp_path / "a\0b.obj"))

@@ -81,10 +81,10 @@ def load_mesh_polygons(path):
     if reader is None:
         known = ", ".join(sorted(READERS))
         raise MeshFormatError(path, f"unknown mesh format {Path(path).suffix!r}: expected {known}")
-    data = _read_regular_file(path)
-    if not data or data.isspace():
-        raise MeshFormatError(path, "empty file")
     try:
+        data = _read_regular_file(path)
+        if not data or data.isspace():
+            raise Fail("empty file")
         vertices, indices, counts = reader(data)
         vertices = np.ascontiguousarray(vertices, dtype=np.float64).reshape(-1, 3)
         bad = np.flatnonzero(~np.isfinite(vertices).all(axis=1))
@@ -108,13 +108,17 @@ def _read_regular_file(path):
     then open without blocking and check the opened file again (the name may
     have been swapped in between).
     """
-    if not stat.S_ISREG(os.stat(path).st_mode):
-        raise MeshFormatError(path, "not a regular file")
+    try:
+        mode = os.stat(path).st_mode
+    except ValueError:  # a NUL in the name
+        raise Fail("bad file name") from None
+    if not stat.S_ISREG(mode):
+        raise Fail("not a regular file")
     flags = os.O_RDONLY | getattr(os, "O_NONBLOCK", 0) | getattr(os, "O_BINARY", 0)
     fd = os.open(path, flags)
     with os.fdopen(fd, "rb") as f:
         if not stat.S_ISREG(os.fstat(f.fileno()).st_mode):
-            raise MeshFormatError(path, "not a regular file")
+            raise Fail("not a regular file")
         return f.read()
 
 

@@ -16,7 +16,7 @@ import numpy as np
 
 from .errors import Fail
 from .ply_body import PlyAscii, PlyBinary, read_element
-from .text import ascii_int, first_out_of_range, integral, number, show
+from .text import ascii_int, first_out_of_range, integral, number, show, strip_bom
 from .writing import check_mesh, write_rows
 
 _PLY_TYPES = {
@@ -54,8 +54,7 @@ class _Element:
 
 def read_ply(data):
     """(vertices, flat indices, polygon sizes) of a PLY file's bytes."""
-    if data.startswith(b"\xef\xbb\xbf"):
-        data = data[3:]
+    data = strip_bom(data)
     endian, elements, pos, header_lines = _ply_header(data)
     vertex = next((e for e in elements if e.name == "vertex"), None)
     if vertex is None:
