@@ -466,3 +466,22 @@ def test_dragon_ascii_ply():
     assert faces.min() == 0 and faces.max() == 437644
     np.testing.assert_allclose(vertices[0], [0.032027, 0.056575, -0.0503644])
     assert elapsed < 30, f"dragon took {elapsed:.1f} s: the ascii path is no longer vectorised"
+
+
+def test_public_names_and_tables():
+    from blender_addon import core
+    from blender_addon.core import io
+
+    for name in ("load_mesh", "MeshFormatError", "save_obj", "save_off", "save_ply"):
+        assert getattr(core, name) is getattr(io, name)
+    assert sorted(io.READERS) == sorted(io.WRITERS) == [".obj", ".off", ".ply", ".stl"]
+
+
+def test_save_mesh_dispatches_by_extension(tmp_path):
+    from blender_addon.core.io import save_mesh
+
+    for ext in (".off", ".obj", ".ply", ".stl"):
+        save_mesh(tmp_path / f"p{ext}", PYRAMID_V, PYRAMID_F)
+        check(tmp_path / f"p{ext}", PYRAMID_V, PYRAMID_F)
+    with pytest.raises(ValueError, match="unknown mesh format '.xyz'"):
+        save_mesh(tmp_path / "p.xyz", PYRAMID_V, PYRAMID_F)
