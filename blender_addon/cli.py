@@ -228,6 +228,14 @@ def add_roughness_arguments(p):
     g.add_argument("-j", "--jobs", type=_jobs, default=1, metavar="N",
                    help="files in N parallel processes (default 1; 0: one per CPU). In Blender "
                         "these are background Blenders running this script")
+    g.add_argument("--executor", choices=("local", "dask"), default="local",
+                   help="'local' (default): this process or --jobs processes; 'dask': each file "
+                        "one task of a Dask cluster (pip install \"mesh-roughness[dask]\"), a "
+                        "local one of --jobs workers unless --scheduler is given")
+    g.add_argument("--scheduler", metavar="ADDRESS",
+                   help="with --executor dask, the scheduler's address (tcp://host:8786); "
+                        "default $DASK_SCHEDULER_ADDRESS, else a local cluster. The output "
+                        "folder must be storage every worker shares")
     g.add_argument("--skip-existing", action="store_true",
                    help="skip the files whose outputs all exist, to resume an interrupted batch")
     g.add_argument("-q", "--quiet", action="store_true", help="no per-file progress lines")
@@ -299,9 +307,12 @@ def main(argv=None, prog=None):
             return batch.worker_main()
         if not args.inputs:
             raise UsageError("no input: give mesh files, folders or patterns (see --help)")
+        if args.scheduler and args.executor != "dask":
+            raise UsageError("--scheduler needs --executor dask")
         opts = options_from_args(args)
         return batch.run_batch(args.inputs, opts, recursive=args.recursive, jobs=args.jobs,
-                               quiet=args.quiet, argv=argv)
+                               quiet=args.quiet, argv=argv, executor=args.executor,
+                               scheduler=args.scheduler)
     except (UsageError, batch.BatchUsageError) as exc:
         sys.stderr.write("%s: error: %s\n" % (where, exc))
         sys.stderr.flush()

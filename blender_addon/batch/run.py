@@ -53,14 +53,35 @@ def _mode(n, opts):
 
 
 def run_batch(inputs, opts: Options, recursive=False, jobs=1, quiet=False, argv=None,
-              stream=None) -> int:
+              stream=None, executor="local", scheduler=None) -> int:
     """Run the batch and write the summary; return the exit code (0 all
-    succeeded, 1 some failed, 130/143 interrupted by SIGINT/SIGTERM)."""
+    succeeded, 1 some failed, 130/143 interrupted by SIGINT/SIGTERM).
+    ``executor="dask"`` runs each file as a task of a Dask cluster, at
+    ``scheduler`` (or ``DASK_SCHEDULER_ADDRESS``), else a local one."""
     stream = stream or sys.stdout
     t0 = time.perf_counter()
     started = datetime.datetime.now().astimezone().isoformat(timespec="seconds")
+    if executor not in ("local", "dask"):
+        raise BatchUsageError("--executor must be local or dask, got %r" % (executor,))
+    if executor == "dask":
+        from .dask_executor import check_usable
+
+        check_usable()
     opts, file_jobs, problems = prepare(inputs, opts, recursive)
     remove_temporaries(opts.output_dir)  # what a killed earlier run left
+    cluster = None
+    if executor == "dask":
+        from .dask_executor import DaskExecutor
+
+        cluster = DaskExecutor(scheduler, max(1, min(int(jobs), len(file_jobs))))
+    try:
+        return _run(opts, file_jobs, problems, jobs, quiet, argv, stream, t0, started, cluster)
+    finally:
+        if cluster is not None:
+            cluster.close()
+
+
+def _run(opts, file_jobs, problems, jobs, quiet, argv, stream, t0, started, cluster):
 
     def log(msg):
         if not quiet:
@@ -68,14 +89,14 @@ def run_batch(inputs, opts: Options, recursive=False, jobs=1, quiet=False, argv=
             stream.flush()
 
     n = max(1, min(int(jobs), len(file_jobs)))
-    if n > 1:
+    if n > 1 or cluster is not None:
         opts = replace(opts, threads=1)  # the cores already go to the files
     for row in problems:
         log("        %s: %s" % (row["file"], row["message"]))
     log("roughness: %d file%s (%.1f MB) -> %s, %s, epsilon %g%%, curvature radius %g%%, "
         "%d iteration%s" % (len(file_jobs), "" if len(file_jobs) == 1 else "s",
                             sum(j.size for j in file_jobs) / 1e6, opts.output_dir,
-                            _mode(n, opts), 100 * opts.epsilon, 100 * opts.curvature_radius,
+                            cluster.describe() if cluster else _mode(n, opts), 100 * opts.epsilon, 100 * opts.curvature_radius,
                             opts.iterations, "" if opts.iterations == 1 else "s"))
 
     rows_by_path: Dict[str, List[dict]] = {}
@@ -95,7 +116,9 @@ def run_batch(inputs, opts: Options, recursive=False, jobs=1, quiet=False, argv=
                     on_done(job, skipped)
                 else:
                     todo.append(job)
-            if n > 1 and len(todo) > 1:
+            if cluster is not None:
+                cluster.run(todo, opts, on_done)
+            elif n > 1 and len(todo) > 1:
                 run_workers(todo, opts, n, on_done)
             else:
                 # A .blend is opened in a child process: a crash of Blender
@@ -129,7 +152,8 @@ def run_batch(inputs, opts: Options, recursive=False, jobs=1, quiet=False, argv=
             "command": [os.fsdecode(a) for a in argv] if argv is not None else None,
             "started": started,
             "wall_seconds": wall,
-            "environment": dict(environment_info(), jobs=n),
+            "environment": dict(environment_info(), jobs=n,
+                                executor="dask" if cluster is not None else "local"),
             "parameters": {"epsilon_percent": 100 * opts.epsilon,
                            "curvature_radius_percent": 100 * opts.curvature_radius,
                            "iterations": opts.iterations, "formats": list(opts.formats),
