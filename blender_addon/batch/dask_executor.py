@@ -234,7 +234,17 @@ class DaskExecutor:
             pids = set(self.client.run(os.getpid, wait=True).values())
         except Exception:  # noqa: BLE001
             pids = set()
+        import logging
+
+        from distributed.core import Status
+
+        # Their nannies must not start new ones, nor warn that they died.
+        logging.getLogger("distributed").setLevel(logging.CRITICAL)
         for w in list(getattr(self.cluster, "workers", {}).values()):
+            try:
+                w.status = Status.closing_gracefully
+            except Exception:  # noqa: BLE001
+                pass
             pid = getattr(getattr(getattr(w, "process", None), "process", None), "pid", None)
             if pid:
                 pids.add(pid)
@@ -242,6 +252,12 @@ class DaskExecutor:
             try:
                 os.kill(pid, signal.SIGKILL)
             except (ProcessLookupError, PermissionError):
+                pass
+        for pid in pids:
+            # Our children: reaped here, or they stay zombies once we exit.
+            try:
+                os.waitpid(pid, 0)
+            except (ChildProcessError, OSError):
                 pass
         return True
 

@@ -63,7 +63,7 @@ def inputs(tmp_path_factory):
     for n in SHARED:
         shutil.copyfile(os.path.join(MESHES, n), os.path.join(folder, n))
     v, f, _ = shapes.feature_shape(16, 0.02)
-    save_obj(os.path.join(folder, "feature.obj"), v, f + 1)
+    save_obj(os.path.join(folder, "feature.obj"), v, f)
     vs, fs = shapes.cube_sphere(8)
     save_ply(os.path.join(folder, "sphere.ply"), vs, fs)
     return folder
@@ -265,7 +265,7 @@ def test_sigint_cancels_the_rest_and_writes_a_true_summary(tmp_path):
     finally:
         _kill_group(batch)
     assert batch.returncode == 130, text
-    assert stop_seconds < 30, stop_seconds
+    assert stop_seconds < 30, stop_seconds  # within a second when the machine is idle
     doc = summary(out)
     assert doc["totals"]["interrupted"] is True
     st = _statuses(doc)
@@ -276,10 +276,26 @@ def test_sigint_cancels_the_rest_and_writes_a_true_summary(tmp_path):
         have = [n for n in os.listdir(out) if n.startswith(stem + "_")]
         assert (status == "ok") == bool(have), (name, status, have)
     assert not temporaries(out)
-    # No worker outlives the batch: its session is empty.
+    # No worker outlives the batch: nothing of its session runs.  (A zombie
+    # may stay: multiprocessing's resource tracker exits after the batch,
+    # and PID 1 of a container does not always reap it.)
     time.sleep(1.0)
-    with pytest.raises(ProcessLookupError):
-        os.killpg(batch.pid, 0)
+    assert _live_in_session(batch.pid) == []
+
+
+def _live_in_session(sid):
+    live = []
+    for name in os.listdir("/proc"):
+        if not name.isdigit():
+            continue
+        try:
+            with open("/proc/%s/stat" % name) as f:
+                fields = f.read().rsplit(")", 1)[1].split()
+        except OSError:
+            continue
+        if int(fields[3]) == sid and fields[0] != "Z":  # session, state
+            live.append(int(name))
+    return live
 
 
 def test_without_dask_exits_2_with_how_to_install(tmp_path):
@@ -291,7 +307,7 @@ def test_without_dask_exits_2_with_how_to_install(tmp_path):
         "import sys\nsys.modules['distributed'] = None\nsys.modules['dask'] = None\n")
     out = tmp_path / "out"
     v, f = shapes.cube(2)
-    save_obj(str(tmp_path / "cube.obj"), v, f + 1)
+    save_obj(str(tmp_path / "cube.obj"), v, f)
     proc = run_cli("roughness", str(tmp_path / "cube.obj"), "-o", str(out), "--executor", "dask",
                    env=dict(os.environ, PYTHONPATH=os.pathsep.join([str(hide), ROOT])))
     assert proc.returncode == 2, proc.stdout + proc.stderr
