@@ -17,6 +17,7 @@ where the time goes:
     python benchmarks/bench_batch.py                    # bimba, fandisk, armadillo
     python benchmarks/bench_batch.py --all              # and the 437K dragon (minutes)
     python benchmarks/bench_batch.py --modes blender --formats ply,npz
+    python benchmarks/bench_batch.py --dask             # only: local --jobs 2 against Dask
 
 Set ``ROUGHNESS_BPY_PYTHON`` to a Python with the bpy module, ``BLENDER`` to
 the binary, when they are not found by themselves.  Not a test: it prints a
@@ -108,6 +109,46 @@ def run_batch(prefix, env, extra, files, jobs, formats, out):
     return wall, cpu, doc
 
 
+def bench_dask(n_files=50, formats="ply,npz"):
+    """Files per second on ``n_files`` generated meshes, native backend:
+    ``--jobs 2`` against ``--executor dask`` with a local cluster of two
+    workers (its start-up and shut-down included: the engine's overhead)."""
+    if importlib.util.find_spec("distributed") is None:
+        print("| dask | skipped: dask[distributed] is not installed |")
+        return []
+    sys.path.insert(0, ROOT)
+    from blender_addon.core import shapes
+    from blender_addon.core.io import save_off
+
+    folder = tempfile.mkdtemp(prefix="bench-dask-in-")
+    for k in range(n_files):
+        v, f, _ = shapes.feature_shape(24 + k % 8, 0.02)
+        save_off(os.path.join(folder, "m%02d.off" % k), v, f)
+    prefix = [sys.executable, "-m", "blender_addon.cli"]
+    env = dict(os.environ, PYTHONPATH=ROOT)
+    results = []
+    print("%d generated meshes, --backend native, load average before: %.2f on %d CPUs"
+          % (n_files, os.getloadavg()[0], os.cpu_count() or 1))
+    print("| executor | workers | files | vertices | wall s | files/s |")
+    print("|---|---|---|---|---|---|")
+    for name, extra in (("local --jobs 2", ["--backend", "native"]),
+                        ("dask LocalCluster", ["--backend", "native", "--executor", "dask"])):
+        out = tempfile.mkdtemp(prefix="bench-dask-")
+        try:
+            wall, cpu, doc = run_batch(prefix, env, extra, [folder], 2, formats, out)
+        finally:
+            shutil.rmtree(out, ignore_errors=True)
+        rows = [r for r in doc["rows"] if r["status"] == "ok"]
+        nv = sum(r["vertices"] for r in rows)
+        results.append(dict(mode=name, jobs=2, files=len(rows), vertices=nv, wall=wall, cpu=cpu,
+                            files_per_s=len(rows) / wall))
+        print("| %s | 2 | %d | %s | %.2f | %.2f |" % (name, len(rows), format(nv, ","), wall,
+                                                     len(rows) / wall))
+        sys.stdout.flush()
+    shutil.rmtree(folder, ignore_errors=True)
+    return results
+
+
 def main(argv=None):
     ap = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
     ap.add_argument("--all", action="store_true", help="include the 437K dragon (minutes)")
@@ -119,7 +160,15 @@ def main(argv=None):
                     help="each mesh this many times in the batch (copies with their own "
                          "names), so that --jobs 2 has files to share (default 3)")
     ap.add_argument("--json", help="write the results here")
+    ap.add_argument("--dask", action="store_true",
+                    help="only the Dask row: 50 generated meshes, --jobs 2 against Dask")
     args = ap.parse_args(argv)
+    if args.dask:
+        results = bench_dask()
+        if args.json:
+            with open(args.json, "w") as f:
+                json.dump(results, f, indent=2)
+        return 0
     if not os.path.isdir(MESHES):
         print("no %s: nothing to measure" % MESHES)
         return 0
