@@ -1,0 +1,250 @@
+"""The native window kernel: the C library, loaded with ctypes, and its thin wrapper.
+
+Not a Python extension module: one library per platform serves every
+Python version Blender ships. ``ctypes`` releases the GIL during the call,
+so Python threads run it on blocks of sources in parallel.
+
+The library is found, in order: ``ROUGHNESS_NATIVE_LIB`` (exactly that
+file), else ``platforms.library_path()``; in a source checkout (the C
+source is beside this file) that one is built with ``cc`` when it is missing
+or older than its source. A library whose ``rk_version()`` differs from
+:data:`KERNEL_VERSION` is refused, never called.
+
+Everything the C code reads is checked here first (dtypes, contiguity,
+shapes, index ranges, finite coordinates): the kernel trusts its inputs.
+"""
+
+from __future__ import annotations
+
+import ctypes
+import os
+import shutil
+import subprocess
+import tempfile
+import threading
+from typing import Optional, Tuple
+
+import numpy as np
+
+from . import platforms
+
+#: Must equal the library's ``rk_version()``.
+KERNEL_VERSION = 1
+
+UMBRELLA, VALUES, TENSORS, MOMENTS = 0, 1, 2, 3
+#: Output columns of each mode (VALUES: k values + the count).
+_WIDTH = {UMBRELLA: 4, TENSORS: 6, MOMENTS: 6}
+MAX_VALUES = 7
+_QUEUE_FULL, _BAD_MODE = 1, 2
+
+CFLAGS = ("-O2", "-shared", "-fPIC", "-ffp-contract=off", "-std=c99")
+
+
+class NativeUnavailable(RuntimeError):
+    """The kernel cannot be used here; the message says why."""
+
+
+_lock = threading.Lock()
+_state = {"lib": None, "error": None}
+
+
+def _build(target: str) -> None:
+    """Build the host library from the source with ``cc``, atomically (tests import in parallel)."""
+    cc = shutil.which(os.environ.get("CC", "cc"))
+    if cc is None:
+        raise NativeUnavailable("no library for this platform and no C compiler (cc) to build one")
+    os.makedirs(os.path.dirname(target), exist_ok=True)
+    fd, tmp = tempfile.mkstemp(dir=os.path.dirname(target), suffix=".tmp")
+    os.close(fd)
+    try:
+        run = subprocess.run([cc, *CFLAGS, "-o", tmp, platforms.SOURCE, "-lm"],
+                             capture_output=True, text=True)
+        if run.returncode != 0:
+            raise NativeUnavailable(f"building the kernel with {cc} failed: {run.stderr.strip()[:400]}")
+        os.replace(tmp, target)
+    finally:
+        if os.path.exists(tmp):
+            os.unlink(tmp)
+
+
+def _library_file() -> str:
+    forced = os.environ.get("ROUGHNESS_NATIVE_LIB", "").strip()
+    if forced:
+        if not os.path.isfile(forced):
+            raise NativeUnavailable(f"ROUGHNESS_NATIVE_LIB={forced} is not a file")
+        return forced
+    path = platforms.library_path()
+    if path is None:
+        raise NativeUnavailable("no build of the kernel exists for this platform")
+    source = platforms.SOURCE
+    stale = os.path.isfile(source) and (not os.path.isfile(path)
+                                        or os.path.getmtime(path) < os.path.getmtime(source))
+    if stale:
+        _build(path)
+    if not os.path.isfile(path):
+        raise NativeUnavailable(f"the kernel library {os.path.basename(path)} is missing")
+    return path
+
+
+def _open(path: str):
+    try:
+        lib = ctypes.CDLL(path)
+    except OSError as exc:
+        raise NativeUnavailable(f"cannot load {path}: {exc}") from None
+    try:
+        version = lib.rk_version
+    except AttributeError:
+        raise NativeUnavailable(f"{path} exports no rk_version(): not the roughness kernel") from None
+    version.restype = ctypes.c_int32
+    version.argtypes = []
+    found = int(version())
+    if found != KERNEL_VERSION:
+        raise NativeUnavailable(
+            f"{os.path.basename(path)} is kernel version {found}, this add-on needs {KERNEL_VERSION}: "
+            "rebuild it (scripts/build_native.py) or reinstall the add-on")
+    p = ctypes.c_void_p
+    i64 = ctypes.c_int64
+    lib.rk_windows.restype = ctypes.c_int32
+    lib.rk_windows.argtypes = [ctypes.c_int32, i64, p, p, p, p, p, i64, ctypes.c_double, p, i64,
+                               p, i64, p, p, p, p, i64]
+    return lib
+
+
+def load():
+    """The loaded library (cached), or :class:`NativeUnavailable` saying why not."""
+    with _lock:
+        if _state["lib"] is None:
+            try:
+                _state["lib"] = _open(_library_file())
+            except NativeUnavailable as exc:
+                _state["error"] = str(exc)
+                raise
+        return _state["lib"]
+
+
+def available() -> Tuple[bool, str]:
+    """``(True, path-ish reason)`` where the kernel loads, else ``(False, why)``."""
+    try:
+        load()
+    except NativeUnavailable as exc:
+        return False, str(exc)
+    return True, "the native kernel is loaded"
+
+
+def _reset_for_tests():
+    with _lock:
+        _state["lib"] = None
+        _state["error"] = None
+
+
+# ---------------------------------------------------------------------------
+# Checked inputs
+
+
+class KernelMesh:
+    """The arrays of one topology as the kernel reads them, checked once.
+
+    int32 CSR indices and half-edge edges halve the memory traffic of the
+    searches; ``indptr`` stays int64.
+    """
+
+    def __init__(self, topology):
+        n = int(topology.n_vertices)
+        indptr = np.ascontiguousarray(topology.indptr, dtype=np.int64)
+        indices = np.asarray(topology.indices)
+        hedge = np.asarray(topology.halfedge_edge)
+        if n < 1 or indptr.shape != (n + 1,) or indptr[0] != 0 or np.any(np.diff(indptr) < 0):
+            raise ValueError("the topology's CSR offsets are malformed")
+        m = int(indptr[-1])
+        if indices.shape != (m,) or hedge.shape != (m,):
+            raise ValueError("the topology's CSR arrays do not match its offsets")
+        if n >= 2**31 - 1 or m >= 2**31 - 1 or len(topology.edges) >= 2**31 - 1:
+            raise ValueError("the mesh is too large for the native kernel's int32 indices")
+        if m and (indices.min() < 0 or indices.max() >= n):
+            raise ValueError("the topology's neighbour indices are out of range")
+        self.n_edges = int(len(topology.edges))
+        if m and (hedge.min() < 0 or hedge.max() >= self.n_edges):
+            raise ValueError("the topology's half-edge edges are out of range")
+        self.n = n
+        self.topology = topology
+        self.indptr = indptr
+        self.indices = np.ascontiguousarray(indices, dtype=np.int32)
+        self.hedge = np.ascontiguousarray(hedge, dtype=np.int32)
+
+
+_mesh_cache = []
+
+
+def kernel_mesh(topology) -> KernelMesh:
+    """:class:`KernelMesh` of ``topology``, kept for the last topology (every stage reuses it)."""
+    with _lock:
+        for km in _mesh_cache:
+            if km.topology is topology:
+                return km
+    km = KernelMesh(topology)
+    with _lock:
+        _mesh_cache[:] = [km]
+    return km
+
+
+def checked_positions(positions, n: int) -> np.ndarray:
+    p = np.ascontiguousarray(positions, dtype=np.float64)
+    if p.shape != (n, 3):
+        raise ValueError(f"positions must have shape ({n}, 3), got {p.shape}")
+    if not np.isfinite(p).all():
+        raise ValueError("positions must be finite")
+    return p
+
+
+def checked_data(mode: int, data, km: KernelMesh) -> Tuple[np.ndarray, int]:
+    """The per-mode input array, with the ``k`` of VALUES."""
+    if mode == UMBRELLA:
+        return np.zeros(1), 0
+    d = np.ascontiguousarray(data, dtype=np.float64)
+    if mode == VALUES:
+        if d.ndim == 1:
+            d = d[:, None]
+        if d.ndim != 2 or d.shape[0] != km.n or not 1 <= d.shape[1] <= MAX_VALUES:
+            raise ValueError(f"values must have shape ({km.n},) or ({km.n}, k <= {MAX_VALUES}), got {d.shape}")
+        return np.ascontiguousarray(d), d.shape[1]
+    rows = km.n_edges if mode == TENSORS else km.n
+    cols = 6 if mode == TENSORS else 2
+    if d.shape != (rows, cols):
+        raise ValueError(f"mode {mode} needs data of shape ({rows}, {cols}), got {d.shape}")
+    return d, 0
+
+
+def width(mode: int, k: int) -> int:
+    return k + 1 if mode == VALUES else _WIDTH[mode]
+
+
+class Scratch:
+    """One thread's buffers: the stamps (never cleared between sources) and the queue."""
+
+    def __init__(self, n: int, capacity: int = 4096):
+        self.n = n
+        self.stamp = np.zeros(n, dtype=np.int32)
+        self.generation = np.zeros(1, dtype=np.int64)
+        self._grow(min(max(capacity, 16), n))
+
+    def _grow(self, capacity):
+        self.capacity = int(capacity)
+        self.queue = np.empty(self.capacity, dtype=np.int32)
+        self.qinfo = np.empty(4 * self.capacity, dtype=np.float64)
+
+
+def run_block(lib, mode: int, km: KernelMesh, positions: np.ndarray, data: np.ndarray, k: int,
+              radius: float, sources: np.ndarray, out: np.ndarray, scratch: Scratch) -> None:
+    """Rows of ``sources`` into ``out`` (N, width); arguments already checked by the caller."""
+    ptr = lambda a: a.ctypes.data  # noqa: E731
+    while True:
+        status = lib.rk_windows(mode, km.n, ptr(positions), ptr(km.indptr), ptr(km.indices), ptr(km.hedge),
+                                ptr(data), k, radius, ptr(sources), len(sources), ptr(out), out.shape[1],
+                                ptr(scratch.stamp), ptr(scratch.generation), ptr(scratch.queue),
+                                ptr(scratch.qinfo), scratch.capacity)
+        if status == 0:
+            return
+        if status == _QUEUE_FULL and scratch.capacity < km.n:
+            scratch._grow(min(2 * scratch.capacity, km.n))
+            continue
+        raise RuntimeError(f"the native kernel failed with status {status}")

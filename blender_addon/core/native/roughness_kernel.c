@@ -1,0 +1,244 @@
+/*
+ * The window searches of the roughness (spec §1), for a block of sources.
+ *
+ * C99, no dependencies, no Python headers: it is loaded with ctypes, so one
+ * build serves every Python that Blender ships. It trusts its inputs only
+ * because the Python wrapper (native/__init__.py) has checked them: dtypes,
+ * contiguity, shapes, index ranges, finite coordinates.
+ *
+ * The window W(v, r) is the connected part of the open ball |x - p_v| < r
+ * reached from v over mesh edges; an edge from a window vertex to a vertex
+ * outside the ball gives an edge point where it crosses the sphere. Every
+ * quantity below is a sum over the window, so the order of the search does
+ * not matter; each source is searched on its own, which makes the result of
+ * a source independent of the block and of the thread that computed it.
+ *
+ * Arithmetic follows the numpy backend (windows.py) operation for operation,
+ * so that, built with -ffp-contract=off, the two agree to round-off (only
+ * the order of the additions differs).
+ */
+
+#include <math.h>
+#include <stdint.h>
+#include <string.h>
+
+#if defined(_WIN32)
+#define RK_EXPORT __declspec(dllexport)
+#else
+#define RK_EXPORT __attribute__((visibility("default")))
+#endif
+
+/* Must equal KERNEL_VERSION in native/__init__.py: the loader refuses any other. */
+#define RK_VERSION 1
+
+enum {
+    RK_UMBRELLA = 0, /* out: sum of the edge-point vectors e - p_v (3), their count */
+    RK_VALUES = 1,   /* out: sums of k per-vertex values over the members (k), member count */
+    RK_TENSORS = 2,  /* out: sum of the clipped edge tensors (6) */
+    RK_MOMENTS = 3   /* out: MSDM2's Gaussian-weighted moments W, Sx, Sy, Sxx, Syy, Sxy */
+};
+
+enum { RK_OK = 0, RK_QUEUE_FULL = 1, RK_BAD_MODE = 2 };
+
+RK_EXPORT int32_t rk_version(void) { return RK_VERSION; }
+
+/* The parameter t in (0, 1] where u + t w meets the sphere of radius r (uu = |u|^2 < r^2). */
+static double crossing(double ux, double uy, double uz, double wx, double wy, double wz, double uu,
+                       double r2)
+{
+    double a = wx * wx;
+    a += wy * wy;
+    a += wz * wz;
+    double b = ux * wx;
+    b += uy * wy;
+    b += uz * wz;
+    double c = uu - r2;
+    double disc = b * b;
+    disc -= a * c;
+    double t = sqrt(disc);
+    t -= b;
+    t /= a;
+    /* numpy's clip(t, tiny, 1): a vertex touching the sphere from inside still gives t > 0. */
+    if (!(t >= 2.2250738585072014e-308)) t = 2.2250738585072014e-308;
+    if (t > 1.0) t = 1.0;
+    return t;
+}
+
+/*
+ * Scratch of one thread: stamp[n] marks the vertices of the current source's
+ * window with the current generation, so it is never cleared between
+ * sources; *generation survives between calls. The queue holds the window
+ * vertices with their offset from the source and squared distance
+ * (qinfo, 4 doubles each); capacity is its length in entries.
+ */
+static inline int search(int mode, const double *pos, const int64_t *indptr, const int32_t *indices,
+                  const int32_t *hedge, const double *data, int64_t k, double r, int64_t v,
+                  double *row, int32_t *stamp, int32_t gen, int32_t *queue, double *qinfo,
+                  int64_t capacity)
+{
+    const double r2 = r * r;
+    const double sx = pos[3 * v], sy = pos[3 * v + 1], sz = pos[3 * v + 2];
+    const double gauss = -2.0 / (r * r);
+    const double w_edge = exp(-2.0); /* an edge point lies at d = h, sigma = h / 2 */
+    double acc[8] = {0, 0, 0, 0, 0, 0, 0, 0};
+    int64_t count = 1, head = 0, tail = 1;
+    double cx = 0.0, cy = 0.0;
+
+    stamp[v] = gen;
+    queue[0] = (int32_t)v;
+    qinfo[0] = qinfo[1] = qinfo[2] = qinfo[3] = 0.0;
+    if (mode == RK_VALUES) {
+        for (int64_t c = 0; c < k; c++) acc[c] = data[v * k + c];
+    } else if (mode == RK_MOMENTS) {
+        cx = data[2 * v];
+        cy = data[2 * v + 1];
+        acc[0] = 1.0; /* the source itself: w = exp(0), no deviation */
+    } else if (mode == RK_UMBRELLA) {
+        count = 0;
+    }
+
+    while (head < tail) {
+        const int64_t a = queue[head];
+        const double *ua = qinfo + 4 * head;
+        const double ux = ua[0], uy = ua[1], uz = ua[2], uu = ua[3];
+        head++;
+        for (int64_t h = indptr[a]; h < indptr[a + 1]; h++) {
+            const int64_t b = indices[h];
+            if (stamp[b] == gen) {
+                if (mode == RK_TENSORS) {
+                    const double *et = data + 6 * (int64_t)hedge[h];
+                    for (int c = 0; c < 6; c++) acc[c] += 0.5 * et[c];
+                }
+                continue;
+            }
+            const double dx = pos[3 * b] - sx;
+            const double dy = pos[3 * b + 1] - sy;
+            const double dz = pos[3 * b + 2] - sz;
+            double d2 = dx * dx;
+            d2 += dy * dy;
+            d2 += dz * dz;
+            if (d2 < r2) {
+                if (tail >= capacity) return RK_QUEUE_FULL;
+                stamp[b] = gen;
+                queue[tail] = (int32_t)b;
+                double *ub = qinfo + 4 * tail;
+                ub[0] = dx;
+                ub[1] = dy;
+                ub[2] = dz;
+                ub[3] = d2;
+                tail++;
+                if (mode == RK_TENSORS) {
+                    const double *et = data + 6 * (int64_t)hedge[h];
+                    for (int c = 0; c < 6; c++) acc[c] += 0.5 * et[c];
+                } else if (mode == RK_VALUES) {
+                    for (int64_t c = 0; c < k; c++) acc[c] += data[b * k + c];
+                    count++;
+                } else if (mode == RK_MOMENTS) {
+                    const double w = exp(d2 * gauss);
+                    const double ex = data[2 * b] - cx, ey = data[2 * b + 1] - cy;
+                    const double wx = w * ex, wy = w * ey;
+                    acc[0] += w;
+                    acc[1] += wx;
+                    acc[2] += wy;
+                    acc[3] += wx * ex;
+                    acc[4] += wy * ey;
+                    acc[5] += wx * ey;
+                }
+                continue;
+            }
+            /* b is out of the ball: an edge point on the edge (a, b). */
+            double wx = dx - ux, wy = dy - uy, wz = dz - uz;
+            const double t = crossing(ux, uy, uz, wx, wy, wz, uu, r2);
+            if (mode == RK_UMBRELLA) {
+                wx *= t;
+                wx += ux;
+                wy *= t;
+                wy += uy;
+                wz *= t;
+                wz += uz;
+                acc[0] += wx;
+                acc[1] += wy;
+                acc[2] += wz;
+                count++;
+            } else if (mode == RK_TENSORS) {
+                const double *et = data + 6 * (int64_t)hedge[h];
+                for (int c = 0; c < 6; c++) acc[c] += t * et[c];
+            } else if (mode == RK_VALUES) {
+                for (int64_t c = 0; c < k; c++)
+                    acc[c] += (1.0 - t) * data[a * k + c] + t * data[b * k + c];
+                count++;
+            } else {
+                const double ex = ((1.0 - t) * data[2 * a] + t * data[2 * b]) - cx;
+                const double ey = ((1.0 - t) * data[2 * a + 1] + t * data[2 * b + 1]) - cy;
+                const double wx_ = w_edge * ex, wy_ = w_edge * ey;
+                acc[0] += w_edge;
+                acc[1] += wx_;
+                acc[2] += wy_;
+                acc[3] += wx_ * ex;
+                acc[4] += wy_ * ey;
+                acc[5] += wx_ * ey;
+            }
+        }
+    }
+    if (mode == RK_UMBRELLA) {
+        row[0] = acc[0];
+        row[1] = acc[1];
+        row[2] = acc[2];
+        row[3] = (double)count;
+    } else if (mode == RK_VALUES) {
+        for (int64_t c = 0; c < k; c++) row[c] = acc[c];
+        row[k] = (double)count;
+    } else {
+        for (int c = 0; c < 6; c++) row[c] = acc[c];
+    }
+    return RK_OK;
+}
+
+/*
+ * The rows of sources[0 .. n_sources) for one mode, written at out[source * width].
+ *
+ * pos (n, 3) interleaved; indptr (n + 1), indices and hedge (the undirected
+ * edge of each CSR slot) int32 of length indptr[n]; data per mode: unused
+ * (UMBRELLA), (n, k) values (VALUES, k <= 7), (E, 6) edge tensors
+ * (TENSORS), (n, 2) curvatures X and Y (MOMENTS). Returns RK_QUEUE_FULL
+ * when a window outgrows the queue: the caller grows it and calls again
+ * (rows already written are simply written again).
+ */
+RK_EXPORT int32_t rk_windows(int32_t mode, int64_t n, const double *pos, const int64_t *indptr,
+                             const int32_t *indices, const int32_t *hedge, const double *data,
+                             int64_t k, double radius, const int64_t *sources, int64_t n_sources,
+                             double *out, int64_t width, int32_t *stamp, int64_t *generation,
+                             int32_t *queue, double *qinfo, int64_t capacity)
+{
+    if (mode < RK_UMBRELLA || mode > RK_MOMENTS || (mode == RK_VALUES && (k < 1 || k > 7)))
+        return RK_BAD_MODE;
+    for (int64_t i = 0; i < n_sources; i++) {
+        if (*generation >= INT32_MAX - 1) {
+            memset(stamp, 0, (size_t)n * sizeof(int32_t));
+            *generation = 0;
+        }
+        const int32_t gen = (int32_t)++*generation;
+        const int64_t v = sources[i];
+        int status = RK_OK;
+        switch (mode) {
+        case RK_UMBRELLA:
+            status = search(RK_UMBRELLA, pos, indptr, indices, hedge, data, k, radius, v,
+                            out + v * width, stamp, gen, queue, qinfo, capacity);
+            break;
+        case RK_VALUES:
+            status = search(RK_VALUES, pos, indptr, indices, hedge, data, k, radius, v,
+                            out + v * width, stamp, gen, queue, qinfo, capacity);
+            break;
+        case RK_TENSORS:
+            status = search(RK_TENSORS, pos, indptr, indices, hedge, data, k, radius, v,
+                            out + v * width, stamp, gen, queue, qinfo, capacity);
+            break;
+        default:
+            status = search(RK_MOMENTS, pos, indptr, indices, hedge, data, k, radius, v,
+                            out + v * width, stamp, gen, queue, qinfo, capacity);
+            break;
+        }
+        if (status != RK_OK) return status;
+    }
+    return RK_OK;
+}
