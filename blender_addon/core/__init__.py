@@ -11,7 +11,8 @@ from .masking import classify_rough, equal_count_masks, masking_noise, two_means
 from .mesh import MeshError, MeshTopology, dihedral_angles, maxdim, validate_mesh
 from .roughness import ComputationCancelled, RoughnessError, RoughnessResult, compute_roughness
 from .smoothing import adaptive_smoothing, laplacian_smoothing
-from .windows import average_curvature, iter_local_windows, local_window
+from .averaging import average_curvature
+from .windows import iter_local_windows, local_window
 
 __all__ = [
     "MSDM2Result",

@@ -13,14 +13,13 @@ sign, and ``C(v) = (|k1| + |k2|) / 2 * D``.
 
 from __future__ import annotations
 
-import itertools
-import os
 from typing import Callable, Optional
 
 import numpy as np
 
 from .mesh import MeshTopology, dihedral_angles, maxdim as bbox_maxdim, validate_mesh
-from .windows import map_windows
+from .native import TENSORS
+from .window_sums import window_rows
 
 # Upper triangle of a symmetric 3x3 tensor, in the order the 6 columns are kept.
 _UPPER = ((0, 0), (0, 1), (0, 2), (1, 1), (1, 2), (2, 2))
@@ -47,50 +46,23 @@ def curvature_tensors(
     radius: float,
     progress: Optional[Callable[[float], None]] = None,
     dihedral: str = "mepp2",
-    workers=None,
     reference=None,
     fold_guard: bool = True,
+    backend: str = "auto",
+    threads: Optional[int] = None,
+    zordered: bool = False,
 ):
-    """The normal-cycle tensor ``T(v)`` of every vertex, as (N, 6) upper triangles."""
+    """The normal-cycle tensor ``T(v)`` of every vertex, as (N, 6) upper triangles.
+
+    ``backend`` and ``threads`` are those of :func:`~.window_sums.window_rows`.
+    """
     positions = np.asarray(positions, dtype=np.float64)
-    return map_windows(topology, positions, radius, _window_tensor_rows, 6, progress, workers,
-                       _tensor_arguments(positions, dihedral, radius, reference, fold_guard),
-                       inside_edges=True)
-
-
-# Each process computes the edge tensors of a call once, on its first chunk,
-# rather than receiving them through a pipe.
-_calls = itertools.count()
-_edge_cache = {}
-
-
-def _tensor_arguments(positions, dihedral, radius, reference=None, fold_guard=True):
-    """What :func:`_window_tensor_rows` needs, with a token naming this call."""
-    return ((next(_calls), os.getpid()), positions, (dihedral, reference, fold_guard), float(radius))
-
-
-def _window_tensor_rows(chunk, topology, token, positions, dihedral, radius):
-    """``T(v)`` of the chunk's sources; ``dihedral`` is (convention, reference, fold_guard)."""
-    edge_t = _edge_cache.get(token)
-    if edge_t is None:
-        _edge_cache.clear()
-        edge_t = _edge_cache[token] = edge_tensors(topology, positions, *dihedral)
-    tensors = _tensor_rows(chunk, topology, edge_t)
-    tensors /= np.pi * radius**2
+    # beta stays per edge in numpy; the window sums clip and weigh the edges.
+    edge_t = edge_tensors(topology, positions, dihedral, reference, fold_guard)
+    tensors = window_rows(TENSORS, topology, positions, radius, edge_t, backend=backend, threads=threads,
+                          progress=progress, zordered=zordered)
+    tensors /= np.pi * float(radius) ** 2
     return tensors
-
-
-def _tensor_rows(chunk, topology, edge_t):
-    s = len(chunk.sources)
-    hedge = topology.halfedge_edge
-    # Whole edges are met twice (once from each end), clipped ones once.
-    src = np.concatenate([chunk.in_src, chunk.ep_src])
-    edge = hedge[np.concatenate([chunk.in_halfedge, chunk.ep_halfedge])]
-    weight = np.concatenate([np.full(len(chunk.in_src), 0.5), chunk.ep_t])
-    out = np.zeros((s, 6))
-    for c in range(6):
-        out[:, c] = np.bincount(src, weights=weight * edge_t[edge, c], minlength=s)
-    return out
 
 
 def principal_curvatures(tensors):
@@ -112,9 +84,11 @@ def normal_cycle_curvature(
     maxdim: float,
     progress: Optional[Callable[[float], None]] = None,
     dihedral: str = "mepp2",
-    workers=None,
     reference=None,
     fold_guard: bool = True,
+    backend: str = "auto",
+    threads: Optional[int] = None,
+    zordered: bool = False,
 ):
     """``C(v) = (|k1| + |k2|) / 2 * D`` with the window radius ``radius`` in model units.
 
@@ -122,22 +96,16 @@ def normal_cycle_curvature(
     ``reference`` (the input's positions, for its smoothed copy) turns on
     the fold guard, unless ``fold_guard=False``.
     """
-    positions = np.asarray(positions, dtype=np.float64)
-    return map_windows(topology, positions, radius, _curvature_rows, 1, progress, workers,
-                       _tensor_arguments(positions, dihedral, radius, reference, fold_guard)
-                       + (float(maxdim),),
-                       inside_edges=True)[:, 0]
-
-
-def _curvature_rows(chunk, topology, token, positions, dihedral, radius, maxdim):
-    k1, k2 = principal_curvatures(_window_tensor_rows(chunk, topology, token, positions, dihedral, radius))
-    return ((np.abs(k1) + np.abs(k2)) * (0.5 * maxdim))[:, None]
+    k1, k2 = principal_curvatures(curvature_tensors(topology, positions, radius, progress, dihedral, reference,
+                                                    fold_guard, backend, threads, zordered))
+    return (np.abs(k1) + np.abs(k2)) * (0.5 * float(maxdim))
 
 
 def mesh_curvature(vertices, faces, radius: float, maxdim: Optional[float] = None,
-                   dihedral: str = "mepp2"):
+                   dihedral: str = "mepp2", backend: str = "auto", threads: Optional[int] = None,
+                   topology: Optional[MeshTopology] = None):
     """``C`` of a mesh given as arrays, the radius in model units (spec §2)."""
     v, f = validate_mesh(vertices, faces)
-    topo = MeshTopology.build(len(v), f)
+    topo = topology or MeshTopology.build(len(v), f)
     d = bbox_maxdim(v, topo.referenced) if maxdim is None else float(maxdim)
-    return normal_cycle_curvature(topo, v, radius, d, dihedral=dihedral)
+    return normal_cycle_curvature(topo, v, radius, d, dihedral=dihedral, backend=backend, threads=threads)

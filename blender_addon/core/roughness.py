@@ -20,10 +20,11 @@ import numpy as np
 from .curvature import normal_cycle_curvature
 from .mesh import (DIHEDRAL_CONVENTIONS, MeshError, MeshTopology, maxdim as bbox_maxdim, mean_edge_length,
                    validate_mesh)
+from .averaging import average_curvature
+from .native import NativeUnavailable
 from .smoothing import TAUBIN_LAMBDA, TAUBIN_MU, adaptive_smoothing
-from .parallel import shared_pool
+from .window_sums import resolve_backend, resolve_threads, window_seconds
 from .zorder import morton_order
-from .windows import average_curvature, search_seconds
 
 # Relative radii beyond this are not a local measure any more.
 MAX_RELATIVE_RADIUS = 0.5
@@ -115,7 +116,6 @@ def compute_roughness(
     progress: Optional[Callable[[float, str], Optional[bool]]] = None,
     topology: Optional[MeshTopology] = None,
     dihedral: str = "mepp2",
-    workers: Optional[int] = None,
     fold_guard: bool = True,
     backend: str = "auto",
     threads: Optional[int] = None,
@@ -132,9 +132,11 @@ def compute_roughness(
     MEPP2; ``"angle"``, the angle itself, is the old rule); ``fold_guard``
     zeroes the dihedral angles of the smoothed mesh's folded faces (spec §2;
     ``False`` is the old rule). See :func:`~.mesh.dihedral_angles`.
-    ``workers`` processes share the window searches (default: one per core
-    outside Blender's user interface; see :mod:`~.parallel`); the result does
-    not depend on it.
+    ``backend`` is ``"native"`` (the C kernel), ``"numpy"`` (the reference,
+    in this thread) or ``"auto"``: the kernel where it loads, else numpy with
+    a warning saying why. ``threads`` (default: ``ROUGHNESS_THREADS``, else
+    the core count) run the kernel on blocks of sources; the result does
+    not depend on it, bit for bit.
     """
     try:
         v, f = validate_mesh(vertices, faces)
@@ -146,13 +148,6 @@ def compute_roughness(
         raise RoughnessError(f"iterations must be an integer, got {iterations!r}") from None
     if not 0 <= iterations <= MAX_ITERATIONS:
         raise RoughnessError(f"iterations must be between 0 and {MAX_ITERATIONS}, got {iterations}")
-    if workers is not None:
-        try:
-            workers = int(workers)
-        except (TypeError, ValueError):
-            raise RoughnessError(f"workers must be an integer, got {workers!r}") from None
-        if workers < 1:
-            raise RoughnessError(f"workers must be at least 1, got {workers}")
     if dihedral not in DIHEDRAL_CONVENTIONS:
         raise RoughnessError(f"dihedral convention must be one of {DIHEDRAL_CONVENTIONS}, got {dihedral!r}")
     order = None
@@ -197,24 +192,28 @@ def compute_roughness(
         timings[name] = time.perf_counter() - t0
         return out
 
-    searched = search_seconds()
-    # One pool serves all the searches: each process pays its start-up once,
-    # and the Z-order of the sources is found once.
-    with shared_pool(topo, v, workers) as pool:
-        smooth = timed("smoothing", lambda p: adaptive_smoothing(
-            topo, v, eps, iterations, TAUBIN_LAMBDA, TAUBIN_MU, p, pool))
-        # C is made dimensionless with D; with absolute radii D would make it
-        # depend on the orientation (the axis-aligned box turns), so it is then
-        # measured against one scene unit instead and every rigid motion keeps it.
-        scale = 1.0 if absolute else d
-        curv = timed("curvature", lambda p: normal_cycle_curvature(topo, v, rho, scale, p, dihedral, pool))
-        curv_s = timed("curvature_smoothed",
-                       lambda p: normal_cycle_curvature(topo, smooth, rho, scale, p, dihedral, pool,
-                                                        reference=v, fold_guard=fold_guard))
-        ac = timed("average", lambda p: average_curvature(topo, v, curv, 2 * eps, p, pool))
-        ac_s = timed("average_smoothed", lambda p: average_curvature(topo, smooth, curv_s, 2 * eps, p, pool))
+    try:
+        which = resolve_backend(backend)
+        n_threads = resolve_threads(threads) if which == "native" else 1
+    except (ValueError, NativeUnavailable) as exc:
+        raise RoughnessError(str(exc)) from None
+    # Our own renumbering is along a Z-order curve: the sources go in index order.
+    run = dict(backend=which, threads=n_threads, zordered=order is not None)
+    searched = window_seconds()
+    smooth = timed("smoothing", lambda p: adaptive_smoothing(
+        topo, v, eps, iterations, TAUBIN_LAMBDA, TAUBIN_MU, p, **run))
+    # C is made dimensionless with D; with absolute radii D would make it
+    # depend on the orientation (the axis-aligned box turns), so it is then
+    # measured against one scene unit instead and every rigid motion keeps it.
+    scale = 1.0 if absolute else d
+    curv = timed("curvature", lambda p: normal_cycle_curvature(topo, v, rho, scale, p, dihedral, **run))
+    curv_s = timed("curvature_smoothed",
+                   lambda p: normal_cycle_curvature(topo, smooth, rho, scale, p, dihedral,
+                                                    reference=v, fold_guard=fold_guard, **run))
+    ac = timed("average", lambda p: average_curvature(topo, v, curv, 2 * eps, p, **run))
+    ac_s = timed("average_smoothed", lambda p: average_curvature(topo, smooth, curv_s, 2 * eps, p, **run))
 
-    timings["windows"] = search_seconds() - searched
+    timings["windows"] = window_seconds() - searched
     rough = np.maximum(ac - ac_s, 0.0)
     rough[~topo.referenced] = 0.0
     if progress is not None and progress(1.0, "done") is False:
@@ -235,4 +234,6 @@ def compute_roughness(
         iterations=iterations,
         mean_edge_length=mean_edge_length(topo, v) / d,
         timings=timings,
+        backend=which,
+        threads=n_threads,
     )

@@ -18,8 +18,8 @@ from typing import Callable, Optional
 import numpy as np
 
 from .mesh import MeshTopology
-from .parallel import shared_pool
-from .windows import map_windows
+from .native import UMBRELLA
+from .window_sums import resolve_backend, window_rows
 
 TAUBIN_LAMBDA = 0.6307
 TAUBIN_MU = -0.6732
@@ -30,23 +30,21 @@ def edge_point_umbrella(
     positions,
     epsilon: float,
     progress: Optional[Callable[[float], None]] = None,
-    workers=None,
+    backend: str = "auto",
+    threads: Optional[int] = None,
+    zordered: bool = False,
 ):
     """``s(v)``: the mean of ``e_i - p_v`` over the edge points of ``W(v, epsilon)``.
 
     A vertex whose window has no edge point (a small component wholly
     inside the ball) gets ``s = 0`` and so does not move.
     """
-
-    return map_windows(topology, positions, epsilon, _umbrella_rows, 3, progress, workers,
-                       edge_vectors=True, members=False, edge_ends=False, vector_sums=True)
-
-
-def _umbrella_rows(chunk, topology):
-    total, count = chunk.ep_vec_sum, chunk.ep_count
+    rows = window_rows(UMBRELLA, topology, positions, epsilon, backend=backend, threads=threads,
+                       progress=progress, zordered=zordered)
+    total, count = rows[:, :3], rows[:, 3]
     has = count > 0
     total[has] /= count[has, None]
-    return total
+    return np.ascontiguousarray(total)
 
 
 def adaptive_smoothing(
@@ -57,23 +55,25 @@ def adaptive_smoothing(
     lam: float = TAUBIN_LAMBDA,
     mu: float = TAUBIN_MU,
     progress: Optional[Callable[[float], None]] = None,
-    workers=None,
+    backend: str = "auto",
+    threads: Optional[int] = None,
+    zordered: bool = False,
 ):
     """Smoothed copy of ``positions`` after ``iterations`` Taubin steps at scale ``epsilon``.
 
     Each half-step moves all vertices at once (Jacobi), and the windows of
-    the second half-step are taken on the ``v_m`` positions.
+    the second half-step are taken on the ``v_m`` positions. ``backend`` and
+    ``threads`` are those of :func:`~.window_sums.window_rows`.
     """
     p = np.array(positions, dtype=np.float64, copy=True)
     steps = 2 * int(iterations)
-    # One pool for all the half-steps: each process pays its start-up once.
-    with shared_pool(topology, p, workers) as pool:
-        for k in range(steps):
-            factor = lam if k % 2 == 0 else mu
-            sub = None
-            if progress is not None:
-                sub = lambda f, k=k: progress((k + f) / steps)  # noqa: E731
-            p += factor * edge_point_umbrella(topology, p, epsilon, sub, pool)
+    backend = resolve_backend(backend)  # one warning for all the half-steps
+    for k in range(steps):
+        factor = lam if k % 2 == 0 else mu
+        sub = None
+        if progress is not None:
+            sub = lambda f, k=k: progress((k + f) / steps)  # noqa: E731
+        p += factor * edge_point_umbrella(topology, p, epsilon, sub, backend, threads, zordered)
     return p
 
 

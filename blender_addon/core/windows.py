@@ -13,19 +13,12 @@ of shape (chunk, N) rather than by sorting, which is what keeps it linear.
 
 from __future__ import annotations
 
-import os
-import queue
-import threading
-import time
-from collections import deque
-from concurrent.futures import ThreadPoolExecutor
 from dataclasses import dataclass
 from typing import Callable, Iterator, Optional
 
 import numpy as np
 
 from .mesh import MeshTopology
-from .parallel import map_vertices
 from .zorder import morton_order
 
 # Entries of a chunk's (sources x box vertices) matrices: 4 MB of "seen" bytes
@@ -34,17 +27,6 @@ STAMP_BUDGET = 1 << 22
 # Sources searched together: large enough that numpy's per-call cost vanishes,
 # small enough that their box rarely needs splitting to fit STAMP_BUDGET.
 CHUNK_SOURCES = 512
-# Worker threads for the chunks (ROUGHNESS_THREADS); one unless measured faster.
-THREADS = int(os.environ.get("ROUGHNESS_THREADS", 1))
-
-
-_search_lock = threading.Lock()
-_search_seconds = [0.0]
-
-
-def search_seconds() -> float:
-    """Total time spent searching windows in this process (for the stage timings)."""
-    return _search_seconds[0]
 
 
 @dataclass
@@ -143,56 +125,16 @@ def iter_local_windows(
     index = _GridIndex(xyz, r, size)
     degree = np.diff(topology.indptr)
     total = len(sources)
-    starts = range(0, total, size)
-    workers = max(1, min(THREADS, len(starts)))
-    scratches = queue.SimpleQueue()
-    for _ in range(workers):
-        scratches.put(_take_scratch(n))
-
-    def run(start):
-        scratch = scratches.get()
-        t0 = time.perf_counter()
-        done = [_bfs_chunk(xyz, topology.indptr, topology.indices, degree, src, box, r, scratch,
-                           edge_vectors, inside_edges, members, edge_ends, vector_sums, values)
-                for src, box in _fit_chunks(index, sources[start : start + size], r)]
-        # Only a chunk that ran to its end leaves the scratch zero: after an
-        # error the scratch is dropped, never reused.
-        scratches.put(scratch)
-        with _search_lock:
-            _search_seconds[0] += time.perf_counter() - t0
-        return done
-
-    def report(start):
+    scratch = _take_scratch(n)
+    for start in range(0, total, size):
+        for src, box in _fit_chunks(index, sources[start : start + size], r):
+            yield _bfs_chunk(xyz, topology.indptr, topology.indices, degree, src, box, r, scratch,
+                             edge_vectors, inside_edges, members, edge_ends, vector_sums, values)
         if progress is not None:
             progress(min(start + size, total) / max(total, 1))
-
-    try:
-        if workers == 1:
-            for start in starts:
-                yield from run(start)
-                report(start)
-            return
-        yield from _run_threaded(starts, run, report, workers)
-    finally:
-        while not scratches.empty():
-            _give_scratch(scratches.get())
-
-
-def _run_threaded(starts, run, report, workers):
-    # numpy releases the GIL in its loops, so chunks run in parallel threads;
-    # results are yielded in order, with a bounded number in flight.
-    with ThreadPoolExecutor(max_workers=workers) as pool:
-        pending = deque()
-        for start in starts:
-            pending.append((start, pool.submit(run, start)))
-            if len(pending) > workers:
-                first, fut = pending.popleft()
-                yield from fut.result()
-                report(first)
-        while pending:
-            first, fut = pending.popleft()
-            yield from fut.result()
-            report(first)
+    # Only a search that ran to its end leaves the scratch zero: after an
+    # error or an abandoned generator it is dropped, never reused.
+    _give_scratch(scratch)
 
 
 _scratch_cache = []
@@ -200,18 +142,16 @@ _scratch_cache = []
 
 def _take_scratch(n):
     """A zeroed scratch for ``n`` vertices, reused across searches when one is free."""
-    with _search_lock:
-        for i, scratch in enumerate(_scratch_cache):
-            if len(scratch.local) == n:
-                return _scratch_cache.pop(i)
+    for i, scratch in enumerate(_scratch_cache):
+        if len(scratch.local) == n:
+            return _scratch_cache.pop(i)
     return _Scratch(n)
 
 
 def _give_scratch(scratch):
-    # Kept for the next search: its pages are already mapped. Two at most (threads aside).
-    with _search_lock:
-        _scratch_cache.insert(0, scratch)
-        del _scratch_cache[2:]
+    # Kept for the next search: its pages are already mapped. Two at most.
+    _scratch_cache.insert(0, scratch)
+    del _scratch_cache[2:]
 
 
 class _Scratch:
@@ -545,51 +485,3 @@ def window_sums(chunk: WindowChunk, values: np.ndarray):
     total += np.bincount(chunk.ep_src, weights=at_edge, minlength=s)
     count = np.bincount(chunk.vert_src, minlength=s) + np.bincount(chunk.ep_src, minlength=s)
     return total, count
-
-
-def _window_task(topology, sources, out, report, positions, radius, reduce, reduce_args, options):
-    # The workers deal the sources in Z-order already (parallel.deal_sources).
-    for chunk in iter_local_windows(topology, positions, radius, sources, progress=report, ordered=True,
-                                    **options):
-        out[chunk.sources] = reduce(chunk, topology, *reduce_args)
-
-
-def map_windows(
-    topology: MeshTopology,
-    positions,
-    radius: float,
-    reduce: Callable[..., np.ndarray],
-    width: int,
-    progress: Optional[Callable[[float], None]] = None,
-    workers=None,
-    reduce_args: tuple = (),
-    **window_options,
-) -> np.ndarray:
-    """(N, width) rows: ``reduce(chunk, topology, *reduce_args)`` gives the rows of ``chunk.sources``.
-
-    The sources are shared among ``workers`` processes (a count or a
-    :class:`~.parallel.WorkerPool`), so ``reduce`` must be a module-level
-    function; the rows do not depend on the workers.
-    """
-    positions = np.ascontiguousarray(positions, dtype=np.float64)
-    return map_vertices(_window_task, topology, positions, width, progress, workers,
-                        positions=positions, radius=float(radius), reduce=reduce,
-                        reduce_args=tuple(reduce_args), options=window_options)
-
-
-def _mean_rows(chunk, topology):
-    return (chunk.value_sum / chunk.member_count)[:, None]
-
-
-def average_curvature(
-    topology: MeshTopology,
-    positions,
-    curvature,
-    radius: float,
-    progress: Optional[Callable[[float], None]] = None,
-    workers=None,
-):
-    """``AC(v)``: the mean of ``C`` over all members of ``W(v, radius)`` (spec §4.3)."""
-    values = np.asarray(curvature, dtype=np.float64)
-    return map_windows(topology, positions, radius, _mean_rows, 1, progress, workers,
-                       members=False, edge_ends=False, values=values)[:, 0]

@@ -29,7 +29,7 @@ import numpy as np
 from . import platforms
 
 #: Must equal the library's ``rk_version()``.
-KERNEL_VERSION = 1
+KERNEL_VERSION = 2
 
 UMBRELLA, VALUES, TENSORS, MOMENTS = 0, 1, 2, 3
 #: Output columns of each mode (VALUES: k values + the count).
@@ -106,7 +106,7 @@ def _open(path: str):
     i64 = ctypes.c_int64
     lib.rk_windows.restype = ctypes.c_int32
     lib.rk_windows.argtypes = [ctypes.c_int32, i64, p, p, p, p, p, i64, ctypes.c_double, p, i64,
-                               p, i64, p, p, p, p, i64]
+                               p, i64, p, p, p, p, p, p, p, p, i64]
     return lib
 
 
@@ -224,13 +224,17 @@ class Scratch:
     def __init__(self, n: int, capacity: int = 4096):
         self.n = n
         self.stamp = np.zeros(n, dtype=np.int32)
-        self.generation = np.zeros(1, dtype=np.int64)
-        self._grow(min(max(capacity, 16), n))
+        self.cstamp = np.zeros(n, dtype=np.int32)  # the candidates of a level (the umbrella's order)
+        self.cpos = np.zeros(n, dtype=np.int32)
+        self.generation = np.zeros(2, dtype=np.int64)
+        self._grow(max(capacity, 16))
 
     def _grow(self, capacity):
         self.capacity = int(capacity)
         self.queue = np.empty(self.capacity, dtype=np.int32)
         self.qinfo = np.empty(4 * self.capacity, dtype=np.float64)
+        self.cand = np.empty(self.capacity, dtype=np.int32)
+        self.cinfo = np.empty(4 * self.capacity, dtype=np.float64)
 
 
 def run_block(lib, mode: int, km: KernelMesh, positions: np.ndarray, data: np.ndarray, k: int,
@@ -240,11 +244,13 @@ def run_block(lib, mode: int, km: KernelMesh, positions: np.ndarray, data: np.nd
     while True:
         status = lib.rk_windows(mode, km.n, ptr(positions), ptr(km.indptr), ptr(km.indices), ptr(km.hedge),
                                 ptr(data), k, radius, ptr(sources), len(sources), ptr(out), out.shape[1],
-                                ptr(scratch.stamp), ptr(scratch.generation), ptr(scratch.queue),
-                                ptr(scratch.qinfo), scratch.capacity)
+                                ptr(scratch.stamp), ptr(scratch.cstamp), ptr(scratch.cpos),
+                                ptr(scratch.generation), ptr(scratch.queue), ptr(scratch.qinfo),
+                                ptr(scratch.cand), ptr(scratch.cinfo), scratch.capacity)
         if status == 0:
             return
-        if status == _QUEUE_FULL and scratch.capacity < km.n:
-            scratch._grow(min(2 * scratch.capacity, km.n))
+        # A window holds at most n vertices, a level's candidates at most one per half-edge.
+        if status == _QUEUE_FULL and scratch.capacity <= km.n + len(km.indices):
+            scratch._grow(2 * scratch.capacity)
             continue
         raise RuntimeError(f"the native kernel failed with status {status}")

@@ -29,7 +29,7 @@
 #endif
 
 /* Must equal KERNEL_VERSION in native/__init__.py: the loader refuses any other. */
-#define RK_VERSION 1
+#define RK_VERSION 2
 
 enum {
     RK_UMBRELLA = 0, /* out: sum of the edge-point vectors e - p_v (3), their count */
@@ -195,6 +195,102 @@ static inline int search(int mode, const double *pos, const int64_t *indptr, con
 }
 
 /*
+ * The smoothing's sum, in exactly the numpy backend's order of additions:
+ * one BFS level at a time, each level's edge points summed on their own and
+ * then added to the total, the next frontier ordered by the last expansion
+ * that reached each new vertex. The smoothed positions feed back into ten
+ * searches and the curvature of the smoothed mesh, which would amplify the
+ * round-off of any other order; in this order they are bit for bit numpy's.
+ *
+ * cstamp/cpos mark the candidates of the current level (the level counter
+ * is generation[1]); cand/cinfo hold them, as many as capacity.
+ */
+static int search_umbrella(const double *pos, const int64_t *indptr, const int32_t *indices, int64_t n,
+                           double r, int64_t v, double *row, int32_t *stamp, int32_t gen,
+                           int32_t *cstamp, int32_t *cpos, int64_t *generation, int32_t *queue,
+                           double *qinfo, int32_t *cand, double *cinfo, int64_t capacity)
+{
+    const double r2 = r * r;
+    const double sx = pos[3 * v], sy = pos[3 * v + 1], sz = pos[3 * v + 2];
+    double acc[3] = {0.0, 0.0, 0.0};
+    int64_t count = 0, head = 0, tail = 1;
+
+    stamp[v] = gen;
+    queue[0] = (int32_t)v;
+    qinfo[0] = qinfo[1] = qinfo[2] = qinfo[3] = 0.0;
+    while (head < tail) {
+        if (generation[1] >= INT32_MAX - 1) {
+            memset(cstamp, 0, (size_t)n * sizeof(int32_t));
+            generation[1] = 0;
+        }
+        const int32_t level = (int32_t)++generation[1];
+        const int64_t level_end = tail;
+        int64_t nc = 0;
+        double lacc[3] = {0.0, 0.0, 0.0};
+        for (int64_t q = head; q < level_end; q++) {
+            const int64_t a = queue[q];
+            const double *ua = qinfo + 4 * q;
+            const double ux = ua[0], uy = ua[1], uz = ua[2], uu = ua[3];
+            for (int64_t h = indptr[a]; h < indptr[a + 1]; h++) {
+                const int64_t b = indices[h];
+                if (stamp[b] == gen) continue; /* an inside edge: no edge point */
+                const double dx = pos[3 * b] - sx;
+                const double dy = pos[3 * b + 1] - sy;
+                const double dz = pos[3 * b + 2] - sz;
+                double d2 = dx * dx;
+                d2 += dy * dy;
+                d2 += dz * dz;
+                if (d2 < r2) {
+                    /* Reached again in this level: the later expansion claims it. */
+                    if (cstamp[b] == level) cand[cpos[b]] = -1;
+                    if (nc >= capacity) return RK_QUEUE_FULL;
+                    cstamp[b] = level;
+                    cpos[b] = (int32_t)nc;
+                    cand[nc] = (int32_t)b;
+                    double *cb = cinfo + 4 * nc;
+                    cb[0] = dx;
+                    cb[1] = dy;
+                    cb[2] = dz;
+                    cb[3] = d2;
+                    nc++;
+                    continue;
+                }
+                double wx = dx - ux, wy = dy - uy, wz = dz - uz;
+                const double t = crossing(ux, uy, uz, wx, wy, wz, uu, r2);
+                wx *= t;
+                wx += ux;
+                wy *= t;
+                wy += uy;
+                wz *= t;
+                wz += uz;
+                lacc[0] += wx;
+                lacc[1] += wy;
+                lacc[2] += wz;
+                count++;
+            }
+        }
+        acc[0] += lacc[0];
+        acc[1] += lacc[1];
+        acc[2] += lacc[2];
+        head = level_end;
+        for (int64_t c = 0; c < nc; c++) {
+            const int32_t b = cand[c];
+            if (b < 0) continue;
+            if (tail >= capacity) return RK_QUEUE_FULL;
+            stamp[b] = gen;
+            queue[tail] = b;
+            memcpy(qinfo + 4 * tail, cinfo + 4 * c, 4 * sizeof(double));
+            tail++;
+        }
+    }
+    row[0] = acc[0];
+    row[1] = acc[1];
+    row[2] = acc[2];
+    row[3] = (double)count;
+    return RK_OK;
+}
+
+/*
  * The rows of sources[0 .. n_sources) for one mode, written at out[source * width].
  *
  * pos (n, 3) interleaved; indptr (n + 1), indices and hedge (the undirected
@@ -202,28 +298,31 @@ static inline int search(int mode, const double *pos, const int64_t *indptr, con
  * (UMBRELLA), (n, k) values (VALUES, k <= 7), (E, 6) edge tensors
  * (TENSORS), (n, 2) curvatures X and Y (MOMENTS). Returns RK_QUEUE_FULL
  * when a window outgrows the queue: the caller grows it and calls again
- * (rows already written are simply written again).
+ * (rows already written are simply written again). The scratch: stamp,
+ * cstamp and cpos (n each, zero at first), generation (2), queue and cand
+ * (capacity), qinfo and cinfo (4 * capacity).
  */
 RK_EXPORT int32_t rk_windows(int32_t mode, int64_t n, const double *pos, const int64_t *indptr,
                              const int32_t *indices, const int32_t *hedge, const double *data,
                              int64_t k, double radius, const int64_t *sources, int64_t n_sources,
-                             double *out, int64_t width, int32_t *stamp, int64_t *generation,
-                             int32_t *queue, double *qinfo, int64_t capacity)
+                             double *out, int64_t width, int32_t *stamp, int32_t *cstamp,
+                             int32_t *cpos, int64_t *generation, int32_t *queue, double *qinfo,
+                             int32_t *cand, double *cinfo, int64_t capacity)
 {
     if (mode < RK_UMBRELLA || mode > RK_MOMENTS || (mode == RK_VALUES && (k < 1 || k > 7)))
         return RK_BAD_MODE;
     for (int64_t i = 0; i < n_sources; i++) {
-        if (*generation >= INT32_MAX - 1) {
+        if (generation[0] >= INT32_MAX - 1) {
             memset(stamp, 0, (size_t)n * sizeof(int32_t));
-            *generation = 0;
+            generation[0] = 0;
         }
-        const int32_t gen = (int32_t)++*generation;
+        const int32_t gen = (int32_t)++generation[0];
         const int64_t v = sources[i];
         int status = RK_OK;
         switch (mode) {
         case RK_UMBRELLA:
-            status = search(RK_UMBRELLA, pos, indptr, indices, hedge, data, k, radius, v,
-                            out + v * width, stamp, gen, queue, qinfo, capacity);
+            status = search_umbrella(pos, indptr, indices, n, radius, v, out + v * width, stamp, gen,
+                                     cstamp, cpos, generation, queue, qinfo, cand, cinfo, capacity);
             break;
         case RK_VALUES:
             status = search(RK_VALUES, pos, indptr, indices, hedge, data, k, radius, v,
