@@ -749,7 +749,8 @@ def _write_csv(path, item, result, rough):
 def _masking(item, rough, valid, opts, outputs):
     """The two noised variants (noise on the rough cluster, on the smooth
     one), written as PLY, and their distances to the original."""
-    from .core.distance import hausdorff_mean, msdm2
+    from .core.distance import hausdorff_mean
+    from .core.msdm2 import msdm2
     from .core.io import save_ply
     from .core.masking import masking_noise
 

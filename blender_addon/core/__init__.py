@@ -5,10 +5,11 @@ imported, tested and benchmarked in a plain Python that has numpy.
 """
 
 from .curvature import mesh_curvature, normal_cycle_curvature, principal_curvatures
-from .distance import MSDM2Result, SurfaceDistance, closest_points, hausdorff_mean, msdm2, surface_distance
+from .distance import SurfaceDistance, closest_points, hausdorff_mean, surface_distance
 from .io import MeshFormatError, load_mesh, save_obj, save_off, save_ply
 from .masking import classify_rough, equal_count_masks, masking_noise, two_means_1d
 from .mesh import MeshError, MeshTopology, dihedral_angles, maxdim, validate_mesh
+from .msdm2 import MSDM2Result, msdm2
 from .roughness import ComputationCancelled, RoughnessError, RoughnessResult, compute_roughness
 from .smoothing import adaptive_smoothing, laplacian_smoothing
 from .averaging import average_curvature

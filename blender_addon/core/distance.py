@@ -13,7 +13,7 @@ bounded:
   a grid hash: columns of side r/2 on two axes, sorted on the third.
 - :func:`hausdorff_mean` / :func:`surface_distance` measure the mean and
   maximum point-to-surface distances both ways.
-- :func:`msdm2` is Lavoué's multiscale metric (SGP 2011) as spec §6 fixes it.
+- MSDM2, Lavoué's multiscale metric, is in :mod:`.msdm2`.
 
 The metrics work for meshes of different connectivity: every comparison is
 point to surface, never vertex to vertex.
@@ -22,7 +22,7 @@ point to surface, never vertex to vertex.
 from __future__ import annotations
 
 from dataclasses import dataclass
-from typing import Callable, Iterator, Optional, Tuple
+from typing import Iterator, Tuple
 
 import numpy as np
 
@@ -31,16 +31,11 @@ from .zorder import ZOrder, morton_order
 
 __all__ = [
     "ClosestPoints",
-    "MSDM2Result",
     "SurfaceDistance",
     "TriangleBVH",
     "closest_points",
     "closest_point_on_triangles",
     "hausdorff_mean",
-    "MSDM2_RADII",
-    "NEIGHBOURHOODS",
-    "msdm2",
-    "msdm2_directed",
     "radius_pairs",
     "surface_distance",
 ]
@@ -363,9 +358,9 @@ def radius_pairs(points, radius: float, budget: int = _CANDIDATE_BUDGET
     """Every ordered pair ``(i, j)`` with ``|p_i - p_j| <= radius``, ``i == j`` included.
 
     Yields chunks ``(i, j, d2)``; each source ``i`` appears in exactly one
-    chunk, with all its neighbours. See :func:`_radius_chunks` for the grid.
+    chunk, with all its neighbours. See :func:`radius_chunks` for the grid.
     """
-    for sources, i_local, j, d2 in _radius_chunks(points, radius, budget):
+    for sources, i_local, j, d2 in radius_chunks(points, radius, budget):
         yield sources[i_local], j, d2
 
 
@@ -373,7 +368,7 @@ def radius_pairs(points, radius: float, budget: int = _CANDIDATE_BUDGET
 _COLUMN_OFFSETS = np.array([(i, j) for i in range(-2, 3) for j in range(-2, 3)], dtype=np.int64)
 
 
-def _radius_chunks(points, radius, budget=_CANDIDATE_BUDGET):
+def radius_chunks(points, radius, budget=_CANDIDATE_BUDGET):
     """:func:`radius_pairs` by chunks of sources: ``(sources, i_local, j, d2)``.
 
     A grid hash on two axes and a sorted third: the points are bucketed in
@@ -462,7 +457,8 @@ def _radius_chunks(points, radius, budget=_CANDIDATE_BUDGET):
 # ---------------------------------------------------------------------------
 
 
-def _referenced(n, faces):
+def referenced(n, faces):
+    """(n,) bool: the vertices some face uses."""
     mask = np.zeros(n, dtype=bool)
     mask[faces.ravel()] = True
     return mask
@@ -505,7 +501,7 @@ class SurfaceDistance:
 
 
 def _one_way(v_from, f_from, bvh_to):
-    used = _referenced(len(v_from), f_from)
+    used = referenced(len(v_from), f_from)
     d = np.full(len(v_from), np.nan)
     d[used] = bvh_to.closest(v_from[used]).distance
     return d, float(d[used].mean()), float(d[used].max())
@@ -521,7 +517,7 @@ def surface_distance(v1, f1, v2, f2) -> SurfaceDistance:
     v2, f2 = validate_mesh(v2, f2)
     d12, m12, x12 = _one_way(v1, f1, TriangleBVH(v2, f2))
     d21, m21, x21 = _one_way(v2, f2, TriangleBVH(v1, f1))
-    return SurfaceDistance(d12, d21, m12, m21, x12, x21, bbox_maxdim(v1, _referenced(len(v1), f1)))
+    return SurfaceDistance(d12, d21, m12, m21, x12, x21, bbox_maxdim(v1, referenced(len(v1), f1)))
 
 
 def hausdorff_mean(v1, f1, v2, f2) -> float:
@@ -531,261 +527,3 @@ def hausdorff_mean(v1, f1, v2, f2) -> float:
     values relative to ``D``.
     """
     return surface_distance(v1, f1, v2, f2).mean
-
-
-# ---------------------------------------------------------------------------
-# MSDM2
-# ---------------------------------------------------------------------------
-
-#: Curvature radii of the three MSDM2 scales, as fractions of D (spec §6).
-MSDM2_RADII = (0.002, 0.003, 0.004)
-#: Window radius over curvature radius.
-MSDM2_WINDOW = 5.0
-#: Neighbourhoods the MSDM2 statistics can be taken over (see :func:`msdm2`).
-NEIGHBOURHOODS = ("window", "ball")
-
-
-@dataclass(frozen=True)
-class MSDM2Result:
-    """MSDM2 both ways (spec §6).
-
-    ``value`` is the symmetric global score, the mean of ``dist_to_ref``
-    (each distorted vertex matched to the reference surface) and
-    ``ref_to_dist``. ``local_dist`` (N_dist,) and ``local_ref`` (N_ref,) are
-    the per-vertex local scores (mean over the scales) of the two
-    directions; vertices referenced by no triangle take no part and get 0.
-    ``maxdim`` is the ``D`` every radius was scaled by.
-    """
-
-    value: float
-    dist_to_ref: float
-    ref_to_dist: float
-    local_dist: np.ndarray
-    local_ref: np.ndarray
-    maxdim: float
-
-
-def _moments(n, loc, w, dx, dy):
-    """Weighted sums ``W, Sx, Sy, Sxx, Syy, Sxy`` (6, n) per source of the deviations ``dx, dy``."""
-    wx = w * dx
-    wy = w * dy
-    return np.stack([np.bincount(loc, weights=v, minlength=n)
-                     for v in (w, wx, wy, wx * dx, wy * dy, wx * dy)])
-
-
-def _sorted_moments(n, loc, w, dx, dy):
-    """:func:`_moments` where ``loc`` is sorted and holds every source (one reduceat)."""
-    terms = np.empty((6, len(w)))
-    terms[0] = w
-    np.multiply(w, dx, out=terms[1])
-    np.multiply(w, dy, out=terms[2])
-    np.multiply(terms[1], dx, out=terms[3])
-    np.multiply(terms[2], dy, out=terms[4])
-    np.multiply(terms[1], dy, out=terms[5])
-    starts = np.flatnonzero(np.r_[True, loc[1:] != loc[:-1]])
-    return np.add.reduceat(terms, starts, axis=1)
-
-
-def _ball_moments(points, x_curv, y_curv, windows):
-    """Sums over the sampled vertices within ``h`` of each vertex (Euclidean ball)."""
-    n = len(points)
-    sums = np.zeros((len(windows), 6, n))
-    for sources, i_local, j, d2 in _radius_chunks(points, max(windows)):
-        for s, h in enumerate(windows):
-            m = d2 <= h * h
-            loc = i_local[m]  # still sorted, and each source has itself
-            jm = j[m]
-            w = np.exp(d2[m] * (-2.0 / (h * h)))
-            dx = x_curv[s, jm]
-            dx -= x_curv[s, sources][loc]
-            dy = y_curv[s, jm]
-            dy -= y_curv[s, sources][loc]
-            sums[s][:, sources] = _sorted_moments(len(sources), loc, w, dx, dy)
-    return sums
-
-
-def _window_moments(points, faces, x_curv, y_curv, windows):
-    """Sums over the members of the local windows ``W(x, h)`` of spec §1.
-
-    The members are the window vertices (the connected part of the ball)
-    and the edge points where the mesh edges leave the sphere, with both
-    curvatures interpolated there as in the paper's eq. (2). Edge points lie
-    on the sphere, at distance ``h``. The searches are shared among worker
-    processes (:func:`~.windows.map_windows`).
-    """
-    from .mesh import MeshTopology
-    from .parallel import shared_pool
-    from .windows import map_windows
-
-    n = len(points)
-    topo = MeshTopology.build(n, faces)
-    sums = np.zeros((len(windows), 6, n))
-    with shared_pool(topo, points) as pool:  # one for all the scales
-        for s, h in enumerate(windows):
-            rows = map_windows(topo, points, h, _window_moment_rows, 6, None, pool,
-                               (points, x_curv[s], y_curv[s], float(h)))
-            sums[s] = rows.T
-    return sums
-
-
-def _window_moment_rows(chunk, topology, points, x, y, h):
-    from .windows import edge_point_values
-
-    src = chunk.sources
-    diff = points[chunk.vert] - points[src[chunk.vert_src]]
-    w = np.exp(_dot(diff, diff) * (-2.0 / (h * h)))
-    cx, cy = x[src], y[src]
-    part = _moments(len(src), chunk.vert_src, w,
-                    x[chunk.vert] - cx[chunk.vert_src], y[chunk.vert] - cy[chunk.vert_src])
-    ex = edge_point_values(chunk, x)
-    ey = edge_point_values(chunk, y)
-    w_edge = np.exp(-2.0)  # d = h, sigma = h / 2
-    part += _moments(len(src), chunk.ep_src, np.full(len(ex), w_edge),
-                     ex - cx[chunk.ep_src], ey - cy[chunk.ep_src])
-    return part.T
-
-
-def _local_scores(sums, x_curv, y_curv):
-    """Local MSDM2 of each vertex from its weighted sums, mean over the scales (spec §6).
-
-    ``L = |mu_X - mu_Y| / (max(mu_X, mu_Y) + 1)``,
-    ``C = |s_X - s_Y| / (max(s_X, s_Y) + 1)``,
-    ``S = |s_X s_Y - s_XY| / (s_X s_Y + 1)``, local = ``(L + C + 0.5 S) / 2.5``.
-
-    The sums are of deviations from the centre vertex's own values: that
-    keeps the one-pass variance accurate, and X == Y gives bit-identical
-    sigma_X, sigma_Y and sigma_XY, hence 0.
-    """
-    wsum, sx_, sy_, sxx, syy, sxy = (sums[:, k] for k in range(6))
-    mx = sx_ / wsum
-    my = sy_ / wsum
-    sig_x = np.sqrt(np.maximum(sxx / wsum - mx * mx, 0.0))
-    sig_y = np.sqrt(np.maximum(syy / wsum - my * my, 0.0))
-    cov = sxy / wsum - mx * my
-    mu_x = mx + x_curv
-    mu_y = my + y_curv
-    lum = np.abs(mu_x - mu_y) / (np.maximum(mu_x, mu_y) + 1.0)
-    con = np.abs(sig_x - sig_y) / (np.maximum(sig_x, sig_y) + 1.0)
-    struct = np.abs(sig_x * sig_y - cov) / (sig_x * sig_y + 1.0)
-    return ((lum + con + 0.5 * struct) / 2.5).mean(axis=0)
-
-
-def _pool(local):
-    """Minkowski pooling of spec §6: ``(mean local^3)^(1/3)``."""
-    return float(np.cbrt(np.mean(local ** 3))) if len(local) else 0.0
-
-
-def _scale_curvatures(v, f, d, curvature_fn):
-    return np.stack([np.asarray(curvature_fn(v, f, r * d, maxdim=d), dtype=np.float64)
-                     for r in MSDM2_RADII])
-
-
-def _default_curvature():
-    from .curvature import mesh_curvature
-    return mesh_curvature
-
-
-def _directed(samp_v, samp_f, samp_curv, tgt_bvh, tgt_curv, d, neighbourhood):
-    """One direction: every vertex of the sampled mesh against the target surface."""
-    used = _referenced(len(samp_v), samp_f)
-    y = np.zeros_like(samp_curv)
-    # Barycentric interpolation of the target's curvature, every scale at once.
-    y[:, used] = tgt_bvh.closest(samp_v[used]).interpolate(tgt_bvh.faces, tgt_curv.T).T
-    windows = [MSDM2_WINDOW * r * d for r in MSDM2_RADII]
-    if neighbourhood == "window":
-        sums = _window_moments(samp_v, samp_f, samp_curv, y, windows)[:, :, used]
-    else:
-        sums = _ball_moments(samp_v[used], samp_curv[:, used], y[:, used], windows)
-    local = np.zeros(len(samp_v))
-    local[used] = _local_scores(sums, samp_curv[:, used], y[:, used])
-    return _pool(local[used]), local
-
-
-def _resolve_maxdim(dist_v, dist_f, maxdim):
-    d = bbox_maxdim(dist_v, _referenced(len(dist_v), dist_f)) if maxdim is None else float(maxdim)
-    if not (np.isfinite(d) and d > 0):
-        raise ValueError(f"maxdim must be positive and finite, got {d}")
-    return d
-
-
-def _check_neighbourhood(neighbourhood):
-    if neighbourhood not in NEIGHBOURHOODS:
-        raise ValueError(f"neighbourhood must be one of {NEIGHBOURHOODS}, got {neighbourhood!r}")
-
-
-def msdm2_directed(ref_v, ref_f, dist_v, dist_f, *, maxdim: Optional[float] = None,
-                   neighbourhood: str = "window", curvature_fn: Optional[Callable] = None):
-    """MSDM2 of one direction: each vertex of the distorted mesh matched to the reference.
-
-    Returns ``(global, local)``, the global score and the (N_dist,) local
-    map; see :func:`msdm2` for the definition and the parameters.
-    """
-    _check_neighbourhood(neighbourhood)
-    ref_v, ref_f = validate_mesh(ref_v, ref_f)
-    dist_v, dist_f = validate_mesh(dist_v, dist_f)
-    d = _resolve_maxdim(dist_v, dist_f, maxdim)
-    fn = curvature_fn or _default_curvature()
-    return _directed(dist_v, dist_f, _scale_curvatures(dist_v, dist_f, d, fn),
-                     TriangleBVH(ref_v, ref_f), _scale_curvatures(ref_v, ref_f, d, fn), d,
-                     neighbourhood)
-
-
-def msdm2(ref_v, ref_f, dist_v, dist_f, return_local: bool = False, *,
-          maxdim: Optional[float] = None, neighbourhood: str = "window",
-          curvature_fn: Optional[Callable] = None):
-    """Symmetric MSDM2 (Lavoué, SGP 2011) as spec §6 fixes it; 0 for identical meshes.
-
-    At each scale ``i = 0, 1, 2``: the curvature ``C`` of spec §2 with
-    radius ``rho_i = (0.002 + 0.001 i) D`` on both meshes; every vertex
-    ``x`` of one mesh is matched to its closest point on the other surface,
-    where the curvature is interpolated barycentrically; around ``x``, within
-    ``h_i = 5 rho_i``, weights ``exp(-d^2 / (2 sigma^2))``, ``sigma = h_i / 2``,
-    give the means, deviations and covariance of the two curvatures, and
-
-        L = |mu_X - mu_Y| / (max(mu_X, mu_Y) + 1)
-        C = |s_X - s_Y| / (max(s_X, s_Y) + 1)
-        S = |s_X s_Y - s_XY| / (s_X s_Y + 1)
-        local_i = (L + C + 0.5 S) / 2.5
-
-    The local score is the mean of ``local_i`` over the scales, the global
-    score of a direction ``(mean local^3)^(1/3)``, and the result the mean of
-    the two directions.
-
-    ``neighbourhood`` says what "within h" holds:
-
-    - ``"window"`` (default): the local window ``W(x, h)`` of spec §1, the
-      connected vertices of the ball and the edge points on its sphere with
-      interpolated curvatures, as in Lavoué's MSDM2 and MEPP2. Where edges
-      are about as long as ``h`` (Bimba: 0.018 D against h = 0.010 D to
-      0.020 D) most vertices have no other vertex in the ball, and the
-      edge points are what carries the deviations and covariance.
-    - ``"ball"``: spec §6 read literally, the vertices within Euclidean
-      distance ``h`` (a grid hash). It reads about 15% lower than MEPP2 on
-      Bimba, because of the above.
-
-    ``D`` is ``maxdim`` of the *distorted* mesh (``dist_v``), as MEPP2 takes
-    it, and the same ``D`` serves both directions and both meshes, so that
-    the curvatures are computed once per mesh and scale. Pass ``maxdim`` to
-    fix it (e.g. for exact invariance under a general rotation, which
-    changes the bounding box). Vertices referenced by no triangle take no
-    part. ``curvature_fn(v, f, radius, maxdim=)`` replaces the spec §2
-    curvature (default :func:`.curvature.mesh_curvature`).
-
-    Returns the global score, or with ``return_local`` an
-    :class:`MSDM2Result` holding both directions and their local maps.
-    """
-    _check_neighbourhood(neighbourhood)
-    ref_v, ref_f = validate_mesh(ref_v, ref_f)
-    dist_v, dist_f = validate_mesh(dist_v, dist_f)
-    d = _resolve_maxdim(dist_v, dist_f, maxdim)
-    fn = curvature_fn or _default_curvature()
-    c_ref = _scale_curvatures(ref_v, ref_f, d, fn)
-    c_dist = _scale_curvatures(dist_v, dist_f, d, fn)
-    bvh_ref = TriangleBVH(ref_v, ref_f)
-    bvh_dist = TriangleBVH(dist_v, dist_f)
-    g_dr, l_dr = _directed(dist_v, dist_f, c_dist, bvh_ref, c_ref, d, neighbourhood)
-    g_rd, l_rd = _directed(ref_v, ref_f, c_ref, bvh_dist, c_dist, d, neighbourhood)
-    value = 0.5 * (g_dr + g_rd)
-    if not return_local:
-        return value
-    return MSDM2Result(value, g_dr, g_rd, l_dr, l_rd, d)

@@ -38,7 +38,8 @@ import numpy as np
 from bpy.props import BoolProperty, EnumProperty, FloatProperty, IntProperty
 
 from .. import bridge
-from ..core.distance import msdm2, surface_distance
+from ..core.distance import surface_distance
+from ..core.msdm2 import msdm2
 from ..core.masking import equal_count_masks, masking_noise
 from ..core.mesh import maxdim as bbox_maxdim
 from ..properties import MASKING_OUTPUTS, MASKING_SELECTIONS, MASKING_TARGETS

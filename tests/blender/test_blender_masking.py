@@ -19,7 +19,8 @@ bpy = pytest.importorskip("bpy", reason="needs the bpy module (pip install bpy)"
 from blender_addon import bridge  # noqa: E402
 from blender_addon.core import compute_roughness  # noqa: E402
 from blender_addon.core.colormap import srgb_to_linear  # noqa: E402
-from blender_addon.core.distance import msdm2, surface_distance  # noqa: E402
+from blender_addon.core.distance import surface_distance  # noqa: E402
+from blender_addon.core.msdm2 import msdm2  # noqa: E402
 from blender_addon.core.masking import classify_rough, equal_count_masks, masking_noise  # noqa: E402
 from blender_addon.core.shapes import feature_shape  # noqa: E402
 from blender_addon.operators import classify, compute, demo, masking  # noqa: E402

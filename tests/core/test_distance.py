@@ -10,11 +10,10 @@ from blender_addon.core.distance import (
     closest_point_on_triangles,
     closest_points,
     hausdorff_mean,
-    msdm2,
-    msdm2_directed,
     radius_pairs,
     surface_distance,
 )
+from blender_addon.core.msdm2 import msdm2, msdm2_directed
 from blender_addon.core.masking import masking_noise
 from blender_addon.core.shapes import cube_sphere, displace, grid, icosphere
 

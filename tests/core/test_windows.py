@@ -391,7 +391,7 @@ def test_windows_of_a_subset_of_sources(random_mesh):
 
 
 @pytest.mark.parametrize("r", [0.3, 0.9])
-def test_chunking_budget_and_threads_give_identical_windows(random_mesh, monkeypatch, r):
+def test_chunking_and_budget_give_identical_windows(random_mesh, monkeypatch, r):
     v, _, topo = random_mesh
     base = _chunk_windows(topo, v, r)
     for size in (1, 7, 64, 10_000):
@@ -400,15 +400,6 @@ def test_chunking_budget_and_threads_give_identical_windows(random_mesh, monkeyp
     # per-source matrices.
     monkeypatch.setattr(windows_mod, "STAMP_BUDGET", 200)
     assert _chunk_windows(topo, v, r, chunk_size=50) == base
-    monkeypatch.undo()
-    old = windows_mod.THREADS
-    try:
-        windows_mod.THREADS = 2
-        for size in (5, 40):
-            assert _chunk_windows(topo, v, r, chunk_size=size) == base, size
-    finally:
-        windows_mod.THREADS = old
-    assert windows_mod.THREADS == old
 
 
 def test_progress_of_the_window_search_reaches_one(random_mesh):

@@ -1,0 +1,326 @@
+"""The native kernel (issue 9): the same window sums as numpy, the loader's refusals, threads.
+
+- Every mode's rows equal sums taken over a plain pure-Python breadth-first
+  search of spec §1 (test_windows' reference), and the numpy backend's rows
+  to relative 1e-12, on generated meshes, degenerate ones (zero-length
+  edges, duplicate and loose vertices, boundaries, non-manifold edges) and
+  the shared meshes.
+- The smoothing is bit for bit numpy's (same order of additions), and no
+  output depends on the thread count or the block size.
+- A library of another version, a missing file, a missing compiler: refused
+  with a clear message; "auto" then falls back to numpy with a warning.
+"""
+
+import os
+import subprocess
+import warnings
+
+import numpy as np
+import pytest
+
+from blender_addon.core import (ComputationCancelled, MeshTopology, RoughnessError, average_curvature,
+                                compute_roughness, load_mesh, shapes)
+from blender_addon.core import native, window_sums
+from blender_addon.core.curvature import curvature_tensors, edge_tensors, normal_cycle_curvature
+from blender_addon.core.msdm2 import msdm2
+from blender_addon.core.native import MOMENTS, TENSORS, UMBRELLA, VALUES, platforms
+from blender_addon.core.smoothing import adaptive_smoothing
+
+from test_windows import _adjacency, _reference_window  # the plain BFS of spec §1
+
+ok, why = native.available()
+pytestmark = pytest.mark.skipif(not ok, reason=f"the native kernel is unavailable: {why}")
+
+ARRAYS = ("roughness", "curvature", "curvature_smoothed", "average_curvature", "average_curvature_smoothed",
+          "smoothed_vertices")
+
+
+def assert_close(got, want, rel=1e-12):
+    """Equal to ``rel`` of the array's largest magnitude (what 'relative 1e-12 on the array' means)."""
+    got, want = np.asarray(got), np.asarray(want)
+    assert got.shape == want.shape
+    scale = max(float(np.abs(want).max(initial=0.0)), 1e-300)
+    assert float(np.abs(got - want).max(initial=0.0)) <= rel * scale
+
+
+@pytest.fixture(scope="module")
+def random_mesh():
+    v, f = shapes.cube_sphere(7)
+    v = shapes.displace(v, f, np.ones(len(v), bool), amplitude=0.06, wavelength=0.7, seed=3)
+    v = v + np.random.default_rng(0).normal(scale=0.02, size=v.shape)
+    return v, f, MeshTopology.build(len(v), f)
+
+
+def _degenerate_meshes():
+    """Meshes that break the usual assumptions, each with a radius that spans several rings."""
+    out = {}
+    v, f = shapes.grid(6)  # a boundary all round
+    out["boundary"] = (v, f, 0.3)
+    # Duplicate vertices (a seam: two coincident copies, unconnected) and a loose vertex.
+    v2, f2 = shapes.grid(5)
+    dup = np.vstack([v2, v2[:3], [[5.0, 5.0, 5.0]]])
+    f_dup = f2.copy()
+    f_dup[f_dup == 0] = len(v2)
+    out["duplicate_and_loose"] = (dup, f_dup, 0.4)
+    # Zero-length edges: a face collapsed onto one edge, and a vertex doubled in place.
+    v3, f3 = shapes.icosphere(2)
+    v3 = np.vstack([v3, v3[:1]])
+    f3 = np.vstack([f3, [[0, len(v3) - 1, 1]]])
+    out["zero_length"] = (v3, f3, 0.5)
+    # Non-manifold: three fins on one edge.
+    vn = np.array([[0, 0, 0], [1, 0, 0], [0.5, 1, 0], [0.5, -1, 0], [0.5, 0, 1], [0.5, 0.2, -1]], float)
+    fn = np.array([[0, 1, 2], [1, 0, 3], [0, 1, 4], [1, 0, 5]])
+    out["non_manifold"] = (vn, fn, 0.8)
+    return out
+
+
+def _all_rows(topo, v, r, backend, threads=2):
+    rng = np.random.default_rng(7)
+    values = rng.normal(size=(len(v), 3))
+    et = edge_tensors(topo, v)
+    curv = rng.random((len(v), 2))
+    data = {UMBRELLA: None, VALUES: values, TENSORS: et, MOMENTS: curv}
+    return {m: window_sums.window_rows(m, topo, v, r, d, backend=backend, threads=threads)
+            for m, d in data.items()}, data
+
+
+def _reference_rows(topo, v, r, data):
+    """Each mode's row by its definition, from the plain BFS of test_windows."""
+    adj = _adjacency(len(v), topo.faces)
+    edge_id = {tuple(e): i for i, e in enumerate(topo.edges.tolist())}
+    rows = {m: np.zeros((len(v), w)) for m, w in ((UMBRELLA, 4), (VALUES, 4), (TENSORS, 6), (MOMENTS, 6))}
+    vals, et, curv = data[VALUES], data[TENSORS], data[MOMENTS]
+    h2 = r * r
+    for s in range(len(v)):
+        inside, points, inside_edges = _reference_window(v, adj, s, r)
+        for (a, b), t in points.items():
+            e = v[a] + t * (v[b] - v[a]) - v[s]
+            rows[UMBRELLA][s, :3] += e
+            rows[VALUES][s, :3] += (1 - t) * vals[a] + t * vals[b]
+            rows[TENSORS][s] += t * et[edge_id[(min(a, b), max(a, b))]]
+            c = (1 - t) * curv[a] + t * curv[b] - curv[s]
+            w = np.exp(-2.0)
+            rows[MOMENTS][s] += [w, w * c[0], w * c[1], w * c[0] ** 2, w * c[1] ** 2, w * c[0] * c[1]]
+        rows[UMBRELLA][s, 3] = len(points)
+        for j in inside:
+            rows[VALUES][s, :3] += vals[j]
+            c = curv[j] - curv[s]
+            w = np.exp(-2.0 * float(((v[j] - v[s]) ** 2).sum()) / h2)
+            rows[MOMENTS][s] += [w, w * c[0], w * c[1], w * c[0] ** 2, w * c[1] ** 2, w * c[0] * c[1]]
+        rows[VALUES][s, 3] = len(inside) + len(points)
+        for a, b in inside_edges:
+            rows[TENSORS][s] += 0.5 * et[edge_id[(min(a, b), max(a, b))]]
+    return rows
+
+
+@pytest.mark.parametrize("r", [0.09, 0.3, 0.7, 2.6])
+def test_kernel_rows_equal_sums_over_a_plain_bfs(random_mesh, r):
+    v, _, topo = random_mesh
+    got, data = _all_rows(topo, v, r, "native")
+    want = _reference_rows(topo, v, r, data)
+    for mode in want:
+        assert_close(got[mode], want[mode], rel=1e-11)
+    assert np.array_equal(got[VALUES][:, 3], want[VALUES][:, 3])  # the counts exactly
+    assert np.array_equal(got[UMBRELLA][:, 3], want[UMBRELLA][:, 3])
+
+
+@pytest.mark.parametrize("name", sorted(_degenerate_meshes()))
+def test_degenerate_meshes_both_backends_and_the_plain_bfs(name):
+    v, f, r = _degenerate_meshes()[name]
+    topo = MeshTopology.build(len(v), f)
+    nat, data = _all_rows(topo, v, r, "native")
+    ref, _ = _all_rows(topo, v, r, "numpy")
+    plain = _reference_rows(topo, v, r, data)
+    for mode in nat:
+        assert np.all(np.isfinite(nat[mode]))
+        assert_close(nat[mode], ref[mode])
+        assert_close(nat[mode], plain[mode], rel=1e-11)
+    # The smoothing's sums are numpy's bit for bit.
+    assert np.array_equal(nat[UMBRELLA], ref[UMBRELLA])
+
+
+@pytest.mark.parametrize("r", [0.09, 0.3, 0.7, 1.3])
+def test_both_backends_agree_on_every_mode(random_mesh, r):
+    v, _, topo = random_mesh
+    nat, _ = _all_rows(topo, v, r, "native")
+    ref, _ = _all_rows(topo, v, r, "numpy")
+    for mode in nat:
+        assert_close(nat[mode], ref[mode])
+    assert np.array_equal(nat[UMBRELLA], ref[UMBRELLA])
+
+
+def test_rows_do_not_depend_on_threads_or_blocks(random_mesh, monkeypatch):
+    v, _, topo = random_mesh
+    base, _ = _all_rows(topo, v, 0.5, "native", threads=1)
+    monkeypatch.setattr(window_sums, "BLOCK_SOURCES", 7)
+    for threads in (1, 2, 5):
+        rows, _ = _all_rows(topo, v, 0.5, "native", threads=threads)
+        for mode in base:
+            assert np.array_equal(rows[mode], base[mode]), (mode, threads)
+
+
+def test_a_tiny_queue_grows_and_gives_the_same_rows(random_mesh, monkeypatch):
+    v, _, topo = random_mesh
+    base, _ = _all_rows(topo, v, 1.3, "native")
+    monkeypatch.setattr(window_sums, "_take_scratch", lambda n: native.Scratch(n, capacity=1))
+    rows, _ = _all_rows(topo, v, 1.3, "native")
+    for mode in base:
+        assert np.array_equal(rows[mode], base[mode])
+
+
+def test_stages_agree_on_both_backends(random_mesh):
+    v, _, topo = random_mesh
+    for fn in (lambda b: adaptive_smoothing(topo, v, 0.3, 5, backend=b),
+               lambda b: curvature_tensors(topo, v, 0.4, backend=b),
+               lambda b: normal_cycle_curvature(topo, v, 0.4, 2.0, backend=b, reference=v * 1.01),
+               lambda b: average_curvature(topo, v, v[:, 0] ** 2, 0.6, backend=b)):
+        assert_close(fn("native"), fn("numpy"))
+    assert np.array_equal(adaptive_smoothing(topo, v, 0.3, 5, backend="native"),
+                          adaptive_smoothing(topo, v, 0.3, 5, backend="numpy"))
+
+
+def _roughness_both(v, f, **kw):
+    nat = compute_roughness(v, f, backend="native", threads=2, **kw)
+    ref = compute_roughness(v, f, backend="numpy", **kw)
+    assert (nat.backend, nat.threads, ref.backend, ref.threads) == ("native", 2, "numpy", 1)
+    for name in ARRAYS:
+        assert_close(getattr(nat, name), getattr(ref, name))
+    return nat, ref
+
+
+def test_roughness_on_a_feature_shape_both_backends():
+    v, f, _ = shapes.feature_shape(24, epsilon=0.03)
+    nat, ref = _roughness_both(v, f, epsilon=0.03, curvature_radius=0.015)
+    assert np.array_equal(nat.smoothed_vertices, ref.smoothed_vertices)
+    assert nat.roughness.max() > 0
+
+
+@pytest.mark.parametrize("name", ["fandisk.obj", "bimba_original.off", "armadillo.obj"])
+def test_roughness_on_the_shared_meshes_both_backends(shared_dir, name):
+    v, f = load_mesh(os.path.join(shared_dir, "meshes", name))
+    nat, ref = _roughness_both(v, f)
+    assert np.array_equal(nat.smoothed_vertices, ref.smoothed_vertices)
+
+
+def test_msdm2_both_backends(random_mesh):
+    v, f, _ = random_mesh
+    w = v + np.random.default_rng(2).normal(scale=0.01, size=v.shape)
+    a = msdm2(v, f, w, f, return_local=True, backend="native")
+    b = msdm2(v, f, w, f, return_local=True, backend="numpy")
+    assert a.value == pytest.approx(b.value, rel=1e-12)
+    assert_close(a.local_dist, b.local_dist)
+    assert_close(a.local_ref, b.local_ref)
+    assert abs(msdm2(v, f, v, f, backend="native")) <= 1e-12
+
+
+def test_cancel_stops_the_threads_soon(monkeypatch):
+    v, f = shapes.icosphere(4)
+    monkeypatch.setattr(window_sums, "BLOCK_SOURCES", 64)
+    calls = []
+
+    def progress(fraction, stage):
+        calls.append((fraction, stage))
+        return len(calls) < 5
+
+    with pytest.raises(ComputationCancelled):
+        compute_roughness(v, f, epsilon=0.05, curvature_radius=0.02, backend="native", threads=2,
+                          progress=progress)
+    assert len(calls) == 5
+    # The pool is gone and the scratches are reusable: the next run is whole.
+    r = compute_roughness(v, f, epsilon=0.05, curvature_radius=0.02, backend="native", threads=2)
+    assert np.all(np.isfinite(r.roughness))
+
+
+# --- the loader -----------------------------------------------------------------
+
+
+@pytest.fixture
+def fresh_loader(monkeypatch):
+    native._reset_for_tests()
+    yield monkeypatch
+    monkeypatch.undo()
+    native._reset_for_tests()
+
+
+def _cc(tmp_path, body, name):
+    src = tmp_path / (name + ".c")
+    src.write_text(body)
+    lib = tmp_path / (name + ".so")
+    subprocess.run(["cc", "-shared", "-fPIC", "-o", str(lib), str(src)], check=True)
+    return str(lib)
+
+
+@pytest.mark.skipif(not platforms.host_tag() or not platforms.host_tag().startswith("linux"),
+                    reason="builds test libraries with cc for Linux")
+def test_a_library_of_another_version_is_refused_never_called(tmp_path, fresh_loader):
+    # Its rk_windows would crash the process if it were ever called.
+    lib = _cc(tmp_path, "#include <stdint.h>\nint32_t rk_version(void){return 999;}\n"
+                        "int32_t rk_windows(void){ *(volatile int*)0 = 1; return 0; }\n", "old")
+    fresh_loader.setenv("ROUGHNESS_NATIVE_LIB", lib)
+    with pytest.raises(native.NativeUnavailable, match="version 999.*needs 2"):
+        native.load()
+    assert native.available()[0] is False
+    v, f = shapes.icosphere(1)
+    with pytest.raises(RoughnessError, match="version 999"):
+        compute_roughness(v, f, backend="native")
+    with pytest.warns(RuntimeWarning, match="numpy backend.*version 999"):
+        r = compute_roughness(v, f, epsilon=0.3, curvature_radius=0.2, backend="auto")
+    assert r.backend == "numpy" and r.threads == 1
+
+
+def test_a_missing_library_file_is_a_clear_error(tmp_path, fresh_loader):
+    fresh_loader.setenv("ROUGHNESS_NATIVE_LIB", str(tmp_path / "nothing.so"))
+    ok, reason = native.available()
+    assert not ok and "is not a file" in reason
+
+
+def test_no_library_and_no_compiler_falls_back_to_numpy(tmp_path, fresh_loader):
+    fresh_loader.delenv("ROUGHNESS_NATIVE_LIB", raising=False)
+    fresh_loader.setattr(platforms, "library_path", lambda tag=None: str(tmp_path / "lib" / "k.so"))
+    fresh_loader.setenv("CC", "no-such-compiler")
+    ok, reason = native.available()
+    assert not ok and "no C compiler" in reason
+    v, f = shapes.icosphere(1)
+    with warnings.catch_warnings(record=True) as caught:
+        warnings.simplefilter("always")
+        r = compute_roughness(v, f, epsilon=0.3, curvature_radius=0.2)
+    assert r.backend == "numpy"
+    assert len(caught) == 1 and "no C compiler" in str(caught[0].message)
+
+
+def test_the_loader_builds_a_missing_or_stale_library(tmp_path, fresh_loader):
+    fresh_loader.delenv("ROUGHNESS_NATIVE_LIB", raising=False)
+    target = tmp_path / "lib" / "k.so"
+    fresh_loader.setattr(platforms, "library_path", lambda tag=None: str(target))
+    native.load()
+    assert target.is_file()
+    assert not [p for p in os.listdir(target.parent) if p.endswith(".tmp")]
+    # Older than its source: rebuilt.
+    os.utime(target, (0, 0))
+    native._reset_for_tests()
+    native.load()
+    assert target.stat().st_mtime > 0
+
+
+def test_bad_backend_and_threads_are_clear_errors():
+    v, f = shapes.icosphere(1)
+    with pytest.raises(RoughnessError, match="backend must be one of"):
+        compute_roughness(v, f, backend="gpu")
+    with pytest.raises(RoughnessError, match="threads must be at least 1"):
+        compute_roughness(v, f, backend="native", threads=0)
+
+
+def test_the_wrapper_checks_what_the_kernel_trusts(random_mesh):
+    v, _, topo = random_mesh
+    with pytest.raises(ValueError, match="finite"):
+        window_sums.window_rows(UMBRELLA, topo, np.where(np.arange(len(v))[:, None] == 3, np.nan, v), 0.3,
+                                backend="native")
+    with pytest.raises(ValueError, match="shape"):
+        window_sums.window_rows(UMBRELLA, topo, v[:-1], 0.3, backend="native")
+    with pytest.raises(ValueError, match="shape"):
+        window_sums.window_rows(TENSORS, topo, v, 0.3, np.zeros((3, 6)), backend="native")
+    with pytest.raises(ValueError, match="radius"):
+        window_sums.window_rows(UMBRELLA, topo, v, float("nan"), backend="native")
+    bad = MeshTopology(**{**topo.__dict__, "indices": topo.indices + len(v)})
+    with pytest.raises(ValueError, match="out of range"):
+        window_sums.window_rows(UMBRELLA, bad, v, 0.3, backend="native")
