@@ -28,6 +28,13 @@
 #define RK_EXPORT __attribute__((visibility("default")))
 #endif
 
+/* One copy of the search per mode, its branches on the mode folded away. */
+#if defined(__GNUC__) || defined(__clang__)
+#define RK_INLINE static inline __attribute__((always_inline))
+#else
+#define RK_INLINE static inline
+#endif
+
 /* Must equal KERNEL_VERSION in native/__init__.py: the loader refuses any other. */
 #define RK_VERSION 2
 
@@ -71,7 +78,7 @@ static double crossing(double ux, double uy, double uz, double wx, double wy, do
  * vertices with their offset from the source and squared distance
  * (qinfo, 4 doubles each); capacity is its length in entries.
  */
-static inline int search(int mode, const double *pos, const int64_t *indptr, const int32_t *indices,
+RK_INLINE int search(int mode, const double *pos, const int64_t *indptr, const int32_t *indices,
                   const int32_t *hedge, const double *data, int64_t k, double r, int64_t v,
                   double *row, int32_t *stamp, int32_t gen, int32_t *queue, double *qinfo,
                   int64_t capacity)
@@ -234,6 +241,17 @@ static int search_umbrella(const double *pos, const int64_t *indptr, const int32
             for (int64_t h = indptr[a]; h < indptr[a + 1]; h++) {
                 const int64_t b = indices[h];
                 if (stamp[b] == gen) continue; /* an inside edge: no edge point */
+                if (cstamp[b] == level) {
+                    /* Reached again in this level: the later expansion claims it. */
+                    const int64_t old = cpos[b];
+                    if (nc >= capacity) return RK_QUEUE_FULL;
+                    cand[old] = -1;
+                    cpos[b] = (int32_t)nc;
+                    cand[nc] = (int32_t)b;
+                    memcpy(cinfo + 4 * nc, cinfo + 4 * old, 4 * sizeof(double));
+                    nc++;
+                    continue;
+                }
                 const double dx = pos[3 * b] - sx;
                 const double dy = pos[3 * b + 1] - sy;
                 const double dz = pos[3 * b + 2] - sz;
@@ -241,8 +259,6 @@ static int search_umbrella(const double *pos, const int64_t *indptr, const int32
                 d2 += dy * dy;
                 d2 += dz * dz;
                 if (d2 < r2) {
-                    /* Reached again in this level: the later expansion claims it. */
-                    if (cstamp[b] == level) cand[cpos[b]] = -1;
                     if (nc >= capacity) return RK_QUEUE_FULL;
                     cstamp[b] = level;
                     cpos[b] = (int32_t)nc;
