@@ -3,6 +3,7 @@
     python3 benchmarks/bench_distance.py                  # generated pairs, and the real meshes
     python3 benchmarks/bench_distance.py --only armadillo
     python3 benchmarks/bench_distance.py --neighbourhood ball
+    python3 benchmarks/bench_distance.py --only armadillo --backend native numpy
 
 Each pair runs in a fresh subprocess so that its peak resident memory
 (ru_maxrss) is its own. The distorted mesh is the reference with the
@@ -16,6 +17,7 @@ local statistics.
 from __future__ import annotations
 
 import argparse
+import importlib
 import json
 import resource
 import subprocess
@@ -70,9 +72,12 @@ class _Clock:
         return timed
 
 
-def run_one(name, neighbourhood):
+def run_one(name, neighbourhood, backend):
     from blender_addon.core import distance
     from blender_addon.core.masking import masking_noise
+
+    # The module, not the function of the same name that blender_addon.core exports.
+    msdm2 = importlib.import_module("blender_addon.core.msdm2")
 
     ref_spec, dist_spec = {**GENERATED, **REAL}[name]
     v, f = load(ref_spec)
@@ -83,7 +88,7 @@ def run_one(name, neighbourhood):
     t0 = time.perf_counter()
     h = distance.surface_distance(v, f, w, g)
     t_h = time.perf_counter() - t0
-    clock = _Clock(distance, ["_scale_curvatures", "_window_moments", "_ball_moments"])
+    clock = _Clock(msdm2, ["_scale_curvatures", "_window_moments", "_ball_moments"])
     closest = distance.TriangleBVH.closest
     spent = [0.0]
 
@@ -96,11 +101,11 @@ def run_one(name, neighbourhood):
 
     distance.TriangleBVH.closest = timed_closest
     t0 = time.perf_counter()
-    m = distance.msdm2(v, f, w, g, neighbourhood=neighbourhood)
+    m = msdm2.msdm2(v, f, w, g, neighbourhood=neighbourhood, backend=backend)
     t_m = time.perf_counter() - t0
     c = clock.total
     print(json.dumps({
-        "pair": name, "ref": len(v), "dist": len(w), "hausdorff_s": t_h, "msdm2_s": t_m,
+        "pair": name, "backend": backend, "ref": len(v), "dist": len(w), "hausdorff_s": t_h, "msdm2_s": t_m,
         "curvature_s": c["_scale_curvatures"], "closest_s": spent[0],
         "stats_s": c["_window_moments"] + c["_ball_moments"],
         "hausdorff_rel": h.mean_relative, "msdm2": m,
@@ -112,10 +117,12 @@ def main():
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     ap.add_argument("--only", nargs="*", help="pair names (default: all)")
     ap.add_argument("--neighbourhood", default="window", choices=("window", "ball"))
+    ap.add_argument("--backend", nargs="*", default=["native"], choices=("native", "numpy"),
+                    help="the window sums' backends to run, side by side (default: native)")
     ap.add_argument("--one", help=argparse.SUPPRESS)
     args = ap.parse_args()
     if args.one:
-        run_one(args.one, args.neighbourhood)
+        run_one(args.one, args.neighbourhood, args.backend[0])
         return
     names = list(GENERATED)
     if SHARED.is_dir():
@@ -124,22 +131,22 @@ def main():
         print(f"# {SHARED} is absent: generated pairs only")
     if args.only:
         names = [n for n in names if n in args.only]
-    head = ("pair", "ref", "dist", "hausdorff s", "msdm2 s", "curv s", "closest s", "stats s",
+    head = ("pair", "backend", "ref", "dist", "hausdorff s", "msdm2 s", "curv s", "closest s", "stats s",
             "hausdorff/D", "msdm2", "peak MB")
     print(f"# MSDM2 neighbourhood: {args.neighbourhood}; times in seconds")
     print("| " + " | ".join(head) + " |")
     print("|" + "---|" * len(head))
     for name in names:
-        out = subprocess.run([sys.executable, __file__, "--one", name, "--neighbourhood", args.neighbourhood],
-                             capture_output=True, text=True)
-        if out.returncode:
-            print(f"| {name} | failed: {out.stderr.strip().splitlines()[-1]} |")
-            continue
-        r = json.loads(out.stdout.strip().splitlines()[-1])
-        print(f"| {r['pair']} | {r['ref']:,} | {r['dist']:,} | {r['hausdorff_s']:.2f} | {r['msdm2_s']:.2f} "
-              f"| {r['curvature_s']:.2f} | {r['closest_s']:.2f} | {r['stats_s']:.2f} "
-              f"| {r['hausdorff_rel']:.3e} | {r['msdm2']:.4f} | {r['peak_mb']:.0f} |", flush=True)
-
+        for backend in args.backend:
+            out = subprocess.run([sys.executable, __file__, "--one", name, "--neighbourhood", args.neighbourhood,
+                                  "--backend", backend], capture_output=True, text=True)
+            if out.returncode:
+                print(f"| {name} | {backend} | failed: {out.stderr.strip().splitlines()[-1]} |")
+                continue
+            r = json.loads(out.stdout.strip().splitlines()[-1])
+            print(f"| {r['pair']} | {r['backend']} | {r['ref']:,} | {r['dist']:,} | {r['hausdorff_s']:.2f} "
+                  f"| {r['msdm2_s']:.2f} | {r['curvature_s']:.2f} | {r['closest_s']:.2f} | {r['stats_s']:.2f} "
+                  f"| {r['hausdorff_rel']:.3e} | {r['msdm2']:.4f} | {r['peak_mb']:.0f} |", flush=True)
 
 if __name__ == "__main__":
     main()
