@@ -51,14 +51,18 @@ def curvature_tensors(
     backend: str = "auto",
     threads: Optional[int] = None,
     zordered: bool = False,
+    edge_t=None,
 ):
     """The normal-cycle tensor ``T(v)`` of every vertex, as (N, 6) upper triangles.
 
     ``backend`` and ``threads`` are those of :func:`~.window_sums.window_rows`.
+    ``edge_t``, the :func:`edge_tensors` of these positions, saves their
+    computation when several radii share them (they do not depend on it).
     """
     positions = np.asarray(positions, dtype=np.float64)
     # beta stays per edge in numpy; the window sums clip and weigh the edges.
-    edge_t = edge_tensors(topology, positions, dihedral, reference, fold_guard)
+    if edge_t is None:
+        edge_t = edge_tensors(topology, positions, dihedral, reference, fold_guard)
     tensors = window_rows(TENSORS, topology, positions, radius, edge_t, backend=backend, threads=threads,
                           progress=progress, zordered=zordered)
     tensors /= np.pi * float(radius) ** 2
@@ -89,15 +93,17 @@ def normal_cycle_curvature(
     backend: str = "auto",
     threads: Optional[int] = None,
     zordered: bool = False,
+    edge_t=None,
 ):
     """``C(v) = (|k1| + |k2|) / 2 * D`` with the window radius ``radius`` in model units.
 
     ``dihedral`` is the convention of :func:`~.mesh.dihedral_angles`;
     ``reference`` (the input's positions, for its smoothed copy) turns on
-    the fold guard, unless ``fold_guard=False``.
+    the fold guard, unless ``fold_guard=False``. ``edge_t``: see
+    :func:`curvature_tensors`.
     """
     k1, k2 = principal_curvatures(curvature_tensors(topology, positions, radius, progress, dihedral, reference,
-                                                    fold_guard, backend, threads, zordered))
+                                                    fold_guard, backend, threads, zordered, edge_t))
     return (np.abs(k1) + np.abs(k2)) * (0.5 * float(maxdim))
 
 

@@ -14,7 +14,7 @@ from typing import Callable, Optional
 
 import numpy as np
 
-from .curvature import normal_cycle_curvature
+from .curvature import edge_tensors, normal_cycle_curvature
 from .distance import TriangleBVH, radius_chunks, referenced
 from .mesh import MeshTopology, maxdim as bbox_maxdim, validate_mesh
 from .native import MOMENTS
@@ -146,7 +146,10 @@ def _scale_curvatures(mesh, d, curvature_fn, backend, threads):
     if curvature_fn is not None:
         return np.stack([np.asarray(curvature_fn(mesh.v, mesh.f, r * d, maxdim=d), dtype=np.float64)
                          for r in MSDM2_RADII])
-    return np.stack([normal_cycle_curvature(mesh.topology, mesh.v, r * d, d, backend=backend, threads=threads)
+    # The edge tensors do not depend on the radius: one computation for the three scales.
+    edge_t = edge_tensors(mesh.topology, mesh.v)
+    return np.stack([normal_cycle_curvature(mesh.topology, mesh.v, r * d, d, backend=backend, threads=threads,
+                                            edge_t=edge_t)
                      for r in MSDM2_RADII])
 
 
