@@ -80,7 +80,13 @@ def _library_file() -> str:
     stale = os.path.isfile(source) and (not os.path.isfile(path)
                                         or os.path.getmtime(path) < os.path.getmtime(source))
     if stale:
-        _build(path)
+        try:
+            _build(path)
+        except NativeUnavailable:
+            # An installed add-on whose files' times were reset, on a machine
+            # without cc: the shipped library is still good if its version is.
+            if not os.path.isfile(path):
+                raise
     if not os.path.isfile(path):
         raise NativeUnavailable(f"the kernel library {os.path.basename(path)} is missing")
     return path
