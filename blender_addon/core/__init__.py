@@ -1,7 +1,9 @@
-"""Pure-numpy core of the roughness add-on: no bpy, bmesh or mathutils here.
+"""The core of the roughness add-on: numpy, and no bpy, bmesh or mathutils here.
 
 Everything in this package takes arrays and gives arrays, so it can be
-imported, tested and benchmarked in a plain Python that has numpy.
+imported, tested and benchmarked in a plain Python that has numpy. The
+window sums run in a small C kernel (:mod:`.native`, loaded with ctypes)
+where it loads, else in numpy (:mod:`.window_sums`).
 """
 
 from .curvature import mesh_curvature, normal_cycle_curvature, principal_curvatures

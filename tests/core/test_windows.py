@@ -5,9 +5,10 @@
   are exactly the spec's.
 - The connectivity rule: a second sheet inside the ball, not connected
   to v inside the ball, is not in the window.
-- The vectorised chunked search equals a plain pure-Python breadth-first
-  search, vertex by vertex, whatever the chunk size, the stamp budget and the
-  number of threads.
+- The vectorised chunked search (the numpy backend) equals a plain
+  pure-Python breadth-first search, vertex by vertex, whatever the chunk
+  size and the stamp budget. test_native.py holds the native kernel's sums
+  to the same plain search.
 """
 
 from collections import deque
