@@ -117,8 +117,13 @@ def _open(path: str):
 
 
 def load():
-    """The loaded library (cached), or :class:`NativeUnavailable` saying why not."""
+    """The loaded library (cached), or :class:`NativeUnavailable` saying why not.
+
+    A failure is cached too: a failing build is not retried on every call.
+    """
     with _lock:
+        if _state["lib"] is None and _state["error"] is not None:
+            raise NativeUnavailable(_state["error"])
         if _state["lib"] is None:
             try:
                 _state["lib"] = _open(_library_file())
