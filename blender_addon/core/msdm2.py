@@ -18,7 +18,7 @@ from .curvature import edge_tensors, normal_cycle_curvature
 from .distance import TriangleBVH, radius_chunks, referenced
 from .mesh import MeshTopology, maxdim as bbox_maxdim, validate_mesh
 from .native import MOMENTS
-from .window_sums import resolve_backend, window_rows
+from .window_sums import release_scratches, resolve_backend, window_rows
 
 __all__ = ["MSDM2Result", "MSDM2_RADII", "NEIGHBOURHOODS", "msdm2", "msdm2_directed"]
 
@@ -254,8 +254,11 @@ def msdm2(ref_v, ref_f, dist_v, dist_f, return_local: bool = False, *,
     ref, dist = _Mesh(ref_v, ref_f), _Mesh(dist_v, dist_f)
     c_ref = _scale_curvatures(ref, d, curvature_fn, backend, threads)
     c_dist = _scale_curvatures(dist, d, curvature_fn, backend, threads)
-    g_dr, l_dr = _directed(dist, c_dist, ref, c_ref, d, neighbourhood, backend, threads)
-    g_rd, l_rd = _directed(ref, c_ref, dist, c_dist, d, neighbourhood, backend, threads)
+    try:
+        g_dr, l_dr = _directed(dist, c_dist, ref, c_ref, d, neighbourhood, backend, threads)
+        g_rd, l_rd = _directed(ref, c_ref, dist, c_dist, d, neighbourhood, backend, threads)
+    finally:
+        release_scratches()
     value = 0.5 * (g_dr + g_rd)
     if not return_local:
         return value

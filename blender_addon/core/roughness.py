@@ -23,7 +23,7 @@ from .mesh import (DIHEDRAL_CONVENTIONS, MeshError, MeshTopology, maxdim as bbox
 from .averaging import average_curvature
 from .native import NativeUnavailable
 from .smoothing import TAUBIN_LAMBDA, TAUBIN_MU, adaptive_smoothing
-from .window_sums import resolve_backend, resolve_threads, window_seconds
+from .window_sums import release_scratches, resolve_backend, resolve_threads, window_seconds
 from .zorder import morton_order
 
 # Relative radii beyond this are not a local measure any more.
@@ -200,18 +200,22 @@ def compute_roughness(
     # Our own renumbering is along a Z-order curve: the sources go in index order.
     run = dict(backend=which, threads=n_threads, zordered=order is not None)
     searched = window_seconds()
-    smooth = timed("smoothing", lambda p: adaptive_smoothing(
-        topo, v, eps, iterations, TAUBIN_LAMBDA, TAUBIN_MU, p, **run))
-    # C is made dimensionless with D; with absolute radii D would make it
-    # depend on the orientation (the axis-aligned box turns), so it is then
-    # measured against one scene unit instead and every rigid motion keeps it.
-    scale = 1.0 if absolute else d
-    curv = timed("curvature", lambda p: normal_cycle_curvature(topo, v, rho, scale, p, dihedral, **run))
-    curv_s = timed("curvature_smoothed",
-                   lambda p: normal_cycle_curvature(topo, smooth, rho, scale, p, dihedral,
-                                                    reference=v, fold_guard=fold_guard, **run))
-    ac = timed("average", lambda p: average_curvature(topo, v, curv, 2 * eps, p, **run))
-    ac_s = timed("average_smoothed", lambda p: average_curvature(topo, smooth, curv_s, 2 * eps, p, **run))
+    try:
+        smooth = timed("smoothing", lambda p: adaptive_smoothing(
+            topo, v, eps, iterations, TAUBIN_LAMBDA, TAUBIN_MU, p, **run))
+        # C is made dimensionless with D; with absolute radii D would make it
+        # depend on the orientation (the axis-aligned box turns), so it is then
+        # measured against one scene unit instead and every rigid motion keeps it.
+        scale = 1.0 if absolute else d
+        curv = timed("curvature", lambda p: normal_cycle_curvature(topo, v, rho, scale, p, dihedral, **run))
+        curv_s = timed("curvature_smoothed",
+                       lambda p: normal_cycle_curvature(topo, smooth, rho, scale, p, dihedral,
+                                                        reference=v, fold_guard=fold_guard, **run))
+        ac = timed("average", lambda p: average_curvature(topo, v, curv, 2 * eps, p, **run))
+        ac_s = timed("average_smoothed", lambda p: average_curvature(topo, smooth, curv_s, 2 * eps, p, **run))
+    finally:
+        # The scratches served the 14 searches; a host like Blender keeps running after.
+        release_scratches()
 
     timings["windows"] = window_seconds() - searched
     rough = np.maximum(ac - ac_s, 0.0)

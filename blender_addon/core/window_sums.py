@@ -142,6 +142,12 @@ def _give_scratch(scratch):
         del _scratch_cache[4:]
 
 
+def release_scratches():
+    """Free the kept scratches (12 bytes a vertex each), at the end of a computation."""
+    with _scratch_lock:
+        _scratch_cache.clear()
+
+
 def _native_rows(mode, topology, p, r, data, threads, progress, zordered):
     lib = native.load()
     km = native.kernel_mesh(topology)
