@@ -324,3 +324,11 @@ def test_the_wrapper_checks_what_the_kernel_trusts(random_mesh):
     bad = MeshTopology(**{**topo.__dict__, "indices": topo.indices + len(v)})
     with pytest.raises(ValueError, match="out of range"):
         window_sums.window_rows(UMBRELLA, bad, v, 0.3, backend="native")
+
+
+def test_a_given_topology_and_absolute_radii_both_backends(random_mesh):
+    # With the caller's topology the vertices keep their order: the kernel Z-orders its sources itself.
+    v, f, topo = random_mesh
+    nat, ref = _roughness_both(v, f, epsilon=0.3, curvature_radius=0.15, absolute=True, topology=topo)
+    assert np.array_equal(nat.smoothed_vertices, ref.smoothed_vertices)
+    assert nat.roughness.max() > 0
