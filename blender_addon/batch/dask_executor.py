@@ -95,7 +95,7 @@ def run_file_task(job: dict, opts: dict, topic: str):
 
     # One file per worker thread: the core must not fork a pool of its own
     # from inside a worker (read at each computation, so set here).
-    os.environ["ROUGHNESS_WORKERS"] = "1"
+    os.environ["ROUGHNESS_THREADS"] = "1"
     worker = get_worker()
     key = getattr(thread_state, "key", None)
     # Paths as bytes: a name that is not UTF-8 must not break msgpack.
@@ -148,7 +148,7 @@ class DaskExecutor:
             if self.address is None:
                 self.cluster = self.distributed.LocalCluster(
                     n_workers=max(1, int(n_workers)), threads_per_worker=1, processes=True,
-                    dashboard_address=None, env={"ROUGHNESS_WORKERS": "1"})
+                    dashboard_address=None, env={"ROUGHNESS_THREADS": "1"})
                 self.client = self.distributed.Client(self.cluster)
             else:
                 self.client = self.distributed.Client(self.address, timeout=CONNECT_TIMEOUT)

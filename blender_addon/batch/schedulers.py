@@ -126,7 +126,7 @@ def run_workers(jobs: List[FileJob], opts: Options, n: int, on_done: Callable):
     events: "queue.Queue" = queue.Queue()
     opts_line = json.dumps(dict(opts.to_dict(), isolate_blend=False))
     # The files already run in parallel: one thread each (and no forked pool).
-    env = dict(os.environ, ROUGHNESS_WORKERS="1")
+    env = dict(os.environ, ROUGHNESS_THREADS="1")
     pending = collections.deque(sorted(jobs, key=lambda j: -j.size))
     workers: List[_Worker] = []
 

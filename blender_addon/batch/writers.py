@@ -62,7 +62,8 @@ WRITERS = {"ply": write_ply, "npz": write_npz, "csv": write_csv}
 def masking(item, rough, valid, opts: Options, paths: Dict[str, str], journal: Journal):
     """The two noised variants (noise on the rough cluster, on the smooth
     one), written as PLY, and their distances to the original (§6)."""
-    from ..core.distance import hausdorff_mean, msdm2
+    from ..core.distance import hausdorff_mean
+    from ..core.msdm2 import msdm2
     from ..core.io import save_ply
     from ..core.masking import masking_noise
 
