@@ -186,14 +186,15 @@ def test_killed_worker_fails_its_file_and_skip_existing_resumes(hand_cluster, tm
     address, client = hand_cluster
     folder = tmp_path / "in"
     folder.mkdir()
-    # Files of a few seconds each, so that a worker is killed mid-file.
+    # Files of a few seconds each (the numpy backend on the Armadillo), so
+    # that a worker is killed mid-file however fast the machine is.
     for k in range(4):
-        shutil.copyfile(os.path.join(MESHES, "bimba_original.off"), str(folder / ("b%d.off" % k)))
+        shutil.copyfile(os.path.join(MESHES, "armadillo.obj"), str(folder / ("b%d.obj" % k)))
     v, f, _ = shapes.feature_shape(12, 0.02)
     save_off(str(folder / "small.off"), v, f)
     out = str(tmp_path / "out")
     cmd = [sys.executable, "-m", "blender_addon.cli", "roughness", str(folder), "-o", out,
-           "--executor", "dask", "--scheduler", address]
+           "--executor", "dask", "--scheduler", address, "--backend", "numpy"]
     batch = subprocess.Popen(cmd, cwd=ROOT, env=_env(), stdout=subprocess.PIPE,
                              stderr=subprocess.STDOUT, text=True, start_new_session=True)
     try:
@@ -208,7 +209,7 @@ def test_killed_worker_fails_its_file_and_skip_existing_resumes(hand_cluster, tm
                 victim = busy[0]
             else:
                 time.sleep(0.05)
-        time.sleep(0.5)  # inside the computation
+        time.sleep(0.2)  # inside the computation
         pid = client.run(os.getpid, workers=[victim])[victim]
         os.kill(pid, signal.SIGKILL)
         text, _ = batch.communicate(timeout=300)
@@ -216,7 +217,7 @@ def test_killed_worker_fails_its_file_and_skip_existing_resumes(hand_cluster, tm
         _kill_group(batch)
     assert batch.returncode == 1, text
     doc = summary(out)
-    names = {"b0.off", "b1.off", "b2.off", "b3.off", "small.off"}
+    names = {"b0.obj", "b1.obj", "b2.obj", "b3.obj", "small.off"}
     st = _statuses(doc)
     assert set(st) == names
     assert set(st.values()) <= {"ok", "failed"}
