@@ -16,6 +16,8 @@ from typing import Optional, Tuple
 
 import numpy as np
 
+from .mesh import MeshError
+
 __all__ = ["TwoMeans", "classify_rough", "equal_count_masks", "masking_noise", "two_means_1d"]
 
 
@@ -136,7 +138,14 @@ def masking_noise(vertices, mask=None, amplitude: float = 0.0015, seed: Optional
     amp = float(amplitude)
     if not (np.isfinite(amp) and amp >= 0):
         raise ValueError(f"amplitude must be finite and >= 0, got {amplitude}")
+    bad = ~np.isfinite(v).all(axis=1)
+    if bad.any():
+        first = int(np.flatnonzero(bad)[0])
+        raise MeshError(f"{int(bad.sum())} vertices have NaN or infinite coordinates "
+                        f"(the first is vertex {first}: {v[first].tolist()}): the noise needs a finite box")
     a = amp if absolute else amp * (_maxdim(v) if maxdim is None else float(maxdim))
+    if not np.isfinite(a):
+        raise MeshError(f"the noise amplitude {amp:g} x maxdim {maxdim} is not a finite length")
     noise = np.random.default_rng(seed).uniform(-a, a, size=v.shape)
     v[mask] += noise[mask]
     return v

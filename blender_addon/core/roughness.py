@@ -11,15 +11,16 @@ drops the salient edges, which survive the smoothing.
 
 from __future__ import annotations
 
+import numbers
 import time
-from dataclasses import dataclass, field
+from dataclasses import dataclass, field, replace
 from typing import Callable, Dict, Optional
 
 import numpy as np
 
 from .curvature import normal_cycle_curvature
 from .mesh import (DIHEDRAL_CONVENTIONS, MeshError, MeshTopology, maxdim as bbox_maxdim, mean_edge_length,
-                   validate_mesh)
+                   referenced_vertices, validate_mesh)
 from .smoothing import TAUBIN_LAMBDA, TAUBIN_MU, adaptive_smoothing
 from .parallel import shared_pool
 from .zorder import morton_order
@@ -94,6 +95,74 @@ def _check_radius(name: str, value: float, d: float, absolute: bool) -> float:
     return value if absolute else value * d
 
 
+def _check_iterations(iterations) -> int:
+    # A bool is an int to Python, and int(2.7) is 2: both would be silently wrong.
+    if isinstance(iterations, (bool, np.bool_)) or not isinstance(iterations, numbers.Real):
+        raise RoughnessError(f"iterations must be a whole number, got {iterations!r}")
+    if not np.isfinite(iterations) or iterations != int(iterations):
+        raise RoughnessError(f"iterations must be a whole number, got {iterations!r}")
+    iterations = int(iterations)
+    if not 0 <= iterations <= MAX_ITERATIONS:
+        raise RoughnessError(f"iterations must be between 0 and {MAX_ITERATIONS}, got {iterations}")
+    return iterations
+
+
+# The computation runs where the mesh's box has a side of order 1 and its
+# centre near 0 (spec, Notation: R is invariant under translation and scale).
+# Far from that, squared lengths and cross products overflow (x 1e155) or go
+# subnormal (x 1e-160), and survey coordinates (+5e6) waste the float's
+# mantissa on the offset. Meshes in this range are computed as given.
+_FRAME_EXPONENTS = 20
+_FRAME_OFFSET = 16.0
+
+
+@dataclass(frozen=True)
+class _Frame:
+    """Caller's positions = ``ldexp(local, exponent) + centre``; the scaling is exact."""
+
+    centre: np.ndarray
+    exponent: int
+
+    def length(self, value):
+        return float(np.ldexp(value, self.exponent))
+
+
+def _normalise(v, f):
+    """The positions in the computation's frame and the frame, or ``(v, None)`` if ``v`` is in range."""
+    used = referenced_vertices(len(v), f)
+    lo, hi = v[used].min(axis=0), v[used].max(axis=0)
+    # Halves first: hi - lo itself overflows for a box near the float's limit.
+    half = (hi / 2 - lo / 2).max()
+    if not half > 0:
+        return v, None  # the main check says the mesh is flat to a point
+    centre = lo / 2 + hi / 2
+    exponent = int(np.frexp(half)[1]) + 1
+    if abs(exponent) <= _FRAME_EXPONENTS and np.abs(centre).max() <= _FRAME_OFFSET * 2 * half:
+        return v, None
+    local = np.ldexp(v - centre, -exponent)
+    if not np.isfinite(local).all():
+        raise RoughnessError("a vertex lies so far from the mesh that its distance overflows float64")
+    return local, _Frame(centre, exponent)
+
+
+def _in_caller_frame(result: RoughnessResult, frame: _Frame, absolute: bool) -> RoughnessResult:
+    """The result of the computation in the frame, in the caller's units and positions."""
+    per_length = {}
+    if absolute:
+        # C and R are per scene unit: a curvature scales as one over a length.
+        per_length = {name: np.ldexp(getattr(result, name), -frame.exponent) for name in (
+            "roughness", "curvature", "curvature_smoothed", "average_curvature", "average_curvature_smoothed")}
+    return replace(
+        result,
+        smoothed_vertices=np.ldexp(result.smoothed_vertices, frame.exponent) + frame.centre,
+        maxdim=frame.length(result.maxdim),
+        curvature_scale=result.curvature_scale if absolute else frame.length(result.curvature_scale),
+        epsilon=frame.length(result.epsilon),
+        curvature_radius=frame.length(result.curvature_radius),
+        **per_length,
+    )
+
+
 # Share of the total time each stage takes, to report one smooth progress.
 _STAGE_WEIGHTS = (("smoothing", 0.62), ("curvature", 0.04), ("curvature_smoothed", 0.04),
                   ("average", 0.15), ("average_smoothed", 0.15))
@@ -136,16 +205,20 @@ def compute_roughness(
     outside Blender's user interface; see :mod:`~.parallel`); the result does
     not depend on it.
     """
+    arguments = dict(locals())
     try:
         v, f = validate_mesh(vertices, faces)
     except MeshError as exc:
         raise RoughnessError(str(exc)) from None
-    try:
-        iterations = int(iterations)
-    except (TypeError, ValueError):
-        raise RoughnessError(f"iterations must be an integer, got {iterations!r}") from None
-    if not 0 <= iterations <= MAX_ITERATIONS:
-        raise RoughnessError(f"iterations must be between 0 and {MAX_ITERATIONS}, got {iterations}")
+    iterations = _check_iterations(iterations)
+    local, frame = _normalise(v, f)
+    if frame is not None:
+        if absolute:
+            for name in ("epsilon", "curvature_radius"):
+                if isinstance(arguments[name], numbers.Real):
+                    arguments[name] = float(np.ldexp(float(arguments[name]), -frame.exponent))
+        arguments.update(vertices=local, faces=f, iterations=iterations)
+        return _in_caller_frame(compute_roughness(**arguments), frame, absolute)
     if workers is not None:
         try:
             workers = int(workers)

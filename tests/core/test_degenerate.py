@@ -98,6 +98,13 @@ def _bad(sphere_vf):
         ("collapsed to a point", (np.zeros((3, 3)), np.array([[0, 1, 2]])), {}, r"flat to a point"),
         ("iterations < 0", (v, f), {"iterations": -1}, r"iterations"),
         ("iterations huge", (v, f), {"iterations": 10**6}, r"iterations"),
+        # Not silently 2, not an OverflowError (issue 11, item 10).
+        ("iterations 2.7", (v, f), {"iterations": 2.7}, r"iterations must be a whole number, got 2.7"),
+        ("iterations inf", (v, f), {"iterations": float("inf")}, r"iterations must be a whole number, got inf"),
+        ("iterations nan", (v, f), {"iterations": float("nan")}, r"iterations must be a whole number"),
+        ("iterations True", (v, f), {"iterations": True}, r"iterations must be a whole number, got True"),
+        ("iterations text", (v, f), {"iterations": "5"}, r"iterations must be a whole number, got '5'"),
+        ("iterations None", (v, f), {"iterations": None}, r"iterations must be a whole number"),
     ]
 
 
@@ -108,6 +115,12 @@ _CASES = _bad(shapes.icosphere(1))
 def test_bad_input_raises_a_clear_roughness_error(args, kwargs, message):
     with pytest.raises(RoughnessError, match=message):
         compute_roughness(*args, **kwargs)
+
+
+@pytest.mark.parametrize("iterations", [3.0, np.int64(3), np.float32(3)])
+def test_whole_iterations_of_any_numeric_type_are_accepted(iterations):
+    v, f = shapes.icosphere(2)
+    assert compute_roughness(v, f, iterations=iterations).iterations == 3
 
 
 def test_unknown_dihedral_convention_is_a_value_error():
@@ -407,3 +420,19 @@ def test_fractional_face_indices_are_an_error():
     grid_v = np.array([[0.0, 0, 0], [1, 0, 0], [0, 1, 0], [1, 1, 0]])
     r = compute_roughness(grid_v, np.array([[0.0, 1, 2], [1, 3, 2]]), epsilon=0.3, curvature_radius=0.2)
     assert np.array_equal(r.roughness, np.zeros(4))
+
+
+@pytest.mark.parametrize("value", [np.nan, np.inf, -np.inf])
+def test_masking_noise_on_a_non_finite_vertex_is_a_clear_error(value):
+    # It raised OverflowError from the random generator (issue 11, item 12).
+    from blender_addon.core import masking_noise
+    from blender_addon.core.mesh import MeshError
+
+    v, _ = shapes.icosphere(1)
+    v[4, 2] = value
+    before = v.copy()
+    with pytest.raises(MeshError, match=r"NaN or infinite coordinates .*vertex 4"):
+        masking_noise(v)
+    np.testing.assert_array_equal(v, before)
+    with pytest.raises(ValueError, match="not a finite length"):
+        masking_noise(shapes.icosphere(1)[0], maxdim=np.inf)

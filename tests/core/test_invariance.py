@@ -93,6 +93,95 @@ def test_translation_leaves_the_roughness_unchanged(shape, base):
                                rtol=0, atol=1e-10 * res.maxdim)
 
 
+def _quantisation_tolerance(v, f, offset, values):
+    """How far the map may move when the input is moved far from the origin.
+
+    At ``offset`` the coordinates are quantised to ``u = ulp(offset)``
+    (1.2e-10 at 1e6). A dihedral angle ``beta ~ l / r`` over an edge of
+    length ``l`` then moves by about ``u / l``, a relative change of
+    ``u r / l^2``, and so does ``C``, its averages and ``R``: with
+    ``r ~ D`` that is ``u D / l^2`` of the largest value. Ten times it.
+    """
+    edges = np.concatenate([f[:, [0, 1]], f[:, [1, 2]], f[:, [2, 0]]])
+    edge = np.linalg.norm(v[edges[:, 0]] - v[edges[:, 1]], axis=1).mean()
+    u = np.spacing(float(np.abs(offset).max()))
+    return 10.0 * u * maxdim(v) / edge ** 2 * np.abs(values).max() + 1e-9 * np.abs(values).max()
+
+
+# Far away: a scan in survey coordinates (UTM: easting ~5e5, northing ~5e6)
+# and translations up to 1e6. Before the degenerate-face tolerance followed
+# the mesh's own box, every R was 0 from 1e5 on.
+FAR = {"1e3": [1e3, 1e3, 1e3], "1e4": [-1e4, 0.0, 1e4], "1e5": [1e5, 1e5, -1e5], "1e6": [1e6, 1e6, 1e6],
+       "utm": [5e5, 5e6, 120.0]}
+
+
+@pytest.mark.parametrize("name", sorted(FAR))
+def test_far_translation_leaves_the_roughness_unchanged(shape, base, name):
+    v, f, _ = shape
+    shift = np.array(FAR[name])
+    res = compute_roughness(v + shift, f, epsilon=EPS, curvature_radius=RHO)
+    assert res.maxdim == pytest.approx(base.maxdim, rel=1e-9)
+    for got, expected in ((res.roughness, base.roughness), (res.curvature, base.curvature),
+                          (res.curvature_smoothed, base.curvature_smoothed)):
+        tol = _quantisation_tolerance(v, f, shift, expected)
+        assert tol < 1e-4 * np.abs(expected).max()  # the tolerance itself stays tight
+        np.testing.assert_allclose(got, expected, rtol=0, atol=tol)
+    np.testing.assert_allclose(res.smoothed_vertices, base.smoothed_vertices + shift,
+                               rtol=0, atol=1e3 * np.spacing(np.abs(shift).max()))
+
+
+def test_a_far_loose_vertex_changes_nothing(shape, base):
+    v, f, _ = shape
+    far = np.concatenate([v, [[1e6, 0.0, 0.0]]])
+    res = compute_roughness(far, f, epsilon=EPS, curvature_radius=RHO)
+    assert res.maxdim == base.maxdim  # D is the box of the vertices the faces use
+    assert res.roughness[-1] == 0.0
+    _assert_same(res.roughness[:-1], base.roughness)
+    _assert_same(res.curvature[:-1], base.curvature)
+
+
+def test_a_far_loose_vertex_on_a_far_mesh(shape, base):
+    v, f, _ = shape
+    shift = np.array(FAR["utm"])
+    far = np.concatenate([v + shift, [[-1e6, 0.0, 0.0]]])
+    res = compute_roughness(far, f, epsilon=EPS, curvature_radius=RHO)
+    np.testing.assert_allclose(res.roughness[:-1], base.roughness, rtol=0,
+                               atol=_quantisation_tolerance(v, f, shift, base.roughness))
+    np.testing.assert_allclose(res.smoothed_vertices[-1], far[-1], rtol=0, atol=0)
+
+
+# Extreme scales: squared lengths overflow from about 1e154 and go
+# subnormal below 1e-154. The computation runs on the positions scaled by an
+# exact power of two, so the map is the same to round-off, and the lengths
+# come back in the caller's units.
+EXTREME = [1e80, 1e-80, 1e155, 1e-160, 1e300, 1e-300]
+
+
+@pytest.mark.parametrize("factor", EXTREME, ids=[f"{x:g}" for x in EXTREME])
+def test_extreme_scales_give_the_same_map(shape, base, factor):
+    v, f, _ = shape
+    res = compute_roughness(v * factor, f, epsilon=EPS, curvature_radius=RHO)
+    _rough_map_check(res)
+    _assert_same(res.roughness, base.roughness)
+    _assert_same(res.curvature, base.curvature)
+    assert res.maxdim == pytest.approx(factor * base.maxdim, rel=1e-12)
+    assert res.epsilon == pytest.approx(factor * base.epsilon, rel=1e-12)
+    np.testing.assert_allclose(res.smoothed_vertices / factor, base.smoothed_vertices, rtol=0,
+                               atol=1e-10 * base.maxdim)
+
+
+@pytest.mark.parametrize("factor", EXTREME, ids=[f"{x:g}" for x in EXTREME])
+def test_extreme_scales_with_absolute_radii_are_per_scene_unit(shape, base_abs, factor):
+    v, f, _ = shape
+    res = compute_roughness(v * factor, f, epsilon=base_abs.epsilon * factor,
+                            curvature_radius=base_abs.curvature_radius * factor, absolute=True)
+    assert np.isfinite(res.roughness).all()
+    # A curvature is one over a length: per scene unit, it scales as 1 / factor.
+    _assert_same(res.roughness * factor, base_abs.roughness)
+    _assert_same(res.curvature * factor, base_abs.curvature)
+    assert res.curvature_radius == pytest.approx(base_abs.curvature_radius * factor, rel=1e-12)
+
+
 @pytest.mark.parametrize("name", sorted(SIGNED_PERMUTATIONS))
 def test_axis_permutations_leave_the_roughness_unchanged(shape, base, name):
     v, f, _ = shape
