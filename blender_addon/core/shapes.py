@@ -172,3 +172,25 @@ def feature_shape(n: int = 48, epsilon: float = 0.01, seed: int = 0):
     noisy = side & (np.abs(angle) < 0.9) & (np.abs(v[:, 2]) < 0.55)
     out = displace(v, f, noisy, 0.25 * epsilon * d, epsilon * d, seed)
     return out, f, noisy
+
+
+def folding_sphere(level: int = 5, epsilon: float = 0.03, seed: int = 7):
+    """A dense, irregular, noisy sphere whose adaptive smoothing at ``epsilon`` folds faces.
+
+    An icosphere (edges about a quarter of ``epsilon`` at level 5 and
+    ``epsilon = 0.03``) with each vertex slid along the sphere by about half
+    an edge, as the uneven triangles of a scan, then displaced along the
+    normal by noise of amplitude ``epsilon / 2`` and wavelength ``epsilon``
+    (fractions of the bounding-box side). The smoothing's tangential drift
+    on the uneven triangles folds a few of them: the case of spec §2's fold
+    guard.
+    """
+    v, f = icosphere(level)
+    edge = np.linalg.norm(v[f[:, 0]] - v[f[:, 1]], axis=1).mean()
+    rng = np.random.default_rng(seed)
+    slide = rng.normal(size=v.shape)
+    slide -= (slide * v).sum(axis=1)[:, None] * v
+    v = v + 0.45 * edge * slide
+    v /= np.linalg.norm(v, axis=1, keepdims=True)
+    d = 2.0  # the bounding-box side
+    return displace(v, f, np.ones(len(v), dtype=bool), 0.5 * epsilon * d, epsilon * d, seed), f
