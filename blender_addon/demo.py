@@ -59,7 +59,7 @@ else:
 import numpy as np
 
 #: Size of the generated mesh: feature_shape(DEMO_SHAPE_N), 6 n^2 + 2 vertices.
-DEMO_SHAPE_N = 48
+DEMO_SHAPE_N = 64
 #: The paper's numbers on the Lion (Figure 7), for comparison in the JSON.
 PAPER_LION = {"hausdorff_mean": {"rough": 0.71e-3, "smooth": 0.66e-3},
               "msdm": {"rough": 0.36, "smooth": 0.42}}

@@ -7,7 +7,7 @@ Each ``.npz`` holds ``vertices``, ``faces`` and ``R`` (as written by
 ``scripts/fold_guard_maps.py``). The meshes are placed left to right, seen
 by one orthographic camera along ``--view`` (the direction the camera looks),
 with the same colour range for all (the 2nd and 98th percentiles of the
-first map's R, the add-on's default), so that a change of colour is a
+last map's R, the add-on's default), so that a change of colour is a
 change of R. Studio light keeps the shape readable under the colours.
 """
 
@@ -64,7 +64,7 @@ def main(argv):
     view, up = _axis(args.view), _axis(args.up)
     right = np.cross(view, up)
     data = [np.load(path) for path in args.maps]
-    vmin, vmax = auto_range(data[0]["R"])
+    vmin, vmax = auto_range(data[-1]["R"])
     x = 0.0
     height = 0.0
     for i, d in enumerate(data):

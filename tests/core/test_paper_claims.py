@@ -11,6 +11,7 @@ import numpy as np
 import pytest
 
 from blender_addon.core import MeshTopology, adaptive_smoothing, compute_roughness, laplacian_smoothing
+from blender_addon.core.masking import classify_rough
 from blender_addon.core.shapes import cube_sphere, displace, feature_shape, grid, noise_field
 
 
@@ -145,3 +146,29 @@ def test_roughness_zero_on_smooth_sphere():
     noisy = displace(v, f, v[:, 2] > 0.5, 0.015 * 2, 0.06 * 2, seed=5)
     rn = compute_roughness(noisy, f, epsilon=0.06, curvature_radius=0.03).roughness
     assert r.max() < 0.05 * rn.max()
+
+
+def test_demo_rims_are_not_rough_at_the_demos_settings():
+    """The README's claim about the demo (issue 10 §3), on the demo's own mesh and settings.
+
+    At n = 48 (mean edge 2.1% of D, twice epsilon: the spec's coarse regime,
+    the windows little more than the one-ring) every other rim vertex moved
+    5 times farther in the smoothing than its neighbours, where the caps'
+    grid meets the rim square on (0, 90, 180, 270 degrees): 56 of its 384 rim
+    vertices came out rough. From n = 56 on no rim vertex is rough; the demo
+    uses n = 64.
+    """
+    from blender_addon.demo import DEMO_SHAPE_N
+
+    eps = 0.01  # the demo's --epsilon 1 (percent)
+    v, f, noisy = feature_shape(DEMO_SHAPE_N, epsilon=eps)
+    v = v.astype(np.float32).astype(np.float64)  # as the demo reads it back from Blender
+    result = compute_roughness(v, f, epsilon=eps, curvature_radius=0.005)
+    rough = classify_rough(result.roughness)
+    assert result.mean_edge_length < 2 * eps
+    radial = np.hypot(v[:, 0], v[:, 1])
+    rim = (np.abs(np.abs(v[:, 2]) - 1.0) < 1e-6) & (radial > 0.999)
+    assert rim.sum() == 8 * DEMO_SHAPE_N
+    assert not rough[rim].any()
+    assert rough[noisy].mean() > 0.9
+    assert rough[~noisy].mean() < 0.01

@@ -47,16 +47,63 @@ def armadillo_regions(v):
 
 
 def test_armadillo_legs_and_back_rough_chest_smooth(armadillo):
+    """The paper's Figure 1: the legs and the back are rough, the chest is smooth.
+
+    Under the old rule of spec §2 the chest's median R was near 0 (1.6),
+    but partly for a false reason: 46% of its vertices lie within 2 epsilon
+    of a face the smoothing folds, and the folds' spikes of smoothed
+    curvature clamped R to 0 there (39% of the chest was R = 0, 27% now).
+    With the holes gone the chest's median is 7.1, still dark blue in the
+    map and under the 2-means threshold (16), against 20.6 on the shins and
+    13.9 on the back: the ordering of Figure 1, by a factor 2.9 and 1.9.
+    """
     v, _, result = armadillo
     r = result.roughness
     reg = armadillo_regions(v)
     assert min(m.sum() for m in reg.values()) > 300
     med = {k: float(np.median(r[m])) for k, m in reg.items()}
-    assert med["shins"] > 5 * med["chest"]
-    assert med["back"] > 3 * med["chest"]
+    assert med["shins"] > 2.5 * med["chest"]
+    assert med["back"] > 1.5 * med["chest"]
     rough = classify_rough(r)
-    assert rough[reg["shins"]].mean() > 0.7
-    assert rough[reg["chest"]].mean() < 0.1
+    threshold = r[rough].min()
+    assert med["chest"] < 0.5 * threshold < threshold < med["shins"]
+    assert rough[reg["shins"]].mean() > 0.6
+    assert rough[reg["chest"]].mean() < 0.25
+    assert rough[reg["shins"]].mean() > 3 * rough[reg["chest"]].mean()
+
+
+def test_armadillo_fold_holes_close():
+    """Issue 10 §1 on Armadillo: the smoothed curvature stays within the
+    input's at >= 99.98% of the vertices under the new rule (0.2% exceed it
+    under the old one), and fewer vertices get R = 0."""
+    v, f = shared_mesh("armadillo.obj")
+    new = compute_roughness(v, f)
+    old = compute_roughness(v, f, dihedral="angle", fold_guard=False)
+    spike = {k: (r.curvature_smoothed > r.curvature.max()).mean() for k, r in (("new", new), ("old", old))}
+    assert spike["new"] <= 0.0002
+    assert spike["old"] > 5 * spike["new"]
+    assert (new.roughness == 0).mean() < 0.5 * (old.roughness == 0).mean()
+
+
+def _dragon_needs_native():
+    from blender_addon.core import shapes
+
+    # The backend that ran a tiny map says whether the native kernel loads.
+    if compute_roughness(*shapes.icosphere(1)).backend != "native":
+        pytest.skip("the dragon (437K vertices) takes minutes per map with the numpy backend; this test "
+                    "runs when the native kernel loads (scripts/fold_guard_maps.py runs it once)")
+
+
+def test_dragon_fold_holes_close():
+    _dragon_needs_native()
+    v, f = shared_mesh("dragon_vrip.ply")
+    new = compute_roughness(v, f)
+    # Measured once with scripts/fold_guard_maps.py on this 437K-vertex scan:
+    # old rule 2.6% of the vertices above the input's maximum and R = 0
+    # nearly everywhere; new rule 0.033% and 5.6%. The issue's 0.02% was
+    # measured on a 100K copy of the dragon; this denser one folds more.
+    assert (new.curvature_smoothed > new.curvature.max()).mean() <= 0.0005
+    assert (new.roughness == 0).mean() < 0.10
 
 
 def test_armadillo_ears_are_edges_not_rough(armadillo):
