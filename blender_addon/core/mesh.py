@@ -205,13 +205,12 @@ def _face_orientation(n_faces, f0, f1, same_way):
     degree = np.diff(indptr)
     component = np.full(n_faces, -1, dtype=np.int64)
     component[degree == 0] = -2  # faces alone: nothing to agree with
-    seed = 0
     label = 0
-    while True:
-        unseen = np.flatnonzero(component[seed:] == -1)
-        if not len(unseen):
-            break
-        seed += int(unseen[0])
+    # One pass over the candidate seeds: rescanning the labels for the next
+    # unseen face would cost a pass over all faces per component.
+    for seed in np.flatnonzero(component == -1).tolist():
+        if component[seed] != -1:
+            continue
         component[seed] = label
         frontier = np.array([seed])
         while len(frontier):
