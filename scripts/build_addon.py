@@ -16,6 +16,12 @@ Two zips come out:
   Blender 3.x (Edit > Preferences > Add-ons > Install), with the package
   folder ``mesh_roughness/`` at the root of the zip.
 
+Both carry the native kernel for every platform (one zip for all: see the
+README's "In Blender" section): the five zig-built libraries in
+``core/native/lib/``, their C source beside them in ``core/native/``, and
+``LICENSE``.  Libraries that are missing, stale or not zig builds are built
+first with ``scripts/build_native.py``; if that fails, no zip is made.
+
 Only the standard library is used here; ``bpy`` is never imported.
 """
 
@@ -24,14 +30,31 @@ import fnmatch
 import glob
 import importlib.util
 import os
+import shutil
 import subprocess
 import sys
+import tempfile
 import tomllib
 import zipfile
 
 ROOT = os.path.dirname(os.path.dirname(os.path.abspath(__file__)))
 SOURCE = os.path.join(ROOT, "blender_addon")
 MANIFEST = os.path.join(SOURCE, "blender_manifest.toml")
+LICENSE = os.path.join(ROOT, "LICENSE")
+# The libraries are added from the build's list, not from whatever the folder holds.
+LIB_REL = os.path.join("core", "native", "lib")
+
+
+def _load_build_native():
+    spec = importlib.util.spec_from_file_location(
+        "_build_native", os.path.join(ROOT, "scripts", "build_native.py"))
+    module = importlib.util.module_from_spec(spec)
+    spec.loader.exec_module(module)
+    return module
+
+
+build_native = _load_build_native()
+platforms = build_native.platforms
 
 # Left out of both zips (matched against names of files and folders).
 EXCLUDE = ("__pycache__", "*.pyc", "*.pyo", ".*", "tests")
@@ -71,12 +94,46 @@ def _excluded(name, patterns):
     return any(fnmatch.fnmatch(name, p) for p in patterns)
 
 
+def native_files(build=True):
+    """(absolute path, path relative to the package) of the five zig-built
+    libraries and their build record, built first where missing or stale.
+    Empty, with a note, while the package has no kernel source at all."""
+    if not os.path.isfile(platforms.SOURCE):
+        print("note: %s does not exist yet: the zips carry no native kernel"
+              % os.path.relpath(platforms.SOURCE, ROOT), flush=True)
+        return []
+    problems = build_native.zig_build_problems()
+    if problems and build:
+        print("building the native libraries with zig first: " + "; ".join(problems.values()),
+              flush=True)
+        cmd = [build_native.python_executable(), os.path.join(ROOT, "scripts", "build_native.py"),
+               "--target", *problems]
+        subprocess.run(cmd)
+        problems = build_native.zig_build_problems()
+    if problems:
+        raise SystemExit(
+            "no zip made: it must carry the zig builds of %s for all five platforms, and %s. "
+            "Build them with `python scripts/build_native.py --all` (needs the ziglang package)."
+            % (os.path.relpath(platforms.SOURCE, ROOT), "; ".join(problems.values())))
+    names = [platforms.library_name(tag) for tag in platforms.TARGETS]
+    return [(os.path.join(platforms.LIB_DIR, name), os.path.join(LIB_REL, name))
+            for name in names + [build_native.BUILD_INFO]]
+
+
+def shipped_files(extra_exclude=(), native=None):
+    """Every file of a zip: the package's sources, the native libraries
+    (``native``, default ``native_files()``) and LICENSE."""
+    native = native_files() if native is None else native
+    return package_files(extra_exclude) + native + [(LICENSE, "LICENSE")]
+
+
 def package_files(extra_exclude=()):
-    """(absolute path, path relative to the package) of every file shipped."""
+    """(absolute path, path relative to the package) of every source file shipped."""
     patterns = EXCLUDE + tuple(extra_exclude)
     out = []
     for dirpath, dirnames, filenames in os.walk(SOURCE):
-        dirnames[:] = sorted(d for d in dirnames if not _excluded(d, patterns))
+        dirnames[:] = sorted(d for d in dirnames if not _excluded(d, patterns)
+                             and os.path.relpath(os.path.join(dirpath, d), SOURCE) != LIB_REL)
         for name in sorted(filenames):
             if _excluded(name, patterns):
                 continue
@@ -85,23 +142,33 @@ def package_files(extra_exclude=()):
     return out
 
 
-def build_legacy(dist, manifest):
+def build_legacy(dist, manifest, files=None):
     module = manifest["id"]
     path = os.path.join(dist, "%s-%s-legacy.zip" % (module, manifest["version"]))
-    with zipfile.ZipFile(path, "w", zipfile.ZIP_DEFLATED) as zf:
-        for src, rel in package_files(LEGACY_EXCLUDE):
+    files = shipped_files(LEGACY_EXCLUDE) if files is None else files
+    tmp = path + ".tmp"
+    with zipfile.ZipFile(tmp, "w", zipfile.ZIP_DEFLATED) as zf:
+        for src, rel in files:
             zf.write(src, "%s/%s" % (module, rel.replace(os.sep, "/")))
+    os.replace(tmp, path)
     return path
 
 
-def build_extension(dist, manifest, blender_ext):
+def build_extension(dist, manifest, blender_ext, files=None):
     path = os.path.join(dist, "%s-%s.zip" % (manifest["id"], manifest["version"]))
-    # The builder honours [build] paths_exclude_pattern of the manifest.
-    subprocess.run([sys.executable, blender_ext, "validate", SOURCE], check=True)
-    if os.path.exists(path):
-        os.remove(path)
-    subprocess.run([sys.executable, blender_ext, "build", "--source-dir", SOURCE,
-                    "--output-filepath", path], check=True)
+    files = shipped_files() if files is None else files
+    # blender_ext.py zips a folder: give it one that holds exactly what
+    # ships (the repo's lib/ folder may also hold a host cc build).
+    with tempfile.TemporaryDirectory(prefix="build_addon-") as stage:
+        for src, rel in files:
+            os.makedirs(os.path.dirname(os.path.join(stage, rel)), exist_ok=True)
+            shutil.copy2(src, os.path.join(stage, rel))
+        # The builder honours [build] paths_exclude_pattern of the manifest.
+        subprocess.run([sys.executable, blender_ext, "validate", stage], check=True)
+        if os.path.exists(path):
+            os.remove(path)
+        subprocess.run([sys.executable, blender_ext, "build", "--source-dir", stage,
+                        "--output-filepath", path], check=True)
     return path
 
 
@@ -117,14 +184,17 @@ def main(argv=None):
     manifest = read_manifest()
     dist = os.path.abspath(args.dist)
     os.makedirs(dist, exist_ok=True)
-    built = [build_legacy(dist, manifest)]
+    blender_ext = None
     if not args.legacy_only:
         blender_ext = find_blender_ext(args.blender_ext)
         if blender_ext is None:
             raise SystemExit(
                 "blender_ext.py not found: run this with a Python that has the bpy "
                 "wheel installed, pass --blender-ext PATH, or use --legacy-only")
-        built.append(build_extension(dist, manifest, blender_ext))
+    native = native_files()
+    built = [build_legacy(dist, manifest, shipped_files(LEGACY_EXCLUDE, native))]
+    if blender_ext:
+        built.append(build_extension(dist, manifest, blender_ext, shipped_files((), native)))
     for path in built:
         print(path)
     return 0
