@@ -107,7 +107,7 @@ def native_files(build=True):
         print("building the native libraries with zig first: " + "; ".join(problems.values()),
               flush=True)
         cmd = [build_native.python_executable(), os.path.join(ROOT, "scripts", "build_native.py"),
-               "--target", *problems]
+               "--source", platforms.SOURCE, "--out", platforms.LIB_DIR, "--target", *problems]
         subprocess.run(cmd)
         problems = build_native.zig_build_problems()
     if problems:

@@ -22,13 +22,12 @@ one or from the host ``cc`` build that a source checkout makes for itself.
 
 import argparse
 import datetime
+import functools
 import hashlib
 import importlib.util
 import json
 import os
-import re
 import shutil
-import struct
 import subprocess
 import sys
 import tempfile
@@ -37,7 +36,11 @@ ROOT = os.path.dirname(os.path.dirname(os.path.abspath(__file__)))
 PLATFORMS_PY = os.path.join(ROOT, "blender_addon", "core", "native", "platforms.py")
 SANITIZE_DIR = os.path.join(ROOT, "build", "native-sanitize")
 BUILD_INFO = "build-info.json"
-VERSION_SYMBOL = "roughness_kernel_version"
+# A zig release may change the code it generates: the builds stay on one series.
+ZIGLANG = "ziglang>=0.17,<0.18"
+# The kernel's version function: the loader calls rk_version(); the name
+# first planned for it is accepted too (the placeholder fixture exports it).
+VERSION_SYMBOLS = ("rk_version", "roughness_kernel_version")
 
 # -ffp-contract=off: no fused multiply-adds, so aarch64 rounds as x86 and numpy do.
 COMMON_FLAGS = ["-shared", "-O2", "-ffp-contract=off", "-std=c99"]
@@ -54,6 +57,10 @@ def load_platforms():
 
 
 platforms = load_platforms()
+sys.path.insert(0, os.path.dirname(os.path.abspath(__file__)))
+import library_headers  # noqa: E402  (beside this script)
+
+sys.path.pop(0)
 
 
 class BuildError(Exception):
@@ -125,9 +132,9 @@ def zig_command():
             "zig is needed to cross-compile the kernel and no Python here has the ziglang "
             "package: run `python -m pip install ziglang` (or scripts/setup_env.sh, then "
             "this script again), or set ZIG to a zig binary")
-    print("installing ziglang (a build-time dependency) into .venv", flush=True)
+    print("installing %s (a build-time dependency) into .venv" % ZIGLANG, flush=True)
     proc = subprocess.run([venv_python, "-m", "pip", "install", "-q",
-                           "--disable-pip-version-check", "ziglang"])
+                           "--disable-pip-version-check", ZIGLANG])
     if proc.returncode != 0:
         raise BuildError("pip could not install ziglang into .venv")
     _zig = [venv_python, "-m", "ziglang"]
@@ -154,16 +161,19 @@ def run_compiler(cmd, env=None, cwd=None):
     return proc
 
 
-def tool_version(cmd, env=None):
-    proc = subprocess.run(cmd, capture_output=True, text=True, env=env)
+@functools.lru_cache(maxsize=None)
+def _tool_version(cmd):
+    proc = subprocess.run(list(cmd), capture_output=True, text=True, env=zig_environment())
     return (proc.stdout or proc.stderr).strip().splitlines()[0] if proc.returncode == 0 else "?"
+
+
+def tool_version(cmd):
+    """The first line ``cmd`` prints (``zig version``, ``cc --version``), asked once."""
+    return _tool_version(tuple(cmd))
 
 
 # -- checking what came out ----------------------------------------------------
 
-ELF_MACHINES = {62: "x86_64", 183: "aarch64"}
-MACHO_CPUS = {0x01000007: "x86_64", 0x0100000C: "arm64"}
-PE_MACHINES = {0x8664: "x86_64", 0xAA64: "arm64"}
 # What each tag must come out as: (format, architecture, minimum OS or None).
 EXPECTED = {
     "linux-x86_64": ("elf", "x86_64", None),
@@ -177,119 +187,13 @@ ELF_ALLOWED_NEEDED = {"libc.so.6", "libm.so.6"}
 GLIBC_MAX = (2, 17)
 
 
-def _elf_needed(data):
-    """The DT_NEEDED names of a 64-bit little-endian ELF shared object."""
-    phoff, = struct.unpack_from("<Q", data, 32)
-    phentsize, phnum = struct.unpack_from("<HH", data, 54)
-    loads, dynamic = [], None
-    for i in range(phnum):
-        p_type, _, p_offset, p_vaddr, _, p_filesz = struct.unpack_from(
-            "<IIQQQQ", data, phoff + i * phentsize)
-        if p_type == 1:
-            loads.append((p_vaddr, p_offset, p_filesz))
-        elif p_type == 2:
-            dynamic = (p_offset, p_filesz)
-    if dynamic is None:
-        return []
-
-    def file_offset(vaddr):
-        for start, off, size in loads:
-            if start <= vaddr < start + size:
-                return off + vaddr - start
-        raise BuildError("ELF: address %#x outside every PT_LOAD" % vaddr)
-
-    needed, strtab = [], None
-    for pos in range(dynamic[0], dynamic[0] + dynamic[1], 16):
-        tag, val = struct.unpack_from("<qQ", data, pos)
-        if tag == 0:
-            break
-        if tag == 1:
-            needed.append(val)
-        elif tag == 5:
-            strtab = file_offset(val)
-    return [data[strtab + n:data.index(b"\0", strtab + n)].decode() for n in needed]
-
-
-def _macho_minos(data, ncmds):
-    pos = 32
-    for _ in range(ncmds):
-        cmd, size = struct.unpack_from("<II", data, pos)
-        if cmd in (0x32, 0x24):  # LC_BUILD_VERSION, LC_VERSION_MIN_MACOSX
-            version, = struct.unpack_from("<I", data, pos + (12 if cmd == 0x32 else 8))
-            return (version >> 16, (version >> 8) & 0xFF)
-        pos += size
-    return None
-
-
-def _pe_exports(data, pe):
-    """The names a PE32+ DLL exports (its export directory's name table)."""
-    n_sections, = struct.unpack_from("<H", data, pe + 6)
-    opt_size, = struct.unpack_from("<H", data, pe + 20)
-    opt = pe + 24
-    if struct.unpack_from("<H", data, opt)[0] != 0x20B:
-        raise BuildError("PE: not a PE32+ image")
-    export_rva, _ = struct.unpack_from("<II", data, opt + 112)
-    sections = [struct.unpack_from("<IIII", data, opt + opt_size + 40 * i + 8)
-                for i in range(n_sections)]  # virtual size, RVA, raw size, raw offset
-
-    def file_offset(rva):
-        for vsize, start, rsize, raw in sections:
-            if start <= rva < start + max(vsize, rsize):
-                return raw + rva - start
-        raise BuildError("PE: address %#x outside every section" % rva)
-
-    if export_rva == 0:
-        return []
-    count, _, names_rva = struct.unpack_from("<III", data, file_offset(export_rva) + 24)
-    names = []
-    for i in range(count):
-        rva, = struct.unpack_from("<I", data, file_offset(names_rva) + 4 * i)
-        start = file_offset(rva)
-        names.append(data[start:data.index(b"\0", start)].decode())
-    return names
-
-
-def inspect_library(path):
-    """What the header bytes say: a dict with format, arch, kind and, per
-    format, minos (Mach-O), needed and glibc (ELF), exports (PE)."""
-    with open(path, "rb") as fh:
-        data = fh.read()
-    info = {"size": len(data)}
-    if data[:4] == b"\x7fELF":
-        if data[4] != 2 or data[5] != 1:
-            raise BuildError("%s: not a 64-bit little-endian ELF" % path)
-        e_type, machine = struct.unpack_from("<HH", data, 16)
-        info.update(format="elf", arch=ELF_MACHINES.get(machine, "machine %d" % machine),
-                    kind="shared" if e_type == 3 else "type %d" % e_type,
-                    needed=_elf_needed(data))
-        # The version names of the symbols it binds (GLIBC_2.2.5, GLIBC_2.17...).
-        info["glibc"] = max((tuple(int(x) for x in m.groups() if x)
-                             for m in re.finditer(rb"GLIBC_(2)\.(\d+)(?:\.(\d+))?", data)),
-                            default=None)
-    elif data[:4] == b"\xcf\xfa\xed\xfe":
-        cputype, _, filetype, ncmds = struct.unpack_from("<iIII", data, 4)
-        info.update(format="mach-o", arch=MACHO_CPUS.get(cputype & 0xFFFFFFFF, hex(cputype)),
-                    kind="shared" if filetype == 6 else "filetype %d" % filetype,
-                    minos=_macho_minos(data, ncmds))
-    elif data[:2] == b"MZ":
-        pe, = struct.unpack_from("<I", data, 0x3C)
-        if data[pe:pe + 4] != b"PE\0\0":
-            raise BuildError("%s: MZ header without a PE signature" % path)
-        machine, = struct.unpack_from("<H", data, pe + 4)
-        characteristics, = struct.unpack_from("<H", data, pe + 22)
-        info.update(format="pe", arch=PE_MACHINES.get(machine, hex(machine)),
-                    kind="shared" if characteristics & 0x2000 else "not a DLL",
-                    exports=_pe_exports(data, pe))
-    else:
-        raise BuildError("%s: neither ELF, Mach-O 64 nor PE" % path)
-    info["has_version_symbol"] = VERSION_SYMBOL.encode() + b"\0" in data
-    return info
-
-
 def check_library(path, tag, sanitized=False):
     """Raise BuildError unless ``path`` is what ``tag`` must be; return the
     header information, with the version the library reports when it runs here."""
-    info = inspect_library(path)
+    try:
+        info = library_headers.inspect(path, VERSION_SYMBOLS)
+    except ValueError as exc:
+        raise BuildError(str(exc))
     fmt, arch, minos = EXPECTED[tag]
     problems = []
     if (info["format"], info["arch"], info["kind"]) != (fmt, arch, "shared"):
@@ -304,30 +208,30 @@ def check_library(path, tag, sanitized=False):
         if info["glibc"] and info["glibc"] > GLIBC_MAX:
             problems.append("needs glibc %s, newer than %d.%d"
                             % (".".join(map(str, info["glibc"])), *GLIBC_MAX))
-    if fmt == "pe" and VERSION_SYMBOL not in info["exports"]:
-        problems.append("does not export %s (exports: %s)"
-                        % (VERSION_SYMBOL, ", ".join(info["exports"]) or "nothing"))
-    elif not info["has_version_symbol"]:
-        problems.append("has no %s symbol" % VERSION_SYMBOL)
+    if fmt == "pe" and not set(VERSION_SYMBOLS) & set(info["exports"]):
+        problems.append("exports no %s (exports: %s)"
+                        % (" or ".join(VERSION_SYMBOLS), ", ".join(info["exports"]) or "nothing"))
+    elif not info["symbols"]:
+        problems.append("has no %s symbol" % " or ".join(VERSION_SYMBOLS))
     if not problems and tag == platforms.host_tag() and not sanitized:
-        info["version"] = load_and_ask_version(path)
+        info["version"] = load_and_ask_version(path, info["symbols"][0])
     if problems:
         raise BuildError("%s (%s): %s" % (os.path.basename(path), tag, "; ".join(problems)))
     return info
 
 
-def load_and_ask_version(path):
+def load_and_ask_version(path, symbol):
     """Load the library with ctypes in a child Python (so that this process
     holds no handle to it) and return what its version function answers."""
     code = ("import ctypes, sys\n"
             "lib = ctypes.CDLL(sys.argv[1])\n"
             "f = lib.%s\nf.restype = ctypes.c_int; f.argtypes = []\n"
-            "print(f())\n" % VERSION_SYMBOL)
+            "print(f())\n" % symbol)
     proc = subprocess.run([python_executable(), "-c", code, path], capture_output=True, text=True,
                           timeout=60)
     if proc.returncode != 0 or not proc.stdout.strip().lstrip("-").isdigit():
         raise BuildError("%s does not load with ctypes or its %s does not answer:\n%s%s"
-                         % (path, VERSION_SYMBOL, proc.stdout, proc.stderr))
+                         % (path, symbol, proc.stdout, proc.stderr))
     return int(proc.stdout.strip())
 
 
@@ -386,7 +290,7 @@ def build_one(tag, compiler, source, out_dir=None, sanitize=False):
     version_cmd = (zig_command() + ["version"]) if compiler == "zig" else [cmd[0], "--version"]
     return final, info, {
         "compiler": compiler,
-        "compiler_version": tool_version(version_cmd, env),
+        "compiler_version": tool_version(version_cmd),
         "command": _portable_command(cmd, built, source, compiler),
         "source": os.path.basename(source),
         "source_sha256": sha256(source),
@@ -500,7 +404,7 @@ def main(argv=None):
 
     if compiler == "zig":
         env = zig_environment()
-        print("zig %s, cache %s" % (tool_version(zig_command() + ["version"], env),
+        print("zig %s, cache %s" % (tool_version(zig_command() + ["version"]),
                                     env["ZIG_GLOBAL_CACHE_DIR"]), flush=True)
     records, failed = {}, []
     for tag in tags:

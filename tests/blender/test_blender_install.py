@@ -85,7 +85,8 @@ NATIVE_STATUS = textwrap.dedent(r"""
         status = {"path": path, "exists": bool(path) and os.path.isfile(path),
                   "source": os.path.isfile(platforms.SOURCE)}
         if status["exists"]:
-            fn = ctypes.CDLL(path).roughness_kernel_version
+            lib = ctypes.CDLL(path)
+            fn = getattr(lib, "rk_version", None) or lib.roughness_kernel_version
             fn.restype = ctypes.c_int
             status["version"] = fn()
         return status
@@ -135,6 +136,8 @@ def test_build_and_install_the_extension(tmp_path):
     script.write_text(NATIVE_STATUS + CHILD)
     env = dict(os.environ, BLENDER_USER_RESOURCES=str(user))
     env.pop("PYTHONPATH", None)
+    # The installed copy must find its own library, not the one CI points at.
+    env.pop("ROUGHNESS_NATIVE_LIB", None)
     # Run from the temporary folder, so that the repo's package cannot be
     # imported by accident instead of the installed one.
     proc = subprocess.run([sys.executable, str(script), str(ext_zip)], cwd=str(tmp_path),
@@ -185,7 +188,7 @@ def test_legacy_zip_installs_in_the_blender_binary_with_its_library(tmp_path):
     script = tmp_path / "legacy_child.py"
     script.write_text(NATIVE_STATUS + LEGACY_CHILD)
     env = dict(os.environ)
-    for var in ("PYTHONPATH", "PYTHONHOME", "VIRTUAL_ENV"):
+    for var in ("PYTHONPATH", "PYTHONHOME", "VIRTUAL_ENV", "ROUGHNESS_NATIVE_LIB"):
         env.pop(var, None)
     # Debian's blender finds its Python (and python3-numpy) through PATH.
     binary = os.path.realpath(blender_binary())
