@@ -23,7 +23,6 @@ one or from the host ``cc`` build that a source checkout makes for itself.
 import argparse
 import datetime
 import functools
-import hashlib
 import importlib.util
 import json
 import os
@@ -35,7 +34,6 @@ import tempfile
 ROOT = os.path.dirname(os.path.dirname(os.path.abspath(__file__)))
 PLATFORMS_PY = os.path.join(ROOT, "blender_addon", "core", "native", "platforms.py")
 SANITIZE_DIR = os.path.join(ROOT, "build", "native-sanitize")
-BUILD_INFO = "build-info.json"
 # A zig release may change the code it generates: the builds stay on one series.
 ZIGLANG = "ziglang>=0.17,<0.18"
 # The kernel's version function: the loader calls rk_version(); the name
@@ -57,6 +55,7 @@ def load_platforms():
 
 
 platforms = load_platforms()
+BUILD_INFO = platforms.BUILD_INFO
 sys.path.insert(0, os.path.dirname(os.path.abspath(__file__)))
 import library_headers  # noqa: E402  (beside this script)
 
@@ -75,12 +74,7 @@ def python_executable():
     return _venv_python() or shutil.which("python3") or shutil.which("python")
 
 
-def sha256(path):
-    h = hashlib.sha256()
-    with open(path, "rb") as fh:
-        for block in iter(lambda: fh.read(1 << 20), b""):
-            h.update(block)
-    return h.hexdigest()
+sha256 = platforms._sha256
 
 
 # -- the compilers -------------------------------------------------------------

@@ -83,7 +83,9 @@ NATIVE_STATUS = textwrap.dedent(r"""
         import ctypes, os
         path = platforms.library_path()
         status = {"path": path, "exists": bool(path) and os.path.isfile(path),
-                  "source": os.path.isfile(platforms.SOURCE)}
+                  "source": os.path.isfile(platforms.SOURCE),
+                  # The shipped record names this very library and source.
+                  "recorded": platforms.recorded_build() is not None}
         if status["exists"]:
             lib = ctypes.CDLL(path)
             fn = getattr(lib, "rk_version", None) or lib.roughness_kernel_version
@@ -107,6 +109,7 @@ def check_installed_native(native, user):
         return
     assert native["source"]
     assert native["exists"] and native["path"].startswith(str(user)), native
+    assert native["recorded"], native
     assert native["version"] > 0
 
 

@@ -104,12 +104,15 @@ def test_the_record_tells_a_zig_build_of_this_source_from_anything_else(zig_libs
     folder = tmp_path / "lib"
     shutil.copytree(out, folder)
     assert build_native.zig_build_problems(PLACEHOLDER, str(folder)) == {}
+    for tag in platforms.TARGETS:
+        assert platforms.recorded_build(tag, str(folder), PLACEHOLDER)["compiler"] == "zig"
 
     other = tmp_path / "other.c"
     other.write_text(open(PLACEHOLDER).read() + "\n/* changed */\n")
     stale = build_native.zig_build_problems(str(other), str(folder))
     assert sorted(stale) == sorted(platforms.TARGETS)
     assert all("another version" in why for why in stale.values())
+    assert platforms.recorded_build("linux-x86_64", str(folder), str(other)) is None
 
     # A host build over the zig one (as a source checkout makes), and a missing one.
     host_lib = folder / platforms.library_name("linux-x86_64")
@@ -118,6 +121,8 @@ def test_the_record_tells_a_zig_build_of_this_source_from_anything_else(zig_libs
     problems = build_native.zig_build_problems(PLACEHOLDER, str(folder))
     assert sorted(problems) == ["linux-x86_64", "windows-x86_64"]
     assert "replaced" in problems["linux-x86_64"] and "missing" in problems["windows-x86_64"]
+    assert platforms.recorded_build("linux-x86_64", str(folder), PLACEHOLDER) is None
+    assert platforms.recorded_build("windows-x86_64", str(folder), PLACEHOLDER) is None
 
 
 # -- the host cc build ------------------------------------------------------------------

@@ -8,6 +8,8 @@ take the names from here.
 
 from __future__ import annotations
 
+import hashlib
+import json
 import os
 import platform
 import sys
@@ -15,6 +17,8 @@ from typing import Optional
 
 SOURCE = os.path.join(os.path.dirname(os.path.abspath(__file__)), "roughness_kernel.c")
 LIB_DIR = os.path.join(os.path.dirname(os.path.abspath(__file__)), "lib")
+# Written by scripts/build_native.py beside the libraries, and shipped with them.
+BUILD_INFO = "build-info.json"
 
 # Our platform tag -> (zig target, library suffix, Blender manifest platform).
 TARGETS = {
@@ -53,3 +57,37 @@ def library_path(tag: Optional[str] = None) -> Optional[str]:
     """The library for ``tag`` (default: this machine) in the package's ``lib`` folder."""
     tag = tag or host_tag()
     return os.path.join(LIB_DIR, library_name(tag)) if tag else None
+
+
+def _sha256(path: str) -> str:
+    h = hashlib.sha256()
+    with open(path, "rb") as fh:
+        for block in iter(lambda: fh.read(1 << 20), b""):
+            h.update(block)
+    return h.hexdigest()
+
+
+def recorded_build(tag: Optional[str] = None, lib_dir: Optional[str] = None,
+                   source: Optional[str] = None) -> Optional[dict]:
+    """The build record of ``tag``'s library (default: this machine's) when
+    ``build-info.json`` says that library is exactly the file the build
+    wrote, from ``source`` as it is now; None otherwise.
+
+    The zips carry the C source beside the libraries, so the source being
+    there does not mean a source checkout, and file times do not tell a
+    stale library either (unpacking a zip sets them): the hashes do."""
+    tag = tag or host_tag()
+    lib_dir = lib_dir or LIB_DIR
+    source = source or SOURCE
+    if tag is None:
+        return None
+    path = os.path.join(lib_dir, library_name(tag))
+    try:
+        with open(os.path.join(lib_dir, BUILD_INFO)) as fh:
+            record = json.load(fh).get(tag)
+        if (isinstance(record, dict) and record.get("library_sha256") == _sha256(path)
+                and record.get("source_sha256") == _sha256(source)):
+            return record
+    except (OSError, ValueError):
+        pass
+    return None
