@@ -126,6 +126,13 @@ def zig_command():
             "zig is needed to cross-compile the kernel and no Python here has the ziglang "
             "package: run `python -m pip install ziglang` (or scripts/setup_env.sh, then "
             "this script again), or set ZIG to a zig binary")
+    # A venv being re-created (by setup_env.sh, say) runs as the base Python:
+    # pip would then install into that one.
+    probe = subprocess.run([venv_python, "-c", "import sys; print(sys.prefix != sys.base_prefix)"],
+                           capture_output=True, text=True, timeout=60)
+    if probe.stdout.strip() != "True":
+        raise BuildError("%s is not a working virtual environment: run scripts/setup_env.sh, "
+                         "then this script again" % os.path.join(ROOT, ".venv"))
     print("installing %s (a build-time dependency) into .venv" % ZIGLANG, flush=True)
     proc = subprocess.run([venv_python, "-m", "pip", "install", "-q",
                            "--disable-pip-version-check", ZIGLANG])
