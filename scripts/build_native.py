@@ -242,7 +242,9 @@ def load_and_ask_version(path, symbol):
 def compile_command(tag, compiler, source, output, sanitize=False):
     if compiler == "zig":
         target = platforms.TARGETS[tag][0]
-        cmd = zig_command() + ["cc", "-target", target] + COMMON_FLAGS
+        # -s: no debug information or local symbols (the Windows DLL shrinks
+        # from 220 KB to 75 KB); the exported functions stay.
+        cmd = zig_command() + ["cc", "-target", target] + COMMON_FLAGS + ["-s"]
         if tag.startswith("linux-"):
             cmd.append("-fPIC")
     else:
