@@ -246,11 +246,13 @@ def test_window_and_degenerate_tests_run_clean_on_the_sanitized_kernel(tmp_path)
     run_build("--sanitize", "--out", str(tmp_path))
     lib = build_native.sanitized_library_path(HOST, str(tmp_path))
     # Whole files, not a -k selection: with ROUGHNESS_NATIVE_LIB set, every
-    # test whose backend is "native" or "auto" calls the sanitized library.
+    # test whose backend is "native" or "auto" calls the sanitized library
+    # (test_native.py holds the two backends' window and degenerate cases).
+    files = [os.path.join(ROOT, "tests", "core", name)
+             for name in ("test_windows.py", "test_degenerate.py", "test_native.py")]
     proc = subprocess.run(
         [sys.executable, "-m", "pytest", "-q", "-p", "no:cacheprovider",
-         os.path.join(ROOT, "tests", "core", "test_windows.py"),
-         os.path.join(ROOT, "tests", "core", "test_degenerate.py")],
+         *[f for f in files if os.path.isfile(f)]],
         cwd=ROOT, env=sanitized_env(lib), capture_output=True, text=True, timeout=1800)
     log = proc.stdout + proc.stderr
     assert not any(r in log for r in SANITIZER_REPORTS), log[-6000:]
