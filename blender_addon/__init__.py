@@ -22,35 +22,20 @@ bl_info = {
 }
 
 
-def _classes():
-    """The classes to register, in order: property groups before what uses
-    them, parent panels before sub-panels."""
-    from . import operators, properties, ui
-
-    return properties.classes + operators.classes + ui.classes
-
-
 def register():
-    import bpy
+    # Property groups first (the operators read them), the interface last.
+    from . import cli, operators, properties, ui
 
-    from . import properties, ui
-
-    for cls in _classes():
-        bpy.utils.register_class(cls)
-    properties.register_properties()
-    ui.register_menus()
-    from . import cli
-
+    properties.register()
+    operators.register()
+    ui.register()
     cli.register_cli_command()  # `blender --command roughness ...` on 4.2+
 
 
 def unregister():
-    import bpy
-
-    from . import cli, properties, ui
+    from . import cli, operators, properties, ui
 
     cli.unregister_cli_command()
-    ui.unregister_menus()
-    properties.unregister_properties()
-    for cls in reversed(_classes()):
-        bpy.utils.unregister_class(cls)
+    ui.unregister()
+    operators.unregister()
+    properties.unregister()

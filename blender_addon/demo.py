@@ -9,8 +9,8 @@ Blender binary.  Without ``--mesh`` it uses a mesh the project generates,
 :func:`.core.shapes.feature_shape`: a closed cylinder with sharp rims, a
 smooth side, flat caps and a noisy patch on the side facing the camera.
 
-What it does, with the add-on's own code (:mod:`.operators.demo`, the one
-the "Masking Demo" button runs):
+What it does, with the add-on's own code (:mod:`.tasks.figure`, what the
+"Masking Demo" button runs):
 
 1. loads the mesh into a Blender object (the file's vertex order is kept; a
    file is taken as Y-up and turned Z-up, as Blender's importers do);
@@ -24,9 +24,11 @@ the "Masking Demo" button runs):
 
    - ``figure7.png``: the three copies (Workbench render);
    - ``roughness.png``: the roughness map (dark blue smooth, red rough);
-   - ``masking.json``: for both variants, the Hausdorff mean distance
-     (relative to the bounding-box side) and MSDM2 of the rough- and the
-     smooth-noised mesh, the cluster sizes, the settings and the timings;
+   - ``masking.json``: the masking experiment's report
+     (:meth:`.core.experiment.MaskingReport.as_dict`, the schema the README
+     documents: for both variants, the Hausdorff mean distance relative to
+     the bounding-box side and MSDM2 of the rough- and the smooth-noised
+     mesh, the cluster sizes), with the mesh, the settings and the timings;
    - ``roughness.npz``: the map (``roughness``, ``rough``, ``vertices``,
      ``faces``, ...);
    - ``figure7.blend`` with ``--blend``.
@@ -41,20 +43,14 @@ import sys
 import time
 
 if not __package__:
-    # Run as a script (``blender --python blender_addon/demo.py``): import the
-    # package this file belongs to by the name of its folder.
-    import importlib
-
+    # Run as a script (``blender --python blender_addon/demo.py``): make the
+    # folder above this one importable, then import the package by its name.
     _HERE = os.path.dirname(os.path.abspath(__file__))
     if sys.path and os.path.abspath(sys.path[0] or ".") == _HERE:
         del sys.path[0]
     if os.path.dirname(_HERE) not in sys.path:
         sys.path.insert(0, os.path.dirname(_HERE))
-    _PACKAGE = importlib.import_module(os.path.basename(_HERE))
-else:
-    import importlib
-
-    _PACKAGE = importlib.import_module(__package__)
+    __package__ = os.path.basename(_HERE)  # noqa: A001 - makes the relative imports below work
 
 import numpy as np
 
@@ -63,11 +59,6 @@ DEMO_SHAPE_N = 48
 #: The paper's numbers on the Lion (Figure 7), for comparison in the JSON.
 PAPER_LION = {"hausdorff_mean": {"rough": 0.71e-3, "smooth": 0.66e-3},
               "msdm": {"rough": 0.36, "smooth": 0.42}}
-
-
-def _mod(name):
-    """A module of this package (``blender_addon`` or an installed ``mesh_roughness``)."""
-    return importlib.import_module(_PACKAGE.__name__ + "." + name)
 
 
 class DemoError(Exception):
@@ -120,7 +111,9 @@ def _register(bpy):
     """Register the add-on's classes unless a copy already is."""
     if hasattr(bpy.types, "MESH_OT_roughness_masking_demo") and hasattr(bpy.types.Scene, "roughness"):
         return
-    _PACKAGE.register()
+    from . import register
+
+    register()
 
 
 def _load(bpy, args, core, bridge):
@@ -140,7 +133,9 @@ def _load(bpy, args, core, bridge):
         origin = path
         rotation = (math.pi / 2, 0.0, 0.0) if args.up == "Y" else (0.0, 0.0, 0.0)
     else:
-        vertices, faces, _ = _mod("core.shapes").feature_shape(args.shape_n, epsilon=args.epsilon / 100.0)
+        from .core.shapes import feature_shape
+
+        vertices, faces, _ = feature_shape(args.shape_n, epsilon=args.epsilon / 100.0)
         name = "feature_shape"
         origin = "generated: core.shapes.feature_shape(n=%d, epsilon=%g)" % (
             args.shape_n, args.epsilon / 100.0)
@@ -155,25 +150,6 @@ def _load(bpy, args, core, bridge):
     obj.select_set(True)
     bpy.context.view_layer.objects.active = obj
     return obj, origin
-
-
-def _ratio(a, b):
-    return a / b if b else float("nan")
-
-
-def _variant_entry(rough, smooth):
-    out = {"rough": rough, "smooth": smooth}
-    if "msdm2" in rough and "msdm2" in smooth:
-        out["msdm2_rough_over_smooth"] = _ratio(rough["msdm2"], smooth["msdm2"])
-        out["hausdorff_rough_over_smooth"] = _ratio(rough["hausdorff_mean"], smooth["hausdorff_mean"])
-    return out
-
-
-def _result_entry(res):
-    entry = {"moved_vertices": res.moved, "object": res.object_name}
-    if res.distortion is not None:
-        entry.update(res.distortion.as_dict())
-    return entry
 
 
 def _write_json(path, data):
@@ -191,9 +167,11 @@ def run(args):
         raise DemoError("the demo needs Blender's Python API: run it with a Python that has the "
                         "bpy module (pip install bpy==5.0.1, or scripts/demo.sh), or with "
                         "blender --background --python blender_addon/demo.py -- ...") from exc
+    from . import bridge, core
+    from .tasks import classes as classify
+    from .tasks import figure as demo_op
+
     t_start = time.perf_counter()
-    core, bridge = _mod("core"), _mod("bridge")
-    classify, demo_op = _mod("operators.classify"), _mod("operators.demo")
 
     out_dir = os.path.abspath(args.output_dir)
     os.makedirs(out_dir, exist_ok=True)
@@ -264,40 +242,29 @@ def run(args):
         bpy.ops.wm.save_as_mainfile(filepath=blend, copy=True, check_existing=False)
         outputs["figure7.blend"] = blend
 
-    variants = {v.lower(): _variant_entry(_result_entry(f.rough), _result_entry(f.smooth))
-                for v, f in figures.items()}
-    fig = figures[variant]
-    n_valid = int(classes.valid.sum())
+    # One experiment, both variants: the schema of core.experiment, plus the run's context.
+    report = figures[variant].report
+    for v, f in figures.items():
+        report.variants.update(f.report.variants)
     timings["total"] = time.perf_counter() - t_start
-    data = {
+    data = report.as_dict()
+    data.update({
         "mesh": origin,
         "vertices": int(len(state.vertices)),
         "faces": int(len(state.faces)),
-        "maxdim": float(fig.rough.maxdim),
         "blender": bpy.app.version_string,
         "settings": {
             "epsilon_percent": args.epsilon,
             "curvature_radius_percent": float(settings.curvature_radius_percent),
             "iterations": int(settings.iterations),
             "amplitude_percent": args.amplitude,
-            "amplitude_model_units": float(fig.rough.amplitude),
             "seed": args.seed,
             "figure_variant": variant.lower(),
         },
-        "clusters": {
-            "rough": classes.n_rough,
-            "smooth": classes.n_smooth,
-            "unreferenced": int(len(state.vertices) - n_valid),
-            "rough_share": classes.n_rough / n_valid if n_valid else float("nan"),
-            "threshold": classes.threshold,
-        },
-        "variants": variants,
-        "units": "hausdorff_mean and hausdorff_max are relative to maxdim (the largest side of "
-                 "the bounding box); *_model_units are not; msdm2 is the symmetric global MSDM2",
         "paper_lion": PAPER_LION,
         "timings_seconds": timings,
         "outputs": outputs,
-    }
+    })
     outputs["masking.json"] = os.path.join(out_dir, "masking.json")
     _write_json(outputs["masking.json"], data)
     return data

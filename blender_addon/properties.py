@@ -1,8 +1,15 @@
 """The add-on's settings: a PropertyGroup on the Scene (``scene.roughness``).
 
 Living on the Scene, the settings are saved in the .blend file and restored
-by undo.  The ``last_*`` fields are written by the operator after a run and
-only displayed by the panel; drawing never computes anything.
+by undo.  ``RoughnessSettings`` holds what the user sets; what the tools last
+did goes to four nested result groups (``compute_result``,
+``classes_result``, ``masking_result``, ``demo_result``), written by the
+tasks after a run and only displayed by the panel: drawing never computes.
+
+Files saved before the split kept the results as flat ``last_*``/``has_*``
+values of ``scene.roughness``.  Blender keeps such values of properties that
+are no longer defined, so :func:`migrate_on_load` moves them into the groups
+once, when the file is opened.
 """
 
 import bpy
@@ -14,6 +21,7 @@ from bpy.props import (
     PointerProperty,
     StringProperty,
 )
+from bpy.app.handlers import persistent
 from bpy.types import PropertyGroup
 
 
@@ -45,6 +53,76 @@ DEMO_VARIANTS = (
     ('EQUAL_COUNT', "Equal Count",
      "Noise on the same number of vertices drawn from each cluster (the fair comparison)"),
 )
+
+
+class ComputeResult(PropertyGroup):
+    """The figures of the last Compute Roughness."""
+
+    done: BoolProperty(name="Has Result", default=False)
+    objects: IntProperty(name="Objects", default=0)
+    vertices: IntProperty(name="Vertices", default=0)
+    seconds: FloatProperty(name="Seconds", default=0.0)
+    min: FloatProperty(name="Minimum", default=0.0, precision=5)
+    max: FloatProperty(name="Maximum", default=0.0, precision=5)
+    color_min: FloatProperty(name="Colour Min", default=0.0, precision=5)
+    color_max: FloatProperty(name="Colour Max", default=0.0, precision=5)
+    rough_share: FloatProperty(
+        name="Rough Share",
+        description="Share of the vertices in the rough cluster (-1: unknown)",
+        default=-1.0,
+    )
+    mean_edge_percent: FloatProperty(
+        name="Mean Edge",
+        description="Largest mean edge length of the objects of the last run, "
+                    "as a percentage of their bounding box",
+        default=0.0,
+    )
+    epsilon_percent: FloatProperty(name="Epsilon Used", default=0.0)
+    object_names: StringProperty(name="Objects Done", default="")
+    backend: StringProperty(name="Backend", description="Which kernel ran the window searches",
+                            default="")
+    threads: IntProperty(name="Threads", default=0)
+
+
+class ClassesResult(PropertyGroup):
+    """The last rough / smooth classification."""
+
+    done: BoolProperty(name="Has Classes", default=False)
+    object: StringProperty(name="Classified", default="")
+    rough_count: IntProperty(name="Rough Vertices", default=0)
+    smooth_count: IntProperty(name="Smooth Vertices", default=0)
+    threshold: FloatProperty(name="Threshold", default=0.0, precision=5)
+
+
+class MaskingResult(PropertyGroup):
+    """The last Masking Noise."""
+
+    done: BoolProperty(name="Has Masking Result", default=False)
+    source: StringProperty(name="Original", default="")
+    object: StringProperty(name="Noisy Object", default="")
+    target: StringProperty(name="Cluster", default="")
+    selection: StringProperty(name="Vertices", default="")
+    moved: IntProperty(name="Moved Vertices", default=0)
+    amplitude_percent: FloatProperty(name="Amplitude Used", default=0.0, precision=3)
+    measured: BoolProperty(name="Measured", default=False)
+    hausdorff_relative: FloatProperty(
+        name="Hausdorff Mean", description="Hausdorff mean distance over the bounding-box side",
+        default=0.0, precision=6)
+    hausdorff_max_relative: FloatProperty(name="Hausdorff Max", default=0.0, precision=6)
+    msdm2: FloatProperty(name="MSDM2", default=0.0, precision=4)
+    seconds: FloatProperty(name="Seconds", default=0.0)
+
+
+class DemoResult(PropertyGroup):
+    """The last Masking Demo (Figure 7)."""
+
+    done: BoolProperty(name="Has Demo", default=False)
+    scene: StringProperty(name="Demo Scene", default="")
+    variant: StringProperty(name="Demo Variant", default="")
+    hausdorff_smooth: FloatProperty(name="Hausdorff (smooth)", default=0.0, precision=6)
+    hausdorff_rough: FloatProperty(name="Hausdorff (rough)", default=0.0, precision=6)
+    msdm2_smooth: FloatProperty(name="MSDM2 (smooth)", default=0.0, precision=4)
+    msdm2_rough: FloatProperty(name="MSDM2 (rough)", default=0.0, precision=4)
 
 
 class RoughnessSettings(PropertyGroup):
@@ -89,15 +167,6 @@ class RoughnessSettings(PropertyGroup):
         max=100,
         soft_max=20,
     )
-    use_workers: BoolProperty(
-        name="Worker Processes",
-        description=(
-            "Share the computation among the CPU cores, in forked copies of "
-            "Blender's process (Linux only). Faster when the cores are free "
-            "(1.6 times on two cores, headless). Off: one process, the safe default"
-        ),
-        default=False,
-    )
     use_modifiers: BoolProperty(
         name="Use Modifiers",
         description=(
@@ -138,29 +207,6 @@ class RoughnessSettings(PropertyGroup):
         precision=4,
     )
 
-    # -- Results of the last run (shown, not edited) --------------------------
-    has_result: BoolProperty(name="Has Result", default=False)
-    last_objects: IntProperty(name="Objects", default=0)
-    last_vertices: IntProperty(name="Vertices", default=0)
-    last_seconds: FloatProperty(name="Seconds", default=0.0)
-    last_min: FloatProperty(name="Minimum", default=0.0, precision=5)
-    last_max: FloatProperty(name="Maximum", default=0.0, precision=5)
-    last_color_min: FloatProperty(name="Colour Min", default=0.0, precision=5)
-    last_color_max: FloatProperty(name="Colour Max", default=0.0, precision=5)
-    last_rough_share: FloatProperty(
-        name="Rough Share",
-        description="Share of the vertices in the rough cluster (-1: unknown)",
-        default=-1.0,
-    )
-    last_mean_edge_percent: FloatProperty(
-        name="Mean Edge",
-        description="Largest mean edge length of the objects of the last run, "
-                    "as a percentage of their bounding box",
-        default=0.0,
-    )
-    last_epsilon_percent: FloatProperty(name="Epsilon Used", default=0.0)
-    last_object_names: StringProperty(name="Objects Done", default="")
-
     # -- Visual masking ---------------------------------------------------------
     masking_target: EnumProperty(name="Cluster", description="Which cluster the noise goes on",
                                  items=MASKING_TARGETS, default='ROUGH')
@@ -191,43 +237,99 @@ class RoughnessSettings(PropertyGroup):
     demo_variant: EnumProperty(name="Variant", description="Which vertices the demo's noise moves",
                                items=DEMO_VARIANTS, default='CLUSTER')
 
-    # -- Results of the last classification / noise / demo (shown, not edited) --
-    has_classes: BoolProperty(name="Has Classes", default=False)
-    last_classes_object: StringProperty(name="Classified", default="")
-    last_rough_count: IntProperty(name="Rough Vertices", default=0)
-    last_smooth_count: IntProperty(name="Smooth Vertices", default=0)
-    last_rough_threshold: FloatProperty(name="Threshold", default=0.0, precision=5)
-
-    has_masking: BoolProperty(name="Has Masking Result", default=False)
-    last_masking_source: StringProperty(name="Original", default="")
-    last_masking_object: StringProperty(name="Noisy Object", default="")
-    last_masking_target: StringProperty(name="Cluster", default="")
-    last_masking_selection: StringProperty(name="Vertices", default="")
-    last_masking_moved: IntProperty(name="Moved Vertices", default=0)
-    last_masking_amplitude_percent: FloatProperty(name="Amplitude Used", default=0.0, precision=3)
-    last_masking_measured: BoolProperty(name="Measured", default=False)
-    last_hausdorff_relative: FloatProperty(
-        name="Hausdorff Mean", description="Hausdorff mean distance over the bounding-box side",
-        default=0.0, precision=6)
-    last_hausdorff_max_relative: FloatProperty(name="Hausdorff Max", default=0.0, precision=6)
-    last_msdm2: FloatProperty(name="MSDM2", default=0.0, precision=4)
-    last_masking_seconds: FloatProperty(name="Seconds", default=0.0)
-
-    has_demo: BoolProperty(name="Has Demo", default=False)
-    last_demo_scene: StringProperty(name="Demo Scene", default="")
-    last_demo_variant: StringProperty(name="Demo Variant", default="")
-    last_demo_hausdorff_smooth: FloatProperty(name="Hausdorff (smooth)", default=0.0, precision=6)
-    last_demo_hausdorff_rough: FloatProperty(name="Hausdorff (rough)", default=0.0, precision=6)
-    last_demo_msdm2_smooth: FloatProperty(name="MSDM2 (smooth)", default=0.0, precision=4)
-    last_demo_msdm2_rough: FloatProperty(name="MSDM2 (rough)", default=0.0, precision=4)
+    # -- What the tools last did (shown by the panel, not edited) ------------
+    compute_result: PointerProperty(type=ComputeResult)
+    classes_result: PointerProperty(type=ClassesResult)
+    masking_result: PointerProperty(type=MaskingResult)
+    demo_result: PointerProperty(type=DemoResult)
 
 
-classes = (RoughnessSettings,)
+classes = (ComputeResult, ClassesResult, MaskingResult, DemoResult, RoughnessSettings)
 
 
-def register_properties():
+def register():
+    for cls in classes:
+        bpy.utils.register_class(cls)
     bpy.types.Scene.roughness = PointerProperty(type=RoughnessSettings)
+    if migrate_on_load not in bpy.app.handlers.load_post:
+        bpy.app.handlers.load_post.append(migrate_on_load)
 
 
-def unregister_properties():
+def unregister():
+    if migrate_on_load in bpy.app.handlers.load_post:
+        bpy.app.handlers.load_post.remove(migrate_on_load)
     del bpy.types.Scene.roughness
+    for cls in reversed(classes):
+        bpy.utils.unregister_class(cls)
+
+
+#: Where the flat result values of files saved before the split go:
+#: old name -> (result group, new name).
+LEGACY_RESULTS = {
+    "has_result": ("compute_result", "done"),
+    "last_objects": ("compute_result", "objects"),
+    "last_vertices": ("compute_result", "vertices"),
+    "last_seconds": ("compute_result", "seconds"),
+    "last_min": ("compute_result", "min"),
+    "last_max": ("compute_result", "max"),
+    "last_color_min": ("compute_result", "color_min"),
+    "last_color_max": ("compute_result", "color_max"),
+    "last_rough_share": ("compute_result", "rough_share"),
+    "last_mean_edge_percent": ("compute_result", "mean_edge_percent"),
+    "last_epsilon_percent": ("compute_result", "epsilon_percent"),
+    "last_object_names": ("compute_result", "object_names"),
+    "has_classes": ("classes_result", "done"),
+    "last_classes_object": ("classes_result", "object"),
+    "last_rough_count": ("classes_result", "rough_count"),
+    "last_smooth_count": ("classes_result", "smooth_count"),
+    "last_rough_threshold": ("classes_result", "threshold"),
+    "has_masking": ("masking_result", "done"),
+    "last_masking_source": ("masking_result", "source"),
+    "last_masking_object": ("masking_result", "object"),
+    "last_masking_target": ("masking_result", "target"),
+    "last_masking_selection": ("masking_result", "selection"),
+    "last_masking_moved": ("masking_result", "moved"),
+    "last_masking_amplitude_percent": ("masking_result", "amplitude_percent"),
+    "last_masking_measured": ("masking_result", "measured"),
+    "last_hausdorff_relative": ("masking_result", "hausdorff_relative"),
+    "last_hausdorff_max_relative": ("masking_result", "hausdorff_max_relative"),
+    "last_msdm2": ("masking_result", "msdm2"),
+    "last_masking_seconds": ("masking_result", "seconds"),
+    "has_demo": ("demo_result", "done"),
+    "last_demo_scene": ("demo_result", "scene"),
+    "last_demo_variant": ("demo_result", "variant"),
+    "last_demo_hausdorff_smooth": ("demo_result", "hausdorff_smooth"),
+    "last_demo_hausdorff_rough": ("demo_result", "hausdorff_rough"),
+    "last_demo_msdm2_smooth": ("demo_result", "msdm2_smooth"),
+    "last_demo_msdm2_rough": ("demo_result", "msdm2_rough"),
+}
+#: Settings that are gone (the worker processes gave way to the native kernel's threads).
+LEGACY_DROPPED = ("use_workers",)
+
+
+def migrate_settings(settings):
+    """Move the flat result values of an older file into the result groups,
+    once (the old values are deleted); returns how many moved."""
+    moved = 0
+    keys = set(settings.keys())
+    for old, (group, new) in LEGACY_RESULTS.items():
+        if old not in keys:
+            continue
+        value = settings[old]
+        try:
+            setattr(getattr(settings, group), new, value)
+            moved += 1
+        except (TypeError, ValueError):
+            pass  # a value of the wrong type is dropped, not half-migrated
+        del settings[old]
+    for old in LEGACY_DROPPED:
+        if old in keys:
+            del settings[old]
+    return moved
+
+
+@persistent
+def migrate_on_load(*_args):
+    for scene in bpy.data.scenes:
+        if scene.library is None:
+            migrate_settings(scene.roughness)

@@ -1,6 +1,15 @@
-"""The add-on's operators, one module per user action."""
+"""The add-on's operators, one module per user action; each registers its own classes."""
 
 from . import classify, compute, demo, masking
 
-#: Every operator class, in registration order.
-classes = compute.classes + classify.classes + masking.classes + demo.classes
+_MODULES = (compute, classify, masking, demo)
+
+
+def register():
+    for module in _MODULES:
+        module.register()
+
+
+def unregister():
+    for module in reversed(_MODULES):
+        module.unregister()

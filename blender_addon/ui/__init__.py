@@ -1,14 +1,14 @@
-"""The add-on's interface: the sidebar panels and the menu entries."""
+"""The add-on's interface: the sidebar panels and the menu entries; each module
+registers its own."""
 
 from . import menus, panels
 
-#: Every UI class, in registration order (parents before sub-panels).
-classes = panels.classes
+
+def register():
+    panels.register()
+    menus.register()
 
 
-def register_menus():
-    menus.register_menus()
-
-
-def unregister_menus():
-    menus.unregister_menus()
+def unregister():
+    menus.unregister()
+    panels.unregister()

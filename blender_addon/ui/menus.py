@@ -21,14 +21,14 @@ def draw_compute_entry(self, context):
         layout.operator(MESH_OT_roughness_masking_demo.bl_idname, icon='SCENE_DATA')
 
 
-def register_menus():
+def register():
     for name in _MENUS:
         menu = getattr(bpy.types, name, None)
         if menu is not None:
             menu.append(draw_compute_entry)
 
 
-def unregister_menus():
+def unregister():
     for name in _MENUS:
         menu = getattr(bpy.types, name, None)
         if menu is not None:

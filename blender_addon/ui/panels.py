@@ -4,15 +4,15 @@ Drawing only reads settings and the figures the operator stored: it never
 computes anything, so it stays cheap on any mesh.
 """
 
-import sys
-
 import bpy
 from bpy.types import Panel
 
 from ..operators.classify import MESH_OT_roughness_classify
 from ..operators.compute import MESH_OT_roughness_compute
-from ..operators.demo import MESH_OT_roughness_masking_demo, format_hausdorff
+from ..operators.demo import MESH_OT_roughness_masking_demo
 from ..operators.masking import MESH_OT_roughness_masking_noise
+from ..tasks.compute import coarse_advice
+from ..tasks.figure import format_hausdorff
 
 
 class RoughnessPanelMixin:
@@ -61,28 +61,43 @@ class VIEW3D_PT_roughness(RoughnessPanelMixin, Panel):
         layout.separator()
         layout.operator(MESH_OT_roughness_compute.bl_idname, icon='MOD_NOISE')
 
-        if not settings.has_result:
+        result = settings.compute_result
+        if not result.done:
             return
         box = layout.box()
         col = box.column(align=True)
         # Short lines: the sidebar is narrow by default and cuts long labels.
         col.label(text="%d object%s, %s vertices" % (
-            settings.last_objects, "" if settings.last_objects == 1 else "s",
-            format(settings.last_vertices, ",")))
-        col.label(text="Time: %.2f s" % settings.last_seconds)
-        col.label(text="Range: %.4g - %.4g" % (settings.last_min, settings.last_max))
-        if settings.last_rough_share >= 0.0:
-            col.label(text="Rough cluster: %.1f%%" % (100.0 * settings.last_rough_share))
+            result.objects, "" if result.objects == 1 else "s", format(result.vertices, ",")))
+        col.label(text="Time: %.2f s" % result.seconds)
+        if result.backend:
+            col.label(text="Backend: %s, %d thread%s" % (
+                result.backend, result.threads, "" if result.threads == 1 else "s"))
+            if result.backend == "numpy":
+                col.label(text="(no native kernel here: slower)")
+        col.label(text="Range: %.4g - %.4g" % (result.min, result.max))
+        if result.rough_share >= 0.0:
+            col.label(text="Rough cluster: %.1f%%" % (100.0 * result.rough_share))
         else:
             col.label(text="Rough cluster: not available")
-        col.label(text="Mean edge: %.2f%%" % settings.last_mean_edge_percent)
-        if settings.last_mean_edge_percent > settings.last_epsilon_percent > 0.0:
-            row = col.row()
-            row.alert = True
-            row.label(text="Edges longer than ε", icon='ERROR')
-            row = col.row()
-            row.alert = True
-            row.label(text="Subdivide, or raise ε")
+        col.label(text="Mean edge: %.2f%%" % result.mean_edge_percent)
+        draw_coarse_warning(col, result.mean_edge_percent, result.epsilon_percent)
+
+
+def draw_coarse_warning(col, mean_edge_percent, epsilon_percent):
+    """What a mean edge longer than epsilon means for the map, and the two ways out."""
+    if not mean_edge_percent > epsilon_percent > 0.0:
+        return
+    levels, eps = coarse_advice(mean_edge_percent / 100.0, epsilon_percent / 100.0)
+    for text, icon in (("Edges longer than epsilon:", 'ERROR'),
+                       ("the map shows the mesh's", 'BLANK1'),
+                       ("edges more than its relief.", 'BLANK1'),
+                       ("Subdivide %s," % ("once" if levels == 1 else "%d times" % levels),
+                        'BLANK1'),
+                       ("or set Epsilon \u2265 %.1f%%" % eps, 'BLANK1')):
+        row = col.row()
+        row.alert = True
+        row.label(text=text, icon=icon)
 
 
 class VIEW3D_PT_roughness_advanced(RoughnessPanelMixin, Panel):
@@ -99,8 +114,6 @@ class VIEW3D_PT_roughness_advanced(RoughnessPanelMixin, Panel):
         col = layout.column()
         col.prop(settings, "curvature_radius_percent", text="Curvature Radius")
         col.prop(settings, "iterations", text="Iterations")
-        if sys.platform.startswith("linux"):
-            col.prop(settings, "use_workers", text="Worker Processes")
 
         layout.separator()
         col = layout.column()
@@ -109,11 +122,11 @@ class VIEW3D_PT_roughness_advanced(RoughnessPanelMixin, Panel):
         sub.enabled = settings.color_range_mode == 'FIXED'
         sub.prop(settings, "color_min", text="Min")
         sub.prop(settings, "color_max", text="Max")
-        if settings.has_result:
+        result = settings.compute_result
+        if result.done:
             row = col.row()
             row.alignment = 'RIGHT'
-            row.label(text="Last colours: %.4g - %.4g"
-                      % (settings.last_color_min, settings.last_color_max))
+            row.label(text="Last colours: %.4g - %.4g" % (result.color_min, result.color_max))
 
 
 _TARGET_TEXT = {"ROUGH": "rough cluster", "SMOOTH": "smooth cluster", "ALL": "all vertices"}
@@ -132,13 +145,14 @@ class VIEW3D_PT_roughness_masking(RoughnessPanelMixin, Panel):
         settings = context.scene.roughness
 
         layout.operator(MESH_OT_roughness_classify.bl_idname, icon='GROUP_VERTEX')
-        if settings.has_classes:
-            n = max(settings.last_rough_count + settings.last_smooth_count, 1)
+        classes = settings.classes_result
+        if classes.done:
+            n = max(classes.rough_count + classes.smooth_count, 1)
             col = layout.box().column(align=True)
-            col.label(text=settings.last_classes_object)
+            col.label(text=classes.object)
             col.label(text="Rough: %s (%.1f%%)" % (
-                format(settings.last_rough_count, ","), 100.0 * settings.last_rough_count / n))
-            col.label(text="Smooth: %s" % format(settings.last_smooth_count, ","))
+                format(classes.rough_count, ","), 100.0 * classes.rough_count / n))
+            col.label(text="Smooth: %s" % format(classes.smooth_count, ","))
 
         layout.separator()
         col = layout.column()
@@ -150,18 +164,18 @@ class VIEW3D_PT_roughness_masking(RoughnessPanelMixin, Panel):
         col.prop(settings, "masking_measure", text="Measure Distortion")
         layout.operator(MESH_OT_roughness_masking_noise.bl_idname, icon='RNDCURVE')
 
-        if settings.has_masking:
+        noise = settings.masking_result
+        if noise.done:
             box = layout.box()
             col = box.column(align=True)
             col.label(text="%s: noise on the %s" % (
-                settings.last_masking_object,
-                _TARGET_TEXT.get(settings.last_masking_target, settings.last_masking_target)))
-            col.label(text="%s vertices moved" % format(settings.last_masking_moved, ","))
+                noise.object, _TARGET_TEXT.get(noise.target, noise.target)))
+            col.label(text="%s vertices moved" % format(noise.moved, ","))
             col.label(text="Noise %s%.3g%%, %.2f s" % (
-                "\u00b1", settings.last_masking_amplitude_percent, settings.last_masking_seconds))
-            if settings.last_masking_measured:
-                col.label(text="Hausdorff mean / box: %s" % format_hausdorff(settings.last_hausdorff_relative))
-                col.label(text="MSDM2: %.3f" % settings.last_msdm2)
+                "\u00b1", noise.amplitude_percent, noise.seconds))
+            if noise.measured:
+                col.label(text="Hausdorff mean / box: %s" % format_hausdorff(noise.hausdorff_relative))
+                col.label(text="MSDM2: %.3f" % noise.msdm2)
             else:
                 col.label(text="Distortion not measured")
 
@@ -169,16 +183,18 @@ class VIEW3D_PT_roughness_masking(RoughnessPanelMixin, Panel):
         col = layout.column()
         col.prop(settings, "demo_variant", text="Demo")
         layout.operator(MESH_OT_roughness_masking_demo.bl_idname, icon='SCENE_DATA')
-        if settings.has_demo:
+        demo = settings.demo_result
+        if demo.done:
             box = layout.box()
             col = box.column(align=True)
-            col.label(text="Scene: %s" % settings.last_demo_scene)
+            col.label(text="Scene: %s" % demo.scene)
             col.label(text="Noise on smooth:")
             col.label(text="  Hausdorff %s, MSDM2 %.3f" % (
-                format_hausdorff(settings.last_demo_hausdorff_smooth), settings.last_demo_msdm2_smooth))
+                format_hausdorff(demo.hausdorff_smooth), demo.msdm2_smooth))
             col.label(text="Noise on rough:")
             col.label(text="  Hausdorff %s, MSDM2 %.3f" % (
-                format_hausdorff(settings.last_demo_hausdorff_rough), settings.last_demo_msdm2_rough))
+                format_hausdorff(demo.hausdorff_rough), demo.msdm2_rough))
 
 
 classes = (VIEW3D_PT_roughness, VIEW3D_PT_roughness_advanced, VIEW3D_PT_roughness_masking)
+register, unregister = bpy.utils.register_classes_factory(classes)
