@@ -143,7 +143,7 @@ def suzanne_attributes_equal_core(addon):
     assert (c.domain, c.data_type, len(c.data)) == ('POINT', 'FLOAT_COLOR', len(v))
     assert me.color_attributes.active_color.name == "roughness_color"
     np.testing.assert_array_equal(point_float(me), core_values(addon, v, f))
-    assert bpy.context.scene.roughness.last_vertices == len(v)
+    assert bpy.context.scene.roughness.compute_result.vertices == len(v)
 
 
 @check
@@ -333,8 +333,8 @@ def noise_on_one_cluster_and_metrics(addon):
     assert np.abs(after - before).max() <= a * (1 + 1e-5)
     assert (arrays(obj.data)[0] == before).all()       # the original is left alone
     s = bpy.context.scene.roughness
-    assert s.has_masking and s.last_masking_moved == (valid & ~rough).sum()
-    assert 0.0 < s.last_hausdorff_relative < 0.0015 and 0.0 < s.last_msdm2 < 1.0
+    assert s.masking_result.done and s.masking_result.moved == (valid & ~rough).sum()
+    assert 0.0 < s.masking_result.hausdorff_relative < 0.0015 and 0.0 < s.masking_result.msdm2 < 1.0
 
     select_only(obj)
     assert bpy.ops.mesh.roughness_masking_noise(target='ROUGH', selection='EQUAL_COUNT') == {'FINISHED'}

@@ -32,7 +32,7 @@ ROOT = os.path.dirname(os.path.dirname(HERE))
 sys.path.insert(0, ROOT)
 
 import blender_addon  # noqa: E402
-from blender_addon.operators import compute  # noqa: E402
+from blender_addon.tasks import compute  # noqa: E402
 
 argv = sys.argv[sys.argv.index("--") + 1:] if "--" in sys.argv else []
 RESULT = argv[argv.index("--result") + 1] if "--result" in argv else None
@@ -132,7 +132,7 @@ def step():
         win, area, region = view3d()
         shading = area.spaces.active.shading
         run["shading"] = [shading.type, shading.color_type]
-        run["has_result"] = bpy.context.scene.roughness.has_result
+        run["has_result"] = bpy.context.scene.roughness.compute_result.done
         s["first_values"] = values
         # Second run, cancelled with Esc once it is under way.
         bpy.context.scene.roughness.epsilon_percent = 2.0
@@ -155,7 +155,7 @@ def step():
         run["samples"] = s["samples"]
         values = roughness_values(bpy.data.objects["Sphere"])
         run["unchanged"] = bool(np.array_equal(values, s["first_values"]))
-        run["last_epsilon_percent"] = bpy.context.scene.roughness.last_epsilon_percent
+        run["last_epsilon_percent"] = bpy.context.scene.roughness.compute_result.epsilon_percent
         # Third run: the first one again, with the opt-in worker processes
         # forked from the operator's thread in this windowed Blender.
         settings = bpy.context.scene.roughness

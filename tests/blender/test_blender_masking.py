@@ -22,7 +22,13 @@ from blender_addon.core.colormap import srgb_to_linear  # noqa: E402
 from blender_addon.core.distance import msdm2, surface_distance  # noqa: E402
 from blender_addon.core.masking import classify_rough, equal_count_masks, masking_noise  # noqa: E402
 from blender_addon.core.shapes import feature_shape  # noqa: E402
-from blender_addon.operators import classify, compute, demo, masking  # noqa: E402
+from blender_addon.tasks import classes as classify  # noqa: E402
+from blender_addon.tasks import compute  # noqa: E402
+from blender_addon.tasks import figure as demo  # noqa: E402
+from blender_addon.tasks import noise as masking  # noqa: E402
+from blender_addon.operators.base import fill_from_settings  # noqa: E402
+from blender_addon.operators.demo import MESH_OT_roughness_masking_demo  # noqa: E402
+from blender_addon.operators.masking import MESH_OT_roughness_masking_noise  # noqa: E402
 from blender_helpers import FakeLayout, select_only  # noqa: E402
 
 ROOT = os.path.dirname(os.path.dirname(os.path.dirname(os.path.abspath(__file__))))
@@ -131,8 +137,8 @@ def test_classify_writes_groups_and_colours_of_the_core_2_means(clean):
     assert blue[2] > blue[0] + 0.3 and blue[2] > blue[1] + 0.3      # blue
 
     s = bpy.context.scene.roughness
-    assert s.has_classes and s.last_rough_count == rough.sum()
-    assert s.last_smooth_count == (valid & ~rough).sum()
+    assert s.classes_result.done and s.classes_result.rough_count == rough.sum()
+    assert s.classes_result.smooth_count == (valid & ~rough).sum()
     assert me[classify.FINGERPRINT_PROPERTY].startswith("v1 eps=0.01 ")
 
 
@@ -162,12 +168,34 @@ def test_roughness_is_reused_when_fresh_and_recomputed_when_stale(clean, monkeyp
     assert bpy.ops.mesh.roughness_classify() == {'FINISHED'}
     assert len(calls) == 3
 
-    # A map without a fingerprint (Compute Roughness stores none) is redone once.
+    # Compute Roughness stores the fingerprint of its map: Classify reuses it.
     assert bpy.ops.mesh.roughness_compute() == {'FINISHED'}
+    assert len(calls) == 4
+    assert bpy.ops.mesh.roughness_classify() == {'FINISHED'}
+    assert len(calls) == 4
+
+    # A map without a fingerprint (another tool's) is redone once.
     del me[classify.FINGERPRINT_PROPERTY]
     assert bpy.ops.mesh.roughness_classify() == {'FINISHED'}
     assert bpy.ops.mesh.roughness_classify() == {'FINISHED'}
-    assert len(calls) == 5  # compute_roughness's own run is not through the patch
+    assert len(calls) == 5
+
+
+def test_compute_then_classify_then_noise_computes_the_map_once(clean, monkeypatch):
+    """The core runs once: Classify and Masking Noise find Compute's map fresh."""
+    obj, _ = add_shape()
+    runs = []
+    real = compute.compute_roughness
+
+    def counting(*args, **kwargs):
+        runs.append(1)
+        return real(*args, **kwargs)
+
+    monkeypatch.setattr(compute, "compute_roughness", counting)
+    assert bpy.ops.mesh.roughness_compute() == {'FINISHED'}
+    assert bpy.ops.mesh.roughness_classify() == {'FINISHED'}
+    assert noise_op(target='ROUGH', measure=False) == {'FINISHED'}
+    assert len(runs) == 1
 
 
 def test_classify_in_edit_mode_keeps_edit_mode(clean):
@@ -227,20 +255,20 @@ def test_noise_reports_hausdorff_mean_and_msdm2_of_the_core(clean):
     sd = surface_distance(v, f, noisy, f)
     value = msdm2(v, f, noisy, f)
     s = bpy.context.scene.roughness
-    assert s.has_masking and s.last_masking_measured
-    assert s.last_masking_object == copy.name and s.last_masking_source == "Shape"
-    assert s.last_masking_moved == (valid & ~rough).sum()
-    assert s.last_hausdorff_relative == pytest.approx(sd.mean_relative, rel=1e-3)
-    assert s.last_msdm2 == pytest.approx(value, rel=1e-3)
-    assert 0.0 < s.last_msdm2 < 1.0
-    assert 0.0 < s.last_hausdorff_relative < 0.0015
+    assert s.masking_result.done and s.masking_result.measured
+    assert s.masking_result.object == copy.name and s.masking_result.source == "Shape"
+    assert s.masking_result.moved == (valid & ~rough).sum()
+    assert s.masking_result.hausdorff_relative == pytest.approx(sd.mean_relative, rel=1e-3)
+    assert s.masking_result.msdm2 == pytest.approx(value, rel=1e-3)
+    assert 0.0 < s.masking_result.msdm2 < 1.0
+    assert 0.0 < s.masking_result.hausdorff_relative < 0.0015
     assert copy["masking_msdm2"] == pytest.approx(value, rel=1e-3)
     assert copy["masking_hausdorff_mean"] == pytest.approx(sd.mean_relative, rel=1e-3)
 
 
 def test_noise_message_in_the_status_bar(clean):
     obj, _ = add_shape()
-    res = masking.apply_masking_noise(bpy.context, obj, target='ROUGH')
+    res = masking.apply_masking_noise(bpy.context, obj, masking.NoiseOptions(target='ROUGH'))
     msg = res.message()
     assert "rough cluster" in msg and "Hausdorff mean" in msg and "MSDM2" in msg
     assert "Shape_noise_rough" in msg
@@ -273,12 +301,12 @@ def test_in_place_and_one_undo_restores(clean):
     rough, valid = expected_classes(obj)  # the attribute still holds the original's map
     np.testing.assert_array_equal(moved, valid & ~rough)
     assert "Shape_noise_smooth" not in bpy.data.objects
-    assert bpy.context.scene.roughness.last_masking_object == "Shape"
+    assert bpy.context.scene.roughness.masking_result.object == "Shape"
 
     assert bpy.ops.ed.undo() == {'FINISHED'}
     obj = bpy.data.objects["Shape"]
     np.testing.assert_array_equal(positions(obj), before)
-    assert not bpy.context.scene.roughness.has_masking
+    assert not bpy.context.scene.roughness.masking_result.done
 
 
 def test_equal_count_draws_as_many_vertices_from_each_cluster(clean):
@@ -314,13 +342,13 @@ def test_invoke_takes_the_scene_settings_the_caller_did_not_set(clean):
     s.masking_target, s.masking_amplitude_percent, s.masking_seed = 'SMOOTH', 0.3, 7
     s.masking_selection, s.masking_output, s.masking_measure = 'EQUAL_COUNT', 'IN_PLACE', False
     props = Props({"seed": 1})
-    op = masking.MESH_OT_roughness_masking_noise
-    masking.fill_from_settings(props, s, op.SETTINGS)
+    op = MESH_OT_roughness_masking_noise
+    fill_from_settings(props, s, op.SETTINGS)
     assert (props.target, props.amplitude_percent, props.seed) == ('SMOOTH', pytest.approx(0.3), 1)
     assert (props.selection, props.output, props.measure) == ('EQUAL_COUNT', 'IN_PLACE', False)
     s.demo_variant = 'EQUAL_COUNT'
     props = Props({})
-    masking.fill_from_settings(props, s, demo.MESH_OT_roughness_masking_demo.SETTINGS)
+    fill_from_settings(props, s, MESH_OT_roughness_masking_demo.SETTINGS)
     assert (props.variant, props.seed) == ('EQUAL_COUNT', 7)
 
 
@@ -356,7 +384,7 @@ def test_modifiers_noise_goes_on_the_base_mesh(clean):
     obj, _ = add_shape()
     obj.modifiers.new("Subdivision", 'SUBSURF')
     before = positions(obj)
-    res = masking.apply_masking_noise(bpy.context, obj, target='SMOOTH')
+    res = masking.apply_masking_noise(bpy.context, obj, masking.NoiseOptions(target='SMOOTH'))
     assert any("modifiers" in note for note in res.notes)
     copy = bpy.data.objects[res.object_name]
     assert [m.type for m in copy.modifiers] == ['SUBSURF']  # kept, on top of the noise
@@ -387,22 +415,22 @@ def test_masking_effect_on_the_generated_shape(clean):
     for selection in ('CLUSTER', 'EQUAL_COUNT'):
         for target in ('ROUGH', 'SMOOTH'):
             select_only(obj)
-            res = masking.apply_masking_noise(bpy.context, obj, target=target,
-                                              selection=selection, seed=0)
+            res = masking.apply_masking_noise(
+                bpy.context, obj, masking.NoiseOptions(target=target, selection=selection, seed=0))
             figures[selection, target] = res
     for selection in ('CLUSTER', 'EQUAL_COUNT'):
-        r = figures[selection, 'ROUGH'].distortion
-        s = figures[selection, 'SMOOTH'].distortion
+        r = figures[selection, 'ROUGH'].noisy
+        s = figures[selection, 'SMOOTH'].noisy
         assert r.msdm2 < 0.6 * s.msdm2, (selection, r, s)
     r = figures['EQUAL_COUNT', 'ROUGH']
     s = figures['EQUAL_COUNT', 'SMOOTH']
     assert r.moved == s.moved
-    ratio = r.distortion.hausdorff_relative / s.distortion.hausdorff_relative
+    ratio = r.noisy.hausdorff_mean / s.noisy.hausdorff_mean
     assert 0.5 < ratio < 2.0, ratio
     # Whole clusters: the Hausdorff means follow the cluster sizes.
     rc, sc = figures['CLUSTER', 'ROUGH'], figures['CLUSTER', 'SMOOTH']
     assert rc.moved < sc.moved
-    assert rc.distortion.hausdorff_relative < sc.distortion.hausdorff_relative
+    assert rc.noisy.hausdorff_mean < sc.noisy.hausdorff_mean
 
 
 # -- the demo --------------------------------------------------------------------------------
@@ -414,7 +442,7 @@ def test_demo_builds_figure_7_in_its_own_scene(clean):
     engine = user_scene.render.engine
     assert bpy.ops.mesh.roughness_masking_demo() == {'FINISHED'}
     s = user_scene.roughness
-    assert s.has_demo and s.last_demo_scene == "Figure 7 - Shape"
+    assert s.demo_result.done and s.demo_result.scene == "Figure 7 - Shape"
     fig = bpy.data.scenes["Figure 7 - Shape"]
     assert user_scene.render.engine == engine            # the user's scene is left alone
     assert fig.render.engine == 'BLENDER_WORKBENCH'
@@ -436,11 +464,11 @@ def test_demo_builds_figure_7_in_its_own_scene(clean):
     assert any("smooth cluster" in b for b in bodies) and any("rough cluster" in b for b in bodies)
     captions = [b for b in bodies if "MSDM2" in b]
     assert len(captions) == 2
-    assert any(demo.format_hausdorff(s.last_demo_hausdorff_smooth) in b for b in captions)
-    assert any("MSDM2 %.3f" % s.last_demo_msdm2_rough in b for b in captions)
+    assert any(demo.format_hausdorff(s.demo_result.hausdorff_smooth) in b for b in captions)
+    assert any("MSDM2 %.3f" % s.demo_result.msdm2_rough in b for b in captions)
     assert fig.camera is not None and fig.camera.data.type == 'ORTHO'
     assert any(o.type == 'LIGHT' for o in fig.objects)
-    assert s.last_demo_msdm2_rough < s.last_demo_msdm2_smooth
+    assert s.demo_result.msdm2_rough < s.demo_result.msdm2_smooth
 
     # The copies are in the camera's frame (their centres project inside it).
     from bpy_extras.object_utils import world_to_camera_view
@@ -575,11 +603,11 @@ def test_panel_draws_the_buttons_and_the_last_figures(clean):
     assert noise_op(target='SMOOTH') == {'FINISHED'}
     s = bpy.context.scene.roughness
     labels = [t for kind, t in draw_masking_panel() if kind == "label"]
-    assert "MSDM2: %.3f" % s.last_msdm2 in labels
-    assert "Hausdorff mean / box: %s" % demo.format_hausdorff(s.last_hausdorff_relative) in labels
+    assert "MSDM2: %.3f" % s.masking_result.msdm2 in labels
+    assert "Hausdorff mean / box: %s" % demo.format_hausdorff(s.masking_result.hausdorff_relative) in labels
     select_only(obj)
     assert bpy.ops.mesh.roughness_classify() == {'FINISHED'}
     labels = [t for kind, t in draw_masking_panel() if kind == "label"]
     assert "Shape" in labels
-    assert any(t.startswith("Rough: %s (" % format(s.last_rough_count, ",")) for t in labels)
-    assert "Smooth: %s" % format(s.last_smooth_count, ",") in labels
+    assert any(t.startswith("Rough: %s (" % format(s.classes_result.rough_count, ",")) for t in labels)
+    assert "Smooth: %s" % format(s.classes_result.smooth_count, ",") in labels

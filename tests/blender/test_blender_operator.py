@@ -2,8 +2,6 @@
 operator, its attributes, undo, cancel, skipped objects, Edit mode and
 modifiers.  Every test starts from an empty factory scene (``clean``)."""
 
-import os
-import sys
 
 import numpy as np
 import pytest
@@ -14,7 +12,7 @@ import bmesh  # noqa: E402  (only exists next to bpy)
 from blender_addon import bridge  # noqa: E402
 from blender_addon.core import compute_roughness  # noqa: E402
 from blender_addon.core.colormap import auto_range, roughness_colors  # noqa: E402
-from blender_addon.operators import compute  # noqa: E402
+from blender_addon.tasks import compute  # noqa: E402
 from blender_helpers import FakeLayout, add_suzanne, select_only  # noqa: E402
 
 USER_ATTRIBUTES = ("roughness", "roughness_color")
@@ -138,13 +136,15 @@ def test_suzanne_attributes_equal_core(clean):
     values = assert_map_matches_core(obj, vertices, faces)
 
     s = bpy.context.scene.roughness
-    assert s.has_result and s.last_objects == 1 and s.last_vertices == len(vertices)
-    assert s.last_min == pytest.approx(values.min(), rel=1e-6)
-    assert s.last_max == pytest.approx(values.max(), rel=1e-6)
-    assert s.last_seconds > 0.0
-    assert s.last_mean_edge_percent > s.last_epsilon_percent  # Suzanne is coarse
-    if compute.classify_rough is not None:
-        assert 0.0 < s.last_rough_share < 1.0
+    assert s.compute_result.done and s.compute_result.objects == 1 and s.compute_result.vertices == len(vertices)
+    assert s.compute_result.min == pytest.approx(values.min(), rel=1e-6)
+    assert s.compute_result.max == pytest.approx(values.max(), rel=1e-6)
+    assert s.compute_result.seconds > 0.0
+    assert s.compute_result.mean_edge_percent > s.compute_result.epsilon_percent  # Suzanne is coarse
+    assert 0.0 < s.compute_result.rough_share < 1.0
+    assert s.compute_result.backend in {"numpy", "native"} and s.compute_result.threads >= 1
+    assert obj.data[compute.FINGERPRINT_PROPERTY] == compute.fingerprint(
+        vertices, faces, compute.Params.from_settings(s))
 
 
 def test_subdivided_mesh_attributes_equal_core(clean):
@@ -194,7 +194,7 @@ def test_fixed_colour_range(clean):
     rough = values > 1.0e-6
     assert rough.any() and (~rough).any()
     np.testing.assert_allclose(colors[rough][:, :3], np.broadcast_to([1.0, 0.0, 0.0], (rough.sum(), 3)), atol=1e-6)
-    assert s.last_color_min == 0.0 and s.last_color_max == pytest.approx(1.0e-6)
+    assert s.compute_result.color_min == 0.0 and s.compute_result.color_max == pytest.approx(1.0e-6)
 
 
 def test_several_objects_share_one_colour_range(clean):
@@ -204,12 +204,12 @@ def test_several_objects_share_one_colour_range(clean):
     select_only(a, b)
     assert run_operator() == {'FINISHED'}
     s = bpy.context.scene.roughness
-    assert s.last_objects == 2
-    assert s.last_vertices == len(a.data.vertices) + len(b.data.vertices)
+    assert s.compute_result.objects == 2
+    assert s.compute_result.vertices == len(a.data.vertices) + len(b.data.vertices)
     both = np.concatenate([point_float(a.data, "roughness"), point_float(b.data, "roughness")])
     lo, hi = auto_range(both.astype(np.float64))
-    assert s.last_color_min == pytest.approx(lo, rel=1e-5, abs=1e-9)
-    assert s.last_color_max == pytest.approx(hi, rel=1e-5)
+    assert s.compute_result.color_min == pytest.approx(lo, rel=1e-5, abs=1e-9)
+    assert s.compute_result.color_max == pytest.approx(hi, rel=1e-5)
 
 
 def test_linked_duplicates_are_computed_once(clean):
@@ -234,13 +234,13 @@ def test_one_undo_removes_what_the_operator_wrote(clean):
     bpy.ops.ed.undo_push(message="moved")
     assert run_operator(undo=True) == {'FINISHED'}
     assert user_attributes(obj.data) == ["roughness", "roughness_color"]
-    assert bpy.context.scene.roughness.has_result
+    assert bpy.context.scene.roughness.compute_result.done
 
     assert bpy.ops.ed.undo() == {'FINISHED'}
     obj = bpy.data.objects["Suzanne"]  # undo reloads the data
     assert user_attributes(obj.data) == []
     assert obj.location.x == 1.0  # only the operator's step was undone
-    assert not bpy.context.scene.roughness.has_result
+    assert not bpy.context.scene.roughness.compute_result.done
 
     assert bpy.ops.ed.redo() == {'FINISHED'}
     obj = bpy.data.objects["Suzanne"]
@@ -283,7 +283,7 @@ def test_cancel_leaves_a_fresh_mesh_untouched(clean):
     v, f = arrays(obj.data)
     np.testing.assert_array_equal(v, before_v)
     np.testing.assert_array_equal(f, before_f)
-    assert not bpy.context.scene.roughness.has_result
+    assert not bpy.context.scene.roughness.compute_result.done
 
 
 def test_cancel_keeps_the_previous_map(clean):
@@ -292,13 +292,13 @@ def test_cancel_keeps_the_previous_map(clean):
     first = point_float(obj.data, "roughness")
     first_colors = point_color(obj.data, "roughness_color")
     s = bpy.context.scene.roughness
-    first_max = s.last_max
+    first_max = s.compute_result.max
     s.epsilon_percent = 3.0
     summary = compute.compute_objects(bpy.context, progress=lambda f, stage: False)
     assert summary.cancelled
     np.testing.assert_array_equal(point_float(obj.data, "roughness"), first)
     np.testing.assert_array_equal(point_color(obj.data, "roughness_color"), first_colors)
-    assert s.last_max == first_max
+    assert s.compute_result.max == first_max
 
 
 def test_cancel_of_several_objects_writes_none(clean):
@@ -366,7 +366,7 @@ def test_non_mesh_objects_are_skipped_and_meshes_done(clean):
 def test_only_non_mesh_objects_cancels(clean):
     bpy.ops.object.camera_add()
     run_operator_error("No mesh object")
-    assert not bpy.context.scene.roughness.has_result
+    assert not bpy.context.scene.roughness.compute_result.done
 
 
 def test_linked_objects_are_skipped(clean, tmp_path):
@@ -415,7 +415,7 @@ def test_bad_meshes_give_a_clear_error_and_are_left_untouched(clean):
     assert "nan" in messages["NaN"].lower() or "finite" in messages["NaN"].lower()
     assert user_attributes(loose) == [] and user_attributes(nan) == []
     run_operator_error("no faces")
-    assert not bpy.context.scene.roughness.has_result
+    assert not bpy.context.scene.roughness.compute_result.done
 
 
 # -- Edit mode -------------------------------------------------------------------
@@ -475,41 +475,44 @@ def evaluated_arrays(obj):
         ev.to_mesh_clear()
 
 
-def test_worker_processes_write_the_same_map(clean, monkeypatch):
-    """The opt-in worker processes fork (on Linux) and write the same attributes."""
-    from blender_addon.core import parallel
+def test_rough_share_leaves_out_vertices_no_face_uses(clean):
+    """The share is the 2-means over the used vertices, as Classify and the
+    batch take it: an unused vertex (roughness 0) cannot pull the threshold."""
+    from blender_addon.core import classify_rough
 
-    monkeypatch.setattr(parallel, "BLOCK_SOURCES", 100)  # Suzanne in several blocks
-    obj = add_suzanne()
-    s = bpy.context.scene.roughness
-    assert not s.use_workers
-    assert compute.Params.from_settings(s).workers is None
+    obj = add_suzanne(subdivisions=1)
+    vertices, faces = arrays(obj.data)
+    me = obj.data
+    # Many loose vertices, roughness 0: with them the threshold would drop.
+    n_loose = len(vertices) // 2
+    me.vertices.add(n_loose)
+    loose = np.tile([[5.0, 5.0, 5.0]], (n_loose, 1)).astype(np.float32)
+    co = np.empty(3 * len(me.vertices), np.float32)
+    me.vertices.foreach_get("co", co)
+    co[3 * len(vertices):] = loose.ravel()
+    me.vertices.foreach_set("co", co)
+    me.update()
     assert run_operator() == {'FINISHED'}
-    one = point_float(obj.data, "roughness").copy()
-    colors = obj.data.attributes["roughness_color"]
-    one_color = np.empty(4 * len(obj.data.vertices), np.float32)
-    colors.data.foreach_get("color", one_color)
+    values = point_float(me, "roughness").astype(np.float64)
+    assert np.all(values[len(vertices):] == 0.0)
+    used = np.zeros(len(values), bool)
+    used[faces.ravel()] = True
+    expected = int(classify_rough(values, used).sum())
+    unmasked = int(classify_rough(values).sum())
+    assert expected != unmasked  # the mask matters on this mesh
+    share = bpy.context.scene.roughness.compute_result.rough_share
+    assert share == pytest.approx(expected / len(values))
 
-    forks = []
-    real_fork = os.fork
 
-    def counting_fork():
-        pid = real_fork()
-        if pid:
-            forks.append(pid)
-        return pid
-
-    monkeypatch.setattr(os, "fork", counting_fork)
-    s.use_workers = True
-    linux = sys.platform.startswith("linux")
-    assert (compute.Params.from_settings(s).workers is not None) == linux
-    assert run_operator() == {'FINISHED'}
-    if linux and (os.cpu_count() or 1) > 1:
-        assert forks
-    np.testing.assert_array_equal(point_float(obj.data, "roughness"), one)
-    two_color = np.empty_like(one_color)
-    obj.data.attributes["roughness_color"].data.foreach_get("color", two_color)
-    np.testing.assert_array_equal(two_color, one_color)
+def test_coarse_advice_clears_the_warning_when_followed():
+    # Subdividing halves the edges; the advised levels bring them under epsilon.
+    for mean_edge, eps in ((0.035, 0.01), (0.011, 0.01), (0.02, 0.01), (0.0201, 0.01)):
+        levels, eps_percent = compute.coarse_advice(mean_edge, eps)
+        assert mean_edge / 2 ** levels <= eps < mean_edge / 2 ** (levels - 1)
+        assert eps_percent / 100.0 >= mean_edge and eps_percent / 100.0 - mean_edge < 0.001
+    assert compute.coarse_advice(0.005, 0.01)[0] == 0
+    text = compute.coarse_warning("Suzanne", 0.035, 0.01)
+    assert "subdivide 2 times" in text and "at least 3.5%" in text and "tessellation" in text
 
 
 def test_use_modifiers_computes_on_the_evaluated_mesh(clean):
@@ -591,7 +594,7 @@ def test_panels_draw_settings_and_results_without_computing(clean):
     for name in ("curvature_radius_percent", "iterations", "color_range_mode",
                  "color_min", "color_max"):
         assert ("prop", name) in advanced
-    assert (("prop", "use_workers") in advanced) == sys.platform.startswith("linux")
+    assert not any(name == "use_workers" for _, name in advanced)
 
     assert run_operator() == {'FINISHED'}
     log = draw_panel(panels.VIEW3D_PT_roughness)
