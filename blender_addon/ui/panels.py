@@ -74,7 +74,7 @@ class VIEW3D_PT_roughness(RoughnessPanelMixin, Panel):
             col.label(text="Backend: %s, %d thread%s" % (
                 result.backend, result.threads, "" if result.threads == 1 else "s"))
             if result.backend == "numpy":
-                col.label(text="(no native kernel here: slower)")
+                col.label(text="No native kernel: slower")
         col.label(text="Range: %.4g - %.4g" % (result.min, result.max))
         if result.rough_share >= 0.0:
             col.label(text="Rough cluster: %.1f%%" % (100.0 * result.rough_share))
@@ -89,12 +89,14 @@ def draw_coarse_warning(col, mean_edge_percent, epsilon_percent):
     if not mean_edge_percent > epsilon_percent > 0.0:
         return
     levels, eps = coarse_advice(mean_edge_percent / 100.0, epsilon_percent / 100.0)
-    for text, icon in (("Edges longer than epsilon:", 'ERROR'),
-                       ("the map shows the mesh's", 'BLANK1'),
-                       ("edges more than its relief.", 'BLANK1'),
+    # Short lines: the sidebar is about 20 characters wide by default.
+    for text, icon in (("Edges > epsilon:", 'ERROR'),
+                       ("the map shows the", 'BLANK1'),
+                       ("mesh's edges more", 'BLANK1'),
+                       ("than its relief.", 'BLANK1'),
                        ("Subdivide %s," % ("once" if levels == 1 else "%d times" % levels),
                         'BLANK1'),
-                       ("or set Epsilon \u2265 %.1f%%" % eps, 'BLANK1')):
+                       ("or Epsilon \u2265 %.1f%%" % eps, 'BLANK1')):
         row = col.row()
         row.alert = True
         row.label(text=text, icon=icon)
@@ -161,7 +163,7 @@ class VIEW3D_PT_roughness_masking(RoughnessPanelMixin, Panel):
         col.prop(settings, "masking_seed", text="Seed")
         col.prop(settings, "masking_selection", text="Vertices")
         col.prop(settings, "masking_output", text="Output")
-        col.prop(settings, "masking_measure", text="Measure Distortion")
+        col.prop(settings, "masking_measure", text="Measure")
         layout.operator(MESH_OT_roughness_masking_noise.bl_idname, icon='RNDCURVE')
 
         noise = settings.masking_result

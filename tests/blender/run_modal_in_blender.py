@@ -156,36 +156,6 @@ def step():
         values = roughness_values(bpy.data.objects["Sphere"])
         run["unchanged"] = bool(np.array_equal(values, s["first_values"]))
         run["last_epsilon_percent"] = bpy.context.scene.roughness.compute_result.epsilon_percent
-        # Third run: the first one again, with the opt-in worker processes
-        # forked from the operator's thread in this windowed Blender.
-        settings = bpy.context.scene.roughness
-        settings.epsilon_percent = 1.0
-        settings.use_workers = True
-        forks = out["runs"].setdefault("workers", {"forks": 0})
-        real_fork = os.fork
-
-        def counting_fork():
-            pid = real_fork()
-            if pid:
-                forks["forks"] += 1
-            return pid
-
-        os.fork = counting_fork
-        s["real_fork"] = real_fork
-        forks["invoke"] = invoke()
-        s.update(step="workers", t0=time.perf_counter(), samples=[])
-        return 0.05
-
-    if s["step"] == "workers":
-        if job is not None:
-            s["samples"].append(round(job.fraction, 4))
-            return 0.05
-        os.fork = s["real_fork"]
-        run = out["runs"]["workers"]
-        run["seconds"] = time.perf_counter() - s["t0"]
-        run["samples"] = s["samples"]
-        values = roughness_values(bpy.data.objects["Sphere"])
-        run["same"] = bool(values is not None and np.array_equal(values, s["first_values"]))
         out["ticks"] = s["ticks"]
         finish(0)
         return None

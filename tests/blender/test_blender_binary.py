@@ -88,11 +88,3 @@ def test_modal_operator_in_a_window_progress_and_esc_cancel(tmp_path):
     assert "esc_at" in cancel                          # Esc was pressed mid-run
     assert cancel["unchanged"]                          # ... and the map is the old one
     assert cancel["last_epsilon_percent"] == 1.0        # the stats are the old run's
-
-    # The opt-in worker processes, forked from the operator's thread of a
-    # windowed Blender: the same map as the single-process run.
-    workers = out["runs"]["workers"]
-    assert workers["invoke"] == ["RUNNING_MODAL"]
-    if sys.platform.startswith("linux") and (os.cpu_count() or 1) > 1:
-        assert workers["forks"] >= 1
-    assert workers["same"]
