@@ -23,6 +23,8 @@ bl_info = {
 
 
 def register():
+    from . import _requires  # noqa: F401  (one clear line when numpy is missing)
+
     # Property groups first (the operators read them), the interface last.
     from . import cli, operators, properties, ui
 

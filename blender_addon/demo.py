@@ -52,7 +52,9 @@ if not __package__:
         sys.path.insert(0, os.path.dirname(_HERE))
     __package__ = os.path.basename(_HERE)  # noqa: A001 - makes the relative imports below work
 
-import numpy as np
+from . import _requires  # noqa: F401  (one line, not a traceback, without numpy)
+
+import numpy as np  # noqa: E402
 
 #: Size of the generated mesh: feature_shape(DEMO_SHAPE_N), 6 n^2 + 2 vertices.
 DEMO_SHAPE_N = 48
