@@ -12,6 +12,11 @@ if ROOT not in sys.path:  # so that `import blender_addon` works from any cwd
 SHARED_DIR = os.path.normpath(os.path.join(ROOT, "..", "shared"))
 
 
+def pytest_configure(config):
+    config.addinivalue_line("markers", "in_blender: needs the real Blender binary "
+                            "(tests/blender/run.py runs pytest inside it)")
+
+
 @pytest.fixture(scope="session")
 def repo_root():
     """The repository's root folder."""

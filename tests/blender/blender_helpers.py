@@ -1,5 +1,5 @@
-"""Helpers shared by the add-on's tests: in the bpy module under pytest, and in
-``run_in_blender.py`` inside the real Blender binary. ``bpy`` is imported
+"""Helpers shared by the add-on's tests, in the bpy module and inside the real
+Blender binary (``run.py``), and by ``panel_in_window.py``. ``bpy`` is imported
 only where a helper needs it, so the module imports anywhere.
 """
 

@@ -1,8 +1,28 @@
-"""Fixtures for the tests that need Blender's Python API (the ``bpy``
-module from PyPI).  Modules that need ``bpy`` call ``pytest.importorskip``,
-so without it they are skipped with a reason, not failed."""
+"""Fixtures for the tests that need Blender's Python API: the ``bpy`` module
+from PyPI, or a real Blender binary running pytest (``tests/blender/run.py``).
+Modules that need ``bpy`` call ``pytest.importorskip``, so without it they
+are skipped with a reason, not failed.  Tests marked ``in_blender`` need the
+real binary and skip in the bpy module."""
 
 import pytest
+
+
+def _in_blender_binary():
+    try:
+        import bpy
+    except ImportError:
+        return False
+    return bool(bpy.app.binary_path)
+
+
+def pytest_collection_modifyitems(config, items):
+    if _in_blender_binary():
+        return
+    skip = pytest.mark.skip(reason="needs the real Blender binary: run by test_blender_binary.py "
+                                   "through tests/blender/run.py")
+    for item in items:
+        if "in_blender" in item.keywords:
+            item.add_marker(skip)
 
 
 @pytest.fixture(scope="session")

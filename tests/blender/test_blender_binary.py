@@ -1,5 +1,7 @@
-"""Run ``run_in_blender.py`` inside a real Blender binary (Debian's 3.4 in
-CI): the add-on installed as a legacy add-on, then the operator's checks.
+"""The add-on's tests inside a real Blender binary (Debian's 3.4 here): pytest
+itself runs in Blender (``tests/blender/run.py``), on the same test files as
+the bpy module, plus the legacy install (``test_blender_legacy_addon.py``) in
+a Blender of its own; and the modal operator in a window under Xvfb.
 
 Skipped when no ``blender`` is on PATH; ``ROUGHNESS_BLENDER`` can name
 another binary.  Needs no ``bpy`` module in the Python running pytest."""
@@ -13,7 +15,7 @@ import sys
 import pytest
 
 HERE = os.path.dirname(os.path.abspath(__file__))
-SCRIPT = os.path.join(HERE, "run_in_blender.py")
+RUNNER = os.path.join(HERE, "run.py")
 
 
 def blender_binary():
@@ -46,15 +48,31 @@ def run(cmd, cwd, timeout):
     return proc.returncode, out
 
 
-@pytest.mark.skipif(blender_binary() is None,
-                    reason="no blender binary on PATH (apt-get install blender python3-numpy)")
-def test_addon_in_the_real_blender_binary(tmp_path):
+def run_pytest_in_blender(tmp_path, *pytest_args, timeout=900):
     cmd = [blender_binary(), "--background", "--factory-startup", "--python-exit-code", "1",
-           "--python", SCRIPT]
-    code, log = run(cmd, str(tmp_path), timeout=900)
+           "--python", RUNNER, "--", *pytest_args, "-q", "-rs",
+           "--basetemp", str(tmp_path / "pytest")]
+    return run(cmd, str(tmp_path), timeout=timeout)
+
+
+NO_BINARY = "no blender binary on PATH (apt-get install blender python3-numpy python3-pytest)"
+
+
+@pytest.mark.skipif(blender_binary() is None, reason=NO_BINARY)
+def test_the_legacy_zip_installs_and_runs_in_the_real_binary(tmp_path):
+    code, log = run_pytest_in_blender(tmp_path, "tests/blender/test_blender_legacy_addon.py")
     assert code == 0, log[-6000:]
-    assert " checks, 0 failed" in log, log[-6000:]
-    assert "ok   suzanne_attributes_equal_core" in log
+    assert "3 passed" in log, log[-3000:]
+
+
+@pytest.mark.skipif(blender_binary() is None, reason=NO_BINARY)
+def test_the_add_on_tests_pass_in_the_real_binary(tmp_path):
+    code, log = run_pytest_in_blender(
+        tmp_path, "tests/blender/test_blender_operator.py", "tests/blender/test_blender_settings.py",
+        "tests/blender/test_blender_masking.py", "tests/blender/test_blender_render.py",
+        timeout=1500)
+    assert code == 0, log[-6000:]
+    assert " passed" in log and " failed" not in log, log[-3000:]
 
 
 MODAL_SCRIPT = os.path.join(HERE, "run_modal_in_blender.py")
