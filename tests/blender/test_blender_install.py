@@ -41,7 +41,7 @@ CHILD = textwrap.dedent(r"""
     a.data.foreach_get("value", values)
     out["max"] = float(values.max())
     s = bpy.context.scene.roughness
-    out["last_vertices"] = s.last_vertices
+    out["last_vertices"] = s.compute_result.vertices
     out["n_vertices"] = len(me.vertices)
     # The add-on's own modules come from the installed copy, not the repo.
     out["module_files"] = sorted({m.__file__ for name, m in sys.modules.items()
