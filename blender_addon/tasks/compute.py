@@ -35,6 +35,7 @@ from .. import bridge
 from ..core import ComputationCancelled, RoughnessError, classify_rough, compute_roughness
 from ..core.colormap import auto_range, roughness_colors
 from ..core.mesh import referenced_vertices
+from .coarse import coarse_advice, coarse_warning  # noqa: F401  (the panel and tests use them from here)
 
 #: Mesh custom property holding the fingerprint of the stored roughness.
 FINGERPRINT_PROPERTY = "roughness_fingerprint"
@@ -260,30 +261,6 @@ def _rough_share(values, faces):
     threshold down."""
     valid = referenced_vertices(len(values), faces)
     return int(np.count_nonzero(classify_rough(values, valid)))
-
-
-def coarse_advice(mean_edge, epsilon):
-    """What to do when the mean edge is longer than epsilon, with numbers.
-
-    Both are fractions of the bounding box.  A subdivision halves the edges,
-    so ``ceil(log2(mean_edge / epsilon))`` levels bring them under epsilon;
-    or epsilon can be raised to the mean edge.  Returns ``(levels,
-    epsilon_percent)``, rounded up so that following the advice clears the
-    warning."""
-    if not (mean_edge > epsilon > 0):
-        return 0, 100.0 * epsilon
-    levels = int(np.ceil(np.log2(mean_edge / epsilon) - 1e-9))
-    return max(levels, 1), float(np.ceil(1000.0 * mean_edge) / 10.0)
-
-
-def coarse_warning(name, mean_edge, epsilon):
-    levels, eps_percent = coarse_advice(mean_edge, epsilon)
-    return ("%s: the mean edge (%.2f%% of the box) is longer than epsilon (%.2f%%), so most "
-            "windows hold only a vertex and its neighbours and the map shows the "
-            "tessellation more than the surface's roughness: subdivide %s, or set epsilon "
-            "to at least %.1f%%" % (
-                name, 100 * mean_edge, 100 * epsilon,
-                "once" if levels == 1 else "%d times" % levels, eps_percent))
 
 
 def _write_all(good, params, color_range, summary):

@@ -11,7 +11,7 @@ from ..operators.classify import MESH_OT_roughness_classify
 from ..operators.compute import MESH_OT_roughness_compute
 from ..operators.demo import MESH_OT_roughness_masking_demo
 from ..operators.masking import MESH_OT_roughness_masking_noise
-from ..tasks.compute import coarse_advice
+from ..tasks.coarse import coarse_advice, times
 from ..tasks.figure import format_hausdorff
 
 
@@ -94,7 +94,7 @@ def draw_coarse_warning(col, mean_edge_percent, epsilon_percent):
                        ("the map shows the", 'BLANK1'),
                        ("mesh's edges more", 'BLANK1'),
                        ("than its relief.", 'BLANK1'),
-                       ("Subdivide %s," % ("once" if levels == 1 else "%d times" % levels),
+                       ("Subdivide %s," % times(levels),
                         'BLANK1'),
                        ("or Epsilon \u2265 %.1f%%" % eps, 'BLANK1')):
         row = col.row()

@@ -512,7 +512,7 @@ def test_coarse_advice_clears_the_warning_when_followed():
         assert eps_percent / 100.0 >= mean_edge and eps_percent / 100.0 - mean_edge < 0.001
     assert compute.coarse_advice(0.005, 0.01)[0] == 0
     text = compute.coarse_warning("Suzanne", 0.035, 0.01)
-    assert "subdivide 2 times" in text and "at least 3.5%" in text and "tessellation" in text
+    assert "subdivide twice" in text and "at least 3.5%" in text and "tessellation" in text
 
 
 def test_use_modifiers_computes_on_the_evaluated_mesh(clean):

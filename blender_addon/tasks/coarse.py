@@ -1,0 +1,37 @@
+"""What a mean edge longer than epsilon means, and how to get out of it, in numbers.
+
+Plain Python (no bpy, no numpy), so that the batch's report can say the same
+as the add-on's panel.
+"""
+
+import math
+
+
+def coarse_advice(mean_edge, epsilon):
+    """What to do when the mean edge is longer than epsilon, with numbers.
+
+    Both are fractions of the bounding box.  A subdivision halves the edges,
+    so ``ceil(log2(mean_edge / epsilon))`` levels bring them under epsilon;
+    or epsilon can be raised to the mean edge.  Returns ``(levels,
+    epsilon_percent)``, rounded up so that following the advice clears the
+    warning."""
+    if not (mean_edge > epsilon > 0):
+        return 0, 100.0 * epsilon
+    levels = int(math.ceil(math.log2(mean_edge / epsilon) - 1e-9))
+    # round() first: 0.035 * 1000 is 35.000000000000004, which must not become 3.6%.
+    return max(levels, 1), math.ceil(round(1000.0 * mean_edge, 6)) / 10.0
+
+
+def times(levels):
+    return {1: "once", 2: "twice"}.get(levels, "%d times" % levels)
+
+
+def coarse_warning(name, mean_edge, epsilon):
+    """The report's line: what happened, what it means for the map, what to do."""
+    levels, eps_percent = coarse_advice(mean_edge, epsilon)
+    return ("%s: the mean edge (%.2f%% of the box) is longer than epsilon (%.2f%%), so most "
+            "windows hold only a vertex and its neighbours and the map shows the "
+            "tessellation more than the surface's roughness: subdivide %s, or set epsilon "
+            "to at least %.1f%%" % (
+                name, 100 * mean_edge, 100 * epsilon,
+                times(levels), eps_percent))
