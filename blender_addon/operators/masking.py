@@ -65,8 +65,11 @@ measure the distortion against the original (Hausdorff mean distance, MSDM2)"""
         work.store_result(settings, result)
         if result.output == 'NEW_OBJECT':
             new = bpy.data.objects[result.object_name]
+            # A rerun removed the earlier copy: until the view layer is
+            # updated, its base is still listed, and touching it can crash.
+            context.view_layer.update()
             for o in context.view_layer.objects:
-                if o is not None:  # a base of the replaced copy, until the next update
+                if o is not None:
                     o.select_set(False)
             if new.name in context.view_layer.objects:
                 new.select_set(True)
