@@ -32,7 +32,7 @@ ROOT = os.path.dirname(os.path.dirname(HERE))
 sys.path.insert(0, ROOT)
 
 import blender_addon  # noqa: E402
-from blender_addon.tasks import compute  # noqa: E402
+from blender_addon.operators import compute  # noqa: E402  (active_job: the modal run)
 
 argv = sys.argv[sys.argv.index("--") + 1:] if "--" in sys.argv else []
 RESULT = argv[argv.index("--result") + 1] if "--result" in argv else None
