@@ -22,6 +22,6 @@ done
 # Headless, Blender's GPU set-up prints "EGL Error (0x3009): EGL_BAD_MATCH"
 # while it tries a configuration it then does without: harmless, left out.
 .venv/bin/python -m blender_addon.demo "$@" \
-    2> >(grep -v --line-buffered "EGL Error (0x3009)" >&2)
+    2> >(grep -v --line-buffered "^EGL Error (0x300[19])" >&2)
 echo
 echo "== the demo's outputs are in $(cd "$out" && pwd): figure7.png, roughness.png, masking.json"
