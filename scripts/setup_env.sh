@@ -25,7 +25,8 @@ venv() {  # venv DIR WHY PACKAGES...
        || [ "$(cat "$dir/.requirements" 2>/dev/null)" != "$*" ]; then
         echo "== setting up $dir: $why"
         echo "   installing $* (pip cache: $PIP_CACHE_DIR)"
-        "$PY" -m venv "$dir"
+        # An existing venv (or a worktree's link to one) only gets the missing packages.
+        [ -x "$dir/bin/python" ] || "$PY" -m venv "$dir"
         # pip's progress bars show what is being fetched; the "Requirement
         # already satisfied" chatter is left out.
         "$dir/bin/python" -m pip install --disable-pip-version-check --progress-bar on "$@" \
