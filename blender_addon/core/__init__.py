@@ -1,17 +1,21 @@
-"""Pure-numpy core of the roughness add-on: no bpy, bmesh or mathutils here.
+"""The core of the roughness add-on: numpy, and no bpy, bmesh or mathutils here.
 
 Everything in this package takes arrays and gives arrays, so it can be
-imported, tested and benchmarked in a plain Python that has numpy.
+imported, tested and benchmarked in a plain Python that has numpy. The
+window sums run in a small C kernel (:mod:`.native`, loaded with ctypes)
+where it loads, else in numpy (:mod:`.window_sums`).
 """
 
 from .curvature import mesh_curvature, normal_cycle_curvature, principal_curvatures
-from .distance import MSDM2Result, SurfaceDistance, closest_points, hausdorff_mean, msdm2, surface_distance
+from .distance import SurfaceDistance, closest_points, hausdorff_mean, surface_distance
 from .io import MeshFormatError, load_mesh, save_obj, save_off, save_ply
 from .masking import classify_rough, equal_count_masks, masking_noise, two_means_1d
 from .mesh import MeshError, MeshTopology, dihedral_angles, maxdim, validate_mesh
+from .msdm2 import MSDM2Result, msdm2
 from .roughness import ComputationCancelled, RoughnessError, RoughnessResult, compute_roughness
 from .smoothing import adaptive_smoothing, laplacian_smoothing
-from .windows import average_curvature, iter_local_windows, local_window
+from .averaging import average_curvature
+from .windows import iter_local_windows, local_window
 
 __all__ = [
     "MSDM2Result",

@@ -5,9 +5,10 @@
   are exactly the spec's.
 - The connectivity rule: a second sheet inside the ball, not connected
   to v inside the ball, is not in the window.
-- The vectorised chunked search equals a plain pure-Python breadth-first
-  search, vertex by vertex, whatever the chunk size, the stamp budget and the
-  number of threads.
+- The vectorised chunked search (the numpy backend) equals a plain
+  pure-Python breadth-first search, vertex by vertex, whatever the chunk
+  size and the stamp budget. test_native.py holds the native kernel's sums
+  to the same plain search.
 """
 
 from collections import deque
@@ -391,7 +392,7 @@ def test_windows_of_a_subset_of_sources(random_mesh):
 
 
 @pytest.mark.parametrize("r", [0.3, 0.9])
-def test_chunking_budget_and_threads_give_identical_windows(random_mesh, monkeypatch, r):
+def test_chunking_and_budget_give_identical_windows(random_mesh, monkeypatch, r):
     v, _, topo = random_mesh
     base = _chunk_windows(topo, v, r)
     for size in (1, 7, 64, 10_000):
@@ -400,15 +401,6 @@ def test_chunking_budget_and_threads_give_identical_windows(random_mesh, monkeyp
     # per-source matrices.
     monkeypatch.setattr(windows_mod, "STAMP_BUDGET", 200)
     assert _chunk_windows(topo, v, r, chunk_size=50) == base
-    monkeypatch.undo()
-    old = windows_mod.THREADS
-    try:
-        windows_mod.THREADS = 2
-        for size in (5, 40):
-            assert _chunk_windows(topo, v, r, chunk_size=size) == base, size
-    finally:
-        windows_mod.THREADS = old
-    assert windows_mod.THREADS == old
 
 
 def test_progress_of_the_window_search_reaches_one(random_mesh):
