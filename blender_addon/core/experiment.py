@@ -24,7 +24,8 @@ from typing import Dict, Optional, Sequence
 
 import numpy as np
 
-from .distance import msdm2, surface_distance
+from .distance import surface_distance
+from .msdm2 import msdm2
 from .masking import equal_count_masks, masking_noise, two_means_1d
 from .mesh import maxdim as bbox_maxdim
 from .mesh import referenced_vertices
