@@ -33,6 +33,13 @@ sys.path.insert(0, ROOT)
 
 import blender_addon  # noqa: E402
 from blender_addon.operators import compute  # noqa: E402  (active_job: the modal run)
+from blender_addon.tasks import compute as compute_task  # noqa: E402
+
+# The native kernel finishes this sphere before the timer samples the
+# progress twice; the numpy backend takes long enough to watch the modal
+# path (the kernel has tests of its own).
+_core_compute = compute_task.compute_roughness
+compute_task.compute_roughness = lambda *a, **k: _core_compute(*a, **dict(k, backend="numpy"))
 
 argv = sys.argv[sys.argv.index("--") + 1:] if "--" in sys.argv else []
 RESULT = argv[argv.index("--result") + 1] if "--result" in argv else None
