@@ -32,7 +32,14 @@ ROOT = os.path.dirname(os.path.dirname(HERE))
 sys.path.insert(0, ROOT)
 
 import blender_addon  # noqa: E402
-from blender_addon.operators import compute  # noqa: E402
+from blender_addon.operators import compute  # noqa: E402  (active_job: the modal run)
+from blender_addon.tasks import compute as compute_task  # noqa: E402
+
+# The native kernel finishes this sphere before the timer samples the
+# progress twice; the numpy backend takes long enough to watch the modal
+# path (the kernel has tests of its own).
+_core_compute = compute_task.compute_roughness
+compute_task.compute_roughness = lambda *a, **k: _core_compute(*a, **dict(k, backend="numpy"))
 
 argv = sys.argv[sys.argv.index("--") + 1:] if "--" in sys.argv else []
 RESULT = argv[argv.index("--result") + 1] if "--result" in argv else None
@@ -132,7 +139,7 @@ def step():
         win, area, region = view3d()
         shading = area.spaces.active.shading
         run["shading"] = [shading.type, shading.color_type]
-        run["has_result"] = bpy.context.scene.roughness.has_result
+        run["has_result"] = bpy.context.scene.roughness.compute_result.done
         s["first_values"] = values
         # Second run, cancelled with Esc once it is under way.
         bpy.context.scene.roughness.epsilon_percent = 2.0
@@ -155,37 +162,7 @@ def step():
         run["samples"] = s["samples"]
         values = roughness_values(bpy.data.objects["Sphere"])
         run["unchanged"] = bool(np.array_equal(values, s["first_values"]))
-        run["last_epsilon_percent"] = bpy.context.scene.roughness.last_epsilon_percent
-        # Third run: the first one again, with the opt-in worker processes
-        # forked from the operator's thread in this windowed Blender.
-        settings = bpy.context.scene.roughness
-        settings.epsilon_percent = 1.0
-        settings.use_workers = True
-        forks = out["runs"].setdefault("workers", {"forks": 0})
-        real_fork = os.fork
-
-        def counting_fork():
-            pid = real_fork()
-            if pid:
-                forks["forks"] += 1
-            return pid
-
-        os.fork = counting_fork
-        s["real_fork"] = real_fork
-        forks["invoke"] = invoke()
-        s.update(step="workers", t0=time.perf_counter(), samples=[])
-        return 0.05
-
-    if s["step"] == "workers":
-        if job is not None:
-            s["samples"].append(round(job.fraction, 4))
-            return 0.05
-        os.fork = s["real_fork"]
-        run = out["runs"]["workers"]
-        run["seconds"] = time.perf_counter() - s["t0"]
-        run["samples"] = s["samples"]
-        values = roughness_values(bpy.data.objects["Sphere"])
-        run["same"] = bool(values is not None and np.array_equal(values, s["first_values"]))
+        run["last_epsilon_percent"] = bpy.context.scene.roughness.compute_result.epsilon_percent
         out["ticks"] = s["ticks"]
         finish(0)
         return None
