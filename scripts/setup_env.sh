@@ -1,8 +1,8 @@
 #!/usr/bin/env bash
 # Creates (once) the Python environments the project runs in, beside the sources,
 # and says what it installs and why while it does:
-#   .venv        Python 3.11 + bpy 5.0.1 (Blender as a module) + numpy<2 + pytest + hypothesis
-#   .venv-core   Python + the newest numpy + pytest + hypothesis, no Blender: the core on numpy 2
+#   .venv        Python 3.11 + bpy 5.0.1 (Blender as a module) + numpy<2 + pytest + hypothesis + dask + ruff
+#   .venv-core   Python + the newest numpy + pytest + hypothesis + dask + ruff, no Blender: the core on numpy 2
 #   .venv-bpy42  Python 3.11 + bpy 4.2 LTS + numpy<2 + pytest + hypothesis
 #   .venv-bpy45  Python 3.11 + bpy 4.5 LTS + numpy<2 + pytest + hypothesis
 # and, when run as root with apt-get, Debian's Blender 3.4 binary with
@@ -18,6 +18,8 @@ PY=${PYTHON:-python3}
 want=${*:-bpy}
 export PIP_CACHE_DIR=${PIP_CACHE_DIR:-$HOME/.cache/pip}
 TEST_TOOLS=(pytest hypothesis)
+# The batch's cluster executor (--executor dask) and the linter, in the two main runs.
+EXTRA_TOOLS=("dask[distributed]" ruff)
 
 venv() {  # venv DIR WHY PACKAGES...
     local dir=$1 why=$2; shift 2
@@ -40,13 +42,13 @@ venv() {  # venv DIR WHY PACKAGES...
 for w in $want; do
     case $w in
         bpy)   venv .venv "the add-on in Blender 5.0 as a Python module (the main test run, the demo)" \
-                   "bpy==5.0.1" "numpy>=1.26,<2" "${TEST_TOOLS[@]}" ;;
+                   "bpy==5.0.1" "numpy>=1.26,<2" "${TEST_TOOLS[@]}" "${EXTRA_TOOLS[@]}" ;;
         bpy42) venv .venv-bpy42 "the add-on in Blender 4.2 LTS" \
                    "bpy==4.2.0" "numpy>=1.26,<2" "${TEST_TOOLS[@]}" ;;
         bpy45) venv .venv-bpy45 "the add-on in Blender 4.5 LTS" \
                    "bpy>=4.5,<4.6" "numpy>=1.26,<2" "${TEST_TOOLS[@]}" ;;
         core)  venv .venv-core "the numpy core on numpy 2, without Blender" \
-                   "numpy>=2" "${TEST_TOOLS[@]}" ;;
+                   "numpy>=2" "${TEST_TOOLS[@]}" "${EXTRA_TOOLS[@]}" ;;
         blender)
             pkgs=(blender python3-numpy python3-pytest xvfb xauth)
             if command -v blender >/dev/null 2>&1 && /usr/bin/python3 -c "import numpy, pytest" 2>/dev/null \
