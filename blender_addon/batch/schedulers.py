@@ -71,7 +71,8 @@ class _Worker:
         self.tail = collections.deque(maxlen=20)
         self.proc.stdin.write(opts_line + "\n")
         self.proc.stdin.flush()
-        threading.Thread(target=self._read, args=(events,), daemon=True).start()
+        self.reader = threading.Thread(target=self._read, args=(events,), daemon=True)
+        self.reader.start()
 
     def _read(self, events):
         for line in self.proc.stdout:
@@ -154,6 +155,7 @@ def run_workers(jobs: List[FileJob], opts: Options, n: int, on_done: Callable):
                 w.written.append(data)
             elif kind == "rows":
                 job, w.job = w.job, None
+                w.written = []  # they belong to a file that is done
                 on_done(job, data)
                 feed(w)
             elif kind == "exit":
@@ -170,6 +172,22 @@ def run_workers(jobs: List[FileJob], opts: Options, n: int, on_done: Callable):
         # and no file it had in hand keeps a part of its outputs.
         for w in workers:
             w.kill()
+        # What a worker said before it died may still be in its pipe or in
+        # the queue: a file whose rows arrived is done (its outputs are all
+        # in place), a rename without its rows belongs to a file cut short.
+        for w in workers:
+            w.reader.join(timeout=5)
+        while True:
+            try:
+                w, kind, data = events.get_nowait()
+            except queue.Empty:
+                break
+            if kind == "wrote":
+                w.written.append(data)
+            elif kind == "rows" and w.job is not None:
+                job, w.job = w.job, None
+                w.written = []
+                on_done(job, data)
         for w in workers:
             remove_temporaries(opts.output_dir, {w.proc.pid})
             remove_all(w.written)
