@@ -257,7 +257,7 @@ def test_a_library_of_another_version_is_refused_never_called(tmp_path, fresh_lo
     lib = _cc(tmp_path, "#include <stdint.h>\nint32_t rk_version(void){return 999;}\n"
                         "int32_t rk_windows(void){ *(volatile int*)0 = 1; return 0; }\n", "old")
     fresh_loader.setenv("ROUGHNESS_NATIVE_LIB", lib)
-    with pytest.raises(native.NativeUnavailable, match="version 999.*needs 2"):
+    with pytest.raises(native.NativeUnavailable, match=f"version 999.*needs {native.KERNEL_VERSION}"):
         native.load()
     assert native.available()[0] is False
     v, f = shapes.icosphere(1)

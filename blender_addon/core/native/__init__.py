@@ -29,7 +29,7 @@ import numpy as np
 from . import platforms
 
 #: Must equal the library's ``rk_version()``.
-KERNEL_VERSION = 2
+KERNEL_VERSION = 3
 
 UMBRELLA, VALUES, TENSORS, MOMENTS = 0, 1, 2, 3
 #: Output columns of each mode (VALUES: k values + the count).
@@ -112,7 +112,7 @@ def _open(path: str):
     i64 = ctypes.c_int64
     lib.rk_windows.restype = ctypes.c_int32
     lib.rk_windows.argtypes = [ctypes.c_int32, i64, p, p, p, p, p, i64, ctypes.c_double, p, i64,
-                               p, i64, p, p, p, p, p, p, p, p, i64]
+                               p, i64, p, p, p, p, p, p, p, p, p, i64]
     return lib
 
 
@@ -244,8 +244,10 @@ class Scratch:
         self.capacity = int(capacity)
         self.queue = np.empty(self.capacity, dtype=np.int32)
         self.qinfo = np.empty(4 * self.capacity, dtype=np.float64)
-        self.cand = np.empty(self.capacity, dtype=np.int32)
+        self.cand = np.empty(self.capacity + 1, dtype=np.int32)  # and a dummy slot
         self.cinfo = np.empty(4 * self.capacity, dtype=np.float64)
+        # The edge points' (queue slot, half-edge) and the inside half-edges of a search.
+        self.epbuf = np.empty(3 * self.capacity, dtype=np.int32)
 
 
 def run_block(lib, mode: int, km: KernelMesh, positions: np.ndarray, data: np.ndarray, k: int,
@@ -257,7 +259,7 @@ def run_block(lib, mode: int, km: KernelMesh, positions: np.ndarray, data: np.nd
                                 ptr(data), k, radius, ptr(sources), len(sources), ptr(out), out.shape[1],
                                 ptr(scratch.stamp), ptr(scratch.cstamp), ptr(scratch.cpos),
                                 ptr(scratch.generation), ptr(scratch.queue), ptr(scratch.qinfo),
-                                ptr(scratch.cand), ptr(scratch.cinfo), scratch.capacity)
+                                ptr(scratch.cand), ptr(scratch.cinfo), ptr(scratch.epbuf), scratch.capacity)
         if status == 0:
             return
         # A window holds at most n vertices, a level's candidates at most one per half-edge.

@@ -36,7 +36,7 @@
 #endif
 
 /* Must equal KERNEL_VERSION in native/__init__.py: the loader refuses any other. */
-#define RK_VERSION 2
+#define RK_VERSION 3
 
 enum {
     RK_UMBRELLA = 0, /* out: sum of the edge-point vectors e - p_v (3), their count */
@@ -76,125 +76,129 @@ static double crossing(double ux, double uy, double uz, double wx, double wy, do
  * window with the current generation, so it is never cleared between
  * sources; *generation survives between calls. The queue holds the window
  * vertices with their offset from the source and squared distance
- * (qinfo, 4 doubles each); capacity is its length in entries.
+ * (qinfo, 4 doubles each); capacity is its length in entries. epq/eph
+ * collect the edge points (queue slot of the inside end, half-edge) and
+ * inh the half-edges inside the ball (TENSORS), capacity each.
+ *
+ * The search itself is branch-light: every expansion computes the distance
+ * (the neighbour's position is in cache anyway) and appends to the queue
+ * and to the edge-point list unconditionally, advancing each by a 0/1 flag.
+ * Whether a neighbour is already in the window is a coin toss for the
+ * branch predictor, and a mispredicted branch costs more than the
+ * arithmetic. A stamped vertex always passed d2 < r2 with these very
+ * operations, so d2 >= r2 says "out of the ball" whatever its stamp. The
+ * sums are then taken over the lists, members first, edge points after.
  */
 RK_INLINE int search(int mode, const double *pos, const int64_t *indptr, const int32_t *indices,
-                  const int32_t *hedge, const double *data, int64_t k, double r, int64_t v,
-                  double *row, int32_t *stamp, int32_t gen, int32_t *queue, double *qinfo,
-                  int64_t capacity)
+                     const int32_t *hedge, const double *data, int64_t k, double r, int64_t v,
+                     double *row, int32_t *stamp, int32_t gen, int32_t *queue, double *qinfo,
+                     int32_t *epq, int32_t *eph, int32_t *inh, int64_t capacity)
 {
     const double r2 = r * r;
     const double sx = pos[3 * v], sy = pos[3 * v + 1], sz = pos[3 * v + 2];
-    const double gauss = -2.0 / (r * r);
-    const double w_edge = exp(-2.0); /* an edge point lies at d = h, sigma = h / 2 */
-    double acc[8] = {0, 0, 0, 0, 0, 0, 0, 0};
-    int64_t count = 1, head = 0, tail = 1;
-    double cx = 0.0, cy = 0.0;
+    int64_t head = 0, tail = 1, ne = 0, ni = 0;
 
     stamp[v] = gen;
     queue[0] = (int32_t)v;
     qinfo[0] = qinfo[1] = qinfo[2] = qinfo[3] = 0.0;
-    if (mode == RK_VALUES) {
-        for (int64_t c = 0; c < k; c++) acc[c] = data[v * k + c];
-    } else if (mode == RK_MOMENTS) {
-        cx = data[2 * v];
-        cy = data[2 * v + 1];
-        acc[0] = 1.0; /* the source itself: w = exp(0), no deviation */
-    } else if (mode == RK_UMBRELLA) {
-        count = 0;
-    }
-
     while (head < tail) {
         const int64_t a = queue[head];
-        const double *ua = qinfo + 4 * head;
-        const double ux = ua[0], uy = ua[1], uz = ua[2], uu = ua[3];
-        head++;
-        for (int64_t h = indptr[a]; h < indptr[a + 1]; h++) {
+        const int64_t h0 = indptr[a], h1 = indptr[a + 1];
+        if (tail + (h1 - h0) > capacity || ne + (h1 - h0) > capacity ||
+            (mode == RK_TENSORS && ni + (h1 - h0) > capacity))
+            return RK_QUEUE_FULL;
+        for (int64_t h = h0; h < h1; h++) {
             const int64_t b = indices[h];
-            if (stamp[b] == gen) {
-                if (mode == RK_TENSORS) {
-                    const double *et = data + 6 * (int64_t)hedge[h];
-                    for (int c = 0; c < 6; c++) acc[c] += 0.5 * et[c];
-                }
-                continue;
-            }
             const double dx = pos[3 * b] - sx;
             const double dy = pos[3 * b + 1] - sy;
             const double dz = pos[3 * b + 2] - sz;
             double d2 = dx * dx;
             d2 += dy * dy;
             d2 += dz * dz;
-            if (d2 < r2) {
-                if (tail >= capacity) return RK_QUEUE_FULL;
-                stamp[b] = gen;
-                queue[tail] = (int32_t)b;
-                double *ub = qinfo + 4 * tail;
-                ub[0] = dx;
-                ub[1] = dy;
-                ub[2] = dz;
-                ub[3] = d2;
-                tail++;
-                if (mode == RK_TENSORS) {
-                    const double *et = data + 6 * (int64_t)hedge[h];
-                    for (int c = 0; c < 6; c++) acc[c] += 0.5 * et[c];
-                } else if (mode == RK_VALUES) {
-                    for (int64_t c = 0; c < k; c++) acc[c] += data[b * k + c];
-                    count++;
-                } else if (mode == RK_MOMENTS) {
-                    const double w = exp(d2 * gauss);
-                    const double ex = data[2 * b] - cx, ey = data[2 * b + 1] - cy;
-                    const double wx = w * ex, wy = w * ey;
-                    acc[0] += w;
-                    acc[1] += wx;
-                    acc[2] += wy;
-                    acc[3] += wx * ex;
-                    acc[4] += wy * ey;
-                    acc[5] += wx * ey;
-                }
-                continue;
-            }
-            /* b is out of the ball: an edge point on the edge (a, b). */
-            double wx = dx - ux, wy = dy - uy, wz = dz - uz;
-            const double t = crossing(ux, uy, uz, wx, wy, wz, uu, r2);
-            if (mode == RK_UMBRELLA) {
-                wx *= t;
-                wx += ux;
-                wy *= t;
-                wy += uy;
-                wz *= t;
-                wz += uz;
-                acc[0] += wx;
-                acc[1] += wy;
-                acc[2] += wz;
-                count++;
-            } else if (mode == RK_TENSORS) {
-                const double *et = data + 6 * (int64_t)hedge[h];
-                for (int c = 0; c < 6; c++) acc[c] += t * et[c];
-            } else if (mode == RK_VALUES) {
-                for (int64_t c = 0; c < k; c++)
-                    acc[c] += (1.0 - t) * data[a * k + c] + t * data[b * k + c];
-                count++;
-            } else {
-                const double ex = ((1.0 - t) * data[2 * a] + t * data[2 * b]) - cx;
-                const double ey = ((1.0 - t) * data[2 * a + 1] + t * data[2 * b + 1]) - cy;
-                const double wx_ = w_edge * ex, wy_ = w_edge * ey;
-                acc[0] += w_edge;
-                acc[1] += wx_;
-                acc[2] += wy_;
-                acc[3] += wx_ * ex;
-                acc[4] += wy_ * ey;
-                acc[5] += wx_ * ey;
+            const int32_t in = d2 < r2;
+            const int32_t old = stamp[b];
+            const int32_t fresh = in & (old != gen);
+            stamp[b] = fresh ? gen : old;
+            queue[tail] = (int32_t)b;
+            double *ub = qinfo + 4 * tail;
+            ub[0] = dx;
+            ub[1] = dy;
+            ub[2] = dz;
+            ub[3] = d2;
+            tail += fresh;
+            epq[ne] = (int32_t)head;
+            eph[ne] = (int32_t)h;
+            ne += 1 - in;
+            if (mode == RK_TENSORS) {
+                inh[ni] = (int32_t)h;
+                ni += in;
             }
         }
+        head++;
     }
-    if (mode == RK_UMBRELLA) {
-        row[0] = acc[0];
-        row[1] = acc[1];
-        row[2] = acc[2];
-        row[3] = (double)count;
-    } else if (mode == RK_VALUES) {
+
+    double acc[8] = {0, 0, 0, 0, 0, 0, 0, 0};
+    if (mode == RK_VALUES) {
+        for (int64_t q = 0; q < tail; q++) {
+            const double *dv = data + (int64_t)queue[q] * k;
+            for (int64_t c = 0; c < k; c++) acc[c] += dv[c];
+        }
+    } else if (mode == RK_MOMENTS) {
+        const double gauss = -2.0 / (r * r);
+        const double cx = data[2 * v], cy = data[2 * v + 1];
+        acc[0] = 1.0; /* the source itself: w = exp(0), no deviation */
+        for (int64_t q = 1; q < tail; q++) {
+            const int64_t b = queue[q];
+            const double w = exp(qinfo[4 * q + 3] * gauss);
+            const double ex = data[2 * b] - cx, ey = data[2 * b + 1] - cy;
+            const double wx = w * ex, wy = w * ey;
+            acc[0] += w;
+            acc[1] += wx;
+            acc[2] += wy;
+            acc[3] += wx * ex;
+            acc[4] += wy * ey;
+            acc[5] += wx * ey;
+        }
+    } else {
+        for (int64_t i = 0; i < ni; i++) {
+            const double *et = data + 6 * (int64_t)hedge[inh[i]];
+            for (int c = 0; c < 6; c++) acc[c] += 0.5 * et[c];
+        }
+    }
+
+    /* The edge points: the expansions that left the ball. */
+    const double w_edge = exp(-2.0); /* MOMENTS: an edge point lies at d = h, sigma = h / 2 */
+    const double cx = mode == RK_MOMENTS ? data[2 * v] : 0.0;
+    const double cy = mode == RK_MOMENTS ? data[2 * v + 1] : 0.0;
+    for (int64_t e = 0; e < ne; e++) {
+        const int64_t q = epq[e], h = eph[e];
+        const int64_t a = queue[q], b = indices[h];
+        const double *ua = qinfo + 4 * q;
+        const double ux = ua[0], uy = ua[1], uz = ua[2], uu = ua[3];
+        const double dx = pos[3 * b] - sx;
+        const double dy = pos[3 * b + 1] - sy;
+        const double dz = pos[3 * b + 2] - sz;
+        const double t = crossing(ux, uy, uz, dx - ux, dy - uy, dz - uz, uu, r2);
+        if (mode == RK_TENSORS) {
+            const double *et = data + 6 * (int64_t)hedge[h];
+            for (int c = 0; c < 6; c++) acc[c] += t * et[c];
+        } else if (mode == RK_VALUES) {
+            for (int64_t c = 0; c < k; c++) acc[c] += (1.0 - t) * data[a * k + c] + t * data[b * k + c];
+        } else {
+            const double ex = ((1.0 - t) * data[2 * a] + t * data[2 * b]) - cx;
+            const double ey = ((1.0 - t) * data[2 * a + 1] + t * data[2 * b + 1]) - cy;
+            const double wx_ = w_edge * ex, wy_ = w_edge * ey;
+            acc[0] += w_edge;
+            acc[1] += wx_;
+            acc[2] += wy_;
+            acc[3] += wx_ * ex;
+            acc[4] += wy_ * ey;
+            acc[5] += wx_ * ey;
+        }
+    }
+    if (mode == RK_VALUES) {
         for (int64_t c = 0; c < k; c++) row[c] = acc[c];
-        row[k] = (double)count;
+        row[k] = (double)(tail + ne);
     } else {
         for (int c = 0; c < 6; c++) row[c] = acc[c];
     }
@@ -215,12 +219,15 @@ RK_INLINE int search(int mode, const double *pos, const int64_t *indptr, const i
 static int search_umbrella(const double *pos, const int64_t *indptr, const int32_t *indices, int64_t n,
                            double r, int64_t v, double *row, int32_t *stamp, int32_t gen,
                            int32_t *cstamp, int32_t *cpos, int64_t *generation, int32_t *queue,
-                           double *qinfo, int32_t *cand, double *cinfo, int64_t capacity)
+                           double *qinfo, int32_t *cand, double *cinfo, int32_t *epq, int32_t *eph,
+                           int64_t capacity)
 {
     const double r2 = r * r;
     const double sx = pos[3 * v], sy = pos[3 * v + 1], sz = pos[3 * v + 2];
     double acc[3] = {0.0, 0.0, 0.0};
     int64_t count = 0, head = 0, tail = 1;
+    /* cand[capacity] is a dummy slot: the branch-free store of a reclaim that is not one. */
+    const int32_t dummy = (int32_t)capacity;
 
     stamp[v] = gen;
     queue[0] = (int32_t)v;
@@ -232,59 +239,61 @@ static int search_umbrella(const double *pos, const int64_t *indptr, const int32
         }
         const int32_t level = (int32_t)++generation[1];
         const int64_t level_end = tail;
-        int64_t nc = 0;
-        double lacc[3] = {0.0, 0.0, 0.0};
+        int64_t nc = 0, ne = 0;
         for (int64_t q = head; q < level_end; q++) {
             const int64_t a = queue[q];
-            const double *ua = qinfo + 4 * q;
-            const double ux = ua[0], uy = ua[1], uz = ua[2], uu = ua[3];
-            for (int64_t h = indptr[a]; h < indptr[a + 1]; h++) {
+            const int64_t h0 = indptr[a], h1 = indptr[a + 1];
+            if (nc + (h1 - h0) > capacity || ne + (h1 - h0) > capacity) return RK_QUEUE_FULL;
+            for (int64_t h = h0; h < h1; h++) {
                 const int64_t b = indices[h];
-                if (stamp[b] == gen) continue; /* an inside edge: no edge point */
-                if (cstamp[b] == level) {
-                    /* Reached again in this level: the later expansion claims it. */
-                    const int64_t old = cpos[b];
-                    if (nc >= capacity) return RK_QUEUE_FULL;
-                    cand[old] = -1;
-                    cpos[b] = (int32_t)nc;
-                    cand[nc] = (int32_t)b;
-                    memcpy(cinfo + 4 * nc, cinfo + 4 * old, 4 * sizeof(double));
-                    nc++;
-                    continue;
-                }
                 const double dx = pos[3 * b] - sx;
                 const double dy = pos[3 * b + 1] - sy;
                 const double dz = pos[3 * b + 2] - sz;
                 double d2 = dx * dx;
                 d2 += dy * dy;
                 d2 += dz * dz;
-                if (d2 < r2) {
-                    if (nc >= capacity) return RK_QUEUE_FULL;
-                    cstamp[b] = level;
-                    cpos[b] = (int32_t)nc;
-                    cand[nc] = (int32_t)b;
-                    double *cb = cinfo + 4 * nc;
-                    cb[0] = dx;
-                    cb[1] = dy;
-                    cb[2] = dz;
-                    cb[3] = d2;
-                    nc++;
-                    continue;
-                }
-                double wx = dx - ux, wy = dy - uy, wz = dz - uz;
-                const double t = crossing(ux, uy, uz, wx, wy, wz, uu, r2);
-                wx *= t;
-                wx += ux;
-                wy *= t;
-                wy += uy;
-                wz *= t;
-                wz += uz;
-                lacc[0] += wx;
-                lacc[1] += wy;
-                lacc[2] += wz;
-                count++;
+                const int32_t in = d2 < r2;
+                /* In the ball and not yet in the window: a candidate of the next level. */
+                const int32_t fresh = in & (stamp[b] != gen);
+                const int32_t cs = cstamp[b], cp = cpos[b];
+                /* Reached again in this level: the later expansion claims it. */
+                cand[(fresh & (cs == level)) ? cp : dummy] = -1;
+                cstamp[b] = fresh ? level : cs;
+                cpos[b] = fresh ? (int32_t)nc : cp;
+                cand[nc] = (int32_t)b;
+                double *cb = cinfo + 4 * nc;
+                cb[0] = dx;
+                cb[1] = dy;
+                cb[2] = dz;
+                cb[3] = d2;
+                nc += fresh;
+                epq[ne] = (int32_t)q;
+                eph[ne] = (int32_t)h;
+                ne += 1 - in;
             }
         }
+        /* This level's edge points, summed in the order of their expansions. */
+        double lacc[3] = {0.0, 0.0, 0.0};
+        for (int64_t e = 0; e < ne; e++) {
+            const double *ua = qinfo + 4 * (int64_t)epq[e];
+            const double ux = ua[0], uy = ua[1], uz = ua[2], uu = ua[3];
+            const int64_t b = indices[eph[e]];
+            const double dx = pos[3 * b] - sx;
+            const double dy = pos[3 * b + 1] - sy;
+            const double dz = pos[3 * b + 2] - sz;
+            double wx = dx - ux, wy = dy - uy, wz = dz - uz;
+            const double t = crossing(ux, uy, uz, wx, wy, wz, uu, r2);
+            wx *= t;
+            wx += ux;
+            wy *= t;
+            wy += uy;
+            wz *= t;
+            wz += uz;
+            lacc[0] += wx;
+            lacc[1] += wy;
+            lacc[2] += wz;
+        }
+        count += ne;
         acc[0] += lacc[0];
         acc[1] += lacc[1];
         acc[2] += lacc[2];
@@ -316,14 +325,14 @@ static int search_umbrella(const double *pos, const int64_t *indptr, const int32
  * when a window outgrows the queue: the caller grows it and calls again
  * (rows already written are simply written again). The scratch: stamp,
  * cstamp and cpos (n each, zero at first), generation (2), queue and cand
- * (capacity), qinfo and cinfo (4 * capacity).
+ * (capacity, cand one more), qinfo and cinfo (4 * capacity), epbuf (3 * capacity).
  */
 RK_EXPORT int32_t rk_windows(int32_t mode, int64_t n, const double *pos, const int64_t *indptr,
                              const int32_t *indices, const int32_t *hedge, const double *data,
                              int64_t k, double radius, const int64_t *sources, int64_t n_sources,
                              double *out, int64_t width, int32_t *stamp, int32_t *cstamp,
                              int32_t *cpos, int64_t *generation, int32_t *queue, double *qinfo,
-                             int32_t *cand, double *cinfo, int64_t capacity)
+                             int32_t *cand, double *cinfo, int32_t *epbuf, int64_t capacity)
 {
     if (mode < RK_UMBRELLA || mode > RK_MOMENTS || (mode == RK_VALUES && (k < 1 || k > 7)))
         return RK_BAD_MODE;
@@ -338,19 +347,23 @@ RK_EXPORT int32_t rk_windows(int32_t mode, int64_t n, const double *pos, const i
         switch (mode) {
         case RK_UMBRELLA:
             status = search_umbrella(pos, indptr, indices, n, radius, v, out + v * width, stamp, gen,
-                                     cstamp, cpos, generation, queue, qinfo, cand, cinfo, capacity);
+                                     cstamp, cpos, generation, queue, qinfo, cand, cinfo, epbuf,
+                                     epbuf + capacity, capacity);
             break;
         case RK_VALUES:
             status = search(RK_VALUES, pos, indptr, indices, hedge, data, k, radius, v,
-                            out + v * width, stamp, gen, queue, qinfo, capacity);
+                            out + v * width, stamp, gen, queue, qinfo, epbuf, epbuf + capacity,
+                            epbuf + 2 * capacity, capacity);
             break;
         case RK_TENSORS:
             status = search(RK_TENSORS, pos, indptr, indices, hedge, data, k, radius, v,
-                            out + v * width, stamp, gen, queue, qinfo, capacity);
+                            out + v * width, stamp, gen, queue, qinfo, epbuf, epbuf + capacity,
+                            epbuf + 2 * capacity, capacity);
             break;
         default:
             status = search(RK_MOMENTS, pos, indptr, indices, hedge, data, k, radius, v,
-                            out + v * width, stamp, gen, queue, qinfo, capacity);
+                            out + v * width, stamp, gen, queue, qinfo, epbuf, epbuf + capacity,
+                            epbuf + 2 * capacity, capacity);
             break;
         }
         if (status != RK_OK) return status;
