@@ -18,8 +18,9 @@ from typing import Callable, Optional
 import numpy as np
 
 from .mesh import MeshTopology, dihedral_angles, maxdim as bbox_maxdim, validate_mesh
+from . import native
 from .native import TENSORS
-from .window_sums import window_rows
+from .window_sums import resolve_backend, window_rows
 
 # Upper triangle of a symmetric 3x3 tensor, in the order the 6 columns are kept.
 _UPPER = ((0, 0), (0, 1), (0, 2), (1, 1), (1, 2), (2, 2))
@@ -102,8 +103,12 @@ def normal_cycle_curvature(
     the fold guard, unless ``fold_guard=False``. ``edge_t``: see
     :func:`curvature_tensors`.
     """
-    k1, k2 = principal_curvatures(curvature_tensors(topology, positions, radius, progress, dihedral, reference,
-                                                    fold_guard, backend, threads, zordered, edge_t))
+    tensors = curvature_tensors(topology, positions, radius, progress, dihedral, reference, fold_guard, backend,
+                                threads, zordered, edge_t)
+    if resolve_backend(backend, warn=False) == "native":
+        # Jacobi in C: eigvalsh's per-matrix cost in numpy is some ten times the search's.
+        return native.curvature_magnitudes(tensors) * (0.5 * float(maxdim))
+    k1, k2 = principal_curvatures(tensors)
     return (np.abs(k1) + np.abs(k2)) * (0.5 * float(maxdim))
 
 

@@ -332,3 +332,26 @@ def test_a_given_topology_and_absolute_radii_both_backends(random_mesh):
     nat, ref = _roughness_both(v, f, epsilon=0.3, curvature_radius=0.15, absolute=True, topology=topo)
     assert np.array_equal(nat.smoothed_vertices, ref.smoothed_vertices)
     assert nat.roughness.max() > 0
+
+
+def test_curvature_magnitudes_equal_eigvalsh_on_hard_tensors():
+    """Jacobi in C against LAPACK: generic, sphere-like (two equal eigenvalues), cylinder-like, tiny, huge."""
+    from blender_addon.core.curvature import principal_curvatures
+
+    rng = np.random.default_rng(5)
+    n = rng.normal(size=(3000, 3))
+    n /= np.linalg.norm(n, axis=1)[:, None]
+    nn = n[:, :, None] * n[:, None, :]
+    k = rng.uniform(0.1, 10, size=(3000, 1, 1))
+    cases = [rng.normal(size=(3000, 6)), np.zeros((4, 6)), rng.normal(size=(100, 6)) * 1e-200,
+             rng.normal(size=(100, 6)) * 1e150]
+    for full in ((np.eye(3)[None] - nn) * k, nn * k):
+        t = np.stack([full[:, i, j] for i, j in ((0, 0), (0, 1), (0, 2), (1, 1), (1, 2), (2, 2))], axis=1)
+        cases += [t, t + 1e-12 * rng.normal(size=t.shape)]
+    for t in cases:
+        k1, k2 = principal_curvatures(t)
+        want = np.abs(k1) + np.abs(k2)
+        got = native.curvature_magnitudes(t)
+        assert np.all(np.abs(got - want) <= 1e-14 * np.abs(want) + 1e-300)
+    with pytest.raises(ValueError, match="finite"):
+        native.curvature_magnitudes(np.full((2, 6), np.nan))

@@ -113,6 +113,8 @@ def _open(path: str):
     lib.rk_windows.restype = ctypes.c_int32
     lib.rk_windows.argtypes = [ctypes.c_int32, i64, p, p, p, p, p, i64, ctypes.c_double, p, i64,
                                p, i64, p, p, p, p, p, p, p, p, p, i64]
+    lib.rk_curvature_magnitudes.restype = None
+    lib.rk_curvature_magnitudes.argtypes = [i64, p, p]
     return lib
 
 
@@ -267,3 +269,16 @@ def run_block(lib, mode: int, km: KernelMesh, positions: np.ndarray, data: np.nd
             scratch._grow(2 * scratch.capacity)
             continue
         raise RuntimeError(f"the native kernel failed with status {status}")
+
+
+def curvature_magnitudes(tensors) -> np.ndarray:
+    """``|k1| + |k2|`` of (N, 6) upper-triangle tensors: their two largest eigenvalue magnitudes."""
+    t = np.ascontiguousarray(tensors, dtype=np.float64)
+    if t.ndim != 2 or t.shape[1] != 6:
+        raise ValueError(f"tensors must have shape (N, 6), got {t.shape}")
+    if not np.isfinite(t).all():
+        raise ValueError("tensors must be finite")
+    out = np.empty(len(t))
+    if len(t):
+        load().rk_curvature_magnitudes(len(t), t.ctypes.data, out.ctypes.data)
+    return out

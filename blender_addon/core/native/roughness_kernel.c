@@ -370,3 +370,54 @@ RK_EXPORT int32_t rk_windows(int32_t mode, int64_t n, const double *pos, const i
     }
     return RK_OK;
 }
+
+/*
+ * C(v) / (D / 2) of n tensors (6 upper-triangle entries each): the sum of the
+ * two largest eigenvalue magnitudes, i.e. |k1| + |k2| with the normal's
+ * eigenvalue (the one nearest zero) dropped (spec §2).
+ *
+ * Cyclic Jacobi rotations: unlike the closed form (the roots of the
+ * characteristic cubic through acos), whose error grows to sqrt(ulp) near
+ * the repeated eigenvalues of a sphere, Jacobi's eigenvalues are exact to a
+ * few ulp of the tensor's norm, as LAPACK's, and it needs no library.
+ */
+RK_EXPORT void rk_curvature_magnitudes(int64_t n, const double *tensors, double *out)
+{
+    for (int64_t i = 0; i < n; i++) {
+        const double *t6 = tensors + 6 * i;
+        double a[3][3] = {{t6[0], t6[1], t6[2]}, {t6[1], t6[3], t6[4]}, {t6[2], t6[4], t6[5]}};
+        for (int sweep = 0; sweep < 64; sweep++) {
+            if (a[0][1] == 0.0 && a[0][2] == 0.0 && a[1][2] == 0.0) break;
+            for (int pq = 0; pq < 3; pq++) {
+                const int p = pq == 2 ? 1 : 0, q = pq == 0 ? 1 : 2, o = 3 - p - q;
+                const double apq = a[p][q];
+                if (apq == 0.0) continue;
+                const double app = a[p][p], aqq = a[q][q];
+                /* Below the round-off of both diagonal entries: it moves no eigenvalue. */
+                if (fabs(app) + 1e3 * fabs(apq) == fabs(app) && fabs(aqq) + 1e3 * fabs(apq) == fabs(aqq)) {
+                    a[p][q] = a[q][p] = 0.0;
+                    continue;
+                }
+                const double theta = (aqq - app) / (2.0 * apq);
+                double t;
+                if (fabs(theta) > 1e150) {
+                    t = 0.5 / theta; /* theta^2 would overflow */
+                } else {
+                    t = 1.0 / (fabs(theta) + sqrt(theta * theta + 1.0));
+                    if (theta < 0.0) t = -t;
+                }
+                const double c = 1.0 / sqrt(t * t + 1.0), s = t * c;
+                a[p][p] = app - t * apq;
+                a[q][q] = aqq + t * apq;
+                a[p][q] = a[q][p] = 0.0;
+                const double aop = a[o][p], aoq = a[o][q];
+                a[o][p] = a[p][o] = c * aop - s * aoq;
+                a[o][q] = a[q][o] = s * aop + c * aoq;
+            }
+        }
+        const double e0 = fabs(a[0][0]), e1 = fabs(a[1][1]), e2 = fabs(a[2][2]);
+        const double lo = e0 < e1 ? (e0 < e2 ? e0 : e2) : (e1 < e2 ? e1 : e2);
+        /* The two largest of three: the total less the smallest, summed without it. */
+        out[i] = lo == e0 ? e1 + e2 : (lo == e1 ? e0 + e2 : e0 + e1);
+    }
+}
