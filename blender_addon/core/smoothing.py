@@ -41,10 +41,10 @@ def edge_point_umbrella(
     """
     rows = window_rows(UMBRELLA, topology, positions, epsilon, backend=backend, threads=threads,
                        progress=progress, zordered=zordered)
-    total, count = rows[:, :3], rows[:, 3]
-    has = count > 0
-    total[has] /= count[has, None]
-    return np.ascontiguousarray(total)
+    total = np.ascontiguousarray(rows[:, :3])
+    count = rows[:, 3:]
+    np.divide(total, count, out=total, where=count > 0)
+    return total
 
 
 def adaptive_smoothing(

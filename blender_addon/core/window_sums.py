@@ -161,11 +161,12 @@ def _native_rows(mode, topology, p, r, data, threads, progress, zordered):
     for _ in range(threads):
         scratches.put(_take_scratch(n))
 
+    call = native.BlockCall(lib, mode, km, p, values, k, r, out)
+
     def run(start):
         scratch = scratches.get()
         try:
-            native.run_block(lib, mode, km, p, values, k, r, sources[start : start + BLOCK_SOURCES], out,
-                             scratch)
+            call(sources[start : start + BLOCK_SOURCES], scratch)
         finally:
             scratches.put(scratch)
 

@@ -250,25 +250,47 @@ class Scratch:
         self.cinfo = np.empty(4 * self.capacity, dtype=np.float64)
         # The edge points' (queue slot, half-edge) and the inside half-edges of a search.
         self.epbuf = np.empty(3 * self.capacity, dtype=np.int32)
+        self._pointers = tuple(a.ctypes.data for a in (self.stamp, self.cstamp, self.cpos, self.generation,
+                                                       self.queue, self.qinfo, self.cand, self.cinfo,
+                                                       self.epbuf)) + (self.capacity,)
+
+    def pointers(self):
+        """The arguments of ``rk_windows`` from ``stamp`` on (the buffers are kept alive by self)."""
+        return self._pointers
 
 
 def run_block(lib, mode: int, km: KernelMesh, positions: np.ndarray, data: np.ndarray, k: int,
               radius: float, sources: np.ndarray, out: np.ndarray, scratch: Scratch) -> None:
     """Rows of ``sources`` into ``out`` (N, width); arguments already checked by the caller."""
-    ptr = lambda a: a.ctypes.data  # noqa: E731
-    while True:
-        status = lib.rk_windows(mode, km.n, ptr(positions), ptr(km.indptr), ptr(km.indices), ptr(km.hedge),
-                                ptr(data), k, radius, ptr(sources), len(sources), ptr(out), out.shape[1],
-                                ptr(scratch.stamp), ptr(scratch.cstamp), ptr(scratch.cpos),
-                                ptr(scratch.generation), ptr(scratch.queue), ptr(scratch.qinfo),
-                                ptr(scratch.cand), ptr(scratch.cinfo), ptr(scratch.epbuf), scratch.capacity)
-        if status == 0:
-            return
-        # A window holds at most n vertices, a level's candidates at most one per half-edge.
-        if status == _QUEUE_FULL and scratch.capacity <= km.n + len(km.indices):
-            scratch._grow(2 * scratch.capacity)
-            continue
-        raise RuntimeError(f"the native kernel failed with status {status}")
+    BlockCall(lib, mode, km, positions, data, k, radius, out)(sources, scratch)
+
+
+class BlockCall:
+    """One mode's kernel call with the pointers of its arrays taken once, for every block.
+
+    ``ctypes``' ``.ctypes.data`` costs about a microsecond an array: twenty of
+    them per block were a tenth of Armadillo's search time. The caller keeps
+    the arrays alive while the calls run.
+    """
+
+    def __init__(self, lib, mode: int, km: KernelMesh, positions: np.ndarray, data: np.ndarray, k: int,
+                 radius: float, out: np.ndarray):
+        self.lib, self.km = lib, km
+        self.head = (mode, km.n, positions.ctypes.data, km.indptr.ctypes.data, km.indices.ctypes.data,
+                     km.hedge.ctypes.data, data.ctypes.data, k, radius)
+        self.out = (out.ctypes.data, out.shape[1])
+
+    def __call__(self, sources: np.ndarray, scratch: Scratch) -> None:
+        fn = self.lib.rk_windows
+        while True:
+            status = fn(*self.head, sources.ctypes.data, len(sources), *self.out, *scratch.pointers())
+            if status == 0:
+                return
+            # A window holds at most n vertices, a level's candidates at most one per half-edge.
+            if status == _QUEUE_FULL and scratch.capacity <= self.km.n + len(self.km.indices):
+                scratch._grow(2 * scratch.capacity)
+                continue
+            raise RuntimeError(f"the native kernel failed with status {status}")
 
 
 def curvature_magnitudes(tensors) -> np.ndarray:
