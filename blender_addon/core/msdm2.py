@@ -176,6 +176,26 @@ def _resolve_maxdim(dist_v, dist_f, maxdim):
     return d
 
 
+def _in_frame(ref_v, dist_v, dist_f, maxdim):
+    """Both meshes in the frame of the distorted one (see :func:`.roughness._normalise`), and ``maxdim`` in it.
+
+    MSDM2 does not change under a common translation and scale, but far from
+    a box of side ~1 its squared lengths overflow or go subnormal (x 1e155
+    gave 0.0, x 1e-160 a LinAlgError): it is computed in the frame instead.
+    """
+    from .roughness import _normalise  # roughness imports the stages, so not at the top
+
+    local, frame = _normalise(dist_v, dist_f)
+    if frame is None:
+        return ref_v, dist_v, maxdim
+    ref_local = np.ldexp(ref_v - frame.centre, -frame.exponent)
+    if not np.isfinite(ref_local).all():
+        raise ValueError("the reference mesh lies so far from the distorted one that their distance overflows")
+    if maxdim is not None:
+        maxdim = float(np.ldexp(float(maxdim), -frame.exponent))
+    return ref_local, local, maxdim
+
+
 def _check_neighbourhood(neighbourhood):
     if neighbourhood not in NEIGHBOURHOODS:
         raise ValueError(f"neighbourhood must be one of {NEIGHBOURHOODS}, got {neighbourhood!r}")
@@ -192,6 +212,8 @@ def msdm2_directed(ref_v, ref_f, dist_v, dist_f, *, maxdim: Optional[float] = No
     _check_neighbourhood(neighbourhood)
     ref_v, ref_f = validate_mesh(ref_v, ref_f)
     dist_v, dist_f = validate_mesh(dist_v, dist_f)
+    _resolve_maxdim(dist_v, dist_f, maxdim)  # the caller's value checked in the caller's units
+    ref_v, dist_v, maxdim = _in_frame(ref_v, dist_v, dist_f, maxdim)
     d = _resolve_maxdim(dist_v, dist_f, maxdim)
     backend = resolve_backend(backend)
     ref, dist = _Mesh(ref_v, ref_f), _Mesh(dist_v, dist_f)
@@ -241,7 +263,10 @@ def msdm2(ref_v, ref_f, dist_v, dist_f, return_local: bool = False, *,
     part. ``curvature_fn(v, f, radius, maxdim=)`` replaces the spec §2
     curvature (default :func:`.curvature.normal_cycle_curvature` on each
     mesh's topology). ``backend`` and ``threads`` are those of
-    :func:`~.roughness.compute_roughness`.
+    :func:`~.roughness.compute_roughness`. Meshes far from a box of side
+    about 1 at the origin are computed in a translated and rescaled frame
+    (exact powers of two), as :func:`~.roughness.compute_roughness` does;
+    ``curvature_fn`` then receives the positions and radii of that frame.
 
     Returns the global score, or with ``return_local`` an
     :class:`MSDM2Result` holding both directions and their local maps.
@@ -249,6 +274,8 @@ def msdm2(ref_v, ref_f, dist_v, dist_f, return_local: bool = False, *,
     _check_neighbourhood(neighbourhood)
     ref_v, ref_f = validate_mesh(ref_v, ref_f)
     dist_v, dist_f = validate_mesh(dist_v, dist_f)
+    _resolve_maxdim(dist_v, dist_f, maxdim)  # the caller's value checked in the caller's units
+    ref_v, dist_v, maxdim = _in_frame(ref_v, dist_v, dist_f, maxdim)
     d = _resolve_maxdim(dist_v, dist_f, maxdim)
     backend = resolve_backend(backend)
     ref, dist = _Mesh(ref_v, ref_f), _Mesh(dist_v, dist_f)

@@ -355,3 +355,19 @@ def test_curvature_magnitudes_equal_eigvalsh_on_hard_tensors():
         assert np.all(np.abs(got - want) <= 1e-14 * np.abs(want) + 1e-300)
     with pytest.raises(ValueError, match="finite"):
         native.curvature_magnitudes(np.full((2, 6), np.nan))
+
+
+def test_msdm2_at_extreme_scales_equals_msdm2_at_scale_one(random_mesh):
+    """Computed in the frame of the distorted mesh: no overflow (x 1e155), no subnormals (x 1e-160)."""
+    v, f, _ = random_mesh
+    w = v + np.random.default_rng(4).normal(scale=0.01, size=v.shape)
+    base = msdm2(v, f, w, f)
+    assert base > 0
+    for scale in (1e80, 1e-80, 1e155, 1e-160):
+        for shift in (0.0, 3.0 * scale):
+            got = msdm2(v * scale + shift, f, w * scale + shift, f)
+            assert got == pytest.approx(base, rel=1e-9), (scale, shift)
+    # An explicit maxdim is in the caller's units.
+    d = 3.0
+    assert msdm2(v * 1e155, f, w * 1e155, f, maxdim=d * 1e155) == pytest.approx(msdm2(v, f, w, f, maxdim=d),
+                                                                                rel=1e-9)
