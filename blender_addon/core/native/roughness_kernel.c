@@ -207,6 +207,8 @@ RK_INLINE int search(int mode, const double *pos, const int64_t *indptr, const i
 
 /*
  * The smoothing's sum, in exactly the numpy backend's order of additions:
+ * (A branch-free version of this search, as above, measured 13% slower on
+ * the dragon: its candidate bookkeeping stores on every expansion.)
  * one BFS level at a time, each level's edge points summed on their own and
  * then added to the total, the next frontier ordered by the last expansion
  * that reached each new vertex. The smoothed positions feed back into ten
@@ -219,15 +221,12 @@ RK_INLINE int search(int mode, const double *pos, const int64_t *indptr, const i
 static int search_umbrella(const double *pos, const int64_t *indptr, const int32_t *indices, int64_t n,
                            double r, int64_t v, double *row, int32_t *stamp, int32_t gen,
                            int32_t *cstamp, int32_t *cpos, int64_t *generation, int32_t *queue,
-                           double *qinfo, int32_t *cand, double *cinfo, int32_t *epq, int32_t *eph,
-                           int64_t capacity)
+                           double *qinfo, int32_t *cand, double *cinfo, int64_t capacity)
 {
     const double r2 = r * r;
     const double sx = pos[3 * v], sy = pos[3 * v + 1], sz = pos[3 * v + 2];
     double acc[3] = {0.0, 0.0, 0.0};
     int64_t count = 0, head = 0, tail = 1;
-    /* cand[capacity] is a dummy slot: the branch-free store of a reclaim that is not one. */
-    const int32_t dummy = (int32_t)capacity;
 
     stamp[v] = gen;
     queue[0] = (int32_t)v;
@@ -239,61 +238,59 @@ static int search_umbrella(const double *pos, const int64_t *indptr, const int32
         }
         const int32_t level = (int32_t)++generation[1];
         const int64_t level_end = tail;
-        int64_t nc = 0, ne = 0;
+        int64_t nc = 0;
+        double lacc[3] = {0.0, 0.0, 0.0};
         for (int64_t q = head; q < level_end; q++) {
             const int64_t a = queue[q];
-            const int64_t h0 = indptr[a], h1 = indptr[a + 1];
-            if (nc + (h1 - h0) > capacity || ne + (h1 - h0) > capacity) return RK_QUEUE_FULL;
-            for (int64_t h = h0; h < h1; h++) {
+            const double *ua = qinfo + 4 * q;
+            const double ux = ua[0], uy = ua[1], uz = ua[2], uu = ua[3];
+            for (int64_t h = indptr[a]; h < indptr[a + 1]; h++) {
                 const int64_t b = indices[h];
+                if (stamp[b] == gen) continue; /* an inside edge: no edge point */
+                if (cstamp[b] == level) {
+                    /* Reached again in this level: the later expansion claims it. */
+                    const int64_t old = cpos[b];
+                    if (nc >= capacity) return RK_QUEUE_FULL;
+                    cand[old] = -1;
+                    cpos[b] = (int32_t)nc;
+                    cand[nc] = (int32_t)b;
+                    memcpy(cinfo + 4 * nc, cinfo + 4 * old, 4 * sizeof(double));
+                    nc++;
+                    continue;
+                }
                 const double dx = pos[3 * b] - sx;
                 const double dy = pos[3 * b + 1] - sy;
                 const double dz = pos[3 * b + 2] - sz;
                 double d2 = dx * dx;
                 d2 += dy * dy;
                 d2 += dz * dz;
-                const int32_t in = d2 < r2;
-                /* In the ball and not yet in the window: a candidate of the next level. */
-                const int32_t fresh = in & (stamp[b] != gen);
-                const int32_t cs = cstamp[b], cp = cpos[b];
-                /* Reached again in this level: the later expansion claims it. */
-                cand[(fresh & (cs == level)) ? cp : dummy] = -1;
-                cstamp[b] = fresh ? level : cs;
-                cpos[b] = fresh ? (int32_t)nc : cp;
-                cand[nc] = (int32_t)b;
-                double *cb = cinfo + 4 * nc;
-                cb[0] = dx;
-                cb[1] = dy;
-                cb[2] = dz;
-                cb[3] = d2;
-                nc += fresh;
-                epq[ne] = (int32_t)q;
-                eph[ne] = (int32_t)h;
-                ne += 1 - in;
+                if (d2 < r2) {
+                    if (nc >= capacity) return RK_QUEUE_FULL;
+                    cstamp[b] = level;
+                    cpos[b] = (int32_t)nc;
+                    cand[nc] = (int32_t)b;
+                    double *cb = cinfo + 4 * nc;
+                    cb[0] = dx;
+                    cb[1] = dy;
+                    cb[2] = dz;
+                    cb[3] = d2;
+                    nc++;
+                    continue;
+                }
+                double wx = dx - ux, wy = dy - uy, wz = dz - uz;
+                const double t = crossing(ux, uy, uz, wx, wy, wz, uu, r2);
+                wx *= t;
+                wx += ux;
+                wy *= t;
+                wy += uy;
+                wz *= t;
+                wz += uz;
+                lacc[0] += wx;
+                lacc[1] += wy;
+                lacc[2] += wz;
+                count++;
             }
         }
-        /* This level's edge points, summed in the order of their expansions. */
-        double lacc[3] = {0.0, 0.0, 0.0};
-        for (int64_t e = 0; e < ne; e++) {
-            const double *ua = qinfo + 4 * (int64_t)epq[e];
-            const double ux = ua[0], uy = ua[1], uz = ua[2], uu = ua[3];
-            const int64_t b = indices[eph[e]];
-            const double dx = pos[3 * b] - sx;
-            const double dy = pos[3 * b + 1] - sy;
-            const double dz = pos[3 * b + 2] - sz;
-            double wx = dx - ux, wy = dy - uy, wz = dz - uz;
-            const double t = crossing(ux, uy, uz, wx, wy, wz, uu, r2);
-            wx *= t;
-            wx += ux;
-            wy *= t;
-            wy += uy;
-            wz *= t;
-            wz += uz;
-            lacc[0] += wx;
-            lacc[1] += wy;
-            lacc[2] += wz;
-        }
-        count += ne;
         acc[0] += lacc[0];
         acc[1] += lacc[1];
         acc[2] += lacc[2];
@@ -347,8 +344,7 @@ RK_EXPORT int32_t rk_windows(int32_t mode, int64_t n, const double *pos, const i
         switch (mode) {
         case RK_UMBRELLA:
             status = search_umbrella(pos, indptr, indices, n, radius, v, out + v * width, stamp, gen,
-                                     cstamp, cpos, generation, queue, qinfo, cand, cinfo, epbuf,
-                                     epbuf + capacity, capacity);
+                                     cstamp, cpos, generation, queue, qinfo, cand, cinfo, capacity);
             break;
         case RK_VALUES:
             status = search(RK_VALUES, pos, indptr, indices, hedge, data, k, radius, v,
