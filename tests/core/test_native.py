@@ -257,7 +257,7 @@ def test_a_library_of_another_version_is_refused_never_called(tmp_path, fresh_lo
     lib = _cc(tmp_path, "#include <stdint.h>\nint32_t rk_version(void){return 999;}\n"
                         "int32_t rk_windows(void){ *(volatile int*)0 = 1; return 0; }\n", "old")
     fresh_loader.setenv("ROUGHNESS_NATIVE_LIB", lib)
-    with pytest.raises(native.NativeUnavailable, match="version 999.*needs 2"):
+    with pytest.raises(native.NativeUnavailable, match=f"version 999.*needs {native.KERNEL_VERSION}"):
         native.load()
     assert native.available()[0] is False
     v, f = shapes.icosphere(1)
@@ -332,3 +332,42 @@ def test_a_given_topology_and_absolute_radii_both_backends(random_mesh):
     nat, ref = _roughness_both(v, f, epsilon=0.3, curvature_radius=0.15, absolute=True, topology=topo)
     assert np.array_equal(nat.smoothed_vertices, ref.smoothed_vertices)
     assert nat.roughness.max() > 0
+
+
+def test_curvature_magnitudes_equal_eigvalsh_on_hard_tensors():
+    """Jacobi in C against LAPACK: generic, sphere-like (two equal eigenvalues), cylinder-like, tiny, huge."""
+    from blender_addon.core.curvature import principal_curvatures
+
+    rng = np.random.default_rng(5)
+    n = rng.normal(size=(3000, 3))
+    n /= np.linalg.norm(n, axis=1)[:, None]
+    nn = n[:, :, None] * n[:, None, :]
+    k = rng.uniform(0.1, 10, size=(3000, 1, 1))
+    cases = [rng.normal(size=(3000, 6)), np.zeros((4, 6)), rng.normal(size=(100, 6)) * 1e-200,
+             rng.normal(size=(100, 6)) * 1e150]
+    for full in ((np.eye(3)[None] - nn) * k, nn * k):
+        t = np.stack([full[:, i, j] for i, j in ((0, 0), (0, 1), (0, 2), (1, 1), (1, 2), (2, 2))], axis=1)
+        cases += [t, t + 1e-12 * rng.normal(size=t.shape)]
+    for t in cases:
+        k1, k2 = principal_curvatures(t)
+        want = np.abs(k1) + np.abs(k2)
+        got = native.curvature_magnitudes(t)
+        assert np.all(np.abs(got - want) <= 1e-14 * np.abs(want) + 1e-300)
+    with pytest.raises(ValueError, match="finite"):
+        native.curvature_magnitudes(np.full((2, 6), np.nan))
+
+
+def test_msdm2_at_extreme_scales_equals_msdm2_at_scale_one(random_mesh):
+    """Computed in the frame of the distorted mesh: no overflow (x 1e155), no subnormals (x 1e-160)."""
+    v, f, _ = random_mesh
+    w = v + np.random.default_rng(4).normal(scale=0.01, size=v.shape)
+    base = msdm2(v, f, w, f)
+    assert base > 0
+    for scale in (1e80, 1e-80, 1e155, 1e-160):
+        for shift in (0.0, 3.0 * scale):
+            got = msdm2(v * scale + shift, f, w * scale + shift, f)
+            assert got == pytest.approx(base, rel=1e-9), (scale, shift)
+    # An explicit maxdim is in the caller's units.
+    d = 3.0
+    assert msdm2(v * 1e155, f, w * 1e155, f, maxdim=d * 1e155) == pytest.approx(msdm2(v, f, w, f, maxdim=d),
+                                                                                rel=1e-9)

@@ -29,7 +29,7 @@ import numpy as np
 from . import platforms
 
 #: Must equal the library's ``rk_version()``.
-KERNEL_VERSION = 2
+KERNEL_VERSION = 3
 
 UMBRELLA, VALUES, TENSORS, MOMENTS = 0, 1, 2, 3
 #: Output columns of each mode (VALUES: k values + the count).
@@ -112,7 +112,9 @@ def _open(path: str):
     i64 = ctypes.c_int64
     lib.rk_windows.restype = ctypes.c_int32
     lib.rk_windows.argtypes = [ctypes.c_int32, i64, p, p, p, p, p, i64, ctypes.c_double, p, i64,
-                               p, i64, p, p, p, p, p, p, p, p, i64]
+                               p, i64, p, p, p, p, p, p, p, p, p, i64]
+    lib.rk_curvature_magnitudes.restype = None
+    lib.rk_curvature_magnitudes.argtypes = [i64, p, p]
     return lib
 
 
@@ -244,24 +246,61 @@ class Scratch:
         self.capacity = int(capacity)
         self.queue = np.empty(self.capacity, dtype=np.int32)
         self.qinfo = np.empty(4 * self.capacity, dtype=np.float64)
-        self.cand = np.empty(self.capacity, dtype=np.int32)
+        self.cand = np.empty(self.capacity + 1, dtype=np.int32)  # and a dummy slot
         self.cinfo = np.empty(4 * self.capacity, dtype=np.float64)
+        # The edge points' (queue slot, half-edge) and the inside half-edges of a search.
+        self.epbuf = np.empty(3 * self.capacity, dtype=np.int32)
+        self._pointers = tuple(a.ctypes.data for a in (self.stamp, self.cstamp, self.cpos, self.generation,
+                                                       self.queue, self.qinfo, self.cand, self.cinfo,
+                                                       self.epbuf)) + (self.capacity,)
+
+    def pointers(self):
+        """The arguments of ``rk_windows`` from ``stamp`` on (the buffers are kept alive by self)."""
+        return self._pointers
 
 
 def run_block(lib, mode: int, km: KernelMesh, positions: np.ndarray, data: np.ndarray, k: int,
               radius: float, sources: np.ndarray, out: np.ndarray, scratch: Scratch) -> None:
     """Rows of ``sources`` into ``out`` (N, width); arguments already checked by the caller."""
-    ptr = lambda a: a.ctypes.data  # noqa: E731
-    while True:
-        status = lib.rk_windows(mode, km.n, ptr(positions), ptr(km.indptr), ptr(km.indices), ptr(km.hedge),
-                                ptr(data), k, radius, ptr(sources), len(sources), ptr(out), out.shape[1],
-                                ptr(scratch.stamp), ptr(scratch.cstamp), ptr(scratch.cpos),
-                                ptr(scratch.generation), ptr(scratch.queue), ptr(scratch.qinfo),
-                                ptr(scratch.cand), ptr(scratch.cinfo), scratch.capacity)
-        if status == 0:
-            return
-        # A window holds at most n vertices, a level's candidates at most one per half-edge.
-        if status == _QUEUE_FULL and scratch.capacity <= km.n + len(km.indices):
-            scratch._grow(2 * scratch.capacity)
-            continue
-        raise RuntimeError(f"the native kernel failed with status {status}")
+    BlockCall(lib, mode, km, positions, data, k, radius, out)(sources, scratch)
+
+
+class BlockCall:
+    """One mode's kernel call with the pointers of its arrays taken once, for every block.
+
+    ``ctypes``' ``.ctypes.data`` costs about a microsecond an array: twenty of
+    them per block were a tenth of Armadillo's search time. The caller keeps
+    the arrays alive while the calls run.
+    """
+
+    def __init__(self, lib, mode: int, km: KernelMesh, positions: np.ndarray, data: np.ndarray, k: int,
+                 radius: float, out: np.ndarray):
+        self.lib, self.km = lib, km
+        self.head = (mode, km.n, positions.ctypes.data, km.indptr.ctypes.data, km.indices.ctypes.data,
+                     km.hedge.ctypes.data, data.ctypes.data, k, radius)
+        self.out = (out.ctypes.data, out.shape[1])
+
+    def __call__(self, sources: np.ndarray, scratch: Scratch) -> None:
+        fn = self.lib.rk_windows
+        while True:
+            status = fn(*self.head, sources.ctypes.data, len(sources), *self.out, *scratch.pointers())
+            if status == 0:
+                return
+            # A window holds at most n vertices, a level's candidates at most one per half-edge.
+            if status == _QUEUE_FULL and scratch.capacity <= self.km.n + len(self.km.indices):
+                scratch._grow(2 * scratch.capacity)
+                continue
+            raise RuntimeError(f"the native kernel failed with status {status}")
+
+
+def curvature_magnitudes(tensors) -> np.ndarray:
+    """``|k1| + |k2|`` of (N, 6) upper-triangle tensors: their two largest eigenvalue magnitudes."""
+    t = np.ascontiguousarray(tensors, dtype=np.float64)
+    if t.ndim != 2 or t.shape[1] != 6:
+        raise ValueError(f"tensors must have shape (N, 6), got {t.shape}")
+    if not np.isfinite(t).all():
+        raise ValueError("tensors must be finite")
+    out = np.empty(len(t))
+    if len(t):
+        load().rk_curvature_magnitudes(len(t), t.ctypes.data, out.ctypes.data)
+    return out

@@ -36,7 +36,7 @@
 #endif
 
 /* Must equal KERNEL_VERSION in native/__init__.py: the loader refuses any other. */
-#define RK_VERSION 2
+#define RK_VERSION 3
 
 enum {
     RK_UMBRELLA = 0, /* out: sum of the edge-point vectors e - p_v (3), their count */
@@ -76,125 +76,129 @@ static double crossing(double ux, double uy, double uz, double wx, double wy, do
  * window with the current generation, so it is never cleared between
  * sources; *generation survives between calls. The queue holds the window
  * vertices with their offset from the source and squared distance
- * (qinfo, 4 doubles each); capacity is its length in entries.
+ * (qinfo, 4 doubles each); capacity is its length in entries. epq/eph
+ * collect the edge points (queue slot of the inside end, half-edge) and
+ * inh the half-edges inside the ball (TENSORS), capacity each.
+ *
+ * The search itself is branch-light: every expansion computes the distance
+ * (the neighbour's position is in cache anyway) and appends to the queue
+ * and to the edge-point list unconditionally, advancing each by a 0/1 flag.
+ * Whether a neighbour is already in the window is a coin toss for the
+ * branch predictor, and a mispredicted branch costs more than the
+ * arithmetic. A stamped vertex always passed d2 < r2 with these very
+ * operations, so d2 >= r2 says "out of the ball" whatever its stamp. The
+ * sums are then taken over the lists, members first, edge points after.
  */
 RK_INLINE int search(int mode, const double *pos, const int64_t *indptr, const int32_t *indices,
-                  const int32_t *hedge, const double *data, int64_t k, double r, int64_t v,
-                  double *row, int32_t *stamp, int32_t gen, int32_t *queue, double *qinfo,
-                  int64_t capacity)
+                     const int32_t *hedge, const double *data, int64_t k, double r, int64_t v,
+                     double *row, int32_t *stamp, int32_t gen, int32_t *queue, double *qinfo,
+                     int32_t *epq, int32_t *eph, int32_t *inh, int64_t capacity)
 {
     const double r2 = r * r;
     const double sx = pos[3 * v], sy = pos[3 * v + 1], sz = pos[3 * v + 2];
-    const double gauss = -2.0 / (r * r);
-    const double w_edge = exp(-2.0); /* an edge point lies at d = h, sigma = h / 2 */
-    double acc[8] = {0, 0, 0, 0, 0, 0, 0, 0};
-    int64_t count = 1, head = 0, tail = 1;
-    double cx = 0.0, cy = 0.0;
+    int64_t head = 0, tail = 1, ne = 0, ni = 0;
 
     stamp[v] = gen;
     queue[0] = (int32_t)v;
     qinfo[0] = qinfo[1] = qinfo[2] = qinfo[3] = 0.0;
-    if (mode == RK_VALUES) {
-        for (int64_t c = 0; c < k; c++) acc[c] = data[v * k + c];
-    } else if (mode == RK_MOMENTS) {
-        cx = data[2 * v];
-        cy = data[2 * v + 1];
-        acc[0] = 1.0; /* the source itself: w = exp(0), no deviation */
-    } else if (mode == RK_UMBRELLA) {
-        count = 0;
-    }
-
     while (head < tail) {
         const int64_t a = queue[head];
-        const double *ua = qinfo + 4 * head;
-        const double ux = ua[0], uy = ua[1], uz = ua[2], uu = ua[3];
-        head++;
-        for (int64_t h = indptr[a]; h < indptr[a + 1]; h++) {
+        const int64_t h0 = indptr[a], h1 = indptr[a + 1];
+        if (tail + (h1 - h0) > capacity || ne + (h1 - h0) > capacity ||
+            (mode == RK_TENSORS && ni + (h1 - h0) > capacity))
+            return RK_QUEUE_FULL;
+        for (int64_t h = h0; h < h1; h++) {
             const int64_t b = indices[h];
-            if (stamp[b] == gen) {
-                if (mode == RK_TENSORS) {
-                    const double *et = data + 6 * (int64_t)hedge[h];
-                    for (int c = 0; c < 6; c++) acc[c] += 0.5 * et[c];
-                }
-                continue;
-            }
             const double dx = pos[3 * b] - sx;
             const double dy = pos[3 * b + 1] - sy;
             const double dz = pos[3 * b + 2] - sz;
             double d2 = dx * dx;
             d2 += dy * dy;
             d2 += dz * dz;
-            if (d2 < r2) {
-                if (tail >= capacity) return RK_QUEUE_FULL;
-                stamp[b] = gen;
-                queue[tail] = (int32_t)b;
-                double *ub = qinfo + 4 * tail;
-                ub[0] = dx;
-                ub[1] = dy;
-                ub[2] = dz;
-                ub[3] = d2;
-                tail++;
-                if (mode == RK_TENSORS) {
-                    const double *et = data + 6 * (int64_t)hedge[h];
-                    for (int c = 0; c < 6; c++) acc[c] += 0.5 * et[c];
-                } else if (mode == RK_VALUES) {
-                    for (int64_t c = 0; c < k; c++) acc[c] += data[b * k + c];
-                    count++;
-                } else if (mode == RK_MOMENTS) {
-                    const double w = exp(d2 * gauss);
-                    const double ex = data[2 * b] - cx, ey = data[2 * b + 1] - cy;
-                    const double wx = w * ex, wy = w * ey;
-                    acc[0] += w;
-                    acc[1] += wx;
-                    acc[2] += wy;
-                    acc[3] += wx * ex;
-                    acc[4] += wy * ey;
-                    acc[5] += wx * ey;
-                }
-                continue;
-            }
-            /* b is out of the ball: an edge point on the edge (a, b). */
-            double wx = dx - ux, wy = dy - uy, wz = dz - uz;
-            const double t = crossing(ux, uy, uz, wx, wy, wz, uu, r2);
-            if (mode == RK_UMBRELLA) {
-                wx *= t;
-                wx += ux;
-                wy *= t;
-                wy += uy;
-                wz *= t;
-                wz += uz;
-                acc[0] += wx;
-                acc[1] += wy;
-                acc[2] += wz;
-                count++;
-            } else if (mode == RK_TENSORS) {
-                const double *et = data + 6 * (int64_t)hedge[h];
-                for (int c = 0; c < 6; c++) acc[c] += t * et[c];
-            } else if (mode == RK_VALUES) {
-                for (int64_t c = 0; c < k; c++)
-                    acc[c] += (1.0 - t) * data[a * k + c] + t * data[b * k + c];
-                count++;
-            } else {
-                const double ex = ((1.0 - t) * data[2 * a] + t * data[2 * b]) - cx;
-                const double ey = ((1.0 - t) * data[2 * a + 1] + t * data[2 * b + 1]) - cy;
-                const double wx_ = w_edge * ex, wy_ = w_edge * ey;
-                acc[0] += w_edge;
-                acc[1] += wx_;
-                acc[2] += wy_;
-                acc[3] += wx_ * ex;
-                acc[4] += wy_ * ey;
-                acc[5] += wx_ * ey;
+            const int32_t in = d2 < r2;
+            const int32_t old = stamp[b];
+            const int32_t fresh = in & (old != gen);
+            stamp[b] = fresh ? gen : old;
+            queue[tail] = (int32_t)b;
+            double *ub = qinfo + 4 * tail;
+            ub[0] = dx;
+            ub[1] = dy;
+            ub[2] = dz;
+            ub[3] = d2;
+            tail += fresh;
+            epq[ne] = (int32_t)head;
+            eph[ne] = (int32_t)h;
+            ne += 1 - in;
+            if (mode == RK_TENSORS) {
+                inh[ni] = (int32_t)h;
+                ni += in;
             }
         }
+        head++;
     }
-    if (mode == RK_UMBRELLA) {
-        row[0] = acc[0];
-        row[1] = acc[1];
-        row[2] = acc[2];
-        row[3] = (double)count;
-    } else if (mode == RK_VALUES) {
+
+    double acc[8] = {0, 0, 0, 0, 0, 0, 0, 0};
+    if (mode == RK_VALUES) {
+        for (int64_t q = 0; q < tail; q++) {
+            const double *dv = data + (int64_t)queue[q] * k;
+            for (int64_t c = 0; c < k; c++) acc[c] += dv[c];
+        }
+    } else if (mode == RK_MOMENTS) {
+        const double gauss = -2.0 / (r * r);
+        const double cx = data[2 * v], cy = data[2 * v + 1];
+        acc[0] = 1.0; /* the source itself: w = exp(0), no deviation */
+        for (int64_t q = 1; q < tail; q++) {
+            const int64_t b = queue[q];
+            const double w = exp(qinfo[4 * q + 3] * gauss);
+            const double ex = data[2 * b] - cx, ey = data[2 * b + 1] - cy;
+            const double wx = w * ex, wy = w * ey;
+            acc[0] += w;
+            acc[1] += wx;
+            acc[2] += wy;
+            acc[3] += wx * ex;
+            acc[4] += wy * ey;
+            acc[5] += wx * ey;
+        }
+    } else {
+        for (int64_t i = 0; i < ni; i++) {
+            const double *et = data + 6 * (int64_t)hedge[inh[i]];
+            for (int c = 0; c < 6; c++) acc[c] += 0.5 * et[c];
+        }
+    }
+
+    /* The edge points: the expansions that left the ball. */
+    const double w_edge = exp(-2.0); /* MOMENTS: an edge point lies at d = h, sigma = h / 2 */
+    const double cx = mode == RK_MOMENTS ? data[2 * v] : 0.0;
+    const double cy = mode == RK_MOMENTS ? data[2 * v + 1] : 0.0;
+    for (int64_t e = 0; e < ne; e++) {
+        const int64_t q = epq[e], h = eph[e];
+        const int64_t a = queue[q], b = indices[h];
+        const double *ua = qinfo + 4 * q;
+        const double ux = ua[0], uy = ua[1], uz = ua[2], uu = ua[3];
+        const double dx = pos[3 * b] - sx;
+        const double dy = pos[3 * b + 1] - sy;
+        const double dz = pos[3 * b + 2] - sz;
+        const double t = crossing(ux, uy, uz, dx - ux, dy - uy, dz - uz, uu, r2);
+        if (mode == RK_TENSORS) {
+            const double *et = data + 6 * (int64_t)hedge[h];
+            for (int c = 0; c < 6; c++) acc[c] += t * et[c];
+        } else if (mode == RK_VALUES) {
+            for (int64_t c = 0; c < k; c++) acc[c] += (1.0 - t) * data[a * k + c] + t * data[b * k + c];
+        } else {
+            const double ex = ((1.0 - t) * data[2 * a] + t * data[2 * b]) - cx;
+            const double ey = ((1.0 - t) * data[2 * a + 1] + t * data[2 * b + 1]) - cy;
+            const double wx_ = w_edge * ex, wy_ = w_edge * ey;
+            acc[0] += w_edge;
+            acc[1] += wx_;
+            acc[2] += wy_;
+            acc[3] += wx_ * ex;
+            acc[4] += wy_ * ey;
+            acc[5] += wx_ * ey;
+        }
+    }
+    if (mode == RK_VALUES) {
         for (int64_t c = 0; c < k; c++) row[c] = acc[c];
-        row[k] = (double)count;
+        row[k] = (double)(tail + ne);
     } else {
         for (int c = 0; c < 6; c++) row[c] = acc[c];
     }
@@ -203,6 +207,8 @@ RK_INLINE int search(int mode, const double *pos, const int64_t *indptr, const i
 
 /*
  * The smoothing's sum, in exactly the numpy backend's order of additions:
+ * (A branch-free version of this search, as above, measured 13% slower on
+ * the dragon: its candidate bookkeeping stores on every expansion.)
  * one BFS level at a time, each level's edge points summed on their own and
  * then added to the total, the next frontier ordered by the last expansion
  * that reached each new vertex. The smoothed positions feed back into ten
@@ -316,14 +322,14 @@ static int search_umbrella(const double *pos, const int64_t *indptr, const int32
  * when a window outgrows the queue: the caller grows it and calls again
  * (rows already written are simply written again). The scratch: stamp,
  * cstamp and cpos (n each, zero at first), generation (2), queue and cand
- * (capacity), qinfo and cinfo (4 * capacity).
+ * (capacity, cand one more), qinfo and cinfo (4 * capacity), epbuf (3 * capacity).
  */
 RK_EXPORT int32_t rk_windows(int32_t mode, int64_t n, const double *pos, const int64_t *indptr,
                              const int32_t *indices, const int32_t *hedge, const double *data,
                              int64_t k, double radius, const int64_t *sources, int64_t n_sources,
                              double *out, int64_t width, int32_t *stamp, int32_t *cstamp,
                              int32_t *cpos, int64_t *generation, int32_t *queue, double *qinfo,
-                             int32_t *cand, double *cinfo, int64_t capacity)
+                             int32_t *cand, double *cinfo, int32_t *epbuf, int64_t capacity)
 {
     if (mode < RK_UMBRELLA || mode > RK_MOMENTS || (mode == RK_VALUES && (k < 1 || k > 7)))
         return RK_BAD_MODE;
@@ -342,18 +348,72 @@ RK_EXPORT int32_t rk_windows(int32_t mode, int64_t n, const double *pos, const i
             break;
         case RK_VALUES:
             status = search(RK_VALUES, pos, indptr, indices, hedge, data, k, radius, v,
-                            out + v * width, stamp, gen, queue, qinfo, capacity);
+                            out + v * width, stamp, gen, queue, qinfo, epbuf, epbuf + capacity,
+                            epbuf + 2 * capacity, capacity);
             break;
         case RK_TENSORS:
             status = search(RK_TENSORS, pos, indptr, indices, hedge, data, k, radius, v,
-                            out + v * width, stamp, gen, queue, qinfo, capacity);
+                            out + v * width, stamp, gen, queue, qinfo, epbuf, epbuf + capacity,
+                            epbuf + 2 * capacity, capacity);
             break;
         default:
             status = search(RK_MOMENTS, pos, indptr, indices, hedge, data, k, radius, v,
-                            out + v * width, stamp, gen, queue, qinfo, capacity);
+                            out + v * width, stamp, gen, queue, qinfo, epbuf, epbuf + capacity,
+                            epbuf + 2 * capacity, capacity);
             break;
         }
         if (status != RK_OK) return status;
     }
     return RK_OK;
+}
+
+/*
+ * C(v) / (D / 2) of n tensors (6 upper-triangle entries each): the sum of the
+ * two largest eigenvalue magnitudes, i.e. |k1| + |k2| with the normal's
+ * eigenvalue (the one nearest zero) dropped (spec §2).
+ *
+ * Cyclic Jacobi rotations: unlike the closed form (the roots of the
+ * characteristic cubic through acos), whose error grows to sqrt(ulp) near
+ * the repeated eigenvalues of a sphere, Jacobi's eigenvalues are exact to a
+ * few ulp of the tensor's norm, as LAPACK's, and it needs no library.
+ */
+RK_EXPORT void rk_curvature_magnitudes(int64_t n, const double *tensors, double *out)
+{
+    for (int64_t i = 0; i < n; i++) {
+        const double *t6 = tensors + 6 * i;
+        double a[3][3] = {{t6[0], t6[1], t6[2]}, {t6[1], t6[3], t6[4]}, {t6[2], t6[4], t6[5]}};
+        for (int sweep = 0; sweep < 64; sweep++) {
+            if (a[0][1] == 0.0 && a[0][2] == 0.0 && a[1][2] == 0.0) break;
+            for (int pq = 0; pq < 3; pq++) {
+                const int p = pq == 2 ? 1 : 0, q = pq == 0 ? 1 : 2, o = 3 - p - q;
+                const double apq = a[p][q];
+                if (apq == 0.0) continue;
+                const double app = a[p][p], aqq = a[q][q];
+                /* Below the round-off of both diagonal entries: it moves no eigenvalue. */
+                if (fabs(app) + 1e3 * fabs(apq) == fabs(app) && fabs(aqq) + 1e3 * fabs(apq) == fabs(aqq)) {
+                    a[p][q] = a[q][p] = 0.0;
+                    continue;
+                }
+                const double theta = (aqq - app) / (2.0 * apq);
+                double t;
+                if (fabs(theta) > 1e150) {
+                    t = 0.5 / theta; /* theta^2 would overflow */
+                } else {
+                    t = 1.0 / (fabs(theta) + sqrt(theta * theta + 1.0));
+                    if (theta < 0.0) t = -t;
+                }
+                const double c = 1.0 / sqrt(t * t + 1.0), s = t * c;
+                a[p][p] = app - t * apq;
+                a[q][q] = aqq + t * apq;
+                a[p][q] = a[q][p] = 0.0;
+                const double aop = a[o][p], aoq = a[o][q];
+                a[o][p] = a[p][o] = c * aop - s * aoq;
+                a[o][q] = a[q][o] = s * aop + c * aoq;
+            }
+        }
+        const double e0 = fabs(a[0][0]), e1 = fabs(a[1][1]), e2 = fabs(a[2][2]);
+        const double lo = e0 < e1 ? (e0 < e2 ? e0 : e2) : (e1 < e2 ? e1 : e2);
+        /* The two largest of three: the total less the smallest, summed without it. */
+        out[i] = lo == e0 ? e1 + e2 : (lo == e1 ? e0 + e2 : e0 + e1);
+    }
 }
