@@ -69,8 +69,7 @@ def compute_item(job: FileJob, item: MeshItem, opts: Options, journal: Journal):
                           % (100 * result.mean_edge_length))
     _, figures = write_mesh_outputs(item, result, rough, valid, opts, journal)
     if figures:
-        row.update((k, figures[k]) for k in ("hausdorff_rough", "hausdorff_smooth",
-                                              "msdm2_rough", "msdm2_smooth"))
+        row.update(figures)
     row["write_seconds"] = time.perf_counter() - t1
     row["status"] = "ok"
     return row, (result, valid)

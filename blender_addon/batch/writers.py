@@ -59,34 +59,35 @@ def write_csv(path, item, result, rough, valid, opts):
 WRITERS = {"ply": write_ply, "npz": write_npz, "csv": write_csv}
 
 
-def masking(item, rough, valid, opts: Options, paths: Dict[str, str], journal: Journal):
-    """The two noised variants (noise on the rough cluster, on the smooth
-    one), written as PLY, and their distances to the original (§6)."""
-    from ..core.distance import hausdorff_mean
-    from ..core.msdm2 import msdm2
+def masking(item, result, rough, opts: Options, paths: Dict[str, str], journal: Journal):
+    """The paper's masking experiment (spec §5, its distances §6) on the batch's clusters: the
+    two noised meshes as PLY and the report's ``as_dict()`` as JSON; returns
+    the :class:`~..core.experiment.MaskingReport`."""
+    from ..core.experiment import masking_experiment
     from ..core.io import save_ply
-    from ..core.masking import masking_noise
 
-    v, f = item.vertices, item.faces
-    d = float(np.ptp(v[valid], axis=0).max()) if valid.any() else 0.0
-    out = {"amplitude": opts.masking_amplitude, "seed": opts.seed, "maxdim": d,
-           "rough_vertices": int(rough.sum()), "smooth_vertices": int((valid & ~rough).sum())}
-    for cluster, mask in (("rough", rough), ("smooth", valid & ~rough)):
-        noisy = masking_noise(v, mask, amplitude=opts.masking_amplitude, seed=opts.seed, maxdim=d)
-        with atomic_output(paths["noise_" + cluster], journal) as tmp:
-            save_ply(tmp, noisy, f)
-        h = float(hausdorff_mean(v, f, noisy, f))
-        out["hausdorff_" + cluster] = h / d if d > 0 else float("nan")
-        out["hausdorff_%s_model_units" % cluster] = h
-        out["msdm2_" + cluster] = float(msdm2(v, f, noisy, f))
+    report = masking_experiment(item.vertices, item.faces, result.roughness,
+                                amplitude=opts.masking_amplitude, seed=opts.seed,
+                                selections=("cluster",), rough=rough)
+    for target, noised in report.variants["cluster"].items():
+        with atomic_output(paths["noise_" + target], journal) as tmp:
+            save_ply(tmp, noised.vertices, item.faces)
     with atomic_output(paths["masking"], journal) as tmp:
         with open(tmp, "w") as fh:
-            json.dump(out, fh, indent=2)
-    return out
+            json.dump(report.as_dict(), fh, indent=2)
+    return report
+
+
+def summary_figures(report):
+    """The report flattened into the summary's masking columns."""
+    rough, smooth = report.variants["cluster"]["rough"], report.variants["cluster"]["smooth"]
+    return {"hausdorff_rough": rough.hausdorff_mean, "hausdorff_smooth": smooth.hausdorff_mean,
+            "msdm2_rough": rough.msdm2, "msdm2_smooth": smooth.msdm2}
 
 
 def write_mesh_outputs(item, result, rough, valid, opts: Options, journal: Journal):
-    """Every per-mesh output of ``item``; ``({kind: path}, masking figures)``."""
+    """Every per-mesh output of ``item``; ``({kind: path}, the summary's masking
+    columns or None)``."""
     paths = mesh_outputs(opts, item.base)
     written = {}
     for fmt, writer in WRITERS.items():
@@ -96,6 +97,6 @@ def write_mesh_outputs(item, result, rough, valid, opts: Options, journal: Journ
             written[fmt] = paths[fmt]
     figures = None
     if opts.masking:
-        figures = masking(item, rough, valid, opts, paths, journal)
+        figures = summary_figures(masking(item, result, rough, opts, paths, journal))
         written.update((k, paths[k]) for k in ("noise_rough", "noise_smooth", "masking"))
     return written, figures

@@ -25,10 +25,6 @@ HAVE_BPY = importlib.util.find_spec("bpy") is not None
 GOOD = ["feature.off", "loose.obj", "sphere.ply", "ascii.ply", "sub/deep.obj"]
 
 
-def _masking_available():
-    return importlib.util.find_spec("blender_addon.core.masking") is not None
-
-
 def make_inputs(folder):
     """Small meshes in every text/binary variant the core reads, plus a
     broken PLY; returns {name: (vertices, faces)} of the good ones."""
@@ -128,8 +124,7 @@ def test_npz_equals_the_core(first_run):
                 assert d[key].shape == (len(v_file),)
                 assert np.allclose(d[key], getattr(ref, key), rtol=1e-12, atol=1e-14), (name, key)
             assert float(d["epsilon"]) == 0.02 and int(d["iterations"]) == 3
-            if _masking_available():
-                assert d["rough"].dtype == bool and d["rough"].shape == (len(v_file),)
+            assert d["rough"].dtype == bool and d["rough"].shape == (len(v_file),)
     # The unused OBJ vertex gets R = 0.
     with np.load(os.path.join(out, out_name("loose.obj", "npz"))) as d:
         assert d["roughness"][0] == 0.0
@@ -415,7 +410,6 @@ def test_script_mode(inputs, tmp_path):
     assert os.path.isfile(tmp_path / "sphere_roughness.npz")
 
 
-@pytest.mark.skipif(not _masking_available(), reason="blender_addon.core.masking is not there yet")
 def test_masking_outputs(tmp_path):
     v, f, noisy = shapes.feature_shape(40, 0.02)
     src = tmp_path / "feature.off"
@@ -428,14 +422,19 @@ def test_masking_outputs(tmp_path):
         assert (out / name).is_file(), name
     with open(out / "feature_masking.json") as fh:
         m = json.load(fh)
-    for key in ("hausdorff_rough", "hausdorff_smooth", "msdm2_rough", "msdm2_smooth"):
-        assert np.isfinite(m[key]) and m[key] > 0, key
+    assert m["schema"] == "mesh-roughness/masking/1" and list(m["variants"]) == ["cluster"]
+    pair = m["variants"]["cluster"]
+    for target in ("rough", "smooth"):
+        for key in ("hausdorff_mean", "msdm2"):
+            assert np.isfinite(pair[target][key]) and pair[target][key] > 0, (target, key)
     vr, fr = load_mesh(str(out / "feature_noise_rough.ply"))
     np.testing.assert_array_equal(fr, f)
     with np.load(out / "feature_roughness.npz") as d:
         rough = d["rough"]
     moved = np.any(vr != v, axis=1)
     assert moved.any() and not moved[~rough].any()  # only the rough cluster moved
+    assert pair["rough"]["moved_vertices"] == m["clusters"]["rough"] == rough.sum()
     doc, rows = read_summary(str(out))
-    assert doc["rows"][0]["msdm2_rough"] == pytest.approx(m["msdm2_rough"])
+    assert doc["rows"][0]["msdm2_rough"] == pytest.approx(pair["rough"]["msdm2"])
+    assert doc["rows"][0]["hausdorff_smooth"] == pytest.approx(pair["smooth"]["hausdorff_mean"])
     assert "msdm2_smooth" in rows[0]
