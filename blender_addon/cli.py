@@ -18,20 +18,21 @@ import sys
 
 if not __package__:
     # Run as a script (``blender --python blender_addon/cli.py``, ``python
-    # blender_addon/cli.py``): import the package this file belongs to, by
-    # the name of its folder (``blender_addon`` in the repository,
-    # ``mesh_roughness`` in an installed add-on).
-    import importlib
-
+    # blender_addon/cli.py``): make the folder above this one importable and
+    # import the package this file belongs to by the name of its folder
+    # (``blender_addon`` in the repository, ``mesh_roughness`` in an
+    # installed add-on), so that the relative imports below work.
     _HERE = os.path.dirname(os.path.abspath(__file__))
     if sys.path and os.path.abspath(sys.path[0] or ".") == _HERE:
         del sys.path[0]  # `python cli.py` put the package folder itself first
     if os.path.dirname(_HERE) not in sys.path:
         sys.path.insert(0, os.path.dirname(_HERE))
-    _PACKAGE = os.path.basename(_HERE)
-    batch = importlib.import_module(_PACKAGE + ".batch")
-else:
-    from . import batch
+    __package__ = os.path.basename(_HERE)
+
+from . import (
+    _requires,  # noqa: F401  (one line, not a traceback, without numpy)
+    batch,
+)
 
 __all__ = ["main", "build_parser", "register_cli_command", "unregister_cli_command"]
 
@@ -64,9 +65,10 @@ output formats (--formats, comma-separated; outputs are OUTPUT_DIR/NAME_roughnes
   png    Workbench render of the colour map on a grey background (needs
          Blender); --up says which axis of the file points up
   With --masking, also NAME_noise_rough.ply and NAME_noise_smooth.ply (the
-  same noise on the rough and on the smooth cluster) and NAME_masking.json
-  with their Hausdorff mean distance (relative to the bounding-box side) and
-  MSDM2 against the original.
+  same noise on the rough and on the smooth cluster) and NAME_masking.json,
+  the demo's masking report (schema mesh-roughness/masking/1): their
+  Hausdorff mean distance (relative to the bounding-box side) and MSDM2
+  against the original.
 
 Objects of a .blend input are named NAME_OBJECT; the blend and png outputs
 hold all of them.  With a folder input the relative paths are kept:
@@ -94,11 +96,16 @@ class _Parser(argparse.ArgumentParser):
         raise UsageError(message)
 
 
-def _percent(text, lo=0.0, hi=50.0, name="value"):
+def _parse(text, kind, what):
+    """``kind(text)``, or argparse's error saying the text is not ``what``."""
     try:
-        value = float(text)
+        return kind(text)
     except ValueError:
-        raise argparse.ArgumentTypeError("%r is not a number" % text)
+        raise argparse.ArgumentTypeError("%r is not %s" % (text, what)) from None
+
+
+def _percent(text, lo=0.0, hi=50.0, name="value"):
+    value = _parse(text, float, "a number")
     if not (lo < value <= hi):
         raise argparse.ArgumentTypeError("%g is out of range: it must be > %g and <= %g (percent "
                                          "of the bounding-box side)" % (value, lo, hi))
@@ -106,20 +113,14 @@ def _percent(text, lo=0.0, hi=50.0, name="value"):
 
 
 def _iterations(text):
-    try:
-        value = int(text)
-    except ValueError:
-        raise argparse.ArgumentTypeError("%r is not an integer" % text)
+    value = _parse(text, int, "an integer")
     if not 0 <= value <= 100:
         raise argparse.ArgumentTypeError("%d is out of range 0..100" % value)
     return value
 
 
 def _jobs(text):
-    try:
-        value = int(text)
-    except ValueError:
-        raise argparse.ArgumentTypeError("%r is not an integer" % text)
+    value = _parse(text, int, "an integer")
     if value < 0:
         raise argparse.ArgumentTypeError("must be >= 1 (or 0 for one per CPU)")
     return value or (os.cpu_count() or 1)
@@ -140,27 +141,21 @@ def _size(text):
     try:
         w, h = (int(x) for x in text.lower().split("x"))
     except ValueError:
-        raise argparse.ArgumentTypeError("%r is not WIDTHxHEIGHT, e.g. 640x480" % text)
+        raise argparse.ArgumentTypeError("%r is not WIDTHxHEIGHT, e.g. 640x480" % text) from None
     if not (16 <= w <= 8192 and 16 <= h <= 8192):
         raise argparse.ArgumentTypeError("%dx%d is out of range 16..8192" % (w, h))
     return (w, h)
 
 
 def _float(text):
-    try:
-        value = float(text)
-    except ValueError:
-        raise argparse.ArgumentTypeError("%r is not a number" % text)
+    value = _parse(text, float, "a number")
     if not math.isfinite(value):
         raise argparse.ArgumentTypeError("%r is not a finite number" % text)
     return value
 
 
 def _seed(text):
-    try:
-        value = int(text)
-    except ValueError:
-        raise argparse.ArgumentTypeError("%r is not an integer" % text)
+    value = _parse(text, int, "an integer")
     if value < 0:
         raise argparse.ArgumentTypeError("%d: the seed must be >= 0" % value)
     return value

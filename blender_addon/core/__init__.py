@@ -6,6 +6,8 @@ window sums run in a small C kernel (:mod:`.native`, loaded with ctypes)
 where it loads, else in numpy (:mod:`.window_sums`).
 """
 
+from .. import _requires  # noqa: F401  (one line, not a traceback, without numpy)
+from .averaging import average_curvature
 from .curvature import mesh_curvature, normal_cycle_curvature, principal_curvatures
 from .distance import SurfaceDistance, closest_points, hausdorff_mean, surface_distance
 from .io import MeshFormatError, load_mesh, save_obj, save_off, save_ply
@@ -14,7 +16,6 @@ from .mesh import MeshError, MeshTopology, dihedral_angles, maxdim, validate_mes
 from .msdm2 import MSDM2Result, msdm2
 from .roughness import ComputationCancelled, RoughnessError, RoughnessResult, compute_roughness
 from .smoothing import adaptive_smoothing, laplacian_smoothing
-from .averaging import average_curvature
 from .windows import iter_local_windows, local_window
 
 __all__ = [

@@ -30,3 +30,26 @@ def test_inside_blender_it_is_an_import_error_not_an_exit():
                "except ImportError as exc:\n    print('IMPORT ERROR', exc)\n")
     assert proc.returncode == 0, proc.stderr
     assert "IMPORT ERROR mesh roughness: numpy is missing" in proc.stdout
+
+
+def test_cli_help_without_numpy_is_one_line_and_exit_1():
+    proc = run("runpy.run_module('blender_addon.cli', run_name='__main__')")
+    assert proc.returncode == 1
+    lines = proc.stderr.strip().splitlines()
+    assert len(lines) == 1, proc.stderr
+    assert "numpy is missing" in lines[0] and "Traceback" not in proc.stderr
+    assert proc.stdout == ""  # not argparse's help, which would need the batch and numpy
+
+
+def test_cli_as_a_script_without_numpy_is_one_line_and_exit_1():
+    proc = run("runpy.run_path('blender_addon/cli.py', run_name='__main__')")
+    assert proc.returncode == 1
+    lines = proc.stderr.strip().splitlines()
+    assert len(lines) == 1 and "numpy is missing" in lines[0], proc.stderr
+
+
+def test_core_import_without_numpy_is_one_line_and_exit_1():
+    proc = run("import blender_addon.core")
+    assert proc.returncode == 1
+    lines = proc.stderr.strip().splitlines()
+    assert len(lines) == 1 and "numpy is missing" in lines[0], proc.stderr
