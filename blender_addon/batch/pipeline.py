@@ -39,6 +39,7 @@ def compute_item(job: FileJob, item: MeshItem, opts: Options, journal: Journal):
     """Compute one mesh and write its per-mesh outputs; return its row and
     ``(result, valid)``, or ``None`` when the core refuses the mesh."""
     from ..core import RoughnessError, compute_roughness
+    from ..core.coarse import coarse_message
     from ..core.masking import classify_rough
     from .writers import write_mesh_outputs
 
@@ -64,9 +65,7 @@ def compute_item(job: FileJob, item: MeshItem, opts: Options, journal: Journal):
     row.update(_stats(result.roughness, valid))
     row["rough_share"] = float(rough[valid].mean()) if valid.any() else None
     if result.coarse:
-        row["message"] = ("the mean edge (%.2f%% of the box) is longer than epsilon: the map "
-                          "measures the tessellation as much as the surface"
-                          % (100 * result.mean_edge_length))
+        row["message"] = coarse_message(result.mean_edge_length, opts.epsilon)
     _, figures = write_mesh_outputs(item, result, rough, valid, opts, journal)
     if figures:
         row.update(figures)

@@ -33,9 +33,9 @@ import numpy as np
 
 from .. import bridge
 from ..core import ComputationCancelled, RoughnessError, classify_rough, compute_roughness
+from ..core.coarse import coarse_warning
 from ..core.colormap import auto_range, roughness_colors
 from ..core.mesh import referenced_vertices
-from .coarse import coarse_advice, coarse_warning  # noqa: F401  (the panel and tests use them from here)
 
 #: Mesh custom property holding the fingerprint of the stored roughness.
 FINGERPRINT_PROPERTY = "roughness_fingerprint"

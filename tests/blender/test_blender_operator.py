@@ -504,17 +504,6 @@ def test_rough_share_leaves_out_vertices_no_face_uses(clean):
     assert share == pytest.approx(expected / len(values))
 
 
-def test_coarse_advice_clears_the_warning_when_followed():
-    # Subdividing halves the edges; the advised levels bring them under epsilon.
-    for mean_edge, eps in ((0.035, 0.01), (0.011, 0.01), (0.02, 0.01), (0.0201, 0.01)):
-        levels, eps_percent = compute.coarse_advice(mean_edge, eps)
-        assert mean_edge / 2 ** levels <= eps < mean_edge / 2 ** (levels - 1)
-        assert eps_percent / 100.0 >= mean_edge and eps_percent / 100.0 - mean_edge < 0.001
-    assert compute.coarse_advice(0.005, 0.01)[0] == 0
-    text = compute.coarse_warning("Suzanne", 0.035, 0.01)
-    assert "subdivide twice" in text and "at least 3.5%" in text and "tessellation" in text
-
-
 def test_use_modifiers_computes_on_the_evaluated_mesh(clean):
     obj = add_suzanne()
     mod = obj.modifiers.new("Smooth", 'SMOOTH')

@@ -1,7 +1,8 @@
 """What a mean edge longer than epsilon means, and how to get out of it, in numbers.
 
-Plain Python (no bpy, no numpy), so that the batch's report can say the same
-as the add-on's panel.
+Plain Python (no bpy, no numpy), so that the batch's summary, the add-on's
+report and its panel say the same (docs/ALGORITHM.md, Notation: coarse
+meshes).
 """
 
 import math
@@ -26,12 +27,16 @@ def times(levels):
     return {1: "once", 2: "twice"}.get(levels, "%d times" % levels)
 
 
-def coarse_warning(name, mean_edge, epsilon):
-    """The report's line: what happened, what it means for the map, what to do."""
+def coarse_message(mean_edge, epsilon):
+    """What happened, what it means for the map, what to do (the batch's
+    summary message)."""
     levels, eps_percent = coarse_advice(mean_edge, epsilon)
-    return ("%s: the mean edge (%.2f%% of the box) is longer than epsilon (%.2f%%), so most "
+    return ("the mean edge (%.2f%% of the box) is longer than epsilon (%.2f%%), so most "
             "windows hold only a vertex and its neighbours and the map shows the "
             "tessellation more than the surface's roughness: subdivide %s, or set epsilon "
-            "to at least %.1f%%" % (
-                name, 100 * mean_edge, 100 * epsilon,
-                times(levels), eps_percent))
+            "to at least %.1f%%" % (100 * mean_edge, 100 * epsilon, times(levels), eps_percent))
+
+
+def coarse_warning(name, mean_edge, epsilon):
+    """The add-on's report line: :func:`coarse_message` for the object ``name``."""
+    return "%s: %s" % (name, coarse_message(mean_edge, epsilon))
