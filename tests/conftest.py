@@ -12,6 +12,17 @@ if ROOT not in sys.path:  # so that `import blender_addon` works from any cwd
 SHARED_DIR = os.path.normpath(os.path.join(ROOT, "..", "shared"))
 
 
+def pytest_addoption(parser):
+    # Here, not in tests/core/conftest.py: options must be known before
+    # collection, and `pytest tests` reads only this conftest (and
+    # tests/test*/conftest.py) that early.
+    group = parser.getgroup("fuzz", "mesh reader fuzzer (tests/core/test_fuzz_io.py)")
+    group.addoption("--fuzz-count", type=int, default=None,
+                    help="number of mutated files to try (default 2500, or $ROUGHNESS_FUZZ_COUNT)")
+    group.addoption("--fuzz-seed", type=int, default=None,
+                    help="seed of the mutations (default 11, or $ROUGHNESS_FUZZ_SEED)")
+
+
 def pytest_configure(config):
     config.addinivalue_line("markers", "in_blender: needs the real Blender binary "
                             "(tests/blender/run.py runs pytest inside it)")
