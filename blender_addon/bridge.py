@@ -41,7 +41,6 @@ __all__ = [
     "write_vertex_group",
     "write_point_color",
     "write_positions",
-    "referenced_vertices",
     "new_mesh_object",
     "set_shading",
 ]
@@ -294,14 +293,6 @@ def write_vertex_group(obj, name, mask, weight=1.0):
     if indices.size:
         group.add(indices.tolist(), float(weight), 'REPLACE')
     return group
-
-
-def referenced_vertices(n, faces):
-    """(N,) bool: the vertices that some triangle of ``faces`` uses."""
-    mask = np.zeros(n, dtype=bool)
-    if len(faces):
-        mask[np.asarray(faces).ravel()] = True
-    return mask
 
 
 def write_point_color(obj, name, colors, make_active=True):

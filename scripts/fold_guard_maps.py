@@ -19,6 +19,7 @@ import numpy as np
 sys.path.insert(0, str(Path(__file__).resolve().parents[1]))
 
 from blender_addon.core import compute_roughness, load_mesh  # noqa: E402
+from blender_addon.core.mesh import referenced_vertices  # noqa: E402
 
 MESHES = Path(__file__).resolve().parents[2] / "shared" / "meshes"
 RULES = {"old": dict(dihedral="angle", fold_guard=False), "new": dict()}
@@ -30,8 +31,7 @@ def main(argv):
     names = argv[1:] or ["armadillo.obj", "bimba_original.off", "fandisk.obj", "dragon_vrip.ply"]
     for name in names:
         v, f = load_mesh(MESHES / name)
-        used = np.zeros(len(v), bool)
-        used[f.ravel()] = True
+        used = referenced_vertices(len(v), f)
         for rule, kw in RULES.items():
             t = time.perf_counter()
             r = compute_roughness(v, f, **kw)

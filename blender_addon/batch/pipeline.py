@@ -41,6 +41,7 @@ def compute_item(job: FileJob, item: MeshItem, opts: Options, journal: Journal):
     from ..core import RoughnessError, compute_roughness
     from ..core.coarse import coarse_message
     from ..core.masking import classify_rough
+    from ..core.mesh import referenced_vertices
     from .writers import write_mesh_outputs
 
     row = {"file": job.display, "object": item.object_name if is_blend(job.path) else "",
@@ -55,8 +56,7 @@ def compute_item(job: FileJob, item: MeshItem, opts: Options, journal: Journal):
     except RoughnessError as exc:
         row.update(status="failed", message=str(exc), roughness_seconds=time.perf_counter() - t0)
         return row, None
-    valid = np.zeros(len(item.vertices), dtype=bool)
-    valid[np.asarray(item.faces).ravel()] = True
+    valid = referenced_vertices(len(item.vertices), item.faces)
     rough = np.asarray(classify_rough(result.roughness, valid=valid), dtype=bool)
     t1 = time.perf_counter()
     row["roughness_seconds"] = t1 - t0

@@ -17,6 +17,7 @@ from typing import Optional, Tuple
 import numpy as np
 
 from .mesh import MeshError
+from .mesh import maxdim as bbox_maxdim
 
 __all__ = ["TwoMeans", "classify_rough", "equal_count_masks", "masking_noise", "two_means_1d"]
 
@@ -107,12 +108,6 @@ def classify_rough(roughness, valid=None) -> np.ndarray:
     return two_means_1d(roughness, valid).high
 
 
-def _maxdim(vertices):
-    if len(vertices) == 0:
-        return 0.0
-    return float((vertices.max(axis=0) - vertices.min(axis=0)).max())
-
-
 def masking_noise(vertices, mask=None, amplitude: float = 0.0015, seed: Optional[int] = 0,
                   absolute: bool = False, maxdim: Optional[float] = None) -> np.ndarray:
     """A new (N, 3) array: the vertices of ``mask`` moved by uniform noise (spec §5).
@@ -143,7 +138,7 @@ def masking_noise(vertices, mask=None, amplitude: float = 0.0015, seed: Optional
         first = int(np.flatnonzero(bad)[0])
         raise MeshError(f"{int(bad.sum())} vertices have NaN or infinite coordinates "
                         f"(the first is vertex {first}: {v[first].tolist()}): the noise needs a finite box")
-    a = amp if absolute else amp * (_maxdim(v) if maxdim is None else float(maxdim))
+    a = amp if absolute else amp * (bbox_maxdim(v) if maxdim is None else float(maxdim))
     if not np.isfinite(a):
         raise MeshError(f"the noise amplitude {amp:g} x maxdim {maxdim} is not a finite length")
     noise = np.random.default_rng(seed).uniform(-a, a, size=v.shape)

@@ -29,6 +29,7 @@ import numpy as np
 from .. import bridge
 from ..core.colormap import srgb_to_linear
 from ..core.masking import two_means_1d
+from ..core.mesh import referenced_vertices
 from . import compute
 from .compute import FINGERPRINT_PROPERTY, fingerprint
 #: Name of the two-colour attribute.
@@ -115,7 +116,7 @@ def ensure_roughness(context, obj, params=None, settings=None):
                                % (obj.name, "; ".join(reasons) or "unknown reason"))
         values = bridge.read_point_float(obj, bridge.ROUGHNESS_ATTRIBUTE)
         computed = True
-    valid = bridge.referenced_vertices(len(vertices), faces)
+    valid = referenced_vertices(len(vertices), faces)
     return RoughnessState(obj.name, vertices, faces, values.astype(np.float64), valid, computed,
                           base_notes(obj))
 

@@ -22,6 +22,7 @@ from blender_addon.core.colormap import srgb_to_linear  # noqa: E402
 from blender_addon.core.distance import surface_distance  # noqa: E402
 from blender_addon.core.msdm2 import msdm2  # noqa: E402
 from blender_addon.core.masking import classify_rough, equal_count_masks, masking_noise  # noqa: E402
+from blender_addon.core.mesh import maxdim, referenced_vertices  # noqa: E402
 from blender_addon.core.shapes import feature_shape  # noqa: E402
 from blender_addon.tasks import classes as classify  # noqa: E402
 from blender_addon.tasks import compute  # noqa: E402
@@ -71,12 +72,8 @@ def group_members(obj, name):
 def expected_classes(obj):
     """The rough cluster from the core, on the stored roughness attribute."""
     values = bridge.read_point_float(obj).astype(np.float64)
-    valid = bridge.referenced_vertices(len(values), triangles(obj))
+    valid = referenced_vertices(len(values), triangles(obj))
     return classify_rough(values, valid), valid
-
-
-def maxdim_of(v):
-    return float(np.ptp(v, axis=0).max())
 
 
 def noise_op(**kwargs):
@@ -236,12 +233,12 @@ def test_noise_moves_only_the_cluster_by_at_most_the_amplitude(clean, target):
     mask = {'ROUGH': rough, 'SMOOTH': valid & ~rough, 'ALL': valid}[target]
     after = positions(copy)
     delta = after - before
-    a = 0.0015 * maxdim_of(before)
+    a = 0.0015 * maxdim(before)
     moved = np.any(delta != 0, axis=1)
     np.testing.assert_array_equal(moved, mask)
     assert np.abs(delta).max() <= a * (1 + 1e-5)
     assert np.abs(delta).max() > 0.8 * a            # and the noise is that large
-    expected = masking_noise(before, mask, amplitude=0.0015, seed=3, maxdim=maxdim_of(before))
+    expected = masking_noise(before, mask, amplitude=0.0015, seed=3, maxdim=maxdim(before))
     np.testing.assert_allclose(after, expected, atol=1e-6)
     # Beside the original, selected and active; the copy remembers its origin.
     assert copy.location.x > obj.location.x + 0.9 * obj.dimensions.x
@@ -255,7 +252,7 @@ def test_noise_reports_hausdorff_mean_and_msdm2_of_the_core(clean):
     copy = bpy.data.objects["Shape_noise_smooth"]
     v, f = positions(obj), triangles(obj)
     rough, valid = expected_classes(obj)
-    noisy = masking_noise(v, valid & ~rough, amplitude=0.0015, seed=0, maxdim=maxdim_of(v))
+    noisy = masking_noise(v, valid & ~rough, amplitude=0.0015, seed=0, maxdim=maxdim(v))
     sd = surface_distance(v, f, noisy, f)
     value = msdm2(v, f, noisy, f)
     s = bpy.context.scene.roughness

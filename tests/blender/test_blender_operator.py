@@ -12,6 +12,7 @@ import bmesh  # noqa: E402  (only exists next to bpy)
 from blender_addon import bridge  # noqa: E402
 from blender_addon.core import compute_roughness  # noqa: E402
 from blender_addon.core.colormap import auto_range, roughness_colors  # noqa: E402
+from blender_addon.core.mesh import referenced_vertices  # noqa: E402
 from blender_addon.tasks import compute  # noqa: E402
 from blender_helpers import FakeLayout, add_suzanne, select_only  # noqa: E402
 
@@ -495,8 +496,7 @@ def test_rough_share_leaves_out_vertices_no_face_uses(clean):
     assert run_operator() == {'FINISHED'}
     values = point_float(me, "roughness").astype(np.float64)
     assert np.all(values[len(vertices):] == 0.0)
-    used = np.zeros(len(values), bool)
-    used[faces.ravel()] = True
+    used = referenced_vertices(len(values), faces)
     expected = int(classify_rough(values, used).sum())
     unmasked = int(classify_rough(values).sum())
     assert expected != unmasked  # the mask matters on this mesh

@@ -11,6 +11,7 @@ from blender_addon.core.masking import (
     masking_noise,
     two_means_1d,
 )
+from blender_addon.core.mesh import maxdim
 
 
 def sse(values, high):
@@ -165,7 +166,7 @@ def test_noise_is_seeded_and_reproducible():
 
 def test_noise_bounds_and_only_masked_vertices_move():
     v = _cloud()
-    d = float((v.max(0) - v.min(0)).max())
+    d = maxdim(v)
     mask = np.random.default_rng(1).random(len(v)) < 0.3
     out = masking_noise(v, mask, amplitude=0.0015, seed=0)
     delta = out - v

@@ -12,6 +12,7 @@ import pytest
 
 from blender_addon.core import compute_roughness, load_mesh
 from blender_addon.core.masking import classify_rough
+from blender_addon.core.mesh import maxdim
 
 MESHES = Path(__file__).resolve().parents[2].parent / "shared" / "meshes"
 
@@ -73,7 +74,7 @@ def test_armadillo_legs_and_back_rough_chest_smooth(armadillo):
 
 
 def test_armadillo_fold_holes_close():
-    """Issue 10 §1 on Armadillo: the smoothed curvature stays within the
+    """Spec §2's fold guard on Armadillo: the smoothed curvature stays within the
     input's at >= 99.98% of the vertices under the new rule (0.2% exceed it
     under the old one), and fewer vertices get R = 0."""
     v, f = shared_mesh("armadillo.obj")
@@ -100,7 +101,7 @@ def test_dragon_fold_holes_close():
     new = compute_roughness(v, f)
     # Measured once with scripts/fold_guard_maps.py on this 437K-vertex scan:
     # old rule 2.6% of the vertices above the input's maximum and R = 0
-    # nearly everywhere; new rule 0.033% and 5.6%. The issue's 0.02% was
+    # nearly everywhere; new rule 0.033% and 5.6%. An earlier 0.02% was
     # measured on a 100K copy of the dragon; this denser one folds more.
     assert (new.curvature_smoothed > new.curvature.max()).mean() <= 0.0005
     assert (new.roughness == 0).mean() < 0.10
@@ -123,7 +124,7 @@ def test_armadillo_ears_are_edges_not_rough(armadillo):
 def test_fandisk_features_are_not_rough():
     v, f = shared_mesh("fandisk.obj")
     clean = compute_roughness(v, f).roughness
-    d = float((v.max(axis=0) - v.min(axis=0)).max())
+    d = maxdim(v)
     rng = np.random.default_rng(0)
     noisy = compute_roughness(v + rng.uniform(-1, 1, v.shape) * 0.0015 * d, f).roughness
     assert np.percentile(clean, 95) < 0.15 * np.percentile(noisy, 95)
