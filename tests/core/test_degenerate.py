@@ -1,4 +1,4 @@
-"""Degenerate input (issue 2, "Faithful to the paper", item 6) and the progress callback.
+"""Degenerate input gets a clear error or a defined result; the progress callback reports.
 
 Bad input raises :class:`RoughnessError` (a ``ValueError``) with a message
 that says what is wrong. Degenerate but meaningful meshes give a defined,
@@ -98,7 +98,7 @@ def _bad(sphere_vf):
         ("collapsed to a point", (np.zeros((3, 3)), np.array([[0, 1, 2]])), {}, r"flat to a point"),
         ("iterations < 0", (v, f), {"iterations": -1}, r"iterations"),
         ("iterations huge", (v, f), {"iterations": 10**6}, r"iterations"),
-        # Not silently 2, not an OverflowError (issue 11, item 10).
+        # Not silently 2, not an OverflowError.
         ("iterations 2.7", (v, f), {"iterations": 2.7}, r"iterations must be a whole number, got 2.7"),
         ("iterations inf", (v, f), {"iterations": float("inf")}, r"iterations must be a whole number, got inf"),
         ("iterations nan", (v, f), {"iterations": float("nan")}, r"iterations must be a whole number"),
@@ -424,7 +424,7 @@ def test_fractional_face_indices_are_an_error():
 
 @pytest.mark.parametrize("value", [np.nan, np.inf, -np.inf])
 def test_masking_noise_on_a_non_finite_vertex_is_a_clear_error(value):
-    # It raised OverflowError from the random generator (issue 11, item 12).
+    # Not the random generator's OverflowError.
     from blender_addon.core import masking_noise
     from blender_addon.core.mesh import MeshError
 

@@ -1,4 +1,4 @@
-"""Spec §2's new rule against fold holes (issue 10 §1), on a generated mesh built to fold.
+"""Spec §2's fold guard closes the fold holes of a generated mesh built to fold.
 
 The adaptive smoothing folds a few faces of dense, uneven meshes. Under the
 old rule (``dihedral="angle"``, no fold guard) a folded pair of faces reads

@@ -1,4 +1,4 @@
-"""Exact geometry (issue 2, "Faithful to the paper", item 1).
+"""The curvature has its closed-form values on spheres, planes and cylinders.
 
 The normal-cycle curvature of spec §2 must give the known values on shapes
 whose curvature is known in closed form:

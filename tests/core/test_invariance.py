@@ -1,4 +1,4 @@
-"""Invariance (issue 2, "Faithful to the paper", item 2; spec, Notation).
+"""The roughness is invariant under the motions the spec's Notation names.
 
 - Radii relative to maxdim: translation, uniform scaling and the rotations
   (and mirrors) that permute the axes keep the axis-aligned box's largest

@@ -1,4 +1,4 @@
-"""Spec §2, Orientation: the map does not depend on how the faces are wound (issue 10 §2).
+"""Spec §2, Orientation: the map does not depend on how the faces are wound.
 
 A face stored with the opposite winding used to give its three edges a
 dihedral angle of nearly pi. The normals are now compared as if the faces

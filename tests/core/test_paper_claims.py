@@ -1,9 +1,9 @@
 """The paper's claims, on meshes the project generates (they run on a fresh clone).
 
-- §4 / Figure 5: the adaptive smoothing, and so the roughness, does not
+- Paper §4 / Figure 5 (spec §3): the adaptive smoothing, and so the roughness, does not
   depend on the mesh resolution where the edges are shorter than epsilon;
   plain Laplacian smoothing with a fixed iteration count does.
-- §5 / Figure 1: rough regions are told apart from sharp edges and smooth
+- Paper §5 / Figure 1 (spec §4): rough regions are told apart from sharp edges and smooth
   parts.
 """
 
@@ -149,7 +149,7 @@ def test_roughness_zero_on_smooth_sphere():
 
 
 def test_demo_rims_are_not_rough_at_the_demos_settings():
-    """The README's claim about the demo (issue 10 §3), on the demo's own mesh and settings.
+    """The README's claim about the demo: its rims are not rough, on its own mesh and settings.
 
     At n = 48 (mean edge 2.1% of D, twice epsilon: the spec's coarse regime,
     the windows little more than the one-ring) every other rim vertex moved

@@ -1,4 +1,4 @@
-"""Local windows W(v, r) and their edge points (issue 2 item 5; spec §1).
+"""Local windows W(v, r) and their edge points are exactly spec §1's.
 
 - On small hand-made meshes whose coordinates make the answer computable by
   hand, the window vertices, the edge points' edges, their t and positions
