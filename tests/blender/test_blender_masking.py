@@ -554,11 +554,10 @@ def test_headless_demo_writes_png_and_json_and_the_noise_shows(clean, tmp_path):
     assert middle > 1.5 * right, (middle, right)
 
 
-def test_demo_command_line_usage_errors_and_bad_mesh(tmp_path):
+def test_demo_command_line_missing_and_bad_mesh(tmp_path):
+    # The usage errors, which need no bpy, are in tests/core/test_demo_usage.py.
     from blender_addon import demo as main_job
 
-    assert main_job.main(["--variant", "nope"]) == 2
-    assert main_job.main(["--amplitude", "-1"]) == 2
     assert main_job.main(["--mesh", str(tmp_path / "missing.off"), "-o", str(tmp_path)]) == 1
     bad = tmp_path / "bad.off"
     bad.write_text("OFF\n3 1 0\n0 0 0\n1 0 0\n")
