@@ -23,10 +23,14 @@ bl_info = {
 
 
 def register():
-    from . import _requires  # noqa: F401  (one clear line when numpy is missing)
-
     # Property groups first (the operators read them), the interface last.
-    from . import cli, operators, properties, ui
+    from . import (
+        _requires,  # noqa: F401  (one clear line when numpy is missing)
+        cli,
+        operators,
+        properties,
+        ui,
+    )
 
     properties.register()
     operators.register()

@@ -50,11 +50,12 @@ if not __package__:
         del sys.path[0]
     if os.path.dirname(_HERE) not in sys.path:
         sys.path.insert(0, os.path.dirname(_HERE))
-    __package__ = os.path.basename(_HERE)  # noqa: A001 - makes the relative imports below work
+    __package__ = os.path.basename(_HERE)
 
 from . import _requires  # noqa: F401  (one line, not a traceback, without numpy)
 
-import numpy as np  # noqa: E402
+# isort: split
+import numpy as np
 
 #: Size of the generated mesh: feature_shape(DEMO_SHAPE_N), 6 n^2 + 2 vertices.
 DEMO_SHAPE_N = 64
@@ -129,7 +130,7 @@ def _load(bpy, args, core, bridge):
             raise DemoError("no such mesh file: %s" % path)
         try:
             vertices, faces = core.load_mesh(path)
-        except Exception as exc:  # noqa: BLE001 - the reader names file and line
+        except Exception as exc:  # the reader names file and line
             raise DemoError(str(exc)) from exc
         name = os.path.splitext(os.path.basename(path))[0]
         origin = path
@@ -246,8 +247,8 @@ def run(args):
 
     # One experiment, both variants: the schema of core.experiment, plus the run's context.
     report = figures[variant].report
-    for v, f in figures.items():
-        report.variants.update(f.report.variants)
+    for figure in figures.values():
+        report.variants.update(figure.report.variants)
     timings["total"] = time.perf_counter() - t_start
     data = report.as_dict()
     data.update({
@@ -287,7 +288,7 @@ def _print_summary(data):
     print("paper (Lion): Hausdorff mean 0.71e-3 rough vs 0.66e-3 smooth, MSDM 0.36 vs 0.42")
     print("total %.1f s" % data["timings_seconds"]["total"])
     print("outputs:")
-    for name, path in data["outputs"].items():
+    for path in data["outputs"].values():
         print("  %s" % path)
 
 

@@ -34,8 +34,9 @@ import shutil
 import subprocess
 import sys
 import tempfile
-import tomllib
 import zipfile
+
+import tomllib
 
 ROOT = os.path.dirname(os.path.dirname(os.path.abspath(__file__)))
 SOURCE = os.path.join(ROOT, "blender_addon")

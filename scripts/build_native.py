@@ -194,7 +194,7 @@ def check_library(path, tag, sanitized=False):
     try:
         info = library_headers.inspect(path, VERSION_SYMBOLS)
     except ValueError as exc:
-        raise BuildError(str(exc))
+        raise BuildError(str(exc)) from None
     fmt, arch, minos = EXPECTED[tag]
     problems = []
     if (info["format"], info["arch"], info["kind"]) != (fmt, arch, "shared"):

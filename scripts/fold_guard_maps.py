@@ -18,8 +18,8 @@ import numpy as np
 
 sys.path.insert(0, str(Path(__file__).resolve().parents[1]))
 
-from blender_addon.core import compute_roughness, load_mesh  # noqa: E402
-from blender_addon.core.mesh import referenced_vertices  # noqa: E402
+from blender_addon.core import compute_roughness, load_mesh
+from blender_addon.core.mesh import referenced_vertices
 
 MESHES = Path(__file__).resolve().parents[2] / "shared" / "meshes"
 RULES = {"old": dict(dihedral="angle", fold_guard=False), "new": dict()}

@@ -19,9 +19,9 @@ import numpy as np
 
 sys.path.insert(0, str(Path(__file__).resolve().parents[1]))
 
-import bpy  # noqa: E402
+import bpy
 
-from blender_addon.core.colormap import auto_range, roughness_colors  # noqa: E402
+from blender_addon.core.colormap import auto_range, roughness_colors
 
 AXES = {"x": 0, "y": 1, "z": 2}
 

@@ -17,8 +17,7 @@ The command line (:mod:`..cli`) only parses options and calls
 """
 
 from .inputs import FileJob, discover
-from .options import (DEFAULT_FORMATS, FORMATS, MESH_EXTENSIONS, UP_AXES, BatchUsageError,
-                      Options)
+from .options import DEFAULT_FORMATS, FORMATS, MESH_EXTENSIONS, UP_AXES, BatchUsageError, Options
 from .outputs import atomic_output, file_outputs, mesh_outputs
 from .pipeline import process_file
 from .run import run_batch

@@ -80,7 +80,7 @@ def _cancelled(worker, key) -> bool:
     try:
         ts = worker.state.tasks.get(key)
         return ts is None or ts.state in ("cancelled", "released", "forgotten")
-    except Exception:  # noqa: BLE001
+    except Exception:
         return False
 
 
@@ -169,7 +169,7 @@ class DaskExecutor:
             if thing is not None:
                 try:
                     thing.close()
-                except Exception:  # noqa: BLE001 - closing what may be dead already
+                except Exception:  # closing what may be dead already
                     pass
         self.client = self.cluster = None
 
@@ -219,7 +219,7 @@ class DaskExecutor:
                 if fut.key not in reported and fut.done() and fut.status == "finished":
                     try:
                         report(fut)
-                    except Exception:  # noqa: BLE001 - its worker is gone
+                    except Exception:  # its worker is gone
                         pass
             failed_keys.update(k for k in by_key if k not in reported)
             killed = self._kill_local_workers() if self.cluster is not None else False
@@ -232,7 +232,7 @@ class DaskExecutor:
         wait for the running task to end."""
         try:
             pids = set(self.client.run(os.getpid, wait=True).values())
-        except Exception:  # noqa: BLE001
+        except Exception:
             pids = set()
         import logging
 
@@ -243,7 +243,7 @@ class DaskExecutor:
         for w in list(getattr(self.cluster, "workers", {}).values()):
             try:
                 w.status = Status.closing_gracefully
-            except Exception:  # noqa: BLE001
+            except Exception:
                 pass
             pid = getattr(getattr(getattr(w, "process", None), "process", None), "pid", None)
             if pid:
@@ -266,7 +266,7 @@ class DaskExecutor:
         and remove the temporaries of the workers that died."""
         try:
             events = self.client.get_events(topic)
-        except Exception:  # noqa: BLE001
+        except Exception:
             events = ()
         pids: Set[int] = set()
         for _, msg in events:
@@ -284,7 +284,7 @@ class DaskExecutor:
     def _worker_pids(self) -> Optional[Set[int]]:
         try:
             return set(self.client.run(os.getpid, wait=True).values())
-        except Exception:  # noqa: BLE001
+        except Exception:
             # Not knowing which live, none is taken for dead: a temporary may
             # stay (a later run removes those of processes that are gone).
             return None

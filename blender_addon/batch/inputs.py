@@ -16,8 +16,7 @@ import stat
 from dataclasses import dataclass
 from typing import Dict, List, Optional, Sequence
 
-from .options import (MASKING_SUFFIXES, MESH_EXTENSIONS, OUTPUT_SUFFIX, BatchUsageError,
-                      show_path)
+from .options import MASKING_SUFFIXES, MESH_EXTENSIONS, OUTPUT_SUFFIX, BatchUsageError, show_path
 
 __all__ = ["FileJob", "discover", "is_blend", "path_hash"]
 

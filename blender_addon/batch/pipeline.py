@@ -7,16 +7,16 @@ file's finished outputs have been taken back."""
 from __future__ import annotations
 
 import os
+import sys
 import time
 import traceback
-import sys
 from typing import List, Optional
 
 import numpy as np
 
 from .inputs import FileJob, is_blend
 from .options import InputError, Interrupted, Options
-from .outputs import Journal, mesh_outputs, read_record, file_outputs, write_record
+from .outputs import Journal, file_outputs, mesh_outputs, read_record, write_record
 from .reading import MeshItem, bpy_module, read_blend_file, read_mesh_file
 
 
@@ -150,7 +150,7 @@ def process_file(job: FileJob, opts: Options, journal: Optional[Journal] = None)
                 row, computed = compute_item(job, entry, opts, journal)
             except (Interrupted, KeyboardInterrupt):
                 raise
-            except Exception as exc:  # noqa: BLE001 - a writer's failure is this mesh's
+            except Exception as exc:  # a writer's failure is this mesh's
                 row = _failed_row(job.display, "%s: %s" % (type(exc).__name__, exc), obj)
                 row.update(vertices=len(entry.vertices), faces=len(entry.faces), reader=entry.reader)
                 computed = None
@@ -166,7 +166,7 @@ def process_file(job: FileJob, opts: Options, journal: Optional[Journal] = None)
             try:
                 write_file_outputs(bpy, job, [(i, r, v) for i, r, v, _ in done], opts, journal,
                                    blend_input)
-            except Exception as exc:  # noqa: BLE001
+            except Exception as exc:
                 for *_, row in done:
                     row["status"] = "failed"
                     row["message"] = _join(row.get("message", ""), "blend/png output: %s: %s" % (
@@ -186,7 +186,7 @@ def process_file(job: FileJob, opts: Options, journal: Optional[Journal] = None)
         rows.append(_failed_row(job.display, str(exc)))
     except MemoryError:
         rows.append(_failed_row(job.display, "out of memory"))
-    except Exception as exc:  # noqa: BLE001 - the batch goes on
+    except Exception as exc:  # the batch goes on
         traceback.print_exc(file=sys.stderr)
         rows.append(_failed_row(job.display, "unexpected %s: %s" % (type(exc).__name__, exc)))
     for row in rows:

@@ -121,9 +121,9 @@ def open_blend(bpy, path):
     try:
         with quiet_blender():
             bpy.ops.wm.open_mainfile(filepath=path, load_ui=False, use_scripts=False)
-    except Exception as exc:  # noqa: BLE001 - Blender raises RuntimeError and others
+    except Exception as exc:  # Blender raises RuntimeError and others
         msg = str(exc).strip().splitlines()
-        raise InputError("Blender cannot open it (%s)" % (msg[-1] if msg else type(exc).__name__))
+        raise InputError("Blender cannot open it (%s)" % (msg[-1] if msg else type(exc).__name__)) from None
 
 
 def object_bases(job: FileJob, names: List[str]):
@@ -165,7 +165,7 @@ def read_blend_file(bpy, job: FileJob, opts: Options):
         seen[key] = obj.name
         try:
             v, f = bridge.mesh_arrays(obj)
-        except Exception as exc:  # noqa: BLE001 - bridge errors name the object
+        except Exception as exc:  # bridge errors name the object
             entries.append({"file": job.display, "object": obj.name, "status": "failed",
                             "message": str(exc)})
             continue

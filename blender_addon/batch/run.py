@@ -18,9 +18,19 @@ from dataclasses import replace
 from typing import Dict, List
 
 from .inputs import discover, is_blend
-from .options import (BLENDER_FORMATS, EXIT_FAILED, EXIT_OK, EXIT_SIGINT, EXIT_SIGTERM,
-                      BatchUsageError, Interrupted, Options, check_environment,
-                      check_output_dir, check_values)
+from .options import (
+    BLENDER_FORMATS,
+    EXIT_FAILED,
+    EXIT_OK,
+    EXIT_SIGINT,
+    EXIT_SIGTERM,
+    BatchUsageError,
+    Interrupted,
+    Options,
+    check_environment,
+    check_output_dir,
+    check_values,
+)
 from .outputs import remove_temporaries
 from .pipeline import skip_whole_file
 from .reading import have_bpy
@@ -96,7 +106,8 @@ def _run(opts, file_jobs, problems, jobs, quiet, argv, stream, t0, started, clus
     log("roughness: %d file%s (%.1f MB) -> %s, %s, epsilon %g%%, curvature radius %g%%, "
         "%d iteration%s" % (len(file_jobs), "" if len(file_jobs) == 1 else "s",
                             sum(j.size for j in file_jobs) / 1e6, opts.output_dir,
-                            cluster.describe() if cluster else _mode(n, opts), 100 * opts.epsilon, 100 * opts.curvature_radius,
+                            cluster.describe() if cluster else _mode(n, opts), 100 * opts.epsilon,
+                            100 * opts.curvature_radius,
                             opts.iterations, "" if opts.iterations == 1 else "s"))
 
     rows_by_path: Dict[str, List[dict]] = {}

@@ -25,10 +25,10 @@ from typing import Dict, Optional, Sequence
 import numpy as np
 
 from .distance import surface_distance
-from .msdm2 import msdm2
 from .masking import equal_count_masks, masking_noise, two_means_1d
 from .mesh import maxdim as bbox_maxdim
 from .mesh import referenced_vertices
+from .msdm2 import msdm2
 
 #: Written into every report, so that readers of the JSON can tell versions apart.
 SCHEMA = "mesh-roughness/masking/1"

@@ -32,6 +32,7 @@ from ..core.masking import two_means_1d
 from ..core.mesh import referenced_vertices
 from . import compute
 from .compute import FINGERPRINT_PROPERTY, fingerprint
+
 #: Name of the two-colour attribute.
 CLASSES_ATTRIBUTE = "roughness_classes"
 #: Vertex group names.

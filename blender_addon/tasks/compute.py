@@ -236,7 +236,7 @@ class RoughnessJob:
             self.fraction = 1.0
         except ComputationCancelled:
             self.cancelled = True
-        except Exception as exc:  # noqa: BLE001 - handed to the main thread
+        except Exception as exc:  # handed to the main thread
             self.exception = exc
         finally:
             self.seconds = time.perf_counter() - t0

@@ -34,8 +34,7 @@ from ..core.colormap import srgb_to_linear
 from ..core.experiment import MaskingReport, masking_experiment
 from . import classes as classify
 from . import noise
-from .layout import (DEFAULT_WIDTH, ELEVATION_DEGREES, FIGURE_PROPERTY, Slot, own,  # noqa: F401
-                     layout_row, setup_render, world_points)
+from .layout import DEFAULT_WIDTH, ELEVATION_DEGREES, FIGURE_PROPERTY, Slot, layout_row, own, setup_render, world_points  # noqa: F401
 
 #: Colour attribute of the noisy copies (neutral grey).
 NEUTRAL_ATTRIBUTE = "masking_neutral"

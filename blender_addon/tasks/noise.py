@@ -25,9 +25,10 @@ against the original.
 
 The roughness is computed first if missing or stale (see :mod:`.classes`).
 The noise and the measures are the core's masking experiment
-(:mod:`..core.experiment`), so the numbers match the demo's and the batch's.  Everything works on the base mesh: with modifiers, the
-noise goes under the modifier stack (a copy keeps the modifiers); with shape
-keys, a copy drops them (it is the noisy basis) and in place the same
+(:mod:`..core.experiment`), so the numbers match the demo's and the batch's.
+Everything works on the base mesh: with modifiers, the noise goes under the
+modifier stack (a copy keeps the modifiers); with shape keys, a copy drops
+them (it is the noisy basis) and in place the same
 displacement goes on every key, so each key keeps its offset from the basis.
 """
 

@@ -7,11 +7,11 @@ computes anything, so it stays cheap on any mesh.
 import bpy
 from bpy.types import Panel
 
+from ..core.coarse import coarse_advice, times
 from ..operators.classify import MESH_OT_roughness_classify
 from ..operators.compute import MESH_OT_roughness_compute
 from ..operators.demo import MESH_OT_roughness_masking_demo
 from ..operators.masking import MESH_OT_roughness_masking_noise
-from ..core.coarse import coarse_advice, times
 from ..tasks.figure import format_hausdorff
 
 

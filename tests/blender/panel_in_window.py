@@ -25,8 +25,9 @@ HERE = os.path.dirname(os.path.abspath(__file__))
 sys.path.insert(0, os.path.dirname(os.path.dirname(HERE)))
 sys.path.insert(0, HERE)
 
-import blender_addon  # noqa: E402
 from blender_helpers import add_suzanne, select_only  # noqa: E402
+
+import blender_addon  # noqa: E402
 
 argv = sys.argv[sys.argv.index("--") + 1:] if "--" in sys.argv else []
 
@@ -99,7 +100,7 @@ def tick():
             bpy.ops.screen.screenshot(filepath=OUTPUT)
         print("SCREENSHOT " + OUTPUT, flush=True)
         bpy.ops.wm.quit_blender()
-    except Exception:  # noqa: BLE001 - printed, then quit so that no Blender is left
+    except Exception:  # printed, then quit so that no Blender is left
         traceback.print_exc()
         os._exit(1)
     return None

@@ -82,7 +82,7 @@ def finish(code=0):
 def tick():
     try:
         return step()
-    except Exception:  # noqa: BLE001 - recorded, then quit
+    except Exception:  # recorded, then quit
         out["errors"].append(traceback.format_exc())
         finish(1)
         return None

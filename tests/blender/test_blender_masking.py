@@ -16,22 +16,23 @@ import pytest
 
 bpy = pytest.importorskip("bpy", reason="needs the bpy module (pip install bpy)")
 
+from blender_helpers import FakeLayout, select_only  # noqa: E402
+
 from blender_addon import bridge  # noqa: E402
 from blender_addon.core import compute_roughness  # noqa: E402
 from blender_addon.core.colormap import srgb_to_linear  # noqa: E402
 from blender_addon.core.distance import surface_distance  # noqa: E402
-from blender_addon.core.msdm2 import msdm2  # noqa: E402
 from blender_addon.core.masking import classify_rough, equal_count_masks, masking_noise  # noqa: E402
 from blender_addon.core.mesh import maxdim, referenced_vertices  # noqa: E402
+from blender_addon.core.msdm2 import msdm2  # noqa: E402
 from blender_addon.core.shapes import feature_shape  # noqa: E402
+from blender_addon.operators.base import fill_from_settings  # noqa: E402
+from blender_addon.operators.demo import MESH_OT_roughness_masking_demo  # noqa: E402
+from blender_addon.operators.masking import MESH_OT_roughness_masking_noise  # noqa: E402
 from blender_addon.tasks import classes as classify  # noqa: E402
 from blender_addon.tasks import compute  # noqa: E402
 from blender_addon.tasks import figure as demo  # noqa: E402
 from blender_addon.tasks import noise as masking  # noqa: E402
-from blender_addon.operators.base import fill_from_settings  # noqa: E402
-from blender_addon.operators.demo import MESH_OT_roughness_masking_demo  # noqa: E402
-from blender_addon.operators.masking import MESH_OT_roughness_masking_noise  # noqa: E402
-from blender_helpers import FakeLayout, select_only  # noqa: E402
 
 ROOT = os.path.dirname(os.path.dirname(os.path.dirname(os.path.abspath(__file__))))
 

@@ -8,13 +8,13 @@ import pytest
 
 bpy = pytest.importorskip("bpy", reason="needs the bpy module (pip install bpy)")
 import bmesh  # noqa: E402  (only exists next to bpy)
+from blender_helpers import FakeLayout, add_suzanne, select_only  # noqa: E402
 
 from blender_addon import bridge  # noqa: E402
 from blender_addon.core import compute_roughness  # noqa: E402
 from blender_addon.core.colormap import auto_range, roughness_colors  # noqa: E402
 from blender_addon.core.mesh import referenced_vertices  # noqa: E402
 from blender_addon.tasks import compute  # noqa: E402
-from blender_helpers import FakeLayout, add_suzanne, select_only  # noqa: E402
 
 USER_ATTRIBUTES = ("roughness", "roughness_color")
 

@@ -5,8 +5,9 @@ import pytest
 
 bpy = pytest.importorskip("bpy", reason="needs the bpy module (pip install bpy)")
 
-from blender_addon import properties  # noqa: E402
 from blender_helpers import add_suzanne  # noqa: E402
+
+from blender_addon import properties  # noqa: E402
 
 
 def test_results_live_in_nested_groups_apart_from_the_inputs(clean):

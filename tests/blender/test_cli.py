@@ -241,7 +241,7 @@ def _core_reads_stl():
         write_stl(path, *shapes.cube(1))
         try:
             load_mesh(path)
-        except Exception:  # noqa: BLE001 - the core's STL reader is not there yet
+        except Exception:  # the core's STL reader is not there yet
             return False
     return True
 

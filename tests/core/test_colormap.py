@@ -3,8 +3,7 @@
 import numpy as np
 import pytest
 
-from blender_addon.core.colormap import (
-    COLORMAP_STOPS, auto_range, colormap, roughness_colors, srgb_to_linear)
+from blender_addon.core.colormap import COLORMAP_STOPS, auto_range, colormap, roughness_colors, srgb_to_linear
 
 
 def test_stops_run_from_dark_blue_to_red():

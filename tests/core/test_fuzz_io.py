@@ -233,7 +233,7 @@ def _outcome(path, size):
         vertices, faces = load_mesh(path)
     except MeshFormatError as e:
         result = "refused" if str(e).startswith(path.name + ": ") else f"error without the name: {e}"
-    except Exception as e:  # noqa: BLE001 - the fuzzer exists to catch anything else, as a defect
+    except Exception as e:  # the fuzzer exists to catch anything else, as a defect
         result = f"{type(e).__name__}: {e}"
     else:
         result = _valid(vertices, faces)

@@ -162,7 +162,8 @@ def test_binary_ply_list_types_of_every_size_in_both_byte_orders(tmp_path, e, co
     codes = {"uchar": "B", "char": "b", "ushort": "H", "int": "i", "int64": "q", "uint64": "Q",
              "int8": "b", "uint8": "B", "int16": "h", "uint16": "H", "int32": "i", "uint32": "I"}
     fmt = "binary_little_endian" if e == "<" else "binary_big_endian"
-    head = PLY_HEAD.format(fmt=fmt, nv=4) + f"element face 2\nproperty list {count_type} {index_type} vertex_indices\nend_header\n"
+    head = PLY_HEAD.format(fmt=fmt, nv=4) + (
+        f"element face 2\nproperty list {count_type} {index_type} vertex_indices\nend_header\n")
     body = struct.pack(e + "12f", 0, 0, 0, 1, 0, 0, 1, 1, 0, 0, 1, 0)
     body += struct.pack(e + codes[count_type] + 3 * codes[index_type], 3, 0, 1, 2)
     body += struct.pack(e + codes[count_type] + 4 * codes[index_type], 4, 0, 2, 3, 1)  # varying lengths
@@ -171,7 +172,8 @@ def test_binary_ply_list_types_of_every_size_in_both_byte_orders(tmp_path, e, co
 
 
 def test_binary_ply_body_longer_or_shorter_than_declared(tmp_path):
-    head = PLY_HEAD.format(fmt="binary_little_endian", nv=3) + "element face 1\nproperty list uchar int vertex_indices\nend_header\n"
+    head = PLY_HEAD.format(fmt="binary_little_endian", nv=3) + (
+        "element face 1\nproperty list uchar int vertex_indices\nend_header\n")
     good = head.encode() + struct.pack("<9f", 0, 0, 0, 1, 0, 0, 0, 1, 0) + struct.pack("<B3i", 3, 0, 1, 2)
     assert load_mesh(write(tmp_path, "g.ply", good))[1].tolist() == [[0, 1, 2]]
     refused(write(tmp_path, "long.ply", good + b"\n"), r"^long\.ply: 1 bytes after the elements")
@@ -194,12 +196,14 @@ def test_off_counts_must_match_the_body(tmp_path):
     refused(write(tmp_path, "c.off", TRIANGLE_OFF.replace("3 0 1 2", "3 0 1 2 1 1")),
             r"line 6: face 0: 3 vertex indices and 2 more numbers")
     # comments and blank lines after the faces are fine, and so is a colour
-    _, faces = load_mesh(write(tmp_path, "k.off", TRIANGLE_OFF.replace("3 0 1 2", "3 0 1 2 0.5 0.5 0.5") + "\n# end\n\n"))
+    coloured = TRIANGLE_OFF.replace("3 0 1 2", "3 0 1 2 0.5 0.5 0.5") + "\n# end\n\n"
+    _, faces = load_mesh(write(tmp_path, "k.off", coloured))
     assert faces.tolist() == [[0, 1, 2]]
 
 
 def test_binary_off_trailing_words_are_refused(tmp_path):
-    body = struct.pack(">3i", 3, 1, 0) + struct.pack(">9f", 0, 0, 0, 1, 0, 0, 0, 1, 0) + struct.pack(">5i", 3, 0, 1, 2, 0)
+    body = (struct.pack(">3i", 3, 1, 0) + struct.pack(">9f", 0, 0, 0, 1, 0, 0, 0, 1, 0)
+            + struct.pack(">5i", 3, 0, 1, 2, 0))
     assert load_mesh(write(tmp_path, "b.off", b"OFF BINARY\n" + body))[1].tolist() == [[0, 1, 2]]
     refused(write(tmp_path, "c.off", b"OFF BINARY\n" + body + struct.pack(">i", 7)), r"4 bytes after the 1 faces")
     refused(write(tmp_path, "d.off", b"OFF BINARY\n" + body + b"\n"), r"not whole 4-byte words")

@@ -22,9 +22,9 @@ from blender_addon.core.io import (
 )
 
 hypothesis = pytest.importorskip("hypothesis", reason="hypothesis is not installed (pip install hypothesis)")
-from hypothesis import given, settings
-from hypothesis import strategies as st
-from hypothesis.extra import numpy as hnp
+from hypothesis import given, settings  # noqa: E402  (after the importorskip)
+from hypothesis import strategies as st  # noqa: E402  (after the importorskip)
+from hypothesis.extra import numpy as hnp  # noqa: E402  (after the importorskip)
 
 ROUND_TRIP = settings(max_examples=40, deadline=None)
 
