@@ -7,16 +7,16 @@ file's finished outputs have been taken back."""
 from __future__ import annotations
 
 import os
+import sys
 import time
 import traceback
-import sys
 from typing import List, Optional
 
 import numpy as np
 
 from .inputs import FileJob, is_blend
 from .options import InputError, Interrupted, Options
-from .outputs import Journal, mesh_outputs, read_record, file_outputs, write_record
+from .outputs import Journal, file_outputs, mesh_outputs, read_record, write_record
 from .reading import MeshItem, bpy_module, read_blend_file, read_mesh_file
 
 
@@ -39,7 +39,9 @@ def compute_item(job: FileJob, item: MeshItem, opts: Options, journal: Journal):
     """Compute one mesh and write its per-mesh outputs; return its row and
     ``(result, valid)``, or ``None`` when the core refuses the mesh."""
     from ..core import RoughnessError, compute_roughness
+    from ..core.coarse import coarse_message
     from ..core.masking import classify_rough
+    from ..core.mesh import referenced_vertices
     from .writers import write_mesh_outputs
 
     row = {"file": job.display, "object": item.object_name if is_blend(job.path) else "",
@@ -54,8 +56,7 @@ def compute_item(job: FileJob, item: MeshItem, opts: Options, journal: Journal):
     except RoughnessError as exc:
         row.update(status="failed", message=str(exc), roughness_seconds=time.perf_counter() - t0)
         return row, None
-    valid = np.zeros(len(item.vertices), dtype=bool)
-    valid[np.asarray(item.faces).ravel()] = True
+    valid = referenced_vertices(len(item.vertices), item.faces)
     rough = np.asarray(classify_rough(result.roughness, valid=valid), dtype=bool)
     t1 = time.perf_counter()
     row["roughness_seconds"] = t1 - t0
@@ -64,13 +65,10 @@ def compute_item(job: FileJob, item: MeshItem, opts: Options, journal: Journal):
     row.update(_stats(result.roughness, valid))
     row["rough_share"] = float(rough[valid].mean()) if valid.any() else None
     if result.coarse:
-        row["message"] = ("the mean edge (%.2f%% of the box) is longer than epsilon: the map "
-                          "measures the tessellation as much as the surface"
-                          % (100 * result.mean_edge_length))
+        row["message"] = coarse_message(result.mean_edge_length, opts.epsilon)
     _, figures = write_mesh_outputs(item, result, rough, valid, opts, journal)
     if figures:
-        row.update((k, figures[k]) for k in ("hausdorff_rough", "hausdorff_smooth",
-                                              "msdm2_rough", "msdm2_smooth"))
+        row.update(figures)
     row["write_seconds"] = time.perf_counter() - t1
     row["status"] = "ok"
     return row, (result, valid)
@@ -152,7 +150,7 @@ def process_file(job: FileJob, opts: Options, journal: Optional[Journal] = None)
                 row, computed = compute_item(job, entry, opts, journal)
             except (Interrupted, KeyboardInterrupt):
                 raise
-            except Exception as exc:  # noqa: BLE001 - a writer's failure is this mesh's
+            except Exception as exc:  # a writer's failure is this mesh's
                 row = _failed_row(job.display, "%s: %s" % (type(exc).__name__, exc), obj)
                 row.update(vertices=len(entry.vertices), faces=len(entry.faces), reader=entry.reader)
                 computed = None
@@ -168,7 +166,7 @@ def process_file(job: FileJob, opts: Options, journal: Optional[Journal] = None)
             try:
                 write_file_outputs(bpy, job, [(i, r, v) for i, r, v, _ in done], opts, journal,
                                    blend_input)
-            except Exception as exc:  # noqa: BLE001
+            except Exception as exc:
                 for *_, row in done:
                     row["status"] = "failed"
                     row["message"] = _join(row.get("message", ""), "blend/png output: %s: %s" % (
@@ -188,7 +186,7 @@ def process_file(job: FileJob, opts: Options, journal: Optional[Journal] = None)
         rows.append(_failed_row(job.display, str(exc)))
     except MemoryError:
         rows.append(_failed_row(job.display, "out of memory"))
-    except Exception as exc:  # noqa: BLE001 - the batch goes on
+    except Exception as exc:  # the batch goes on
         traceback.print_exc(file=sys.stderr)
         rows.append(_failed_row(job.display, "unexpected %s: %s" % (type(exc).__name__, exc)))
     for row in rows:

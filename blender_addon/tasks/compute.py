@@ -33,9 +33,9 @@ import numpy as np
 
 from .. import bridge
 from ..core import ComputationCancelled, RoughnessError, classify_rough, compute_roughness
+from ..core.coarse import coarse_warning
 from ..core.colormap import auto_range, roughness_colors
 from ..core.mesh import referenced_vertices
-from .coarse import coarse_advice, coarse_warning  # noqa: F401  (the panel and tests use them from here)
 
 #: Mesh custom property holding the fingerprint of the stored roughness.
 FINGERPRINT_PROPERTY = "roughness_fingerprint"
@@ -236,7 +236,7 @@ class RoughnessJob:
             self.fraction = 1.0
         except ComputationCancelled:
             self.cancelled = True
-        except Exception as exc:  # noqa: BLE001 - handed to the main thread
+        except Exception as exc:  # handed to the main thread
             self.exception = exc
         finally:
             self.seconds = time.perf_counter() - t0

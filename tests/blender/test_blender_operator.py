@@ -8,12 +8,13 @@ import pytest
 
 bpy = pytest.importorskip("bpy", reason="needs the bpy module (pip install bpy)")
 import bmesh  # noqa: E402  (only exists next to bpy)
+from blender_helpers import FakeLayout, add_suzanne, select_only  # noqa: E402
 
 from blender_addon import bridge  # noqa: E402
 from blender_addon.core import compute_roughness  # noqa: E402
 from blender_addon.core.colormap import auto_range, roughness_colors  # noqa: E402
+from blender_addon.core.mesh import referenced_vertices  # noqa: E402
 from blender_addon.tasks import compute  # noqa: E402
-from blender_helpers import FakeLayout, add_suzanne, select_only  # noqa: E402
 
 USER_ATTRIBUTES = ("roughness", "roughness_color")
 
@@ -495,24 +496,12 @@ def test_rough_share_leaves_out_vertices_no_face_uses(clean):
     assert run_operator() == {'FINISHED'}
     values = point_float(me, "roughness").astype(np.float64)
     assert np.all(values[len(vertices):] == 0.0)
-    used = np.zeros(len(values), bool)
-    used[faces.ravel()] = True
+    used = referenced_vertices(len(values), faces)
     expected = int(classify_rough(values, used).sum())
     unmasked = int(classify_rough(values).sum())
     assert expected != unmasked  # the mask matters on this mesh
     share = bpy.context.scene.roughness.compute_result.rough_share
     assert share == pytest.approx(expected / len(values))
-
-
-def test_coarse_advice_clears_the_warning_when_followed():
-    # Subdividing halves the edges; the advised levels bring them under epsilon.
-    for mean_edge, eps in ((0.035, 0.01), (0.011, 0.01), (0.02, 0.01), (0.0201, 0.01)):
-        levels, eps_percent = compute.coarse_advice(mean_edge, eps)
-        assert mean_edge / 2 ** levels <= eps < mean_edge / 2 ** (levels - 1)
-        assert eps_percent / 100.0 >= mean_edge and eps_percent / 100.0 - mean_edge < 0.001
-    assert compute.coarse_advice(0.005, 0.01)[0] == 0
-    text = compute.coarse_warning("Suzanne", 0.035, 0.01)
-    assert "subdivide twice" in text and "at least 3.5%" in text and "tessellation" in text
 
 
 def test_use_modifiers_computes_on_the_evaluated_mesh(clean):
