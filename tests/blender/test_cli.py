@@ -477,7 +477,7 @@ INSTALLED = """
             "registered": bool(mod is not None and mod._cli_handle is not None)}
     if info["registered"]:
         info["code"] = mod._command([a, "-o", out, "--formats", "npz", "-q", "--jobs", "2", b])
-        info["files"] = sorted(os.listdir(out))
+        info["files"] = sorted(n for n in os.listdir(out) if not n.startswith("."))  # not the hidden per-input records
         bpy.ops.preferences.addon_disable(module="bl_ext.user_default.mesh_roughness")
         info["after_disable"] = mod._cli_handle is None
     print("RESULT " + json.dumps(info))
