@@ -11,6 +11,7 @@
   with a clear message; "auto" then falls back to numpy with a warning.
 """
 
+import json
 import os
 import subprocess
 import warnings
@@ -299,6 +300,31 @@ def test_the_loader_builds_a_missing_or_stale_library(tmp_path, fresh_loader):
     os.utime(target, (0, 0))
     native._reset_for_tests()
     native.load()
+    assert target.stat().st_mtime > 0
+
+
+@pytest.mark.skipif(platforms.host_tag() is None, reason="no library name for this platform")
+def test_a_recorded_build_is_never_rebuilt_even_when_older_than_its_source(tmp_path, fresh_loader):
+    # An installed add-on: its zig build, the source beside it, the record of
+    # both hashes, and file times that make the library look stale.
+    fresh_loader.delenv("ROUGHNESS_NATIVE_LIB", raising=False)
+    lib_dir = tmp_path / "lib"
+    fresh_loader.setattr(platforms, "LIB_DIR", str(lib_dir))
+    native.load()
+    target = lib_dir / platforms.library_name(platforms.host_tag())
+    assert target.is_file()
+    record = {platforms.host_tag(): {"library_sha256": platforms._sha256(str(target)),
+                                     "source_sha256": platforms._sha256(platforms.SOURCE)}}
+    (lib_dir / platforms.BUILD_INFO).write_text(json.dumps(record))
+    os.utime(target, (0, 0))
+    native._reset_for_tests()
+    assert native.available()[0]
+    assert target.stat().st_mtime == 0  # used as shipped, not rebuilt
+    # A record of another library (or another source) does not count: rebuilt.
+    record[platforms.host_tag()]["library_sha256"] = "0" * 64
+    (lib_dir / platforms.BUILD_INFO).write_text(json.dumps(record))
+    native._reset_for_tests()
+    assert native.available()[0]
     assert target.stat().st_mtime > 0
 
 

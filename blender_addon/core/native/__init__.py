@@ -7,7 +7,8 @@ so Python threads run it on blocks of sources in parallel.
 The library is found, in order: ``ROUGHNESS_NATIVE_LIB`` (exactly that
 file), else ``platforms.library_path()``; in a source checkout (the C
 source is beside this file) that one is built with ``cc`` when it is missing
-or older than its source. A library whose ``rk_version()`` differs from
+or older than its source, unless ``lib/build-info.json`` records it as the
+build of this very source (an installed add-on, which carries its source). A library whose ``rk_version()`` differs from
 :data:`KERNEL_VERSION` is refused, never called.
 
 Everything the C code reads is checked here first (dtypes, contiguity,
@@ -67,6 +68,14 @@ def _build(target: str) -> None:
             os.unlink(tmp)
 
 
+def _is_recorded_build(path: str) -> bool:
+    """True when ``lib/build-info.json`` names ``path`` as the build of the current source."""
+    tag = platforms.host_tag()
+    if tag is None or os.path.basename(path) != platforms.library_name(tag):
+        return False
+    return platforms.recorded_build(tag, lib_dir=os.path.dirname(path)) is not None
+
+
 def _library_file() -> str:
     forced = os.environ.get("ROUGHNESS_NATIVE_LIB", "").strip()
     if forced:
@@ -79,6 +88,11 @@ def _library_file() -> str:
     source = platforms.SOURCE
     stale = os.path.isfile(source) and (not os.path.isfile(path)
                                         or os.path.getmtime(path) < os.path.getmtime(source))
+    if stale and os.path.isfile(path) and _is_recorded_build(path):
+        # An installed add-on ships the source beside its zig builds: the
+        # record says this file is the build of this very source, whatever
+        # times the unpacking gave them, so a host cc must not replace it.
+        stale = False
     if stale:
         try:
             _build(path)
