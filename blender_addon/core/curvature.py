@@ -17,7 +17,7 @@ from typing import Callable, Optional
 
 import numpy as np
 
-from .mesh import MeshTopology, dihedral_angles, maxdim as bbox_maxdim, validate_mesh
+from .mesh import DIHEDRAL_CONVENTIONS, MeshTopology, dihedral_angles, maxdim as bbox_maxdim, validate_mesh
 from . import native
 from .native import TENSORS
 from .window_sums import resolve_backend, window_rows
@@ -27,11 +27,17 @@ _UPPER = ((0, 0), (0, 1), (0, 2), (1, 1), (1, 2), (2, 2))
 
 
 def edge_tensors(topology: MeshTopology, positions, dihedral: str = "mepp2", reference=None,
-                 fold_guard: bool = True):
+                 fold_guard: bool = True, backend: str = "numpy"):
     """``beta(e) * |e| * e_hat e_hat^T`` of every edge, as (E, 6) upper triangles.
 
     ``reference`` and ``fold_guard`` are those of :func:`~.mesh.dihedral_angles`.
+    ``backend="native"`` computes the same in C (equal to round-off): the
+    numpy face normals and angles cost a third of Armadillo's pipeline.
     """
+    if resolve_backend(backend, warn=False) == "native":
+        if dihedral not in DIHEDRAL_CONVENTIONS:
+            raise ValueError(f"dihedral convention must be one of {DIHEDRAL_CONVENTIONS}, got {dihedral!r}")
+        return native.edge_tensors(topology, positions, dihedral, reference if fold_guard else None)
     vec = positions[topology.edges[:, 1]] - positions[topology.edges[:, 0]]
     length = np.linalg.norm(vec, axis=1)
     beta = dihedral_angles(topology, positions, dihedral, reference, fold_guard)
@@ -63,7 +69,7 @@ def curvature_tensors(
     positions = np.asarray(positions, dtype=np.float64)
     # beta stays per edge in numpy; the window sums clip and weigh the edges.
     if edge_t is None:
-        edge_t = edge_tensors(topology, positions, dihedral, reference, fold_guard)
+        edge_t = edge_tensors(topology, positions, dihedral, reference, fold_guard, backend)
     tensors = window_rows(TENSORS, topology, positions, radius, edge_t, backend=backend, threads=threads,
                           progress=progress, zordered=zordered)
     tensors /= np.pi * float(radius) ** 2

@@ -180,6 +180,29 @@ def test_stages_agree_on_both_backends(random_mesh):
                           adaptive_smoothing(topo, v, 0.3, 5, backend="numpy"))
 
 
+@pytest.mark.parametrize("name", ["random", "boundary", "duplicate_and_loose", "zero_length", "non_manifold",
+                                  "flipped_faces"])
+def test_edge_tensors_in_c_equal_numpy(random_mesh, name):
+    if name == "random":
+        v, f, _ = random_mesh
+    elif name == "flipped_faces":
+        v, f = shapes.icosphere(2)
+        f = f.copy()
+        f[::3] = f[::3, ::-1]  # the orientation BFS flips them back
+    else:
+        v, f, _ = _degenerate_meshes()[name]
+    topo = MeshTopology.build(len(v), f)
+    # A copy turned about its face normals and folded in places, for the fold guard.
+    moved = v + np.random.default_rng(5).normal(scale=0.05, size=v.shape)
+    for dihedral in ("mepp2", "angle"):
+        for pos, ref in ((v, None), (moved, v), (moved, None)):
+            want = edge_tensors(topo, pos, dihedral, ref)
+            got = edge_tensors(topo, pos, dihedral, ref, backend="native")
+            assert_close(got, want)
+            # Where numpy's beta is zero (boundary, folded, degenerate), C's is zero too.
+            assert np.array_equal(got == 0, want == 0)
+
+
 def _roughness_both(v, f, **kw):
     nat = compute_roughness(v, f, backend="native", threads=2, **kw)
     ref = compute_roughness(v, f, backend="numpy", **kw)

@@ -30,7 +30,7 @@ import numpy as np
 from . import platforms
 
 #: Must equal the library's ``rk_version()``.
-KERNEL_VERSION = 3
+KERNEL_VERSION = 4
 
 UMBRELLA, VALUES, TENSORS, MOMENTS = 0, 1, 2, 3
 #: Output columns of each mode (VALUES: k values + the count).
@@ -129,6 +129,9 @@ def _open(path: str):
                                p, i64, p, p, p, p, p, p, p, p, p, i64]
     lib.rk_curvature_magnitudes.restype = None
     lib.rk_curvature_magnitudes.argtypes = [i64, p, p]
+    lib.rk_edge_tensors.restype = None
+    lib.rk_edge_tensors.argtypes = [i64, i64, p, p, p, p, p, p, ctypes.c_double, ctypes.c_double,
+                                    ctypes.c_int32, p, p, p]
     return lib
 
 
@@ -317,4 +320,54 @@ def curvature_magnitudes(tensors) -> np.ndarray:
     out = np.empty(len(t))
     if len(t):
         load().rk_curvature_magnitudes(len(t), t.ctypes.data, out.ctypes.data)
+    return out
+
+
+def _face_arrays(km: KernelMesh):
+    """The faces, flips, edges and edge faces of ``km``'s topology, checked once per topology."""
+    arrays = getattr(km, "_faces", None)
+    if arrays is None:
+        topo = km.topology
+        faces = np.ascontiguousarray(topo.faces, dtype=np.int64)
+        m = len(faces)
+        edges = np.ascontiguousarray(topo.edges, dtype=np.int64)
+        ef = np.ascontiguousarray(topo.edge_faces, dtype=np.int64)
+        flip = np.ascontiguousarray(topo.face_flip, dtype=np.uint8)
+        if faces.ndim != 2 or faces.shape[1] != 3 or (m and (faces.min() < 0 or faces.max() >= km.n)):
+            raise ValueError("the topology's faces are malformed or out of range")
+        if edges.shape != (km.n_edges, 2) or (km.n_edges and (edges.min() < 0 or edges.max() >= km.n)):
+            raise ValueError("the topology's edges are malformed or out of range")
+        if ef.shape != (km.n_edges, 2) or (km.n_edges and (ef.min() < -1 or ef.max() >= m)):
+            raise ValueError("the topology's edge faces are malformed or out of range")
+        # The kernel reads edge_faces[:, 1] wherever edge_faces[:, 0] is a face.
+        if np.any((ef[:, 0] >= 0) & (ef[:, 1] < 0)):
+            raise ValueError("the topology's edge faces name a first face without a second")
+        if flip.shape != (m,):
+            raise ValueError("the topology's face flips do not match its faces")
+        arrays = km._faces = (faces, flip, edges, ef)
+    return arrays
+
+
+def _tiny_double_area(topology, positions) -> float:
+    """mesh.face_normals' threshold: 1e-12 D^2, D the box side of the faces' vertices."""
+    used = positions if topology.referenced.all() else positions[topology.referenced]
+    scale = float((used.max(axis=0) - used.min(axis=0)).max()) if len(used) else 0.0
+    return 1e-12 * scale * scale
+
+
+def edge_tensors(topology, positions, convention: str, reference=None) -> np.ndarray:
+    """:func:`~..curvature.edge_tensors` in C (``reference`` None: no fold guard)."""
+    km = kernel_mesh(topology)
+    faces, flip, edges, ef = _face_arrays(km)
+    p = checked_positions(positions, km.n)
+    ref = None if reference is None else checked_positions(reference, km.n)
+    out = np.empty((km.n_edges, 6))
+    normals = np.empty((len(faces), 3))
+    bad = np.empty(len(faces), dtype=np.uint8)
+    load().rk_edge_tensors(len(faces), km.n_edges, p.ctypes.data, None if ref is None else ref.ctypes.data,
+                           faces.ctypes.data, flip.ctypes.data, edges.ctypes.data, ef.ctypes.data,
+                           _tiny_double_area(topology, p),
+                           0.0 if ref is None else _tiny_double_area(topology, ref),
+                           1 if convention == "mepp2" else 0, normals.ctypes.data, bad.ctypes.data,
+                           out.ctypes.data)
     return out

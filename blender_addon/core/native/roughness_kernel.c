@@ -36,7 +36,7 @@
 #endif
 
 /* Must equal KERNEL_VERSION in native/__init__.py: the loader refuses any other. */
-#define RK_VERSION 3
+#define RK_VERSION 4
 
 enum {
     RK_UMBRELLA = 0, /* out: sum of the edge-point vectors e - p_v (3), their count */
@@ -415,5 +415,105 @@ RK_EXPORT void rk_curvature_magnitudes(int64_t n, const double *tensors, double 
         const double lo = e0 < e1 ? (e0 < e2 ? e0 : e2) : (e1 < e2 ? e1 : e2);
         /* The two largest of three: the total less the smallest, summed without it. */
         out[i] = lo == e0 ? e1 + e2 : (lo == e1 ? e0 + e2 : e0 + e1);
+    }
+}
+
+/*
+ * Unit normal of face f into nrm (zero where its double area is at most
+ * tiny2 or not finite, then returns 1): mesh.face_normals, operation for
+ * operation, with the flipped faces' normals negated.
+ */
+static int face_normal(const double *pos, const int64_t *faces, const uint8_t *flip, double tiny2,
+                       int64_t f, double *nrm)
+{
+    const double *p0 = pos + 3 * faces[3 * f], *p1 = pos + 3 * faces[3 * f + 1],
+                 *p2 = pos + 3 * faces[3 * f + 2];
+    const double ax = p1[0] - p0[0], ay = p1[1] - p0[1], az = p1[2] - p0[2];
+    const double bx = p2[0] - p0[0], by = p2[1] - p0[1], bz = p2[2] - p0[2];
+    double cx = ay * bz;
+    cx -= az * by;
+    double cy = az * bx;
+    cy -= ax * bz;
+    double cz = ax * by;
+    cz -= ay * bx;
+    double nn = cx * cx;
+    nn += cy * cy;
+    nn += cz * cz;
+    const double norm = sqrt(nn);
+    if (norm <= tiny2 || !isfinite(norm)) {
+        nrm[0] = nrm[1] = nrm[2] = 0.0;
+        return 1;
+    }
+    const double sign = flip[f] ? -1.0 : 1.0;
+    nrm[0] = sign * (cx / norm);
+    nrm[1] = sign * (cy / norm);
+    nrm[2] = sign * (cz / norm);
+    return 0;
+}
+
+/*
+ * The edge tensors beta(e) |e| e_hat e_hat^T (E, 6) of curvature.edge_tensors,
+ * with mesh.dihedral_angles' beta: normals (M, 3) and bad (M) are scratch.
+ * ref (NULL: no fold guard) are the reference positions, tiny2 and ref_tiny2
+ * the degenerate double areas (1e-12 D^2) of pos and ref; mepp2 picks
+ * beta = asin(sin theta) over theta itself.
+ */
+RK_EXPORT void rk_edge_tensors(int64_t n_faces, int64_t n_edges, const double *pos, const double *ref,
+                               const int64_t *faces, const uint8_t *flip, const int64_t *edges,
+                               const int64_t *edge_faces, double tiny2, double ref_tiny2, int32_t mepp2,
+                               double *normals, uint8_t *bad, double *out)
+{
+    for (int64_t f = 0; f < n_faces; f++) {
+        double *nf = normals + 3 * f;
+        bad[f] = (uint8_t)face_normal(pos, faces, flip, tiny2, f, nf);
+        if (ref != NULL) {
+            double nr[3];
+            face_normal(ref, faces, flip, ref_tiny2, f, nr);
+            double dot = nf[0] * nr[0];
+            dot += nf[1] * nr[1];
+            dot += nf[2] * nr[2];
+            if (dot < 0.5) bad[f] = 1; /* mesh.FOLD_COS: folded against the reference */
+        }
+    }
+    for (int64_t e = 0; e < n_edges; e++) {
+        const int64_t a = edges[2 * e], b = edges[2 * e + 1];
+        const int64_t f0 = edge_faces[2 * e], f1 = edge_faces[2 * e + 1];
+        double beta = 0.0;
+        if (f0 >= 0 && !bad[f0] && !bad[f1]) {
+            const double *n0 = normals + 3 * f0, *n1 = normals + 3 * f1;
+            double cosv = n0[0] * n1[0];
+            cosv += n0[1] * n1[1];
+            cosv += n0[2] * n1[2];
+            double cx = n0[1] * n1[2];
+            cx -= n0[2] * n1[1];
+            double cy = n0[2] * n1[0];
+            cy -= n0[0] * n1[2];
+            double cz = n0[0] * n1[1];
+            cz -= n0[1] * n1[0];
+            double ss = cx * cx;
+            ss += cy * cy;
+            ss += cz * cz;
+            const double angle = atan2(sqrt(ss), cosv);
+            const int64_t far = faces[3 * f1] + faces[3 * f1 + 1] + faces[3 * f1 + 2] - a - b;
+            double side = n0[0] * (pos[3 * far] - pos[3 * a]);
+            side += n0[1] * (pos[3 * far + 1] - pos[3 * a + 1]);
+            side += n0[2] * (pos[3 * far + 2] - pos[3 * a + 2]);
+            beta = side > 0 ? -angle : angle; /* convex: the far vertex below the first face */
+            if (mepp2) beta = asin(sin(beta));
+        }
+        const double vx = pos[3 * b] - pos[3 * a], vy = pos[3 * b + 1] - pos[3 * a + 1],
+                     vz = pos[3 * b + 2] - pos[3 * a + 2];
+        double ll = vx * vx;
+        ll += vy * vy;
+        ll += vz * vz;
+        const double length = sqrt(ll);
+        const double scale = length > 0 ? beta / length : 0.0;
+        double *o = out + 6 * e;
+        o[0] = scale * vx * vx;
+        o[1] = scale * vx * vy;
+        o[2] = scale * vx * vz;
+        o[3] = scale * vy * vy;
+        o[4] = scale * vy * vz;
+        o[5] = scale * vz * vz;
     }
 }
