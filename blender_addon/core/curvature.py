@@ -20,14 +20,14 @@ import numpy as np
 from .mesh import DIHEDRAL_CONVENTIONS, MeshTopology, dihedral_angles, maxdim as bbox_maxdim, validate_mesh
 from . import native
 from .native import TENSORS
-from .window_sums import resolve_backend, window_rows
+from .window_sums import resolve_backend, resolve_threads, window_rows
 
 # Upper triangle of a symmetric 3x3 tensor, in the order the 6 columns are kept.
 _UPPER = ((0, 0), (0, 1), (0, 2), (1, 1), (1, 2), (2, 2))
 
 
 def edge_tensors(topology: MeshTopology, positions, dihedral: str = "mepp2", reference=None,
-                 fold_guard: bool = True, backend: str = "numpy"):
+                 fold_guard: bool = True, backend: str = "numpy", threads: Optional[int] = None):
     """``beta(e) * |e| * e_hat e_hat^T`` of every edge, as (E, 6) upper triangles.
 
     ``reference`` and ``fold_guard`` are those of :func:`~.mesh.dihedral_angles`.
@@ -37,7 +37,8 @@ def edge_tensors(topology: MeshTopology, positions, dihedral: str = "mepp2", ref
     if resolve_backend(backend, warn=False) == "native":
         if dihedral not in DIHEDRAL_CONVENTIONS:
             raise ValueError(f"dihedral convention must be one of {DIHEDRAL_CONVENTIONS}, got {dihedral!r}")
-        return native.edge_tensors(topology, positions, dihedral, reference if fold_guard else None)
+        return native.edge_tensors(topology, positions, dihedral, reference if fold_guard else None,
+                                   resolve_threads(threads))
     vec = positions[topology.edges[:, 1]] - positions[topology.edges[:, 0]]
     length = np.linalg.norm(vec, axis=1)
     beta = dihedral_angles(topology, positions, dihedral, reference, fold_guard)
@@ -69,7 +70,7 @@ def curvature_tensors(
     positions = np.asarray(positions, dtype=np.float64)
     # beta stays per edge in numpy; the window sums clip and weigh the edges.
     if edge_t is None:
-        edge_t = edge_tensors(topology, positions, dihedral, reference, fold_guard, backend)
+        edge_t = edge_tensors(topology, positions, dihedral, reference, fold_guard, backend, threads)
     tensors = window_rows(TENSORS, topology, positions, radius, edge_t, backend=backend, threads=threads,
                           progress=progress, zordered=zordered)
     tensors /= np.pi * float(radius) ** 2
@@ -113,7 +114,7 @@ def normal_cycle_curvature(
                                 threads, zordered, edge_t)
     if resolve_backend(backend, warn=False) == "native":
         # Jacobi in C: eigvalsh's per-matrix cost in numpy is some ten times the search's.
-        return native.curvature_magnitudes(tensors) * (0.5 * float(maxdim))
+        return native.curvature_magnitudes(tensors, resolve_threads(threads)) * (0.5 * float(maxdim))
     k1, k2 = principal_curvatures(tensors)
     return (np.abs(k1) + np.abs(k2)) * (0.5 * float(maxdim))
 

@@ -203,6 +203,20 @@ def test_edge_tensors_in_c_equal_numpy(random_mesh, name):
             assert np.array_equal(got == 0, want == 0)
 
 
+def test_per_item_kernels_do_not_depend_on_threads(random_mesh, monkeypatch):
+    v, _, topo = random_mesh
+    moved = v * 1.01 + 0.003 * np.sin(7 * v)
+    tensors = curvature_tensors(topo, v, 0.4, backend="native")
+    one = (edge_tensors(topo, moved, "mepp2", v, backend="native", threads=1),
+           native.curvature_magnitudes(tensors, threads=1))
+    monkeypatch.setattr(native, "_MIN_PER_THREAD", 7)  # split even this small mesh, unevenly
+    for threads in (2, 3):
+        many = (edge_tensors(topo, moved, "mepp2", v, backend="native", threads=threads),
+                native.curvature_magnitudes(tensors, threads=threads))
+        for a, b in zip(one, many):
+            assert np.array_equal(a, b)
+
+
 def _roughness_both(v, f, **kw):
     nat = compute_roughness(v, f, backend="native", threads=2, **kw)
     ref = compute_roughness(v, f, backend="numpy", **kw)

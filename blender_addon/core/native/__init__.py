@@ -23,6 +23,7 @@ import shutil
 import subprocess
 import tempfile
 import threading
+from concurrent.futures import ThreadPoolExecutor
 from typing import Optional, Tuple
 
 import numpy as np
@@ -128,10 +129,11 @@ def _open(path: str):
     lib.rk_windows.argtypes = [ctypes.c_int32, i64, p, p, p, p, p, i64, ctypes.c_double, p, i64,
                                p, i64, p, p, p, p, p, p, p, p, p, i64]
     lib.rk_curvature_magnitudes.restype = None
-    lib.rk_curvature_magnitudes.argtypes = [i64, p, p]
+    lib.rk_curvature_magnitudes.argtypes = [i64, i64, p, p]
+    lib.rk_face_normals.restype = None
+    lib.rk_face_normals.argtypes = [i64, i64, p, p, p, p, ctypes.c_double, ctypes.c_double, p, p]
     lib.rk_edge_tensors.restype = None
-    lib.rk_edge_tensors.argtypes = [i64, i64, p, p, p, p, p, p, ctypes.c_double, ctypes.c_double,
-                                    ctypes.c_int32, p, p, p]
+    lib.rk_edge_tensors.argtypes = [i64, i64, p, p, p, p, p, p, ctypes.c_int32, p]
     return lib
 
 
@@ -310,7 +312,28 @@ class BlockCall:
             raise RuntimeError(f"the native kernel failed with status {status}")
 
 
-def curvature_magnitudes(tensors) -> np.ndarray:
+# Below this many items a second thread costs more than it saves.
+_MIN_PER_THREAD = 4096
+
+
+def in_ranges(fn, total: int, threads: int) -> None:
+    """``fn(begin, end)`` over ``[0, total)`` split in contiguous ranges, one per thread.
+
+    For the kernel's per-item functions: each item's result is its own, so
+    the split changes nothing in the output.
+    """
+    parts = max(1, min(int(threads), total // _MIN_PER_THREAD))
+    if parts == 1:
+        if total:
+            fn(0, total)
+        return
+    bounds = [total * i // parts for i in range(parts + 1)]
+    with ThreadPoolExecutor(max_workers=parts) as pool:
+        for fut in [pool.submit(fn, bounds[i], bounds[i + 1]) for i in range(parts)]:
+            fut.result()
+
+
+def curvature_magnitudes(tensors, threads: int = 1) -> np.ndarray:
     """``|k1| + |k2|`` of (N, 6) upper-triangle tensors: their two largest eigenvalue magnitudes."""
     t = np.ascontiguousarray(tensors, dtype=np.float64)
     if t.ndim != 2 or t.shape[1] != 6:
@@ -318,8 +341,8 @@ def curvature_magnitudes(tensors) -> np.ndarray:
     if not np.isfinite(t).all():
         raise ValueError("tensors must be finite")
     out = np.empty(len(t))
-    if len(t):
-        load().rk_curvature_magnitudes(len(t), t.ctypes.data, out.ctypes.data)
+    fn = load().rk_curvature_magnitudes
+    in_ranges(lambda b, e: fn(b, e, t.ctypes.data, out.ctypes.data), len(t), threads)
     return out
 
 
@@ -355,19 +378,24 @@ def _tiny_double_area(topology, positions) -> float:
     return 1e-12 * scale * scale
 
 
-def edge_tensors(topology, positions, convention: str, reference=None) -> np.ndarray:
+def edge_tensors(topology, positions, convention: str, reference=None, threads: int = 1) -> np.ndarray:
     """:func:`~..curvature.edge_tensors` in C (``reference`` None: no fold guard)."""
     km = kernel_mesh(topology)
     faces, flip, edges, ef = _face_arrays(km)
     p = checked_positions(positions, km.n)
     ref = None if reference is None else checked_positions(reference, km.n)
+    lib = load()
     out = np.empty((km.n_edges, 6))
     normals = np.empty((len(faces), 3))
     bad = np.empty(len(faces), dtype=np.uint8)
-    load().rk_edge_tensors(len(faces), km.n_edges, p.ctypes.data, None if ref is None else ref.ctypes.data,
-                           faces.ctypes.data, flip.ctypes.data, edges.ctypes.data, ef.ctypes.data,
-                           _tiny_double_area(topology, p),
-                           0.0 if ref is None else _tiny_double_area(topology, ref),
-                           1 if convention == "mepp2" else 0, normals.ctypes.data, bad.ctypes.data,
-                           out.ctypes.data)
+    tiny = _tiny_double_area(topology, p)
+    ref_tiny = 0.0 if ref is None else _tiny_double_area(topology, ref)
+    ref_ptr = None if ref is None else ref.ctypes.data
+    fa, fl, ed, efp = faces.ctypes.data, flip.ctypes.data, edges.ctypes.data, ef.ctypes.data
+    nrm, bd, pp = normals.ctypes.data, bad.ctypes.data, p.ctypes.data
+    mepp2 = 1 if convention == "mepp2" else 0
+    in_ranges(lambda b, e: lib.rk_face_normals(b, e, pp, ref_ptr, fa, fl, tiny, ref_tiny, nrm, bd),
+              len(faces), threads)
+    in_ranges(lambda b, e: lib.rk_edge_tensors(b, e, pp, fa, ed, efp, nrm, bd, mepp2, out.ctypes.data),
+              km.n_edges, threads)
     return out

@@ -368,7 +368,7 @@ RK_EXPORT int32_t rk_windows(int32_t mode, int64_t n, const double *pos, const i
 }
 
 /*
- * C(v) / (D / 2) of n tensors (6 upper-triangle entries each): the sum of the
+ * C(v) / (D / 2) of tensors [begin, end) (6 upper-triangle entries each): the sum of the
  * two largest eigenvalue magnitudes, i.e. |k1| + |k2| with the normal's
  * eigenvalue (the one nearest zero) dropped (spec §2).
  *
@@ -377,9 +377,9 @@ RK_EXPORT int32_t rk_windows(int32_t mode, int64_t n, const double *pos, const i
  * the repeated eigenvalues of a sphere, Jacobi's eigenvalues are exact to a
  * few ulp of the tensor's norm, as LAPACK's, and it needs no library.
  */
-RK_EXPORT void rk_curvature_magnitudes(int64_t n, const double *tensors, double *out)
+RK_EXPORT void rk_curvature_magnitudes(int64_t begin, int64_t end, const double *tensors, double *out)
 {
-    for (int64_t i = 0; i < n; i++) {
+    for (int64_t i = begin; i < end; i++) {
         const double *t6 = tensors + 6 * i;
         double a[3][3] = {{t6[0], t6[1], t6[2]}, {t6[1], t6[3], t6[4]}, {t6[2], t6[4], t6[5]}};
         for (int sweep = 0; sweep < 64; sweep++) {
@@ -452,18 +452,17 @@ static int face_normal(const double *pos, const int64_t *faces, const uint8_t *f
 }
 
 /*
- * The edge tensors beta(e) |e| e_hat e_hat^T (E, 6) of curvature.edge_tensors,
- * with mesh.dihedral_angles' beta: normals (M, 3) and bad (M) are scratch.
- * ref (NULL: no fold guard) are the reference positions, tiny2 and ref_tiny2
- * the degenerate double areas (1e-12 D^2) of pos and ref; mepp2 picks
- * beta = asin(sin theta) over theta itself.
+ * Faces [f_begin, f_end): their unit normals (M, 3) and bad (M), the faces
+ * whose normal does not count: degenerate (double area at most tiny2, of
+ * the mesh's scale), or, where ref is not NULL (the reference positions,
+ * ref_tiny2 their threshold), turned by 60 degrees or more against it
+ * (mesh.FOLD_COS). Ranges are independent, for threads.
  */
-RK_EXPORT void rk_edge_tensors(int64_t n_faces, int64_t n_edges, const double *pos, const double *ref,
-                               const int64_t *faces, const uint8_t *flip, const int64_t *edges,
-                               const int64_t *edge_faces, double tiny2, double ref_tiny2, int32_t mepp2,
-                               double *normals, uint8_t *bad, double *out)
+RK_EXPORT void rk_face_normals(int64_t f_begin, int64_t f_end, const double *pos, const double *ref,
+                               const int64_t *faces, const uint8_t *flip, double tiny2, double ref_tiny2,
+                               double *normals, uint8_t *bad)
 {
-    for (int64_t f = 0; f < n_faces; f++) {
+    for (int64_t f = f_begin; f < f_end; f++) {
         double *nf = normals + 3 * f;
         bad[f] = (uint8_t)face_normal(pos, faces, flip, tiny2, f, nf);
         if (ref != NULL) {
@@ -472,10 +471,22 @@ RK_EXPORT void rk_edge_tensors(int64_t n_faces, int64_t n_edges, const double *p
             double dot = nf[0] * nr[0];
             dot += nf[1] * nr[1];
             dot += nf[2] * nr[2];
-            if (dot < 0.5) bad[f] = 1; /* mesh.FOLD_COS: folded against the reference */
+            if (dot < 0.5) bad[f] = 1;
         }
     }
-    for (int64_t e = 0; e < n_edges; e++) {
+}
+
+/*
+ * Edges [e_begin, e_end): beta(e) |e| e_hat e_hat^T as (E, 6) upper
+ * triangles (curvature.edge_tensors), beta by mesh.dihedral_angles from the
+ * normals and bad of rk_face_normals; mepp2 picks beta = asin(sin theta)
+ * over theta itself. edge_faces[e] is (-1, -1) or two faces.
+ */
+RK_EXPORT void rk_edge_tensors(int64_t e_begin, int64_t e_end, const double *pos, const int64_t *faces,
+                               const int64_t *edges, const int64_t *edge_faces, const double *normals,
+                               const uint8_t *bad, int32_t mepp2, double *out)
+{
+    for (int64_t e = e_begin; e < e_end; e++) {
         const int64_t a = edges[2 * e], b = edges[2 * e + 1];
         const int64_t f0 = edge_faces[2 * e], f1 = edge_faces[2 * e + 1];
         double beta = 0.0;
