@@ -22,10 +22,11 @@ point to surface, never vertex to vertex.
 from __future__ import annotations
 
 from dataclasses import dataclass
-from typing import Iterator, Tuple
+from typing import Iterator, Optional, Tuple
 
 import numpy as np
 
+from . import native
 from .mesh import maxdim as bbox_maxdim, validate_mesh
 from .zorder import ZOrder, morton_order
 
@@ -323,8 +324,31 @@ class TriangleBVH:
         bary, d2 = closest_point_on_triangles(p, self._a[slot], self._b[slot], self._c[slot])
         return d2, slot, bary
 
-    def closest(self, points, chunk: int = _QUERY_CHUNK) -> ClosestPoints:
-        """Closest point on the mesh of every query point, vectorised in chunks of queries."""
+    def _native_tree(self):
+        if getattr(self, "_checked_tree", None) is None:
+            self._checked_tree = native.CheckedTree(self._levels, self.leaf_size, self._a, self._b, self._c,
+                                                    self._centre, self._radius)
+        return self._checked_tree
+
+    def _query_chunk_native(self, p, threads):
+        """:meth:`_query_chunk` in C: from the same Morton guess, a depth-first descent per point."""
+        best_d2, best_slot, best_bary = self._morton_guess(p)
+        best_d2, best_bary = np.ascontiguousarray(best_d2), np.ascontiguousarray(best_bary)
+        best_slot = np.ascontiguousarray(best_slot, dtype=np.int64)
+        native.closest_triangles(self._native_tree(), p, best_d2, best_slot, best_bary, threads)
+        return best_d2, best_slot, best_bary
+
+    def closest(self, points, chunk: int = _QUERY_CHUNK, backend: str = "numpy",
+                threads: Optional[int] = None) -> ClosestPoints:
+        """Closest point on the mesh of every query point, vectorised in chunks of queries.
+
+        ``backend="native"`` searches the tree in C (the same triangles, ties
+        to the first found, on ``threads``).
+        """
+        from .window_sums import resolve_backend, resolve_threads
+
+        use_c = resolve_backend(backend, warn=False) == "native"
+        n_threads = resolve_threads(threads) if use_c else 1
         pts = np.ascontiguousarray(points, dtype=np.float64).reshape(-1, 3)
         if not np.isfinite(pts).all():
             raise ValueError("query points must be finite")
@@ -337,7 +361,10 @@ class TriangleBVH:
         order = morton_order(pts) if nq > 1 else np.arange(nq)
         for start in range(0, nq, chunk):
             idx = order[start:start + chunk]
-            d2[idx], slot[idx], bary[idx] = self._query_chunk(pts[idx])
+            if use_c:
+                d2[idx], slot[idx], bary[idx] = self._query_chunk_native(pts[idx], n_threads)
+            else:
+                d2[idx], slot[idx], bary[idx] = self._query_chunk(pts[idx])
         face = self._face_of_slot[slot]
         tri = self.vertices[self.faces[face]]
         closest = np.einsum("qk,qkj->qj", bary, tri)

@@ -147,7 +147,7 @@ def _scale_curvatures(mesh, d, curvature_fn, backend, threads):
         return np.stack([np.asarray(curvature_fn(mesh.v, mesh.f, r * d, maxdim=d), dtype=np.float64)
                          for r in MSDM2_RADII])
     # The edge tensors do not depend on the radius: one computation for the three scales.
-    edge_t = edge_tensors(mesh.topology, mesh.v)
+    edge_t = edge_tensors(mesh.topology, mesh.v, backend=backend, threads=threads)
     return np.stack([normal_cycle_curvature(mesh.topology, mesh.v, r * d, d, backend=backend, threads=threads,
                                             edge_t=edge_t)
                      for r in MSDM2_RADII])
@@ -158,7 +158,8 @@ def _directed(samp, samp_curv, tgt, tgt_curv, d, neighbourhood, backend, threads
     used = samp.used
     y = np.zeros_like(samp_curv)
     # Barycentric interpolation of the target's curvature, every scale at once.
-    y[:, used] = tgt.bvh.closest(samp.v[used]).interpolate(tgt.bvh.faces, tgt_curv.T).T
+    y[:, used] = tgt.bvh.closest(samp.v[used], backend=backend, threads=threads).interpolate(
+        tgt.bvh.faces, tgt_curv.T).T
     windows = [MSDM2_WINDOW * r * d for r in MSDM2_RADII]
     if neighbourhood == "window":
         sums = _window_moments(samp.topology, samp.v, samp_curv, y, windows, backend, threads)[:, :, used]

@@ -13,6 +13,7 @@ from blender_addon.core.distance import (
     radius_pairs,
     surface_distance,
 )
+from blender_addon.core import native
 from blender_addon.core.msdm2 import msdm2, msdm2_directed
 from blender_addon.core.masking import masking_noise
 from blender_addon.core.shapes import cube_sphere, displace, grid, icosphere
@@ -104,15 +105,21 @@ def test_point_on_a_corner_gets_exact_unit_coordinates():
 
 # --- the BVH -------------------------------------------------------------------
 
+NATIVE_OK, NATIVE_WHY = native.available()
+BACKENDS = ["numpy", pytest.param("native", marks=pytest.mark.skipif(
+    not NATIVE_OK, reason=f"the native kernel is unavailable: {NATIVE_WHY}"))]
+
+
+@pytest.mark.parametrize("backend", BACKENDS)
 @pytest.mark.parametrize("seed", range(4))
-def test_bvh_against_brute_force_on_a_triangle_soup(seed):
+def test_bvh_against_brute_force_on_a_triangle_soup(seed, backend):
     rng = np.random.default_rng(seed)
     v = rng.uniform(size=(400, 3))
     f = rng.integers(0, 400, size=(700, 3))  # some faces repeat an index: degenerate
     pts = np.concatenate([rng.uniform(-0.2, 1.2, size=(1500, 3)),
                           rng.normal(scale=20.0, size=(50, 3)),  # far outside
                           v[:50]])  # on the surface
-    res = TriangleBVH(v, f, leaf_size=[2, 4, 8, 16][seed]).closest(pts)
+    res = TriangleBVH(v, f, leaf_size=[2, 4, 8, 16][seed]).closest(pts, backend=backend)
     np.testing.assert_allclose(res.distance ** 2, brute_closest(v, f, pts), rtol=1e-9, atol=1e-14)
     np.testing.assert_array_equal(res.distance[-50:], 0.0)
     # The face and barycentric coordinates give the closest point and its distance.
@@ -120,6 +127,28 @@ def test_bvh_against_brute_force_on_a_triangle_soup(seed):
     q = np.einsum("qk,qkj->qj", res.bary, tri)
     np.testing.assert_allclose(q, res.points, atol=1e-12)
     np.testing.assert_allclose(np.linalg.norm(pts - q, axis=1), res.distance, rtol=1e-9, atol=1e-12)
+
+
+@pytest.mark.skipif(not NATIVE_OK, reason=f"the native kernel is unavailable: {NATIVE_WHY}")
+def test_bvh_native_equals_numpy_and_does_not_depend_on_threads(monkeypatch):
+    v, f = bumpy_sphere(4)
+    rng = np.random.default_rng(4)
+    pts = np.concatenate([v + rng.normal(scale=0.01, size=v.shape), rng.normal(scale=5.0, size=(300, 3)), v])
+    bvh = TriangleBVH(v, f)
+    want = bvh.closest(pts)
+    got = bvh.closest(pts, backend="native", threads=1)
+    # The same closest points; only exact ties (a shared corner or edge) may
+    # name another face, whose coordinates give that same point.
+    np.testing.assert_allclose(got.distance, want.distance, rtol=1e-12, atol=1e-15)
+    np.testing.assert_allclose(got.points, want.points, rtol=0, atol=1e-14)
+    assert (got.face == want.face).mean() > 0.98
+    values = rng.normal(size=len(v))
+    np.testing.assert_allclose(got.interpolate(f, values), want.interpolate(f, values), rtol=0, atol=1e-12)
+    np.testing.assert_array_equal(got.distance[-len(v):], 0.0)
+    monkeypatch.setattr(native, "_MIN_PER_THREAD", 100)  # split even these few queries
+    for threads in (2, 3):
+        again = bvh.closest(pts, chunk=1000, backend="native", threads=threads)
+        assert np.array_equal(again.distance, got.distance) and np.array_equal(again.face, got.face)
 
 
 def test_bvh_on_a_mesh_near_the_surface():

@@ -134,6 +134,8 @@ def _open(path: str):
     lib.rk_face_normals.argtypes = [i64, i64, p, p, p, p, ctypes.c_double, ctypes.c_double, p, p]
     lib.rk_edge_tensors.restype = None
     lib.rk_edge_tensors.argtypes = [i64, i64, p, p, p, p, p, p, ctypes.c_int32, p]
+    lib.rk_closest.restype = ctypes.c_int32
+    lib.rk_closest.argtypes = [i64, i64, p, i64, p, p, p, i64, p, p, p, p, p, p, p, p]
     return lib
 
 
@@ -399,3 +401,61 @@ def edge_tensors(topology, positions, convention: str, reference=None, threads: 
     in_ranges(lambda b, e: lib.rk_edge_tensors(b, e, pp, fa, ed, efp, nrm, bd, mepp2, out.ctypes.data),
               km.n_edges, threads)
     return out
+
+
+MAX_TREE_LEVELS = 62
+
+
+class CheckedTree:
+    """A :class:`~..distance.TriangleBVH`'s arrays as ``rk_closest`` reads them, checked once.
+
+    ``levels``: (lo, hi) box arrays, root first; the last level's node j
+    holds slots ``j * leaf_size ..`` of the corners ``a, b, c`` and their
+    bounding spheres ``centre, radius``.
+    """
+
+    def __init__(self, levels, leaf_size, a, b, c, centre, radius):
+        sizes = [len(lo) for lo, _ in levels]
+        if not 1 <= len(levels) <= MAX_TREE_LEVELS or sizes[0] != 1:
+            raise ValueError("the tree must have one root and at most 62 levels")
+        for upper, lower in zip(sizes, sizes[1:]):
+            # Node j's first child 2j must exist, its second is clipped to the last.
+            if not 2 * upper - 1 <= lower <= 2 * upper:
+                raise ValueError("a tree level does not have two children per node")
+        self.leaf_size = int(leaf_size)
+        n_slots = sizes[-1] * self.leaf_size
+        cast = lambda x, shape: np.ascontiguousarray(x, dtype=np.float64).reshape(shape)  # noqa: E731
+        self.lo = cast(np.concatenate([lo for lo, _ in levels]), (-1, 3))
+        self.hi = cast(np.concatenate([hi for _, hi in levels]), (-1, 3))
+        self.level_start = np.concatenate([[0], np.cumsum(sizes)]).astype(np.int64)
+        self.corners = [cast(x, (-1, 3)) for x in (a, b, c, centre)]
+        self.radius = cast(radius, (-1,))
+        if self.leaf_size < 1 or any(len(x) != n_slots for x in self.corners) or len(self.radius) != n_slots:
+            raise ValueError("the tree's leaves do not match its triangle slots")
+        for x in (self.lo, self.hi, self.radius, *self.corners):
+            if not np.isfinite(x).all():
+                raise ValueError("the tree's boxes and triangles must be finite")
+        self.n_slots = n_slots
+
+
+def closest_triangles(tree: CheckedTree, points, best_d2, best_slot, best_bary, threads: int = 1) -> None:
+    """Refine a first guess (``best_*``, updated in place) to the exact closest triangle slot."""
+    p = checked_positions(points, len(points))
+    nq = len(p)
+    if (best_d2.shape != (nq,) or best_slot.shape != (nq,) or best_bary.shape != (nq, 3)
+            or best_d2.dtype != np.float64 or best_slot.dtype != np.int64 or best_bary.dtype != np.float64
+            or not all(x.flags.c_contiguous for x in (best_d2, best_slot, best_bary))):
+        raise ValueError("the guesses must be contiguous (Q,) float64, (Q,) int64 and (Q, 3) float64")
+    if nq and (best_slot.min() < 0 or best_slot.max() >= tree.n_slots or np.isnan(best_d2).any()):
+        raise ValueError("the guessed slots are out of range or their distances NaN")
+    lib = load()
+    a, b, c, centre = (x.ctypes.data for x in tree.corners)
+    args = (p.ctypes.data, len(tree.level_start) - 1, tree.level_start.ctypes.data, tree.lo.ctypes.data,
+            tree.hi.ctypes.data, tree.leaf_size, a, b, c, centre, tree.radius.ctypes.data,
+            best_d2.ctypes.data, best_slot.ctypes.data, best_bary.ctypes.data)
+
+    def run(begin, end):
+        if lib.rk_closest(begin, end, *args) != 0:
+            raise RuntimeError("the native closest-point search refused its tree")
+
+    in_ranges(run, nq, threads)
