@@ -44,6 +44,14 @@ def assert_close(got, want, rel=1e-12):
     assert float(np.abs(got - want).max(initial=0.0)) <= rel * scale
 
 
+@pytest.fixture(params=["one source at a time", "gangs of 64"])
+def gangs(request, monkeypatch):
+    """Both searches of UMBRELLA and VALUES: one source at a time (numpy's order), and 64 at once."""
+    on = request.param == "gangs of 64"
+    monkeypatch.setattr(native, "GANG_RADIUS", 0.0 if on else np.inf)
+    return on
+
+
 @pytest.fixture(scope="module")
 def random_mesh():
     v, f = shapes.cube_sphere(7)
@@ -115,7 +123,7 @@ def _reference_rows(topo, v, r, data):
 
 
 @pytest.mark.parametrize("r", [0.09, 0.3, 0.7, 2.6])
-def test_kernel_rows_equal_sums_over_a_plain_bfs(random_mesh, r):
+def test_kernel_rows_equal_sums_over_a_plain_bfs(random_mesh, r, gangs):
     v, _, topo = random_mesh
     got, data = _all_rows(topo, v, r, "native")
     want = _reference_rows(topo, v, r, data)
@@ -126,7 +134,7 @@ def test_kernel_rows_equal_sums_over_a_plain_bfs(random_mesh, r):
 
 
 @pytest.mark.parametrize("name", sorted(_degenerate_meshes()))
-def test_degenerate_meshes_both_backends_and_the_plain_bfs(name):
+def test_degenerate_meshes_both_backends_and_the_plain_bfs(name, gangs):
     v, f, r = _degenerate_meshes()[name]
     topo = MeshTopology.build(len(v), f)
     nat, data = _all_rows(topo, v, r, "native")
@@ -136,21 +144,28 @@ def test_degenerate_meshes_both_backends_and_the_plain_bfs(name):
         assert np.all(np.isfinite(nat[mode]))
         assert_close(nat[mode], ref[mode])
         assert_close(nat[mode], plain[mode], rel=1e-11)
-    # The smoothing's sums are numpy's bit for bit.
-    assert np.array_equal(nat[UMBRELLA], ref[UMBRELLA])
+    assert np.array_equal(nat[UMBRELLA][:, 3], ref[UMBRELLA][:, 3])  # the same windows exactly
+    assert np.array_equal(nat[VALUES][:, 3], ref[VALUES][:, 3])
+    if not gangs:  # in numpy's order of additions, the smoothing's sums are numpy's bit for bit
+        assert np.array_equal(nat[UMBRELLA], ref[UMBRELLA])
 
 
 @pytest.mark.parametrize("r", [0.09, 0.3, 0.7, 1.3])
-def test_both_backends_agree_on_every_mode(random_mesh, r):
+def test_both_backends_agree_on_every_mode(random_mesh, r, gangs):
     v, _, topo = random_mesh
     nat, _ = _all_rows(topo, v, r, "native")
     ref, _ = _all_rows(topo, v, r, "numpy")
     for mode in nat:
         assert_close(nat[mode], ref[mode])
-    assert np.array_equal(nat[UMBRELLA], ref[UMBRELLA])
+    assert np.array_equal(nat[UMBRELLA][:, 3], ref[UMBRELLA][:, 3])
+    assert np.array_equal(nat[VALUES][:, 3], ref[VALUES][:, 3])
+    if not gangs:
+        assert np.array_equal(nat[UMBRELLA], ref[UMBRELLA])
 
 
-def test_rows_do_not_depend_on_threads_or_blocks(random_mesh, monkeypatch):
+def test_rows_do_not_depend_on_threads_or_blocks(random_mesh, monkeypatch, gangs):
+    # With gangs too: a block of 7 makes gangs of 7 and other neighbours, and
+    # each source's edge points are still summed in one order, its own.
     v, _, topo = random_mesh
     base, _ = _all_rows(topo, v, 0.5, "native", threads=1)
     monkeypatch.setattr(window_sums, "BLOCK_SOURCES", 7)
@@ -160,13 +175,23 @@ def test_rows_do_not_depend_on_threads_or_blocks(random_mesh, monkeypatch):
             assert np.array_equal(rows[mode], base[mode]), (mode, threads)
 
 
-def test_a_tiny_queue_grows_and_gives_the_same_rows(random_mesh, monkeypatch):
+def test_a_tiny_queue_grows_and_gives_the_same_rows(random_mesh, monkeypatch, gangs):
     v, _, topo = random_mesh
     base, _ = _all_rows(topo, v, 1.3, "native")
     monkeypatch.setattr(window_sums, "_take_scratch", lambda n: native.Scratch(n, capacity=1))
     rows, _ = _all_rows(topo, v, 1.3, "native")
     for mode in base:
         assert np.array_equal(rows[mode], base[mode])
+
+
+def test_gangs_are_chosen_by_the_radius_in_edge_lengths(random_mesh):
+    v, _, topo = random_mesh
+    km = native.kernel_mesh(topo)
+    edge = km.mean_edge_length(v)
+    assert km.mode_for(UMBRELLA, v, 0.5 * native.GANG_RADIUS * edge) == UMBRELLA
+    assert km.mode_for(UMBRELLA, v, native.GANG_RADIUS * edge) == UMBRELLA | native.GANGS
+    assert km.mode_for(VALUES, v, 10 * edge) == VALUES | native.GANGS
+    assert km.mode_for(TENSORS, v, 10 * edge) == TENSORS  # one source at a time only
 
 
 def test_stages_agree_on_both_backends(random_mesh):
@@ -238,6 +263,15 @@ def test_roughness_on_the_shared_meshes_both_backends(shared_dir, name):
     v, f = load_mesh(os.path.join(shared_dir, "meshes", name))
     nat, ref = _roughness_both(v, f)
     assert np.array_equal(nat.smoothed_vertices, ref.smoothed_vertices)
+
+
+@pytest.mark.parametrize("name", ["fandisk.obj", "armadillo.obj"])
+def test_roughness_with_gangs_equals_numpy_to_round_off(shared_dir, name, monkeypatch):
+    # Gangs sum in another order than numpy: the smoothing differs at round-off,
+    # which its ten searches and the curvature must not amplify past 1e-12.
+    monkeypatch.setattr(native, "GANG_RADIUS", 0.0)
+    v, f = load_mesh(os.path.join(shared_dir, "meshes", name))
+    _roughness_both(v, f)
 
 
 def test_msdm2_both_backends(random_mesh):

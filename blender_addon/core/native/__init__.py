@@ -34,6 +34,12 @@ from . import platforms
 KERNEL_VERSION = 4
 
 UMBRELLA, VALUES, TENSORS, MOMENTS = 0, 1, 2, 3
+#: Or'ed into UMBRELLA or VALUES: 64 sources searched at once (the kernel's gang_rows).
+GANGS = 16
+#: Gangs where the window radius is at least this many mean edge lengths:
+#: below it, the 64 windows of a gang overlap too little to share the work
+#: (measured: even at 2, twice slower at 0.5, 1.55x faster at 4.5).
+GANG_RADIUS = 3.5
 #: Output columns of each mode (VALUES: k values + the count).
 _WIDTH = {UMBRELLA: 4, TENSORS: 6, MOMENTS: 6}
 MAX_VALUES = 7
@@ -127,7 +133,7 @@ def _open(path: str):
     i64 = ctypes.c_int64
     lib.rk_windows.restype = ctypes.c_int32
     lib.rk_windows.argtypes = [ctypes.c_int32, i64, p, p, p, p, p, i64, ctypes.c_double, p, i64,
-                               p, i64, p, p, p, p, p, p, p, p, p, i64]
+                               p, i64, p, p, p, p, p, p, p, p, p, p, i64]
     lib.rk_curvature_magnitudes.restype = None
     lib.rk_curvature_magnitudes.argtypes = [i64, i64, p, p]
     lib.rk_face_normals.restype = None
@@ -204,6 +210,21 @@ class KernelMesh:
         self.indptr = indptr
         self.indices = np.ascontiguousarray(indices, dtype=np.int32)
         self.hedge = np.ascontiguousarray(hedge, dtype=np.int32)
+        self._edge_length = None
+
+    def mean_edge_length(self, positions) -> float:
+        """The mean edge length, of the first positions it is asked with (the smoothing barely moves it)."""
+        if self._edge_length is None:
+            e = self.topology.edges
+            d = positions[e[:, 1]] - positions[e[:, 0]] if len(e) else np.zeros((1, 3))
+            self._edge_length = float(np.sqrt(np.einsum("ij,ij->i", d, d)).mean())
+        return self._edge_length
+
+    def mode_for(self, mode: int, positions, radius: float) -> int:
+        """``mode``, with :data:`GANGS` where the windows are wide enough for it to pay."""
+        if mode in (UMBRELLA, VALUES) and radius >= GANG_RADIUS * self.mean_edge_length(positions):
+            return mode | GANGS
+        return mode
 
 
 _mesh_cache = []
@@ -271,9 +292,11 @@ class Scratch:
         self.cinfo = np.empty(4 * self.capacity, dtype=np.float64)
         # The edge points' (queue slot, half-edge) and the inside half-edges of a search.
         self.epbuf = np.empty(3 * self.capacity, dtype=np.int32)
+        # The smoothing's gangs: two 64-bit masks per vertex met.
+        self.mbuf = np.empty(2 * self.capacity, dtype=np.uint64)
         self._pointers = tuple(a.ctypes.data for a in (self.stamp, self.cstamp, self.cpos, self.generation,
                                                        self.queue, self.qinfo, self.cand, self.cinfo,
-                                                       self.epbuf)) + (self.capacity,)
+                                                       self.epbuf, self.mbuf)) + (self.capacity,)
 
     def pointers(self):
         """The arguments of ``rk_windows`` from ``stamp`` on (the buffers are kept alive by self)."""
@@ -297,7 +320,7 @@ class BlockCall:
     def __init__(self, lib, mode: int, km: KernelMesh, positions: np.ndarray, data: np.ndarray, k: int,
                  radius: float, out: np.ndarray):
         self.lib, self.km = lib, km
-        self.head = (mode, km.n, positions.ctypes.data, km.indptr.ctypes.data, km.indices.ctypes.data,
+        self.head = (km.mode_for(mode, positions, radius), km.n, positions.ctypes.data, km.indptr.ctypes.data, km.indices.ctypes.data,
                      km.hedge.ctypes.data, data.ctypes.data, k, radius)
         self.out = (out.ctypes.data, out.shape[1])
 

@@ -45,6 +45,9 @@ enum {
     RK_MOMENTS = 3   /* out: MSDM2's Gaussian-weighted moments W, Sx, Sy, Sxx, Syy, Sxy */
 };
 
+/* Or'ed into UMBRELLA or VALUES: the sources are searched 64 at a time (gang_rows). */
+#define RK_GANGS 16
+
 enum { RK_OK = 0, RK_QUEUE_FULL = 1, RK_BAD_MODE = 2 };
 
 RK_EXPORT int32_t rk_version(void) { return RK_VERSION; }
@@ -312,6 +315,205 @@ static int search_umbrella(const double *pos, const int64_t *indptr, const int32
     return RK_OK;
 }
 
+
+/* Sources searched together by the smoothing: one bit each in a 64-bit mask. */
+#ifndef RK_GANG
+#define RK_GANG 64
+#endif
+
+#if defined(__GNUC__) || defined(__clang__)
+#define RK_CTZ(x) __builtin_ctzll(x)
+#else
+static int RK_CTZ(uint64_t x)
+{
+    int i = 0;
+    while (!(x & 1)) x >>= 1, i++;
+    return i;
+}
+#endif
+
+/*
+ * The umbrella rows of up to 64 sources at once (a "gang", neighbours in
+ * Z-order, so their windows overlap nearly whole). Each vertex met gets
+ * inball, the sources whose open ball holds it, and reach, the sources whose
+ * window holds it: a vertex joins source i's window when a neighbour in it
+ * has bit i and the vertex is in ball i. Propagating the bits to a fixed
+ * point gives each source exactly its connected window (spec §1), and the
+ * ball tests of all 64 sources run as one straight loop, where one search
+ * per source pays a data-dependent branch per expansion.
+ *
+ * Each source's edge points are then summed in the order of their inside
+ * vertex's index and its CSR slot, the same whatever the gang, block or
+ * thread: a row depends on its own window only. (Not numpy's order of
+ * additions: equal to it to round-off.)
+ *
+ * Scratch: stamp (n) marks the vertices met by this gang with gen, lidx (n)
+ * their local slot; lvert (capacity) their indices; bits (2 * capacity)
+ * reach and inball; ring (capacity) the work queue, queued (capacity) its
+ * flags, order and tmp (capacity each) the sort.
+ */
+RK_INLINE int gang_rows(int mode, const double *pos, const int64_t *indptr, const int32_t *indices,
+                         const double *data, int64_t k, double r,
+                         const int64_t *src, int64_t ns, double *out, int64_t width, int32_t *stamp,
+                         int32_t gen, int32_t *lidx, int32_t *lvert, uint64_t *bits, int32_t *ring,
+                         int32_t *queued, int32_t *order, int32_t *tmp, int64_t capacity)
+{
+    const double r2 = r * r;
+    double sx[RK_GANG], sy[RK_GANG], sz[RK_GANG], d2s[RK_GANG];
+    for (int64_t i = 0; i < RK_GANG; i++) {
+        /* Padding sources at infinity hold nothing: inf - x is inf, never < r2. */
+        sx[i] = i < ns ? pos[3 * src[i]] : INFINITY;
+        sy[i] = i < ns ? pos[3 * src[i] + 1] : INFINITY;
+        sz[i] = i < ns ? pos[3 * src[i] + 2] : INFINITY;
+    }
+    int64_t nl = 0, head = 0, count = 0;
+
+#define RK_TOUCH(b, slot)                                                                  \
+    do {                                                                                   \
+        if (stamp[b] == gen) {                                                             \
+            slot = lidx[b];                                                                \
+        } else {                                                                           \
+            if (nl >= capacity) return RK_QUEUE_FULL;                                      \
+            stamp[b] = gen;                                                                \
+            lidx[b] = (int32_t)nl;                                                         \
+            lvert[nl] = (int32_t)(b);                                                      \
+            const double px = pos[3 * (b)], py = pos[3 * (b) + 1], pz = pos[3 * (b) + 2]; \
+            for (int i = 0; i < RK_GANG; i++) {                                            \
+                const double dx = px - sx[i], dy = py - sy[i], dz = pz - sz[i];            \
+                double d2 = dx * dx;                                                       \
+                d2 += dy * dy;                                                             \
+                d2 += dz * dz;                                                             \
+                d2s[i] = d2;                                                               \
+            }                                                                              \
+            uint64_t m = 0;                                                                \
+            for (int i = 0; i < RK_GANG; i++) m |= (uint64_t)(d2s[i] < r2) << i;           \
+            bits[2 * nl] = 0;                                                              \
+            bits[2 * nl + 1] = m;                                                          \
+            queued[nl] = 0;                                                                \
+            slot = (int32_t)nl++;                                                          \
+        }                                                                                  \
+    } while (0)
+
+    for (int64_t i = 0; i < ns; i++) {
+        int32_t l;
+        const int64_t v = src[i];
+        RK_TOUCH(v, l);
+        bits[2 * l] |= (uint64_t)1 << i;
+        if (!queued[l]) {
+            queued[l] = 1;
+            ring[head + count] = l; /* head is 0 here */
+            count++;
+        }
+    }
+    while (count > 0) {
+        const int32_t l = ring[head];
+        if (++head == capacity) head = 0;
+        count--;
+        queued[l] = 0;
+        const int64_t a = lvert[l];
+        for (int64_t h = indptr[a]; h < indptr[a + 1]; h++) {
+            const int64_t b = indices[h];
+            int32_t lb;
+            RK_TOUCH(b, lb);
+            const uint64_t grow = bits[2 * l] & bits[2 * lb + 1] & ~bits[2 * lb];
+            if (grow) {
+                bits[2 * lb] |= grow;
+                if (!queued[lb]) {
+                    queued[lb] = 1;
+                    const int64_t at = head + count;
+                    ring[at < capacity ? at : at - capacity] = lb;
+                    count++;
+                }
+            }
+        }
+    }
+#undef RK_TOUCH
+
+    /* The reached vertices by index: an LSD radix sort, 11 bits a pass. */
+    int64_t nr = 0;
+    int32_t top = 0;
+    for (int64_t l = 0; l < nl; l++) {
+        if (bits[2 * l]) {
+            order[nr++] = (int32_t)l;
+            if (lvert[l] > top) top = lvert[l];
+        }
+    }
+    for (int shift = 0; shift < 32 && (top >> shift) > 0; shift += 8) {
+        int32_t hist[256];
+        memset(hist, 0, sizeof hist);
+        for (int64_t j = 0; j < nr; j++) hist[(lvert[order[j]] >> shift) & 255]++;
+        int32_t sum = 0;
+        for (int d = 0; d < 256; d++) {
+            const int32_t c = hist[d];
+            hist[d] = sum;
+            sum += c;
+        }
+        for (int64_t j = 0; j < nr; j++) tmp[hist[(lvert[order[j]] >> shift) & 255]++] = order[j];
+        memcpy(order, tmp, (size_t)nr * sizeof(int32_t));
+    }
+
+    /* UMBRELLA: the edge-point vectors (3); VALUES: the k value sums. */
+    double acc[RK_GANG][8];
+    int64_t cnt[RK_GANG];
+    memset(acc, 0, sizeof acc);
+    memset(cnt, 0, sizeof cnt);
+    if (mode == RK_VALUES) {
+        for (int64_t j = 0; j < nr; j++) {
+            const int32_t l = order[j];
+            const double *dv = data + (int64_t)lvert[l] * k;
+            uint64_t reach = bits[2 * l];
+            while (reach) {
+                const int i = RK_CTZ(reach);
+                reach &= reach - 1;
+                for (int64_t c = 0; c < k; c++) acc[i][c] += dv[c];
+                cnt[i]++;
+            }
+        }
+    }
+    for (int64_t j = 0; j < nr; j++) {
+        const int32_t l = order[j];
+        const int64_t a = lvert[l];
+        const uint64_t reach = bits[2 * l];
+        for (int64_t h = indptr[a]; h < indptr[a + 1]; h++) {
+            const int64_t b = indices[h];
+            uint64_t out_of = reach & ~bits[2 * (int64_t)lidx[b] + 1];
+            while (out_of) {
+                const int i = RK_CTZ(out_of);
+                out_of &= out_of - 1;
+                /* As the one-source search: u = p_a - p_s, the edge a + t (b - a). */
+                const double ux = pos[3 * a] - sx[i], uy = pos[3 * a + 1] - sy[i], uz = pos[3 * a + 2] - sz[i];
+                double uu = ux * ux;
+                uu += uy * uy;
+                uu += uz * uz;
+                const double dx = pos[3 * b] - sx[i], dy = pos[3 * b + 1] - sy[i], dz = pos[3 * b + 2] - sz[i];
+                double wx = dx - ux, wy = dy - uy, wz = dz - uz;
+                const double t = crossing(ux, uy, uz, wx, wy, wz, uu, r2);
+                if (mode == RK_VALUES) {
+                    for (int64_t c = 0; c < k; c++) acc[i][c] += (1.0 - t) * data[a * k + c] + t * data[b * k + c];
+                } else {
+                    wx *= t;
+                    wx += ux;
+                    wy *= t;
+                    wy += uy;
+                    wz *= t;
+                    wz += uz;
+                    acc[i][0] += wx;
+                    acc[i][1] += wy;
+                    acc[i][2] += wz;
+                }
+                cnt[i]++;
+            }
+        }
+    }
+    const int64_t sums = mode == RK_VALUES ? k : 3;
+    for (int64_t i = 0; i < ns; i++) {
+        double *row = out + src[i] * width;
+        for (int64_t c = 0; c < sums; c++) row[c] = acc[i][c];
+        row[sums] = (double)cnt[i];
+    }
+    return RK_OK;
+}
+
 /*
  * The rows of sources[0 .. n_sources) for one mode, written at out[source * width].
  *
@@ -329,10 +531,34 @@ RK_EXPORT int32_t rk_windows(int32_t mode, int64_t n, const double *pos, const i
                              int64_t k, double radius, const int64_t *sources, int64_t n_sources,
                              double *out, int64_t width, int32_t *stamp, int32_t *cstamp,
                              int32_t *cpos, int64_t *generation, int32_t *queue, double *qinfo,
-                             int32_t *cand, double *cinfo, int32_t *epbuf, int64_t capacity)
+                             int32_t *cand, double *cinfo, int32_t *epbuf, uint64_t *mbuf,
+                             int64_t capacity)
 {
-    if (mode < RK_UMBRELLA || mode > RK_MOMENTS || (mode == RK_VALUES && (k < 1 || k > 7)))
+    const int gang = (mode & RK_GANGS) != 0;
+    mode &= ~RK_GANGS;
+    if (mode < RK_UMBRELLA || mode > RK_MOMENTS || (mode == RK_VALUES && (k < 1 || k > 7)) ||
+        (gang && mode != RK_UMBRELLA && mode != RK_VALUES))
         return RK_BAD_MODE;
+    if (gang) {
+        for (int64_t i = 0; i < n_sources; i += RK_GANG) {
+            if (generation[0] >= INT32_MAX - 1) {
+                memset(stamp, 0, (size_t)n * sizeof(int32_t));
+                generation[0] = 0;
+            }
+            const int32_t gen = (int32_t)++generation[0];
+            const int64_t ns = n_sources - i < RK_GANG ? n_sources - i : RK_GANG;
+            const int status =
+                mode == RK_UMBRELLA
+                    ? gang_rows(RK_UMBRELLA, pos, indptr, indices, data, k, radius, sources + i, ns, out, width,
+                                stamp, gen, cpos, queue, mbuf, epbuf, cand, epbuf + capacity,
+                                epbuf + 2 * capacity, capacity)
+                    : gang_rows(RK_VALUES, pos, indptr, indices, data, k, radius, sources + i, ns, out, width,
+                                stamp, gen, cpos, queue, mbuf, epbuf, cand, epbuf + capacity,
+                                epbuf + 2 * capacity, capacity);
+            if (status != RK_OK) return status;
+        }
+        return RK_OK;
+    }
     for (int64_t i = 0; i < n_sources; i++) {
         if (generation[0] >= INT32_MAX - 1) {
             memset(stamp, 0, (size_t)n * sizeof(int32_t));
