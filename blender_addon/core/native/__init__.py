@@ -38,8 +38,9 @@ UMBRELLA, VALUES, TENSORS, MOMENTS = 0, 1, 2, 3
 GANGS = 16
 #: Gangs where the window radius is at least this many mean edge lengths:
 #: below it, the 64 windows of a gang overlap too little to share the work
-#: (measured: even at 2, twice slower at 0.5, 1.55x faster at 4.5).
-GANG_RADIUS = 3.5
+#: (one pass, CPU: 3.7x slower at 0.5 mean edges, 1.1x slower at 2.7 on
+#: Armadillo, 1.1x faster at 2 on a regular sphere, 2.6x faster at 4.5 on the dragon).
+GANG_RADIUS = 3.0
 #: Output columns of each mode (VALUES: k values + the count).
 _WIDTH = {UMBRELLA: 4, TENSORS: 6, MOMENTS: 6}
 MAX_VALUES = 7

@@ -317,9 +317,9 @@ static int search_umbrella(const double *pos, const int64_t *indptr, const int32
 
 
 /* Sources searched together by the smoothing: one bit each in a 64-bit mask. */
-#ifndef RK_GANG
 #define RK_GANG 64
-#endif
+#define RK_GROUP 8
+#define RK_GROUPS (RK_GANG / RK_GROUP)
 
 #if defined(__GNUC__) || defined(__clang__)
 #define RK_CTZ(x) __builtin_ctzll(x)
@@ -359,12 +359,39 @@ RK_INLINE int gang_rows(int mode, const double *pos, const int64_t *indptr, cons
                          int32_t *queued, int32_t *order, int32_t *tmp, int64_t capacity)
 {
     const double r2 = r * r;
-    double sx[RK_GANG], sy[RK_GANG], sz[RK_GANG], d2s[RK_GANG];
+    double sx[RK_GANG], sy[RK_GANG], sz[RK_GANG];
     for (int64_t i = 0; i < RK_GANG; i++) {
         /* Padding sources at infinity hold nothing: inf - x is inf, never < r2. */
         sx[i] = i < ns ? pos[3 * src[i]] : INFINITY;
         sy[i] = i < ns ? pos[3 * src[i] + 1] : INFINITY;
         sz[i] = i < ns ? pos[3 * src[i] + 2] : INFINITY;
+    }
+    /*
+     * The ball tests by groups of 8 sources: a vertex beyond every ball of a
+     * group (farther than r + R from its centre, R the group's radius) or
+     * within all of them (nearer than r - R) skips the group's 8 tests. The
+     * margins of 1e-9 are far beyond the round-off of d2, so the shortcuts
+     * decide exactly as the test d2 < r2 itself.
+     */
+    double gx[RK_GROUPS], gy[RK_GROUPS], gz[RK_GROUPS], g_out2[RK_GROUPS], g_in2[RK_GROUPS];
+    uint64_t g_all[RK_GROUPS];
+    for (int g = 0; g < RK_GROUPS; g++) {
+        const int64_t i0 = RK_GROUP * g, i1 = ns < i0 + RK_GROUP ? ns : i0 + RK_GROUP;
+        gx[g] = gy[g] = gz[g] = 0.0;
+        g_out2[g] = -1.0, g_in2[g] = -1.0, g_all[g] = 0;
+        if (i1 <= i0) continue; /* no source here: every vertex skips it */
+        for (int64_t i = i0; i < i1; i++) gx[g] += sx[i], gy[g] += sy[i], gz[g] += sz[i];
+        gx[g] /= (double)(i1 - i0), gy[g] /= (double)(i1 - i0), gz[g] /= (double)(i1 - i0);
+        double radius = 0.0;
+        for (int64_t i = i0; i < i1; i++) {
+            const double dx = sx[i] - gx[g], dy = sy[i] - gy[g], dz = sz[i] - gz[g];
+            const double d = sqrt(dx * dx + dy * dy + dz * dz);
+            if (d > radius) radius = d;
+        }
+        radius = radius * (1.0 + 1e-9) + 1e-300;
+        g_out2[g] = (r + radius) * (r + radius) * (1.0 + 1e-9);
+        if (radius < r) g_in2[g] = (r - radius) * (r - radius) * (1.0 - 1e-9);
+        for (int64_t i = i0; i < i1; i++) g_all[g] |= (uint64_t)1 << i;
     }
     int64_t nl = 0, head = 0, count = 0;
 
@@ -378,15 +405,23 @@ RK_INLINE int gang_rows(int mode, const double *pos, const int64_t *indptr, cons
             lidx[b] = (int32_t)nl;                                                         \
             lvert[nl] = (int32_t)(b);                                                      \
             const double px = pos[3 * (b)], py = pos[3 * (b) + 1], pz = pos[3 * (b) + 2]; \
-            for (int i = 0; i < RK_GANG; i++) {                                            \
-                const double dx = px - sx[i], dy = py - sy[i], dz = pz - sz[i];            \
-                double d2 = dx * dx;                                                       \
-                d2 += dy * dy;                                                             \
-                d2 += dz * dz;                                                             \
-                d2s[i] = d2;                                                               \
-            }                                                                              \
             uint64_t m = 0;                                                                \
-            for (int i = 0; i < RK_GANG; i++) m |= (uint64_t)(d2s[i] < r2) << i;           \
+            for (int g = 0; g < RK_GROUPS; g++) {                                          \
+                const double ex = px - gx[g], ey = py - gy[g], ez = pz - gz[g];            \
+                const double e2 = ex * ex + ey * ey + ez * ez;                             \
+                if (e2 >= g_out2[g]) continue;                                             \
+                if (e2 <= g_in2[g]) {                                                      \
+                    m |= g_all[g];                                                         \
+                    continue;                                                              \
+                }                                                                          \
+                for (int i = RK_GROUP * g; i < RK_GROUP * (g + 1); i++) {                  \
+                    const double dx = px - sx[i], dy = py - sy[i], dz = pz - sz[i];        \
+                    double d2 = dx * dx;                                                   \
+                    d2 += dy * dy;                                                         \
+                    d2 += dz * dz;                                                         \
+                    m |= (uint64_t)(d2 < r2) << i;                                         \
+                }                                                                          \
+            }                                                                              \
             bits[2 * nl] = 0;                                                              \
             bits[2 * nl + 1] = m;                                                          \
             queued[nl] = 0;                                                                \
