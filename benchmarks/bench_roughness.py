@@ -11,7 +11,9 @@ is its own. epsilon = 1 %, curvature radius = 0.5 % of the bounding-box
 side, 5 iterations, as in the paper. Every mesh runs on the native kernel
 for each thread count, and on the numpy backend (one thread) where it has
 at most --numpy-max vertices: numpy is some ten times slower, and minutes
-long beyond that. "windows" is the time spent in the window sums.
+long beyond that. "windows" is the time spent in the window sums; the
+times are wall clock, but "CPU" (the process's CPU time of the computation,
+all threads) is the figure to compare on a shared machine.
 """
 
 from __future__ import annotations
@@ -54,16 +56,16 @@ def run_one(name, epsilon, radius, backend, threads):
     t0 = time.perf_counter()
     v, f = load(name)
     t_load = time.perf_counter() - t0
-    t0 = time.perf_counter()
+    t0, c0 = time.perf_counter(), time.process_time()
     r = compute_roughness(v, f, epsilon=epsilon, curvature_radius=radius, backend=backend, threads=threads)
-    total = time.perf_counter() - t0
+    total, cpu = time.perf_counter() - t0, time.process_time() - c0
     peak = resource.getrusage(resource.RUSAGE_SELF).ru_maxrss / 1024.0
     t = r.timings
     print(json.dumps({
         "mesh": name, "vertices": len(v), "load": t_load, "backend": r.backend, "threads": r.threads,
         "windows": t["windows"], "curvature": t["curvature"] + t["curvature_smoothed"],
         "smoothing": t["smoothing"], "averages": t["average"] + t["average_smoothed"],
-        "total": total, "edge": r.mean_edge_length, "peak_mb": peak,
+        "total": total, "cpu": cpu, "edge": r.mean_edge_length, "peak_mb": peak,
     }))
 
 
@@ -98,7 +100,7 @@ def main(argv=None):
         else:
             print(f"({SHARED} is absent: generated meshes only)")
     cols = ("mesh", "vertices", "edge/D", "backend", "threads", "windows", "curvature", "smoothing", "averages",
-            "total", "peak MB")
+            "total", "CPU", "peak MB")
     print(f"# {time.strftime('%Y-%m-%d %H:%M')}, load average {os.getloadavg()[0]:.1f} on {os.cpu_count()} cores")
     print("| " + " | ".join(cols) + " |")
     print("|" + "---|" * len(cols))
@@ -119,7 +121,7 @@ def main(argv=None):
             print("| " + " | ".join([row["mesh"], f"{row['vertices']:,}", f"{row['edge']:.4f}", row["backend"],
                                      str(row["threads"])]
                                     + [f"{row[k]:.2f} s" for k in ("windows", "curvature", "smoothing", "averages",
-                                                                   "total")]
+                                                                   "total", "cpu")]
                                     + [f"{row['peak_mb']:.0f}"]) + " |", flush=True)
 
 

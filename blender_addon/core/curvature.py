@@ -124,6 +124,6 @@ def mesh_curvature(vertices, faces, radius: float, maxdim: Optional[float] = Non
                    topology: Optional[MeshTopology] = None):
     """``C`` of a mesh given as arrays, the radius in model units (spec §2)."""
     v, f = validate_mesh(vertices, faces)
-    topo = topology or MeshTopology.build(len(v), f)
+    topo = topology or MeshTopology.build(len(v), f, backend=backend)
     d = bbox_maxdim(v, topo.referenced) if maxdim is None else float(maxdim)
     return normal_cycle_curvature(topo, v, radius, d, dihedral=dihedral, backend=backend, threads=threads)

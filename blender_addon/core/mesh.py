@@ -113,10 +113,19 @@ class MeshTopology:
     face_flip: np.ndarray
 
     @classmethod
-    def build(cls, n_vertices: int, faces: np.ndarray) -> "MeshTopology":
+    def build(cls, n_vertices: int, faces: np.ndarray, backend: str = "numpy") -> "MeshTopology":
+        """The topology of ``faces`` on ``n_vertices``; ``backend`` "native" or "auto" builds the
+        same arrays in C where the kernel loads, some ten times faster."""
         faces = np.asarray(faces, dtype=np.int64)
         n = int(n_vertices)
         m = len(faces)
+        if backend != "numpy":
+            from . import native  # numpy-only, as this module
+
+            # Where the kernel does not load, numpy builds the same; the caller's
+            # own use of the backend says why it is missing.
+            if native.available()[0]:
+                return cls._from_arrays(n, faces, native.topology_arrays(n, faces))
         # Three directed sides per face; self-loops of collapsed faces carry no edge.
         a = faces.reshape(-1)
         b = faces[:, [1, 2, 0]].reshape(-1)
@@ -176,6 +185,15 @@ class MeshTopology:
             referenced=referenced,
             face_flip=_face_orientation(m, f0[distinct], f1[distinct], same_way),
         )
+
+    @classmethod
+    def _from_arrays(cls, n, faces, t):
+        ef = t["edge_faces"]
+        two = np.flatnonzero(ef[:, 0] >= 0)
+        return cls(n_vertices=n, faces=faces, edges=t["edges"], indptr=t["indptr"], indices=t["indices"],
+                   halfedge_edge=t["halfedge_edge"], halfedge_source=t["halfedge_source"], edge_faces=ef,
+                   referenced=referenced_vertices(n, faces),
+                   face_flip=_face_orientation(len(faces), ef[two, 0], ef[two, 1], t["same_way"][two]))
 
     @property
     def degree(self) -> np.ndarray:

@@ -129,9 +129,9 @@ def _pool(local):
 class _Mesh:
     """One side of the comparison: its arrays, its topology (built once) and its BVH."""
 
-    def __init__(self, v, f):
+    def __init__(self, v, f, backend="numpy"):
         self.v, self.f = v, f
-        self.topology = MeshTopology.build(len(v), f)
+        self.topology = MeshTopology.build(len(v), f, backend=backend)
         self.used = self.topology.referenced
         self._bvh = None
 
@@ -217,7 +217,7 @@ def msdm2_directed(ref_v, ref_f, dist_v, dist_f, *, maxdim: Optional[float] = No
     ref_v, dist_v, maxdim = _in_frame(ref_v, dist_v, dist_f, maxdim)
     d = _resolve_maxdim(dist_v, dist_f, maxdim)
     backend = resolve_backend(backend)
-    ref, dist = _Mesh(ref_v, ref_f), _Mesh(dist_v, dist_f)
+    ref, dist = _Mesh(ref_v, ref_f, backend), _Mesh(dist_v, dist_f, backend)
     return _directed(dist, _scale_curvatures(dist, d, curvature_fn, backend, threads),
                      ref, _scale_curvatures(ref, d, curvature_fn, backend, threads), d,
                      neighbourhood, backend, threads)
@@ -279,7 +279,7 @@ def msdm2(ref_v, ref_f, dist_v, dist_f, return_local: bool = False, *,
     ref_v, dist_v, maxdim = _in_frame(ref_v, dist_v, dist_f, maxdim)
     d = _resolve_maxdim(dist_v, dist_f, maxdim)
     backend = resolve_backend(backend)
-    ref, dist = _Mesh(ref_v, ref_f), _Mesh(dist_v, dist_f)
+    ref, dist = _Mesh(ref_v, ref_f, backend), _Mesh(dist_v, dist_f, backend)
     c_ref = _scale_curvatures(ref, d, curvature_fn, backend, threads)
     c_dist = _scale_curvatures(dist, d, curvature_fn, backend, threads)
     try:

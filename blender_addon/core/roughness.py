@@ -233,7 +233,7 @@ def compute_roughness(
         inverse = np.empty_like(order)
         inverse[order] = np.arange(len(order))
         v, f = v[order], inverse[f]
-    topo = topology or MeshTopology.build(len(v), f)
+    topo = topology or MeshTopology.build(len(v), f, backend=backend)
     d = bbox_maxdim(v, topo.referenced)
     if d <= 0:
         raise RoughnessError("the mesh is flat to a point: its bounding box has no extent")

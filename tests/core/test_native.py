@@ -242,6 +242,33 @@ def test_per_item_kernels_do_not_depend_on_threads(random_mesh, monkeypatch):
             assert np.array_equal(a, b)
 
 
+def _topology_cases():
+    cases = {name: (v, f) for name, (v, f, _) in _degenerate_meshes().items()}
+    v, f = shapes.icosphere(2)
+    flipped = f.copy()
+    flipped[::3] = flipped[::3, ::-1]
+    cases["flipped_faces"] = (v, flipped)
+    # Collapsed faces (self-loops), a face twice, an edge of three faces, an unused vertex.
+    cases["collapsed_and_repeated"] = (np.vstack([v, [[9.0, 9, 9]]]),
+                                       np.vstack([f, [[0, 0, 1], [0, 1, 0], [2, 2, 2], f[5], [1, 0, 7]]]))
+    rng = np.random.default_rng(0)
+    cases["soup"] = (rng.normal(size=(50, 3)), rng.integers(0, 50, size=(300, 3)))
+    return cases
+
+
+@pytest.mark.parametrize("name", sorted(_topology_cases()))
+def test_topology_in_c_is_numpys_exactly(name):
+    v, f = _topology_cases()[name]
+    want = MeshTopology.build(len(v), f)
+    got = MeshTopology.build(len(v), f, backend="native")
+    for field in ("faces", "edges", "indptr", "indices", "halfedge_edge", "halfedge_source", "edge_faces",
+                  "referenced", "face_flip"):
+        a, b = getattr(got, field), getattr(want, field)
+        assert a.dtype == b.dtype and np.array_equal(a, b), field
+    with pytest.raises(ValueError, match="out of range"):
+        native.topology_arrays(int(np.max(f)), f)
+
+
 def _roughness_both(v, f, **kw):
     nat = compute_roughness(v, f, backend="native", threads=2, **kw)
     ref = compute_roughness(v, f, backend="numpy", **kw)

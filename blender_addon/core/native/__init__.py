@@ -141,6 +141,8 @@ def _open(path: str):
     lib.rk_face_normals.argtypes = [i64, i64, p, p, p, p, ctypes.c_double, ctypes.c_double, p, p]
     lib.rk_edge_tensors.restype = None
     lib.rk_edge_tensors.argtypes = [i64, i64, p, p, p, p, p, p, ctypes.c_int32, p]
+    lib.rk_topology.restype = i64
+    lib.rk_topology.argtypes = [i64, i64] + [p] * 11
     lib.rk_closest.restype = ctypes.c_int32
     lib.rk_closest.argtypes = [i64, i64, p, i64, p, p, p, i64, p, p, p, p, p, p, p, p]
     return lib
@@ -483,3 +485,33 @@ def closest_triangles(tree: CheckedTree, points, best_d2, best_slot, best_bary, 
             raise RuntimeError("the native closest-point search refused its tree")
 
     in_ranges(run, nq, threads)
+
+
+def topology_arrays(n: int, faces: np.ndarray) -> dict:
+    """The integer arrays of :meth:`~..mesh.MeshTopology.build` by the kernel, identical to numpy's.
+
+    ``edges, edge_faces, same_way`` (E rows) and ``indptr, indices,
+    halfedge_edge, halfedge_source``.
+    """
+    f = np.ascontiguousarray(faces, dtype=np.int64)
+    if f.ndim != 2 or f.shape[1] != 3:
+        raise ValueError(f"faces must have shape (M, 3), got {f.shape}")
+    m = len(f)
+    if m and (f.min() < 0 or f.max() >= n):
+        raise ValueError("face indices out of range")
+    if n < 0 or 3 * m >= 2**62:
+        raise ValueError("the mesh is too large")
+    cnt = np.empty(n + 1, dtype=np.int64)
+    side, tmp = np.empty(3 * m, dtype=np.int64), np.empty(3 * m, dtype=np.int64)
+    edges = np.empty((3 * m, 2), dtype=np.int64)
+    edge_faces = np.empty((3 * m, 2), dtype=np.int64)
+    same_way = np.empty(3 * m, dtype=np.uint8)
+    indptr = np.empty(n + 1, dtype=np.int64)
+    csr = [np.empty(6 * m, dtype=np.int64) for _ in range(3)]
+    ne = int(load().rk_topology(n, m, f.ctypes.data, cnt.ctypes.data, side.ctypes.data, tmp.ctypes.data,
+                                edges.ctypes.data, edge_faces.ctypes.data, same_way.ctypes.data,
+                                indptr.ctypes.data, *(a.ctypes.data for a in csr)))
+    del side, tmp, cnt
+    return dict(edges=edges[:ne].copy(), edge_faces=edge_faces[:ne].copy(), same_way=same_way[:ne].astype(bool),
+                indptr=indptr, indices=csr[0][:2 * ne].copy(), halfedge_edge=csr[1][:2 * ne].copy(),
+                halfedge_source=csr[2][:2 * ne].copy())
