@@ -19,6 +19,7 @@ from __future__ import annotations
 import argparse
 import importlib
 import json
+import os
 import resource
 import subprocess
 import sys
@@ -86,7 +87,7 @@ def run_one(name, neighbourhood, backend):
     else:
         w, g = load(dist_spec)
     t0 = time.perf_counter()
-    h = distance.surface_distance(v, f, w, g)
+    h = distance.surface_distance(v, f, w, g, backend=backend)
     t_h = time.perf_counter() - t0
     clock = _Clock(msdm2, ["_scale_curvatures", "_window_moments", "_ball_moments"])
     closest = distance.TriangleBVH.closest
@@ -100,12 +101,12 @@ def run_one(name, neighbourhood, backend):
             spent[0] += time.perf_counter() - t
 
     distance.TriangleBVH.closest = timed_closest
-    t0 = time.perf_counter()
+    t0, c0 = time.perf_counter(), time.process_time()
     m = msdm2.msdm2(v, f, w, g, neighbourhood=neighbourhood, backend=backend)
-    t_m = time.perf_counter() - t0
+    t_m, cpu_m = time.perf_counter() - t0, time.process_time() - c0
     c = clock.total
     print(json.dumps({
-        "pair": name, "backend": backend, "ref": len(v), "dist": len(w), "hausdorff_s": t_h, "msdm2_s": t_m,
+        "pair": name, "backend": backend, "ref": len(v), "dist": len(w), "hausdorff_s": t_h, "msdm2_s": t_m, "msdm2_cpu_s": cpu_m,
         "curvature_s": c["_scale_curvatures"], "closest_s": spent[0],
         "stats_s": c["_window_moments"] + c["_ball_moments"],
         "hausdorff_rel": h.mean_relative, "msdm2": m,
@@ -131,9 +132,10 @@ def main():
         print(f"# {SHARED} is absent: generated pairs only")
     if args.only:
         names = [n for n in names if n in args.only]
-    head = ("pair", "backend", "ref", "dist", "hausdorff s", "msdm2 s", "curv s", "closest s", "stats s",
+    head = ("pair", "backend", "ref", "dist", "hausdorff s", "msdm2 s", "msdm2 CPU s", "curv s", "closest s", "stats s",
             "hausdorff/D", "msdm2", "peak MB")
-    print(f"# MSDM2 neighbourhood: {args.neighbourhood}; times in seconds")
+    print(f"# {time.strftime('%Y-%m-%d %H:%M')}, load average {os.getloadavg()[0]:.1f}; "
+          f"MSDM2 neighbourhood: {args.neighbourhood}; times in seconds")
     print("| " + " | ".join(head) + " |")
     print("|" + "---|" * len(head))
     for name in names:
@@ -145,7 +147,7 @@ def main():
                 continue
             r = json.loads(out.stdout.strip().splitlines()[-1])
             print(f"| {r['pair']} | {r['backend']} | {r['ref']:,} | {r['dist']:,} | {r['hausdorff_s']:.2f} "
-                  f"| {r['msdm2_s']:.2f} | {r['curvature_s']:.2f} | {r['closest_s']:.2f} | {r['stats_s']:.2f} "
+                  f"| {r['msdm2_s']:.2f} | {r['msdm2_cpu_s']:.2f} | {r['curvature_s']:.2f} | {r['closest_s']:.2f} | {r['stats_s']:.2f} "
                   f"| {r['hausdorff_rel']:.3e} | {r['msdm2']:.4f} | {r['peak_mb']:.0f} |", flush=True)
 
 if __name__ == "__main__":

@@ -527,23 +527,24 @@ class SurfaceDistance:
         return self.max / self.maxdim if self.maxdim > 0 else float("nan")
 
 
-def _one_way(v_from, f_from, bvh_to):
+def _one_way(v_from, f_from, bvh_to, backend="numpy", threads=None):
     used = referenced(len(v_from), f_from)
     d = np.full(len(v_from), np.nan)
-    d[used] = bvh_to.closest(v_from[used]).distance
+    d[used] = bvh_to.closest(v_from[used], backend=backend, threads=threads).distance
     return d, float(d[used].mean()), float(d[used].max())
 
 
-def surface_distance(v1, f1, v2, f2) -> SurfaceDistance:
+def surface_distance(v1, f1, v2, f2, *, backend: str = "numpy", threads: Optional[int] = None) -> SurfaceDistance:
     """Mean and maximum vertex-to-surface distance both ways (spec §6, Hausdorff mean).
 
     ``mean_12 = mean over the vertices x of mesh 1 of min over y in surface 2 of |x - y|``
     (point to triangle, not point to vertex), and the same from 2 to 1.
+    ``backend="native"`` searches the closest points in C (:meth:`TriangleBVH.closest`).
     """
     v1, f1 = validate_mesh(v1, f1)
     v2, f2 = validate_mesh(v2, f2)
-    d12, m12, x12 = _one_way(v1, f1, TriangleBVH(v2, f2))
-    d21, m21, x21 = _one_way(v2, f2, TriangleBVH(v1, f1))
+    d12, m12, x12 = _one_way(v1, f1, TriangleBVH(v2, f2), backend, threads)
+    d21, m21, x21 = _one_way(v2, f2, TriangleBVH(v1, f1), backend, threads)
     return SurfaceDistance(d12, d21, m12, m21, x12, x21, bbox_maxdim(v1, referenced(len(v1), f1)))
 
 
