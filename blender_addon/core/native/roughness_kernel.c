@@ -561,7 +561,9 @@ RK_INLINE int gang_rows(int mode, const double *pos, const int64_t *indptr, cons
  * when a window outgrows the queue: the caller grows it and calls again
  * (rows already written are simply written again). The scratch: stamp,
  * cstamp and cpos (n each, zero at first), generation (2), queue and cand
- * (capacity, cand one more), qinfo and cinfo (4 * capacity), epbuf (3 * capacity).
+ * (capacity, cand one more), qinfo and cinfo (4 * capacity), epbuf
+ * (3 * capacity), mbuf (2 * capacity). mode | RK_GANGS (UMBRELLA or VALUES
+ * only) searches the sources 64 at a time, in the order given (gang_rows).
  */
 RK_EXPORT int32_t rk_windows(int32_t mode, int64_t n, const double *pos, const int64_t *indptr,
                              const int32_t *indices, const int32_t *hedge, const double *data,
