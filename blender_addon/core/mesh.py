@@ -339,5 +339,12 @@ def mean_edge_length(topology: MeshTopology, positions) -> float:
     """Mean length of the mesh edges, in model units."""
     if len(topology.edges) == 0:
         return 0.0
-    d = positions[topology.edges[:, 1]] - positions[topology.edges[:, 0]]
-    return float(np.linalg.norm(d, axis=1).mean())
+    # Per component: gathers of one float each are much faster than of rows.
+    e0, e1 = topology.edges[:, 0], topology.edges[:, 1]
+    p = np.asarray(positions, dtype=np.float64)
+    d2 = np.zeros(len(e0))
+    for c in range(3):
+        col = np.ascontiguousarray(p[:, c])
+        d = col.take(e1) - col.take(e0)
+        d2 += d * d
+    return float(np.sqrt(d2).mean())

@@ -512,6 +512,8 @@ def topology_arrays(n: int, faces: np.ndarray) -> dict:
                                 edges.ctypes.data, edge_faces.ctypes.data, same_way.ctypes.data,
                                 indptr.ctypes.data, *(a.ctypes.data for a in csr)))
     del side, tmp, cnt
-    return dict(edges=edges[:ne].copy(), edge_faces=edge_faces[:ne].copy(), same_way=same_way[:ne].astype(bool),
-                indptr=indptr, indices=csr[0][:2 * ne].copy(), halfedge_edge=csr[1][:2 * ne].copy(),
-                halfedge_source=csr[2][:2 * ne].copy())
+    # Views, not copies: the pages past the used rows were never touched, so
+    # they cost no memory, and a copy of fresh pages is most of the time here.
+    return dict(edges=edges[:ne], edge_faces=edge_faces[:ne], same_way=same_way[:ne].view(bool),
+                indptr=indptr, indices=csr[0][:2 * ne], halfedge_edge=csr[1][:2 * ne],
+                halfedge_source=csr[2][:2 * ne])
