@@ -129,9 +129,9 @@ def _pool(local):
 class _Mesh:
     """One side of the comparison: its arrays, its topology (built once) and its BVH."""
 
-    def __init__(self, v, f):
+    def __init__(self, v, f, backend="numpy"):
         self.v, self.f = v, f
-        self.topology = MeshTopology.build(len(v), f)
+        self.topology = MeshTopology.build(len(v), f, backend=backend)
         self.used = self.topology.referenced
         self._bvh = None
 
@@ -147,7 +147,7 @@ def _scale_curvatures(mesh, d, curvature_fn, backend, threads):
         return np.stack([np.asarray(curvature_fn(mesh.v, mesh.f, r * d, maxdim=d), dtype=np.float64)
                          for r in MSDM2_RADII])
     # The edge tensors do not depend on the radius: one computation for the three scales.
-    edge_t = edge_tensors(mesh.topology, mesh.v)
+    edge_t = edge_tensors(mesh.topology, mesh.v, backend=backend, threads=threads)
     return np.stack([normal_cycle_curvature(mesh.topology, mesh.v, r * d, d, backend=backend, threads=threads,
                                             edge_t=edge_t)
                      for r in MSDM2_RADII])
@@ -158,7 +158,8 @@ def _directed(samp, samp_curv, tgt, tgt_curv, d, neighbourhood, backend, threads
     used = samp.used
     y = np.zeros_like(samp_curv)
     # Barycentric interpolation of the target's curvature, every scale at once.
-    y[:, used] = tgt.bvh.closest(samp.v[used]).interpolate(tgt.bvh.faces, tgt_curv.T).T
+    y[:, used] = tgt.bvh.closest(samp.v[used], backend=backend, threads=threads).interpolate(
+        tgt.bvh.faces, tgt_curv.T).T
     windows = [MSDM2_WINDOW * r * d for r in MSDM2_RADII]
     if neighbourhood == "window":
         sums = _window_moments(samp.topology, samp.v, samp_curv, y, windows, backend, threads)[:, :, used]
@@ -216,7 +217,7 @@ def msdm2_directed(ref_v, ref_f, dist_v, dist_f, *, maxdim: Optional[float] = No
     ref_v, dist_v, maxdim = _in_frame(ref_v, dist_v, dist_f, maxdim)
     d = _resolve_maxdim(dist_v, dist_f, maxdim)
     backend = resolve_backend(backend)
-    ref, dist = _Mesh(ref_v, ref_f), _Mesh(dist_v, dist_f)
+    ref, dist = _Mesh(ref_v, ref_f, backend), _Mesh(dist_v, dist_f, backend)
     return _directed(dist, _scale_curvatures(dist, d, curvature_fn, backend, threads),
                      ref, _scale_curvatures(ref, d, curvature_fn, backend, threads), d,
                      neighbourhood, backend, threads)
@@ -278,7 +279,7 @@ def msdm2(ref_v, ref_f, dist_v, dist_f, return_local: bool = False, *,
     ref_v, dist_v, maxdim = _in_frame(ref_v, dist_v, dist_f, maxdim)
     d = _resolve_maxdim(dist_v, dist_f, maxdim)
     backend = resolve_backend(backend)
-    ref, dist = _Mesh(ref_v, ref_f), _Mesh(dist_v, dist_f)
+    ref, dist = _Mesh(ref_v, ref_f, backend), _Mesh(dist_v, dist_f, backend)
     c_ref = _scale_curvatures(ref, d, curvature_fn, backend, threads)
     c_dist = _scale_curvatures(dist, d, curvature_fn, backend, threads)
     try:

@@ -11,6 +11,7 @@
   with a clear message; "auto" then falls back to numpy with a warning.
 """
 
+import json
 import os
 import subprocess
 import warnings
@@ -41,6 +42,14 @@ def assert_close(got, want, rel=1e-12):
     assert got.shape == want.shape
     scale = max(float(np.abs(want).max(initial=0.0)), 1e-300)
     assert float(np.abs(got - want).max(initial=0.0)) <= rel * scale
+
+
+@pytest.fixture(params=["one source at a time", "gangs of 64"])
+def gangs(request, monkeypatch):
+    """Both searches of UMBRELLA and VALUES: one source at a time (numpy's order), and 64 at once."""
+    on = request.param == "gangs of 64"
+    monkeypatch.setattr(native, "GANG_RADIUS", 0.0 if on else np.inf)
+    return on
 
 
 @pytest.fixture(scope="module")
@@ -114,7 +123,7 @@ def _reference_rows(topo, v, r, data):
 
 
 @pytest.mark.parametrize("r", [0.09, 0.3, 0.7, 2.6])
-def test_kernel_rows_equal_sums_over_a_plain_bfs(random_mesh, r):
+def test_kernel_rows_equal_sums_over_a_plain_bfs(random_mesh, r, gangs):
     v, _, topo = random_mesh
     got, data = _all_rows(topo, v, r, "native")
     want = _reference_rows(topo, v, r, data)
@@ -125,7 +134,7 @@ def test_kernel_rows_equal_sums_over_a_plain_bfs(random_mesh, r):
 
 
 @pytest.mark.parametrize("name", sorted(_degenerate_meshes()))
-def test_degenerate_meshes_both_backends_and_the_plain_bfs(name):
+def test_degenerate_meshes_both_backends_and_the_plain_bfs(name, gangs):
     v, f, r = _degenerate_meshes()[name]
     topo = MeshTopology.build(len(v), f)
     nat, data = _all_rows(topo, v, r, "native")
@@ -135,21 +144,28 @@ def test_degenerate_meshes_both_backends_and_the_plain_bfs(name):
         assert np.all(np.isfinite(nat[mode]))
         assert_close(nat[mode], ref[mode])
         assert_close(nat[mode], plain[mode], rel=1e-11)
-    # The smoothing's sums are numpy's bit for bit.
-    assert np.array_equal(nat[UMBRELLA], ref[UMBRELLA])
+    assert np.array_equal(nat[UMBRELLA][:, 3], ref[UMBRELLA][:, 3])  # the same windows exactly
+    assert np.array_equal(nat[VALUES][:, 3], ref[VALUES][:, 3])
+    if not gangs:  # in numpy's order of additions, the smoothing's sums are numpy's bit for bit
+        assert np.array_equal(nat[UMBRELLA], ref[UMBRELLA])
 
 
 @pytest.mark.parametrize("r", [0.09, 0.3, 0.7, 1.3])
-def test_both_backends_agree_on_every_mode(random_mesh, r):
+def test_both_backends_agree_on_every_mode(random_mesh, r, gangs):
     v, _, topo = random_mesh
     nat, _ = _all_rows(topo, v, r, "native")
     ref, _ = _all_rows(topo, v, r, "numpy")
     for mode in nat:
         assert_close(nat[mode], ref[mode])
-    assert np.array_equal(nat[UMBRELLA], ref[UMBRELLA])
+    assert np.array_equal(nat[UMBRELLA][:, 3], ref[UMBRELLA][:, 3])
+    assert np.array_equal(nat[VALUES][:, 3], ref[VALUES][:, 3])
+    if not gangs:
+        assert np.array_equal(nat[UMBRELLA], ref[UMBRELLA])
 
 
-def test_rows_do_not_depend_on_threads_or_blocks(random_mesh, monkeypatch):
+def test_rows_do_not_depend_on_threads_or_blocks(random_mesh, monkeypatch, gangs):
+    # With gangs too: a block of 7 makes gangs of 7 and other neighbours, and
+    # each source's edge points are still summed in one order, its own.
     v, _, topo = random_mesh
     base, _ = _all_rows(topo, v, 0.5, "native", threads=1)
     monkeypatch.setattr(window_sums, "BLOCK_SOURCES", 7)
@@ -159,13 +175,23 @@ def test_rows_do_not_depend_on_threads_or_blocks(random_mesh, monkeypatch):
             assert np.array_equal(rows[mode], base[mode]), (mode, threads)
 
 
-def test_a_tiny_queue_grows_and_gives_the_same_rows(random_mesh, monkeypatch):
+def test_a_tiny_queue_grows_and_gives_the_same_rows(random_mesh, monkeypatch, gangs):
     v, _, topo = random_mesh
     base, _ = _all_rows(topo, v, 1.3, "native")
     monkeypatch.setattr(window_sums, "_take_scratch", lambda n: native.Scratch(n, capacity=1))
     rows, _ = _all_rows(topo, v, 1.3, "native")
     for mode in base:
         assert np.array_equal(rows[mode], base[mode])
+
+
+def test_gangs_are_chosen_by_the_radius_in_edge_lengths(random_mesh):
+    v, _, topo = random_mesh
+    km = native.kernel_mesh(topo)
+    edge = km.mean_edge_length(v)
+    assert km.mode_for(UMBRELLA, v, 0.5 * native.GANG_RADIUS * edge) == UMBRELLA
+    assert km.mode_for(UMBRELLA, v, native.GANG_RADIUS * edge) == UMBRELLA | native.GANGS
+    assert km.mode_for(VALUES, v, 10 * edge) == VALUES | native.GANGS
+    assert km.mode_for(TENSORS, v, 10 * edge) == TENSORS  # one source at a time only
 
 
 def test_stages_agree_on_both_backends(random_mesh):
@@ -177,6 +203,70 @@ def test_stages_agree_on_both_backends(random_mesh):
         assert_close(fn("native"), fn("numpy"))
     assert np.array_equal(adaptive_smoothing(topo, v, 0.3, 5, backend="native"),
                           adaptive_smoothing(topo, v, 0.3, 5, backend="numpy"))
+
+
+@pytest.mark.parametrize("name", ["random", "boundary", "duplicate_and_loose", "zero_length", "non_manifold",
+                                  "flipped_faces"])
+def test_edge_tensors_in_c_equal_numpy(random_mesh, name):
+    if name == "random":
+        v, f, _ = random_mesh
+    elif name == "flipped_faces":
+        v, f = shapes.icosphere(2)
+        f = f.copy()
+        f[::3] = f[::3, ::-1]  # the orientation BFS flips them back
+    else:
+        v, f, _ = _degenerate_meshes()[name]
+    topo = MeshTopology.build(len(v), f)
+    # A copy turned about its face normals and folded in places, for the fold guard.
+    moved = v + np.random.default_rng(5).normal(scale=0.05, size=v.shape)
+    for dihedral in ("mepp2", "angle"):
+        for pos, ref in ((v, None), (moved, v), (moved, None)):
+            want = edge_tensors(topo, pos, dihedral, ref)
+            got = edge_tensors(topo, pos, dihedral, ref, backend="native")
+            assert_close(got, want)
+            # Where numpy's beta is zero (boundary, folded, degenerate), C's is zero too.
+            assert np.array_equal(got == 0, want == 0)
+
+
+def test_per_item_kernels_do_not_depend_on_threads(random_mesh, monkeypatch):
+    v, _, topo = random_mesh
+    moved = v * 1.01 + 0.003 * np.sin(7 * v)
+    tensors = curvature_tensors(topo, v, 0.4, backend="native")
+    one = (edge_tensors(topo, moved, "mepp2", v, backend="native", threads=1),
+           native.curvature_magnitudes(tensors, threads=1))
+    monkeypatch.setattr(native, "_MIN_PER_THREAD", 7)  # split even this small mesh, unevenly
+    for threads in (2, 3):
+        many = (edge_tensors(topo, moved, "mepp2", v, backend="native", threads=threads),
+                native.curvature_magnitudes(tensors, threads=threads))
+        for a, b in zip(one, many):
+            assert np.array_equal(a, b)
+
+
+def _topology_cases():
+    cases = {name: (v, f) for name, (v, f, _) in _degenerate_meshes().items()}
+    v, f = shapes.icosphere(2)
+    flipped = f.copy()
+    flipped[::3] = flipped[::3, ::-1]
+    cases["flipped_faces"] = (v, flipped)
+    # Collapsed faces (self-loops), a face twice, an edge of three faces, an unused vertex.
+    cases["collapsed_and_repeated"] = (np.vstack([v, [[9.0, 9, 9]]]),
+                                       np.vstack([f, [[0, 0, 1], [0, 1, 0], [2, 2, 2], f[5], [1, 0, 7]]]))
+    rng = np.random.default_rng(0)
+    cases["soup"] = (rng.normal(size=(50, 3)), rng.integers(0, 50, size=(300, 3)))
+    return cases
+
+
+@pytest.mark.parametrize("name", sorted(_topology_cases()))
+def test_topology_in_c_is_numpys_exactly(name):
+    v, f = _topology_cases()[name]
+    want = MeshTopology.build(len(v), f)
+    got = MeshTopology.build(len(v), f, backend="native")
+    for field in ("faces", "edges", "indptr", "indices", "halfedge_edge", "halfedge_source", "edge_faces",
+                  "referenced", "face_flip"):
+        a, b = getattr(got, field), getattr(want, field)
+        assert a.dtype == b.dtype and np.array_equal(a, b), field
+    with pytest.raises(ValueError, match="out of range"):
+        native.topology_arrays(int(np.max(f)), f)
 
 
 def _roughness_both(v, f, **kw):
@@ -200,6 +290,15 @@ def test_roughness_on_the_shared_meshes_both_backends(shared_dir, name):
     v, f = load_mesh(os.path.join(shared_dir, "meshes", name))
     nat, ref = _roughness_both(v, f)
     assert np.array_equal(nat.smoothed_vertices, ref.smoothed_vertices)
+
+
+@pytest.mark.parametrize("name", ["fandisk.obj", "armadillo.obj"])
+def test_roughness_with_gangs_equals_numpy_to_round_off(shared_dir, name, monkeypatch):
+    # Gangs sum in another order than numpy: the smoothing differs at round-off,
+    # which its ten searches and the curvature must not amplify past 1e-12.
+    monkeypatch.setattr(native, "GANG_RADIUS", 0.0)
+    v, f = load_mesh(os.path.join(shared_dir, "meshes", name))
+    _roughness_both(v, f)
 
 
 def test_msdm2_both_backends(random_mesh):
@@ -299,6 +398,31 @@ def test_the_loader_builds_a_missing_or_stale_library(tmp_path, fresh_loader):
     os.utime(target, (0, 0))
     native._reset_for_tests()
     native.load()
+    assert target.stat().st_mtime > 0
+
+
+@pytest.mark.skipif(platforms.host_tag() is None, reason="no library name for this platform")
+def test_a_recorded_build_is_never_rebuilt_even_when_older_than_its_source(tmp_path, fresh_loader):
+    # An installed add-on: its zig build, the source beside it, the record of
+    # both hashes, and file times that make the library look stale.
+    fresh_loader.delenv("ROUGHNESS_NATIVE_LIB", raising=False)
+    lib_dir = tmp_path / "lib"
+    fresh_loader.setattr(platforms, "LIB_DIR", str(lib_dir))
+    native.load()
+    target = lib_dir / platforms.library_name(platforms.host_tag())
+    assert target.is_file()
+    record = {platforms.host_tag(): {"library_sha256": platforms._sha256(str(target)),
+                                     "source_sha256": platforms._sha256(platforms.SOURCE)}}
+    (lib_dir / platforms.BUILD_INFO).write_text(json.dumps(record))
+    os.utime(target, (0, 0))
+    native._reset_for_tests()
+    assert native.available()[0]
+    assert target.stat().st_mtime == 0  # used as shipped, not rebuilt
+    # A record of another library (or another source) does not count: rebuilt.
+    record[platforms.host_tag()]["library_sha256"] = "0" * 64
+    (lib_dir / platforms.BUILD_INFO).write_text(json.dumps(record))
+    native._reset_for_tests()
+    assert native.available()[0]
     assert target.stat().st_mtime > 0
 
 
