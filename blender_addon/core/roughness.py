@@ -18,6 +18,7 @@ from typing import Callable, Dict, Optional
 
 import numpy as np
 
+from .cache import GeometryCache
 from .curvature import normal_cycle_curvature
 from .mesh import (DIHEDRAL_CONVENTIONS, MeshError, MeshTopology, maxdim as bbox_maxdim, mean_edge_length,
                    referenced_vertices, validate_mesh)
@@ -188,6 +189,7 @@ def compute_roughness(
     fold_guard: bool = True,
     backend: str = "auto",
     threads: Optional[int] = None,
+    cache: Optional[GeometryCache] = None,
 ) -> RoughnessResult:
     """Roughness map ``R`` of a triangle mesh (paper §5).
 
@@ -205,7 +207,10 @@ def compute_roughness(
     in this thread) or ``"auto"``: the kernel where it loads, else numpy with
     a warning saying why. ``threads`` (default: ``ROUGHNESS_THREADS``, else
     the core count) run the kernel on blocks of sources; the result does
-    not depend on it, bit for bit.
+    not depend on it, bit for bit. ``cache`` (a :class:`~.cache.GeometryCache`)
+    keeps the Z-order, the topology and the original mesh's curvature for
+    the next call on the same geometry (live updates of epsilon); the
+    result is the same, bit for bit. It cannot be combined with ``topology``.
     """
     arguments = dict(locals())
     try:
@@ -223,8 +228,14 @@ def compute_roughness(
         return _in_caller_frame(compute_roughness(**arguments), frame, absolute)
     if dihedral not in DIHEDRAL_CONVENTIONS:
         raise RoughnessError(f"dihedral convention must be one of {DIHEDRAL_CONVENTIONS}, got {dihedral!r}")
+    if cache is not None and topology is not None:
+        raise RoughnessError("give a topology or a cache, not both: the cache renumbers the vertices")
     order = None
-    if topology is None:
+    geometry = None
+    if cache is not None:
+        geometry, order, topology = cache.geometry(v, f)
+        v = v[order]
+    elif topology is None:
         # Vertices renumbered along a Z-order curve: neighbours in space get
         # near indices, so every gather of the searches stays in cache and a
         # chunk of sources is a run of indices. The results are put back in
@@ -280,7 +291,15 @@ def compute_roughness(
         # depend on the orientation (the axis-aligned box turns), so it is then
         # measured against one scene unit instead and every rigid motion keeps it.
         scale = 1.0 if absolute else d
-        curv = timed("curvature", lambda p: normal_cycle_curvature(topo, v, rho, scale, p, dihedral, **run))
+        def original_curvature(p):
+            return normal_cycle_curvature(topo, v, rho, scale, p, dihedral, **run)
+
+        if cache is None:
+            curv = timed("curvature", original_curvature)
+        else:
+            # C of the original mesh does not depend on epsilon nor on the iterations.
+            curv = timed("curvature", lambda p: cache.curvature(
+                geometry, (rho, scale, dihedral, which), lambda: original_curvature(p)))
         curv_s = timed("curvature_smoothed",
                        lambda p: normal_cycle_curvature(topo, smooth, rho, scale, p, dihedral,
                                                         reference=v, fold_guard=fold_guard, **run))
