@@ -26,18 +26,20 @@ def register():
     from . import _requires  # noqa: F401  (one clear line when numpy is missing)
 
     # Property groups first (the operators read them), the interface last.
-    from . import cli, operators, properties, ui
+    from . import cli, live, operators, properties, ui
 
     properties.register()
     operators.register()
     ui.register()
+    live.register()
     cli.register_cli_command()  # `blender --command roughness ...` on 4.2+
 
 
 def unregister():
-    from . import cli, operators, properties, ui
+    from . import cli, live, operators, properties, ui
 
     cli.unregister_cli_command()
+    live.unregister()
     ui.unregister()
     operators.unregister()
     properties.unregister()

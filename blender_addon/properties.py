@@ -125,6 +125,17 @@ class DemoResult(PropertyGroup):
     msdm2_rough: FloatProperty(name="MSDM2 (rough)", default=0.0, precision=4)
 
 
+def _live_changed(settings, context):
+    # The live module imports the tasks; imported here, the settings load first.
+    from . import live
+    live.settings_changed(settings, context)
+
+
+def _live_toggled(settings, context):
+    from . import live
+    live.live_toggled(settings, context)
+
+
 class RoughnessSettings(PropertyGroup):
     # -- Parameters of the measure -------------------------------------------
     epsilon_percent: FloatProperty(
@@ -143,6 +154,7 @@ class RoughnessSettings(PropertyGroup):
         step=10,
         precision=2,
         subtype='PERCENTAGE',
+        update=_live_changed,
     )
     curvature_radius_percent: FloatProperty(
         name="Curvature Radius",
@@ -158,6 +170,7 @@ class RoughnessSettings(PropertyGroup):
         step=10,
         precision=2,
         subtype='PERCENTAGE',
+        update=_live_changed,
     )
     iterations: IntProperty(
         name="Smoothing Iterations",
@@ -166,6 +179,7 @@ class RoughnessSettings(PropertyGroup):
         min=1,
         max=100,
         soft_max=20,
+        update=_live_changed,
     )
     use_modifiers: BoolProperty(
         name="Use Modifiers",
@@ -175,6 +189,17 @@ class RoughnessSettings(PropertyGroup):
             "...), since the map is stored on the original vertices"
         ),
         default=False,
+        update=_live_changed,
+    )
+    live: BoolProperty(
+        name="Live",
+        description=(
+            "Recompute the active mesh's map in the background while Epsilon, the "
+            "Curvature Radius or the Iterations change, and show the newest value's. "
+            "Large meshes are computed when the value stops changing"
+        ),
+        default=False,
+        update=_live_toggled,
     )
 
     # -- Colour map -----------------------------------------------------------

@@ -4,6 +4,8 @@ Drawing only reads settings and the figures the operator stored: it never
 computes anything, so it stays cheap on any mesh.
 """
 
+import time
+
 import bpy
 from bpy.types import Panel
 
@@ -60,6 +62,7 @@ class VIEW3D_PT_roughness(RoughnessPanelMixin, Panel):
 
         layout.separator()
         layout.operator(MESH_OT_roughness_compute.bl_idname, icon='MOD_NOISE')
+        draw_live(layout, settings, obj)
 
         result = settings.compute_result
         if not result.done:
@@ -82,6 +85,27 @@ class VIEW3D_PT_roughness(RoughnessPanelMixin, Panel):
             col.label(text="Rough cluster: not available")
         col.label(text="Mean edge: %.2f%%" % result.mean_edge_percent)
         draw_coarse_warning(col, result.mean_edge_percent, result.epsilon_percent)
+
+
+def draw_live(layout, settings, obj):
+    """The Live toggle and what it is doing; reads the scheduler's status only."""
+    from .. import live
+
+    col = layout.column(align=True)
+    col.prop(settings, "live", icon='PLAY' if not settings.live else 'PAUSE')
+    if not settings.live:
+        return
+    status = live.status
+    if status.running:
+        col.label(text="Computing… %.2f s" % (time.perf_counter() - status.started_at), icon='SORTTIME')
+    elif status.last_seconds:
+        col.label(text="Map: %.2f s, shown %.2f s" % (status.last_seconds, status.last_latency))
+    if obj is not None and obj.type == 'MESH' and len(obj.data.vertices) > live.LIVE_VERTEX_LIMIT:
+        # Short lines: the sidebar is narrow.
+        col.label(text="Over %s vertices:" % format(live.LIVE_VERTEX_LIMIT, ","), icon='INFO')
+        col.label(text="computes on release", icon='BLANK1')
+    if status.message:
+        col.label(text=status.message, icon='ERROR')
 
 
 def draw_coarse_warning(col, mean_edge_percent, epsilon_percent):

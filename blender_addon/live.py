@@ -1,0 +1,425 @@
+"""Live roughness: the map follows epsilon, the curvature radius and the
+iterations while they change (the Roughness panel's Live toggle).
+
+Three actors, so that the interface never waits for the computation:
+
+- The settings' ``update=`` callbacks (:func:`settings_changed`) run at every
+  step of a slider's drag. They only note the change and start the poller;
+  they never read the mesh.
+- The poller (:func:`_poll`, a ``bpy.app.timers`` function, main thread)
+  reads the active object's arrays once per change, hands them to that
+  object's worker, and writes the newest finished map with ``foreach_set``
+  (through :func:`..tasks.compute.apply_results`, like Compute Roughness).
+  That is all it does on the main thread.
+- One worker thread per object runs the core on the newest request. A newer
+  request cancels the running one: the progress callback returns False as
+  soon as the request is not the newest any more, which the kernel checks
+  between blocks of sources. A result that is not the newest is dropped,
+  never written. The worker keeps a :class:`..core.cache.GeometryCache`, so
+  the topology, the Z-order and the original curvature are computed once per
+  geometry.
+
+Undo: the slider's change is the undo step Blender pushes for any property;
+the writes here push none (a timer writing data pushes nothing). After an
+undo or redo the map may belong to another value than the restored one: the
+undo handlers ask for a live update, which compares the stored fingerprint
+with the restored settings and recomputes only when they differ.
+
+Above :data:`LIVE_VERTEX_LIMIT` vertices a map takes longer than a drag step,
+so Live waits until the value has stopped changing for
+:data:`SETTLE_SECONDS` (the slider released, or held still) and computes
+once. Python sees no mouse release, so "stopped changing" stands for it.
+"""
+
+import threading
+import time
+from dataclasses import dataclass, field
+from typing import Dict, List, Optional
+
+import bpy
+from bpy.app.handlers import persistent
+
+from . import bridge
+from .core import ComputationCancelled, RoughnessError, compute_roughness
+from .core.cache import GeometryCache
+from .tasks import compute as work
+
+#: Above this many vertices Live computes once the value stops changing
+#: (benchmarks/bench_live.py: Armadillo's 40K vertices take ~0.2 s from the
+#: last change to the written map with the kernel on two threads, the
+#: dragon's 438K several seconds; 150K is about a second).
+LIVE_VERTEX_LIMIT = 150_000
+#: Seconds without a change after which a large mesh is computed.
+SETTLE_SECONDS = 0.3
+#: Seconds between two polls while a request waits or a computation runs.
+POLL_INTERVAL = 0.02
+#: Seconds between two polls while Live waits for Edit mode to end.
+PAUSED_INTERVAL = 0.25
+
+
+@dataclass
+class Request:
+    """One value to compute for one object: the arrays as read on the main
+    thread, with everything the worker needs and nothing of ``bpy``."""
+
+    object_name: str
+    mesh_name: str
+    vertices: object
+    faces: object
+    params: work.Params
+    stored_fingerprint: str
+    requested_at: float
+    generation: int = 0
+
+
+@dataclass
+class Outcome:
+    request: Request
+    result: object = None       # a RoughnessResult, or None
+    error: Optional[str] = None
+    fresh: bool = False         # the stored map already is this value's
+    seconds: float = 0.0
+
+
+@dataclass
+class Status:
+    """What the panel shows; written on the main thread only."""
+
+    running: bool = False
+    object_name: str = ""
+    started_at: float = 0.0
+    last_seconds: float = 0.0    # compute time of the last written map
+    last_latency: float = 0.0    # from the last change to the written map
+    message: str = ""            # why Live waits or did not write
+    cancelled: int = 0           # computations replaced while they ran
+    #: Every map written (object, epsilon, iterations, rho): the tests read it.
+    writes: List[tuple] = field(default_factory=list)
+
+
+status = Status()
+
+
+class Worker:
+    """The background computation of one object: one thread, newest request wins."""
+
+    def __init__(self, object_name):
+        self.object_name = object_name
+        self.cache = GeometryCache()
+        self._cond = threading.Condition()
+        self._pending: Optional[Request] = None
+        self._generation = 0
+        self._stop = False
+        self.running: Optional[Request] = None
+        self.outcome: Optional[Outcome] = None
+        self._thread = threading.Thread(target=self._loop, name="roughness-live", daemon=True)
+        self._thread.start()
+
+    @property
+    def generation(self):
+        return self._generation
+
+    def submit(self, request):
+        with self._cond:
+            self._generation += 1
+            request.generation = self._generation
+            self._pending = request
+            self._cond.notify()
+
+    def cancel(self):
+        """Make whatever runs or waits stale: it will not be written."""
+        with self._cond:
+            self._generation += 1
+            self._pending = None
+            self.outcome = None
+
+    def stop(self):
+        with self._cond:
+            self._stop = True
+            self._generation += 1
+            self._pending = None
+            self._cond.notify()
+
+    def join(self, timeout=None):
+        self._thread.join(timeout)
+
+    def busy(self):
+        with self._cond:
+            return self._pending is not None or self.running is not None
+
+    def take_outcome(self):
+        """The finished outcome if it is the newest request's, else None (and it is dropped)."""
+        with self._cond:
+            outcome, self.outcome = self.outcome, None
+            if outcome is None or outcome.request.generation != self._generation:
+                return None
+            return outcome
+
+    def _is_current(self, request):
+        return request.generation == self._generation and not self._stop
+
+    def _loop(self):
+        while True:
+            with self._cond:
+                while self._pending is None and not self._stop:
+                    self._cond.wait()
+                if self._stop:
+                    return
+                request, self._pending = self._pending, None
+                self.running = request
+            outcome = self._run(request)
+            with self._cond:
+                self.running = None
+                if outcome is not None and self._is_current(request):
+                    self.outcome = outcome
+
+    def _run(self, request):
+        t0 = time.perf_counter()
+        outcome = Outcome(request)
+        if work.fingerprint(request.vertices, request.faces, request.params) == request.stored_fingerprint:
+            outcome.fresh = True
+            return outcome
+        p = request.params
+        try:
+            outcome.result = compute_roughness(
+                request.vertices, request.faces, epsilon=p.epsilon,
+                curvature_radius=p.curvature_radius, iterations=p.iterations,
+                progress=lambda fraction, stage: self._is_current(request), cache=self.cache)
+        except ComputationCancelled:
+            global _cancelled_in_threads
+            _cancelled_in_threads += 1
+            return None
+        except RoughnessError as exc:
+            outcome.error = str(exc)
+        except Exception as exc:  # noqa: BLE001 - shown in the panel, not lost in a thread
+            outcome.error = "%s: %s" % (type(exc).__name__, exc)
+        outcome.seconds = time.perf_counter() - t0
+        return outcome
+
+
+_workers: Dict[str, Worker] = {}
+_cancelled_in_threads = 0
+#: When the settings last changed and nothing read them yet (None: nothing to do).
+_changed_at: Optional[float] = None
+_paused = False
+
+
+# ---------------------------------------------------------------------------
+# The main thread: changes, reads, writes
+
+
+def settings_changed(settings=None, context=None):
+    """The ``update=`` callback of the live settings: note the change, start the poller."""
+    global _changed_at
+    scene = bpy.context.scene if context is None else context.scene
+    if scene is None or not scene.roughness.live:
+        return
+    _changed_at = time.perf_counter()
+    _ensure_polling()
+
+
+def live_toggled(settings, context):
+    if settings.live:
+        status.message = ""
+        work.show_in_viewport(context)
+        settings_changed(settings, context)
+    else:
+        cancel_all()
+
+
+def _ensure_polling():
+    if not bpy.app.timers.is_registered(_poll):
+        bpy.app.timers.register(_poll, first_interval=0.0)
+
+
+def _worker(name):
+    worker = _workers.get(name)
+    if worker is None:
+        worker = _workers[name] = Worker(name)
+    return worker
+
+
+def _read_request(context, settings, now):
+    """The request of the active object, or None with ``status.message`` saying why."""
+    global _paused
+    _paused = False
+    obj = context.view_layer.objects.active if context.view_layer else None
+    if obj is None or obj.type != 'MESH':
+        status.message = "Live: no active mesh"
+        return None
+    if not bridge.is_editable(obj):
+        status.message = "Live: %s is linked, cannot be written" % obj.name
+        return None
+    if obj.mode == 'EDIT':
+        # Writing needs Object mode, and leaving Edit mode from a timer would
+        # cut the user's edit undo history: wait for the user to leave it.
+        _paused = True
+        status.message = "Live paused in Edit mode"
+        return None
+    params = work.Params.from_settings(settings)
+    depsgraph = context.evaluated_depsgraph_get() if params.use_modifiers else None
+    try:
+        vertices, faces = bridge.mesh_arrays(obj, depsgraph, params.use_modifiers)
+    except bridge.BridgeError as exc:
+        status.message = str(exc)
+        return None
+    if len(faces) == 0:
+        status.message = "Live: %s has no faces" % obj.name
+        return None
+    status.message = ""
+    return Request(obj.name, obj.data.name_full, vertices, faces, params,
+                   str(obj.data.get(work.FINGERPRINT_PROPERTY, "")), now)
+
+
+def _large(context):
+    obj = context.view_layer.objects.active if context.view_layer else None
+    return obj is not None and obj.type == 'MESH' and len(obj.data.vertices) > LIVE_VERTEX_LIMIT
+
+
+def _write(context, outcome):
+    request = outcome.request
+    obj = bpy.data.objects.get(request.object_name)
+    if obj is None or obj.type != 'MESH' or obj.data.name_full != request.mesh_name:
+        status.message = "Live: %s was deleted meanwhile, nothing written" % request.object_name
+        return
+    if obj.mode == 'EDIT':
+        status.message = "Live paused in Edit mode"
+        return
+    if outcome.fresh:
+        return
+    if outcome.error is not None:
+        status.message = "%s: %s" % (request.object_name, outcome.error)
+        return
+    job = work.RoughnessJob([work.Task(request.object_name, request.vertices, request.faces,
+                                       result=outcome.result)], request.params)
+    job.finished, job.seconds = True, outcome.seconds
+    summary = work.apply_results(context, job, work.Summary(), context.scene.roughness)
+    if summary.failed:
+        status.message = summary.failed[0][1]
+        return
+    p = request.params
+    status.writes.append((request.object_name, p.epsilon, p.iterations, p.curvature_radius))
+    status.last_seconds = outcome.seconds
+    status.last_latency = time.perf_counter() - request.requested_at
+
+
+def _poll():
+    """The timer: submit the newest change, write the newest finished map."""
+    global _changed_at
+    context = bpy.context
+    scene = context.scene
+    try:
+        settings = scene.roughness
+    except AttributeError:  # unregistered meanwhile
+        return None
+    now = time.perf_counter()
+    if not settings.live:
+        cancel_all()
+        _changed_at = None
+        return None
+    if _paused and _changed_at is None:
+        obj = context.view_layer.objects.active if context.view_layer else None
+        if obj is None or obj.mode != 'EDIT':
+            _changed_at = now  # Edit mode is over: the map is read again
+    if _changed_at is not None and (now - _changed_at >= SETTLE_SECONDS or not _large(context)):
+        # A change (or several since the last poll) is read once, as the newest.
+        changed_at, _changed_at = _changed_at, None
+        request = _read_request(context, settings, changed_at)
+        for name, worker in _workers.items():
+            if request is None or name != request.object_name:
+                worker.cancel()  # Live follows the active object only
+        if request is not None:
+            _worker(request.object_name).submit(request)
+    elif _changed_at is not None and _large(context):
+        status.message = "Large mesh: computes when the value stops changing"
+
+    for name, worker in list(_workers.items()):
+        outcome = worker.take_outcome()
+        if outcome is not None:
+            _write(context, outcome)
+        elif name not in bpy.data.objects and not worker.busy():
+            worker.stop()  # the object is gone, and so is what its cache kept
+            del _workers[name]
+
+    running = next((w for w in _workers.values() if w.busy()), None)
+    was_running = status.running
+    status.running = running is not None
+    status.cancelled = _cancelled_in_threads
+    if running is not None:
+        if not was_running or status.object_name != running.object_name:
+            status.started_at = now
+        status.object_name = running.object_name
+    if status.running or was_running:
+        _redraw(context)
+    if status.running or _changed_at is not None or any(w.outcome is not None for w in _workers.values()):
+        return POLL_INTERVAL
+    if _paused:
+        return PAUSED_INTERVAL
+    return None
+
+
+def _redraw(context):
+    # A timer has no screen in its context: every window's 3D views.
+    wm = context.window_manager
+    for window in (wm.windows if wm is not None else ()):
+        for area in window.screen.areas:
+            if area.type == 'VIEW_3D':
+                area.tag_redraw()
+
+
+def cancel_all():
+    for worker in _workers.values():
+        worker.cancel()
+
+
+def clear():
+    """Stop every worker and drop their caches (file loaded, add-on disabled)."""
+    global _changed_at, _paused
+    for worker in _workers.values():
+        worker.stop()
+    _workers.clear()
+    _changed_at = None
+    _paused = False
+    status.running = False
+    status.message = ""
+
+
+def wait_idle(timeout=60.0):
+    """Join what runs (tests and scripts; the interface never calls it)."""
+    deadline = time.perf_counter() + timeout
+    while any(w.busy() for w in _workers.values()) and time.perf_counter() < deadline:
+        time.sleep(0.005)
+
+
+@persistent
+def _on_load(*_args):
+    clear()
+
+
+@persistent
+def _on_undo(*_args):
+    # The restored map may be another value's: compare and recompute if so.
+    cancel_all()
+    scene = bpy.context.scene
+    if scene is not None and getattr(scene, "roughness", None) is not None and scene.roughness.live:
+        settings_changed()
+
+
+_HANDLERS = (("load_pre", _on_load), ("load_post", _on_load),
+             ("undo_post", _on_undo), ("redo_post", _on_undo))
+
+
+def register():
+    for name, fn in _HANDLERS:
+        handlers = getattr(bpy.app.handlers, name)
+        if fn not in handlers:
+            handlers.append(fn)
+
+
+def unregister():
+    for name, fn in _HANDLERS:
+        handlers = getattr(bpy.app.handlers, name)
+        if fn in handlers:
+            handlers.remove(fn)
+    if bpy.app.timers.is_registered(_poll):
+        bpy.app.timers.unregister(_poll)
+    clear()
