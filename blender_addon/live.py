@@ -92,6 +92,7 @@ class Status:
     last_latency: float = 0.0    # from the last change to the written map
     message: str = ""            # why Live waits or did not write
     cancelled: int = 0           # computations replaced while they ran
+    longest_poll: float = 0.0    # the main thread's longest stay in the poller, seconds
     #: Every map written (object, epsilon, iterations, rho): the tests read it.
     writes: List[tuple] = field(default_factory=list)
 
@@ -304,6 +305,14 @@ def _write(context, outcome):
 
 def _poll():
     """The timer: submit the newest change, write the newest finished map."""
+    t0 = time.perf_counter()
+    try:
+        return _poll_once()
+    finally:
+        status.longest_poll = max(status.longest_poll, time.perf_counter() - t0)
+
+
+def _poll_once():
     global _changed_at
     context = bpy.context
     scene = context.scene
@@ -349,7 +358,7 @@ def _poll():
             status.started_at = now
         status.object_name = running.object_name
     if status.running or was_running:
-        _redraw(context)
+        _redraw(context, force=status.running != was_running)
     if status.running or _changed_at is not None or any(w.outcome is not None for w in _workers.values()):
         return POLL_INTERVAL
     if _paused:
@@ -357,13 +366,27 @@ def _poll():
     return None
 
 
-def _redraw(context):
-    # A timer has no screen in its context: every window's 3D views.
+#: Seconds between two redraws of the sidebar's "computing" time.
+REDRAW_INTERVAL = 0.1
+_redrawn_at = 0.0
+
+
+def _redraw(context, force=False):
+    """Redraw the 3D views' sidebars (the panel), not the views: a view redraws
+    by itself when a map is written, and drawing it at every poll would cost
+    the frames Live must not take (software OpenGL takes tenths of a second)."""
+    global _redrawn_at
+    now = time.perf_counter()
+    if not force and now - _redrawn_at < REDRAW_INTERVAL:
+        return
+    _redrawn_at = now
     wm = context.window_manager
     for window in (wm.windows if wm is not None else ()):
         for area in window.screen.areas:
             if area.type == 'VIEW_3D':
-                area.tag_redraw()
+                for region in area.regions:
+                    if region.type == 'UI':
+                        region.tag_redraw()
 
 
 def cancel_all():
