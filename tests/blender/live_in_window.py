@@ -96,19 +96,25 @@ def setup():
     v, f = load_mesh(MESH)
     obj = bridge.new_mesh_object("Armadillo", v, f, bpy.context.scene.collection)
     obj.rotation_euler.x = np.pi / 2  # the file is y-up; the object turns, the mesh does not
+    # Live follows the active object; unselected, it has no outline in the pictures.
     bpy.context.view_layer.objects.active = obj
-    obj.select_set(True)
+    obj.select_set(True)  # for view_selected; deselected once framed
     win, area = view3d()
     space = area.spaces.active
     space.shading.type = 'SOLID'
     space.shading.color_type = 'VERTEX'
     space.overlay.show_text = True
+    for name in ("show_ortho_grid", "show_axis_x", "show_axis_y", "show_cursor"):
+        setattr(space.overlay, name, False)  # the lines and the cursor cross the mesh
     win.event_simulate(type='ESC', value='PRESS')   # the splash screen
     win.event_simulate(type='ESC', value='RELEASE')
     region = next(r for r in area.regions if r.type == 'WINDOW')
     with bpy.context.temp_override(window=win, area=area, region=region):
         bpy.ops.view3d.view_axis(type='FRONT')
         bpy.ops.view3d.view_selected()
+        for _ in range(2):
+            bpy.ops.view3d.zoom(delta=-1)  # room above the ears for the view's label
+    obj.select_set(False)
     out["vertices"] = len(obj.data.vertices)
     out["backend_threads"] = None
     settings = bpy.context.scene.roughness
@@ -142,10 +148,17 @@ def combine(shots, output):
         px = np.empty(W * H * 4, np.float32)
         img.pixels.foreach_get(px)
         px = px.reshape(H, W, 4)
-        # Keep the middle of the view: the mesh, its label at the top left.
+        # The middle of the view (the mesh), with the view's label (top left,
+        # naming the object and so epsilon) pasted into its corner.
         cw = min(w, int(h * 0.8))
         x0 = x + (w - cw) // 2
-        crops.append(px[y:y + h, x0:x0 + cw])
+        # The label sits below the header and right of the toolbar, which
+        # overlap the view; the view is zoomed out enough to leave it room.
+        lw, top, bottom = min(cw, 330), h - 130, h - 45
+        floor = h // 6  # empty below the feet once zoomed out
+        crop = px[y + floor:y + bottom, x0:x0 + cw].copy()
+        crop[top - floor:bottom - floor, :lw] = px[y + top:y + bottom, x + 50:x + 50 + lw]
+        crops.append(crop)
         bpy.data.images.remove(img)
     h = min(c.shape[0] for c in crops)
     strip = np.concatenate([c[:h] for c in crops], axis=1)
@@ -254,7 +267,8 @@ def step():
             out["screenshots"] = os.path.abspath(SCREENSHOTS)
             out["screenshot_size"] = combine(s["shots"], os.path.abspath(SCREENSHOTS))
             for path, _ in s["shots"]:
-                os.remove(path)
+                if "--keep-shots" not in argv:
+                    os.remove(path)
             finish(0)
             return None
         return 0.1
