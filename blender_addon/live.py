@@ -9,7 +9,8 @@ Three actors, so that the interface never waits for the computation:
 - The poller (:func:`_poll`, a ``bpy.app.timers`` function, main thread)
   reads the active object's arrays once per change, hands them to that
   object's worker, and writes the newest finished map with ``foreach_set``
-  (through :func:`..tasks.compute.apply_results`, like Compute Roughness).
+  (the colours, the fingerprint and the figures the panel shows are made
+  in the worker, as Compute Roughness's ``apply_results`` makes them).
   That is all it does on the main thread.
 - One worker thread per object runs the core on the newest request. A newer
   request cancels the running one: the progress callback returns False as
@@ -37,11 +38,14 @@ from dataclasses import dataclass, field
 from typing import Dict, List, Optional
 
 import bpy
+import numpy as np
 from bpy.app.handlers import persistent
 
 from . import bridge
-from .core import ComputationCancelled, RoughnessError, compute_roughness
+from .core import ComputationCancelled, RoughnessError, classify_rough, compute_roughness
 from .core.cache import GeometryCache
+from .core.colormap import auto_range, roughness_colors
+from .core.mesh import referenced_vertices
 from .tasks import compute as work
 
 #: Above this many vertices Live computes once the value stops changing
@@ -74,11 +78,19 @@ class Request:
 
 @dataclass
 class Outcome:
+    """A finished computation, with everything the main thread writes
+    already made (colours, fingerprint, rough share): on the dragon these
+    take 0.4 s of numpy, which must not be a frame's."""
+
     request: Request
     result: object = None       # a RoughnessResult, or None
     error: Optional[str] = None
     fresh: bool = False         # the stored map already is this value's
     seconds: float = 0.0
+    colors: object = None
+    color_range: tuple = (0.0, 0.0)
+    fingerprint: str = ""
+    rough_count: int = 0
 
 
 @dataclass
@@ -176,7 +188,8 @@ class Worker:
     def _run(self, request):
         t0 = time.perf_counter()
         outcome = Outcome(request)
-        if work.fingerprint(request.vertices, request.faces, request.params) == request.stored_fingerprint:
+        outcome.fingerprint = work.fingerprint(request.vertices, request.faces, request.params)
+        if outcome.fingerprint == request.stored_fingerprint:
             outcome.fresh = True
             return outcome
         p = request.params
@@ -193,6 +206,16 @@ class Worker:
             outcome.error = str(exc)
         except Exception as exc:  # noqa: BLE001 - shown in the panel, not lost in a thread
             outcome.error = "%s: %s" % (type(exc).__name__, exc)
+        if outcome.result is not None:
+            values = outcome.result.roughness
+            # The same colours, range and split as Compute Roughness's apply_results.
+            if p.range_mode == 'FIXED':
+                outcome.color_range = (float(p.color_min), float(p.color_max))
+            else:
+                outcome.color_range = auto_range(values)
+            outcome.colors, _ = roughness_colors(values, *outcome.color_range, linear=True)
+            valid = referenced_vertices(len(values), request.faces)
+            outcome.rough_count = int(np.count_nonzero(classify_rough(values, valid)))
         outcome.seconds = time.perf_counter() - t0
         return outcome
 
@@ -290,17 +313,36 @@ def _write(context, outcome):
     if outcome.error is not None:
         status.message = "%s: %s" % (request.object_name, outcome.error)
         return
-    job = work.RoughnessJob([work.Task(request.object_name, request.vertices, request.faces,
-                                       result=outcome.result)], request.params)
-    job.finished, job.seconds = True, outcome.seconds
-    summary = work.apply_results(context, job, work.Summary(), context.scene.roughness)
-    if summary.failed:
-        status.message = summary.failed[0][1]
+    values = outcome.result.roughness
+    try:
+        bridge.write_roughness(obj, values, outcome.colors)
+    except bridge.BridgeError as exc:  # the vertex count changed meanwhile
+        status.message = str(exc)
         return
+    obj.data[work.FINGERPRINT_PROPERTY] = outcome.fingerprint
+    _store_figures(context.scene.roughness, outcome)
     p = request.params
     status.writes.append((request.object_name, p.epsilon, p.iterations, p.curvature_radius))
     status.last_seconds = outcome.seconds
     status.last_latency = time.perf_counter() - request.requested_at
+
+
+def _store_figures(settings, outcome):
+    """The panel's figures of the written map, as Compute Roughness stores them."""
+    res, p, n = outcome.result, outcome.request.params, len(outcome.result.roughness)
+    out = settings.compute_result
+    out.done = True
+    out.objects = 1
+    out.vertices = n
+    out.seconds = outcome.seconds
+    out.min, out.max = float(res.roughness.min()), float(res.roughness.max())
+    out.color_min, out.color_max = outcome.color_range
+    out.rough_share = outcome.rough_count / n
+    out.mean_edge_percent = 100.0 * res.mean_edge_length
+    out.epsilon_percent = 100.0 * p.epsilon
+    out.object_names = outcome.request.object_name[:200]
+    out.backend = res.backend
+    out.threads = res.threads
 
 
 def _poll():

@@ -365,3 +365,26 @@ def test_the_panel_shows_live_running_and_its_cost(scene, gate, monkeypatch):
     monkeypatch.setattr(live, "LIVE_VERTEX_LIMIT", 100)
     labels, _ = draw()
     assert "Over 100 vertices:" in labels and "computes on release" in labels
+
+
+def test_a_live_map_is_written_as_compute_roughness_writes_it(scene):
+    obj = add_suzanne(subdivisions=1)
+    scene.epsilon_percent = 2.5
+    live_on(scene)
+
+    def written():
+        a = obj.data.attributes["roughness_color"]
+        colors = np.empty(4 * len(obj.data.vertices), np.float32)
+        a.data.foreach_get("color", colors)
+        r = scene.compute_result
+        figures = (r.vertices, r.min, r.max, r.color_min, r.color_max, r.rough_share,
+                   r.mean_edge_percent, r.epsilon_percent, r.object_names)
+        return stored(obj), colors, obj.data["roughness_fingerprint"], figures
+
+    by_live = written()
+    scene.live = False
+    assert bpy.ops.mesh.roughness_compute('EXEC_DEFAULT') == {'FINISHED'}
+    by_operator = written()
+    np.testing.assert_array_equal(by_live[0], by_operator[0])
+    np.testing.assert_array_equal(by_live[1], by_operator[1])
+    assert by_live[2:] == by_operator[2:]
