@@ -278,7 +278,11 @@ def test_use_modifiers_computes_on_the_evaluated_mesh(scene):
     scene.use_modifiers = True
     live_on(scene)
     evaluated = obj.evaluated_get(bpy.context.evaluated_depsgraph_get())
-    v, f = arrays(evaluated.data)
+    me = evaluated.to_mesh()  # (evaluated.data is the original mesh in Blender 3.4)
+    try:
+        v, f = arrays(me)
+    finally:
+        evaluated.to_mesh_clear()
     np.testing.assert_array_equal(stored(obj), core_map(v, f, 1.0, scene))
     plain_v, plain_f = arrays(obj.data)
     assert not np.array_equal(stored(obj), core_map(plain_v, plain_f, 1.0, scene))

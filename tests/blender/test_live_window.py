@@ -1,5 +1,6 @@
-"""Live roughness in Debian's Blender 3.4 with a window, under Xvfb
-(``live_in_window.py``): ten values of epsilon 50 ms apart, on Armadillo.
+"""Live roughness in Debian's Blender 3.4: ``test_live.py`` inside the binary,
+and with a window, under Xvfb (``live_in_window.py``), ten values of epsilon
+50 ms apart on Armadillo.
 
 Skipped without a blender binary, xvfb-run or the shared meshes."""
 
@@ -9,7 +10,7 @@ import shutil
 
 import pytest
 
-from test_blender_binary import blender_binary, run
+from test_blender_binary import NO_BINARY, blender_binary, run, run_pytest_in_blender
 
 HERE = os.path.dirname(os.path.abspath(__file__))
 SCRIPT = os.path.join(HERE, "live_in_window.py")
@@ -21,6 +22,13 @@ POLL_BUDGET_SECONDS = 0.1
 #: How much longer than the same drag with Live off the event loop may stall:
 #: Blender's own redraws of the view (software OpenGL here) are the baseline.
 STALL_MARGIN_SECONDS = 1.0
+
+
+@pytest.mark.skipif(blender_binary() is None, reason=NO_BINARY)
+def test_the_live_tests_pass_in_the_real_binary(tmp_path):
+    code, log = run_pytest_in_blender(tmp_path, "tests/blender/test_live.py", timeout=600)
+    assert code == 0, log[-6000:]
+    assert " passed" in log and " failed" not in log, log[-3000:]
 
 
 @pytest.mark.skipif(blender_binary() is None or shutil.which("xvfb-run") is None,
