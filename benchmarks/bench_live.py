@@ -69,7 +69,7 @@ def run_mesh(name, repeat):
             while time.perf_counter() < end:
                 live._poll()
                 time.sleep(0.005)
-        pump(live, lambda: len(live.status.writes) > n and not live.status.running
+        pump(live, lambda n=n: len(live.status.writes) > n and not live.status.running
              and live._changed_at is None)
         written = live.status.writes[n:]
         assert written[-1][1] == np.float32(drag[-1]) / 100.0 or abs(written[-1][1] - drag[-1] / 100) < 1e-6

@@ -59,6 +59,8 @@ SETTLE_SECONDS = 0.3
 POLL_INTERVAL = 0.02
 #: Seconds between two polls while Live waits for Edit mode to end.
 PAUSED_INTERVAL = 0.25
+#: Writes kept in ``status.writes`` (for tests and scripts).
+WRITES_KEPT = 100
 
 
 @dataclass
@@ -323,6 +325,7 @@ def _write(context, outcome):
     _store_figures(context.scene.roughness, outcome)
     p = request.params
     status.writes.append((request.object_name, p.epsilon, p.iterations, p.curvature_radius))
+    del status.writes[:-WRITES_KEPT]  # a session of scrubbing must not grow it forever
     status.last_seconds = outcome.seconds
     status.last_latency = time.perf_counter() - request.requested_at
 
