@@ -27,6 +27,7 @@ def register():
     from . import (
         _requires,  # noqa: F401  (one clear line when numpy is missing)
         cli,
+        live,
         operators,
         properties,
         ui,
@@ -35,13 +36,15 @@ def register():
     properties.register()
     operators.register()
     ui.register()
+    live.register()
     cli.register_cli_command()  # `blender --command roughness ...` on 4.2+
 
 
 def unregister():
-    from . import cli, operators, properties, ui
+    from . import cli, live, operators, properties, ui
 
     cli.unregister_cli_command()
+    live.unregister()
     ui.unregister()
     operators.unregister()
     properties.unregister()
