@@ -48,10 +48,14 @@ def blender_env():
     env = dict(os.environ, PYTHONPATH=ROOT)
     env.pop("PYTHONHOME", None)
     prefixes = {os.path.realpath(p) for p in (sys.prefix, sys.base_prefix)} - {"/usr"}
-    keep = [d for d in env.get("PATH", "").split(os.pathsep)
-            if d and not any(os.path.realpath(d).startswith(p + os.sep) for p in prefixes)
-            and "/.pyenv/" not in os.path.realpath(d)
-            and not os.path.isfile(os.path.join(os.path.dirname(os.path.realpath(d)), "pyvenv.cfg"))]
+    keep = [
+        d
+        for d in env.get("PATH", "").split(os.pathsep)
+        if d
+        and not any(os.path.realpath(d).startswith(p + os.sep) for p in prefixes)
+        and "/.pyenv/" not in os.path.realpath(d)
+        and not os.path.isfile(os.path.join(os.path.dirname(os.path.realpath(d)), "pyvenv.cfg"))
+    ]
     env["PATH"] = os.pathsep.join(keep)
     return env
 
@@ -60,20 +64,31 @@ def modes():
     """{name: (command prefix for the cli, start-up command, env)}"""
     out = {}
     env = dict(os.environ, PYTHONPATH=ROOT)
-    out["python"] = ([sys.executable, "-m", "blender_addon.cli"],
-                     [sys.executable, "-c", "import numpy, blender_addon.core"], env, [])
-    bpy_python = (sys.executable if importlib.util.find_spec("bpy") is not None
-                  else os.environ.get("ROUGHNESS_BPY_PYTHON"))
+    out["python"] = (
+        [sys.executable, "-m", "blender_addon.cli"],
+        [sys.executable, "-c", "import numpy, blender_addon.core"],
+        env,
+        [],
+    )
+    bpy_python = (
+        sys.executable if importlib.util.find_spec("bpy") is not None else os.environ.get("ROUGHNESS_BPY_PYTHON")
+    )
     if bpy_python:
-        out["bpy-module"] = ([bpy_python, "-m", "blender_addon.cli"],
-                             [bpy_python, "-c", "import bpy, numpy, blender_addon.core"], env, [])
+        out["bpy-module"] = (
+            [bpy_python, "-m", "blender_addon.cli"],
+            [bpy_python, "-c", "import bpy, numpy, blender_addon.core"],
+            env,
+            [],
+        )
     blender = os.environ.get("BLENDER") or shutil.which("blender")
     if blender:
         benv = blender_env()
-        out["blender"] = ([blender, "--background", "--factory-startup", "--python-exit-code", "1",
-                           "--python", CLI, "--"],
-                          [blender, "--background", "--factory-startup", "--python-expr",
-                           "import numpy, sys; sys.exit(0)"], benv, [])
+        out["blender"] = (
+            [blender, "--background", "--factory-startup", "--python-exit-code", "1", "--python", CLI, "--"],
+            [blender, "--background", "--factory-startup", "--python-expr", "import numpy, sys; sys.exit(0)"],
+            benv,
+            [],
+        )
     return out
 
 
@@ -100,8 +115,7 @@ def timed(cmd, env, repeat=1):
 
 
 def run_batch(prefix, env, extra, files, jobs, formats, out):
-    cmd = prefix + ["roughness", *files, "-o", out, "--formats", formats, "--jobs", str(jobs),
-                    "-q", *extra]
+    cmd = prefix + ["roughness", *files, "-o", out, "--formats", formats, "--jobs", str(jobs), "-q", *extra]
     wall, proc = timed(cmd, env)
     cpu = timed.cpu
     with open(os.path.join(out, "summary.json")) as f:
@@ -127,12 +141,16 @@ def bench_dask(n_files=50, formats="ply,npz"):
     prefix = [sys.executable, "-m", "blender_addon.cli"]
     env = dict(os.environ, PYTHONPATH=ROOT)
     results = []
-    print("%d generated meshes, --backend native, load average before: %.2f on %d CPUs"
-          % (n_files, os.getloadavg()[0], os.cpu_count() or 1))
+    print(
+        "%d generated meshes, --backend native, load average before: %.2f on %d CPUs"
+        % (n_files, os.getloadavg()[0], os.cpu_count() or 1)
+    )
     print("| executor | workers | files | vertices | wall s | files/s |")
     print("|---|---|---|---|---|---|")
-    for name, extra in (("local --jobs 2", ["--backend", "native"]),
-                        ("dask LocalCluster", ["--backend", "native", "--executor", "dask"])):
+    for name, extra in (
+        ("local --jobs 2", ["--backend", "native"]),
+        ("dask LocalCluster", ["--backend", "native", "--executor", "dask"]),
+    ):
         out = tempfile.mkdtemp(prefix="bench-dask-")
         try:
             wall, cpu, doc = run_batch(prefix, env, extra, [folder], 2, formats, out)
@@ -140,10 +158,10 @@ def bench_dask(n_files=50, formats="ply,npz"):
             shutil.rmtree(out, ignore_errors=True)
         rows = [r for r in doc["rows"] if r["status"] == "ok"]
         nv = sum(r["vertices"] for r in rows)
-        results.append(dict(mode=name, jobs=2, files=len(rows), vertices=nv, wall=wall, cpu=cpu,
-                            files_per_s=len(rows) / wall))
-        print("| %s | 2 | %d | %s | %.2f | %.2f |" % (name, len(rows), format(nv, ","), wall,
-                                                     len(rows) / wall))
+        results.append(
+            dict(mode=name, jobs=2, files=len(rows), vertices=nv, wall=wall, cpu=cpu, files_per_s=len(rows) / wall)
+        )
+        print("| %s | 2 | %d | %s | %.2f | %.2f |" % (name, len(rows), format(nv, ","), wall, len(rows) / wall))
         sys.stdout.flush()
     shutil.rmtree(folder, ignore_errors=True)
     return results
@@ -152,16 +170,20 @@ def bench_dask(n_files=50, formats="ply,npz"):
 def main(argv=None):
     ap = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
     ap.add_argument("--all", action="store_true", help="include the 437K dragon (minutes)")
-    ap.add_argument("--modes", default="python,bpy-module,blender",
-                    help="comma-separated among python,bpy-module,blender")
+    ap.add_argument(
+        "--modes", default="python,bpy-module,blender", help="comma-separated among python,bpy-module,blender"
+    )
     ap.add_argument("--jobs", default="1,2", help="comma-separated job counts (default 1,2)")
     ap.add_argument("--formats", default="ply,npz", help="--formats of the batch (default ply,npz)")
-    ap.add_argument("--copies", type=int, default=3,
-                    help="each mesh this many times in the batch (copies with their own "
-                         "names), so that --jobs 2 has files to share (default 3)")
+    ap.add_argument(
+        "--copies",
+        type=int,
+        default=3,
+        help="each mesh this many times in the batch (copies with their own "
+        "names), so that --jobs 2 has files to share (default 3)",
+    )
     ap.add_argument("--json", help="write the results here")
-    ap.add_argument("--dask", action="store_true",
-                    help="only the Dask row: 50 generated meshes, --jobs 2 against Dask")
+    ap.add_argument("--dask", action="store_true", help="only the Dask row: 50 generated meshes, --jobs 2 against Dask")
     args = ap.parse_args(argv)
     if args.dask:
         results = bench_dask()
@@ -172,8 +194,7 @@ def main(argv=None):
     if not os.path.isdir(MESHES):
         print("no %s: nothing to measure" % MESHES)
         return 0
-    files = [os.path.join(MESHES, n) for n in (ALL if args.all else SMALL)
-             if os.path.isfile(os.path.join(MESHES, n))]
+    files = [os.path.join(MESHES, n) for n in (ALL if args.all else SMALL) if os.path.isfile(os.path.join(MESHES, n))]
     links = tempfile.mkdtemp(prefix="bench-batch-in-")
     if args.copies > 1:
         linked = []
@@ -187,10 +208,14 @@ def main(argv=None):
     available = modes()
     results = []
     print("batch: %d files: %s" % (len(files), ", ".join(os.path.basename(f) for f in files)))
-    print("load average before: %.2f (on %d CPUs): with other work on the machine, --jobs 2 "
-          "cannot scale" % (os.getloadavg()[0], os.cpu_count() or 1))
-    print("| mode | jobs | files | vertices | wall s | files/s | vertices/s | start-up s | "
-          "import s | roughness s | writing s | other s | CPU s |")
+    print(
+        "load average before: %.2f (on %d CPUs): with other work on the machine, --jobs 2 "
+        "cannot scale" % (os.getloadavg()[0], os.cpu_count() or 1)
+    )
+    print(
+        "| mode | jobs | files | vertices | wall s | files/s | vertices/s | start-up s | "
+        "import s | roughness s | writing s | other s | CPU s |"
+    )
     print("|---|---|---|---|---|---|---|---|---|---|---|---|---|")
     for mode in args.modes.split(","):
         if mode not in available:
@@ -212,19 +237,48 @@ def main(argv=None):
             # With several jobs the work overlaps: "other" is what the wall
             # time has beyond one start-up and the work shared by the jobs.
             other = wall - startup - (read + rough + write) / jobs
-            res = dict(mode=mode, jobs=jobs, files=len(rows), vertices=nv, wall=wall, cpu=cpu,
-                       load=os.getloadavg()[0],
-                       files_per_s=len(rows) / wall, vertices_per_s=nv / wall, startup=startup,
-                       read=read, roughness=rough, write=write, other=other,
-                       blender=doc["environment"].get("blender"),
-                       per_file={os.path.basename(r["file"]): {
-                           k: r[k] for k in ("vertices", "read_seconds", "roughness_seconds",
-                                             "write_seconds", "seconds")} for r in rows})
+            res = dict(
+                mode=mode,
+                jobs=jobs,
+                files=len(rows),
+                vertices=nv,
+                wall=wall,
+                cpu=cpu,
+                load=os.getloadavg()[0],
+                files_per_s=len(rows) / wall,
+                vertices_per_s=nv / wall,
+                startup=startup,
+                read=read,
+                roughness=rough,
+                write=write,
+                other=other,
+                blender=doc["environment"].get("blender"),
+                per_file={
+                    os.path.basename(r["file"]): {
+                        k: r[k] for k in ("vertices", "read_seconds", "roughness_seconds", "write_seconds", "seconds")
+                    }
+                    for r in rows
+                },
+            )
             results.append(res)
-            print("| %s | %d | %d | %s | %.2f | %.2f | %s | %.2f | %.2f | %.2f | %.2f | %.2f | %.2f |" % (
-                mode + (" %s" % res["blender"] if res["blender"] else ""), jobs, len(rows),
-                format(nv, ","), wall, res["files_per_s"], format(int(res["vertices_per_s"]), ","),
-                startup, read, rough, write, other, cpu))
+            print(
+                "| %s | %d | %d | %s | %.2f | %.2f | %s | %.2f | %.2f | %.2f | %.2f | %.2f | %.2f |"
+                % (
+                    mode + (" %s" % res["blender"] if res["blender"] else ""),
+                    jobs,
+                    len(rows),
+                    format(nv, ","),
+                    wall,
+                    res["files_per_s"],
+                    format(int(res["vertices_per_s"]), ","),
+                    startup,
+                    read,
+                    rough,
+                    write,
+                    other,
+                    cpu,
+                )
+            )
             sys.stdout.flush()
     shutil.rmtree(links, ignore_errors=True)
     if args.json:

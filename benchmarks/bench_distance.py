@@ -70,6 +70,7 @@ class _Clock:
                 return fn(*args, **kwargs)
             finally:
                 self.total[name] += time.perf_counter() - t0
+
         return timed
 
 
@@ -105,21 +106,38 @@ def run_one(name, neighbourhood, backend):
     m = msdm2.msdm2(v, f, w, g, neighbourhood=neighbourhood, backend=backend)
     t_m, cpu_m = time.perf_counter() - t0, time.process_time() - c0
     c = clock.total
-    print(json.dumps({
-        "pair": name, "backend": backend, "ref": len(v), "dist": len(w), "hausdorff_s": t_h, "msdm2_s": t_m, "msdm2_cpu_s": cpu_m,
-        "curvature_s": c["_scale_curvatures"], "closest_s": spent[0],
-        "stats_s": c["_window_moments"] + c["_ball_moments"],
-        "hausdorff_rel": h.mean_relative, "msdm2": m,
-        "peak_mb": resource.getrusage(resource.RUSAGE_SELF).ru_maxrss / 1024.0,
-    }))
+    print(
+        json.dumps(
+            {
+                "pair": name,
+                "backend": backend,
+                "ref": len(v),
+                "dist": len(w),
+                "hausdorff_s": t_h,
+                "msdm2_s": t_m,
+                "msdm2_cpu_s": cpu_m,
+                "curvature_s": c["_scale_curvatures"],
+                "closest_s": spent[0],
+                "stats_s": c["_window_moments"] + c["_ball_moments"],
+                "hausdorff_rel": h.mean_relative,
+                "msdm2": m,
+                "peak_mb": resource.getrusage(resource.RUSAGE_SELF).ru_maxrss / 1024.0,
+            }
+        )
+    )
 
 
 def main():
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     ap.add_argument("--only", nargs="*", help="pair names (default: all)")
     ap.add_argument("--neighbourhood", default="window", choices=("window", "ball"))
-    ap.add_argument("--backend", nargs="*", default=["native"], choices=("native", "numpy"),
-                    help="the window sums' backends to run, side by side (default: native)")
+    ap.add_argument(
+        "--backend",
+        nargs="*",
+        default=["native"],
+        choices=("native", "numpy"),
+        help="the window sums' backends to run, side by side (default: native)",
+    )
     ap.add_argument("--one", help=argparse.SUPPRESS)
     args = ap.parse_args()
     if args.one:
@@ -132,23 +150,46 @@ def main():
         print(f"# {SHARED} is absent: generated pairs only")
     if args.only:
         names = [n for n in names if n in args.only]
-    head = ("pair", "backend", "ref", "dist", "hausdorff s", "msdm2 s", "msdm2 CPU s", "curv s", "closest s", "stats s",
-            "hausdorff/D", "msdm2", "peak MB")
-    print(f"# {time.strftime('%Y-%m-%d %H:%M')}, load average {os.getloadavg()[0]:.1f}; "
-          f"MSDM2 neighbourhood: {args.neighbourhood}; times in seconds")
+    head = (
+        "pair",
+        "backend",
+        "ref",
+        "dist",
+        "hausdorff s",
+        "msdm2 s",
+        "msdm2 CPU s",
+        "curv s",
+        "closest s",
+        "stats s",
+        "hausdorff/D",
+        "msdm2",
+        "peak MB",
+    )
+    print(
+        f"# {time.strftime('%Y-%m-%d %H:%M')}, load average {os.getloadavg()[0]:.1f}; "
+        f"MSDM2 neighbourhood: {args.neighbourhood}; times in seconds"
+    )
     print("| " + " | ".join(head) + " |")
     print("|" + "---|" * len(head))
     for name in names:
         for backend in args.backend:
-            out = subprocess.run([sys.executable, __file__, "--one", name, "--neighbourhood", args.neighbourhood,
-                                  "--backend", backend], capture_output=True, text=True)
+            out = subprocess.run(
+                [sys.executable, __file__, "--one", name, "--neighbourhood", args.neighbourhood, "--backend", backend],
+                capture_output=True,
+                text=True,
+            )
             if out.returncode:
                 print(f"| {name} | {backend} | failed: {out.stderr.strip().splitlines()[-1]} |")
                 continue
             r = json.loads(out.stdout.strip().splitlines()[-1])
-            print(f"| {r['pair']} | {r['backend']} | {r['ref']:,} | {r['dist']:,} | {r['hausdorff_s']:.2f} "
-                  f"| {r['msdm2_s']:.2f} | {r['msdm2_cpu_s']:.2f} | {r['curvature_s']:.2f} | {r['closest_s']:.2f} | {r['stats_s']:.2f} "
-                  f"| {r['hausdorff_rel']:.3e} | {r['msdm2']:.4f} | {r['peak_mb']:.0f} |", flush=True)
+            print(
+                f"| {r['pair']} | {r['backend']} | {r['ref']:,} | {r['dist']:,} | {r['hausdorff_s']:.2f} "
+                f"| {r['msdm2_s']:.2f} | {r['msdm2_cpu_s']:.2f} | {r['curvature_s']:.2f} "
+                f"| {r['closest_s']:.2f} | {r['stats_s']:.2f} "
+                f"| {r['hausdorff_rel']:.3e} | {r['msdm2']:.4f} | {r['peak_mb']:.0f} |",
+                flush=True,
+            )
+
 
 if __name__ == "__main__":
     main()

@@ -69,8 +69,7 @@ def run_mesh(name, repeat):
             while time.perf_counter() < end:
                 live._poll()
                 time.sleep(0.005)
-        pump(live, lambda n=n: len(live.status.writes) > n and not live.status.running
-             and live._changed_at is None)
+        pump(live, lambda n=n: len(live.status.writes) > n and not live.status.running and live._changed_at is None)
         written = live.status.writes[n:]
         assert written[-1][1] == np.float32(drag[-1]) / 100.0 or abs(written[-1][1] - drag[-1] / 100) < 1e-6
         latencies.append(live.status.last_latency)
@@ -81,9 +80,17 @@ def run_mesh(name, repeat):
     compute_roughness(vv, ff, epsilon=0.02, curvature_radius=0.005, iterations=5)
     core = time.perf_counter() - t0
     live.clear()
-    return dict(name=name, n=len(v), first=first, latency=min(latencies), latency_max=max(latencies),
-                compute=min(computes), core=core, poll=live.status.longest_poll,
-                settle=len(v) > live.LIVE_VERTEX_LIMIT)
+    return dict(
+        name=name,
+        n=len(v),
+        first=first,
+        latency=min(latencies),
+        latency_max=max(latencies),
+        compute=min(computes),
+        core=core,
+        poll=live.status.longest_poll,
+        settle=len(v) > live.LIVE_VERTEX_LIMIT,
+    )
 
 
 def main(argv=None):
@@ -97,15 +104,28 @@ def main(argv=None):
     import blender_addon
 
     blender_addon.register()
-    print("| mesh | vertices | first map (s) | latency (s) | of which compute (s) | core, no cache (s) "
-          "| longest poll (ms) |")
+    print(
+        "| mesh | vertices | first map (s) | latency (s) | of which compute (s) | core, no cache (s) "
+        "| longest poll (ms) |"
+    )
     print("|---|---:|---:|---:|---:|---:|---:|")
     for name in args.only or MESHES:
         r = run_mesh(name, args.repeat)
-        print("| %s%s | %s | %.3f | %.3f%s | %.3f | %.3f | %.1f |" % (
-            r["name"], " (settles)" if r["settle"] else "", format(r["n"], ","), r["first"],
-            r["latency"], "" if args.repeat == 1 else " - %.3f" % r["latency_max"],
-            r["compute"], r["core"], 1000 * r["poll"]), flush=True)
+        print(
+            "| %s%s | %s | %.3f | %.3f%s | %.3f | %.3f | %.1f |"
+            % (
+                r["name"],
+                " (settles)" if r["settle"] else "",
+                format(r["n"], ","),
+                r["first"],
+                r["latency"],
+                "" if args.repeat == 1 else " - %.3f" % r["latency_max"],
+                r["compute"],
+                r["core"],
+                1000 * r["poll"],
+            ),
+            flush=True,
+        )
     blender_addon.unregister()
 
 

@@ -32,8 +32,14 @@ SHARED = ROOT.parent / "shared" / "meshes"
 sys.path.insert(0, str(ROOT))
 
 # cube_sphere(n) has 6 n^2 + 2 vertices.
-GENERATED = {"sphere-10K": 41, "sphere-40K": 82, "sphere-160K": 163, "sphere-400K": 258, "sphere-1M": 408,
-             "sphere-5M": 913}
+GENERATED = {
+    "sphere-10K": 41,
+    "sphere-40K": 82,
+    "sphere-160K": 163,
+    "sphere-400K": 258,
+    "sphere-1M": 408,
+    "sphere-5M": 913,
+}
 # The real meshes and their vertex counts (to choose the numpy runs before loading them).
 REAL = {"bimba_original.off": 8_857, "armadillo.obj": 40_002, "fandisk.obj": 6_475, "dragon_vrip.ply": 437_645}
 
@@ -61,12 +67,25 @@ def run_one(name, epsilon, radius, backend, threads):
     total, cpu = time.perf_counter() - t0, time.process_time() - c0
     peak = resource.getrusage(resource.RUSAGE_SELF).ru_maxrss / 1024.0
     t = r.timings
-    print(json.dumps({
-        "mesh": name, "vertices": len(v), "load": t_load, "backend": r.backend, "threads": r.threads,
-        "windows": t["windows"], "curvature": t["curvature"] + t["curvature_smoothed"],
-        "smoothing": t["smoothing"], "averages": t["average"] + t["average_smoothed"],
-        "total": total, "cpu": cpu, "edge": r.mean_edge_length, "peak_mb": peak,
-    }))
+    print(
+        json.dumps(
+            {
+                "mesh": name,
+                "vertices": len(v),
+                "load": t_load,
+                "backend": r.backend,
+                "threads": r.threads,
+                "windows": t["windows"],
+                "curvature": t["curvature"] + t["curvature_smoothed"],
+                "smoothing": t["smoothing"],
+                "averages": t["average"] + t["average_smoothed"],
+                "total": total,
+                "cpu": cpu,
+                "edge": r.mean_edge_length,
+                "peak_mb": peak,
+            }
+        )
+    )
 
 
 def _vertices(name):
@@ -79,10 +98,13 @@ def main(argv=None):
     ap.add_argument("--only", nargs="*", help="mesh names (generated or files in ../shared/meshes)")
     ap.add_argument("--epsilon", type=float, default=0.01)
     ap.add_argument("--curvature-radius", type=float, default=0.005)
-    ap.add_argument("--threads", type=int, nargs="*", default=[2],
-                    help="thread counts of the native runs (default: 2)")
-    ap.add_argument("--numpy-max", type=int, default=200_000,
-                    help="run the numpy backend too on meshes of at most this many vertices")
+    ap.add_argument("--threads", type=int, nargs="*", default=[2], help="thread counts of the native runs (default: 2)")
+    ap.add_argument(
+        "--numpy-max",
+        type=int,
+        default=200_000,
+        help="run the numpy backend too on meshes of at most this many vertices",
+    )
     ap.add_argument("--with-5m", action="store_true", help="add the generated 5M-vertex mesh")
     ap.add_argument("--one", help=argparse.SUPPRESS)
     ap.add_argument("--backend", default="native", help=argparse.SUPPRESS)
@@ -99,8 +121,20 @@ def main(argv=None):
             names += [n for n in REAL if (SHARED / n).exists()]
         else:
             print(f"({SHARED} is absent: generated meshes only)")
-    cols = ("mesh", "vertices", "edge/D", "backend", "threads", "windows", "curvature", "smoothing", "averages",
-            "total", "CPU", "peak MB")
+    cols = (
+        "mesh",
+        "vertices",
+        "edge/D",
+        "backend",
+        "threads",
+        "windows",
+        "curvature",
+        "smoothing",
+        "averages",
+        "total",
+        "CPU",
+        "peak MB",
+    )
     print(f"# {time.strftime('%Y-%m-%d %H:%M')}, load average {os.getloadavg()[0]:.1f} on {os.cpu_count()} cores")
     print("| " + " | ".join(cols) + " |")
     print("|" + "---|" * len(cols))
@@ -110,19 +144,35 @@ def main(argv=None):
         if args.numpy_max > 0 and (n is None or n <= args.numpy_max):
             runs.append(("numpy", 1))
         for backend, threads in runs:
-            cmd = [sys.executable, __file__, "--one", name, "--epsilon", str(args.epsilon),
-                   "--curvature-radius", str(args.curvature_radius), "--backend", backend,
-                   "--run-threads", str(threads)]
+            cmd = [
+                sys.executable,
+                __file__,
+                "--one",
+                name,
+                "--epsilon",
+                str(args.epsilon),
+                "--curvature-radius",
+                str(args.curvature_radius),
+                "--backend",
+                backend,
+                "--run-threads",
+                str(threads),
+            ]
             out = subprocess.run(cmd, capture_output=True, text=True)
             if out.returncode:
                 print(f"| {name} | failed: {out.stderr.strip().splitlines()[-1:]} |")
                 continue
             row = json.loads(out.stdout.strip().splitlines()[-1])
-            print("| " + " | ".join([row["mesh"], f"{row['vertices']:,}", f"{row['edge']:.4f}", row["backend"],
-                                     str(row["threads"])]
-                                    + [f"{row[k]:.2f} s" for k in ("windows", "curvature", "smoothing", "averages",
-                                                                   "total", "cpu")]
-                                    + [f"{row['peak_mb']:.0f}"]) + " |", flush=True)
+            print(
+                "| "
+                + " | ".join(
+                    [row["mesh"], f"{row['vertices']:,}", f"{row['edge']:.4f}", row["backend"], str(row["threads"])]
+                    + [f"{row[k]:.2f} s" for k in ("windows", "curvature", "smoothing", "averages", "total", "cpu")]
+                    + [f"{row['peak_mb']:.0f}"]
+                )
+                + " |",
+                flush=True,
+            )
 
 
 if __name__ == "__main__":

@@ -17,7 +17,7 @@ bl_info = {
     "blender": (3, 4, 0),
     "location": "View3D > Sidebar > Roughness",
     "description": "Perceptual roughness map of a mesh (Lavoué 2007), as a float "
-                   "attribute and a colour map, for visual masking",
+    "attribute and a colour map, for visual masking",
     "category": "Mesh",
 }
 

@@ -15,7 +15,10 @@ HOW_TO_GET_NUMPY = (
 
 def missing_numpy_message(exc):
     return "mesh roughness: numpy is missing from this Python (%s: %s); %s" % (
-        sys.executable or "python", exc, HOW_TO_GET_NUMPY)
+        sys.executable or "python",
+        exc,
+        HOW_TO_GET_NUMPY,
+    )
 
 
 def require_numpy():

@@ -99,9 +99,9 @@ def mesh_arrays(obj, depsgraph=None, use_modifiers=False):
     depsgraph if ``None``); :class:`BridgeError` is raised when its vertex
     count differs from the original mesh's.
     """
-    if obj.type != 'MESH':
+    if obj.type != "MESH":
         raise BridgeError("%s is not a mesh" % obj.name)
-    if obj.mode == 'EDIT':
+    if obj.mode == "EDIT":
         obj.update_from_editmode()
     me = obj.data
     n_orig = len(me.vertices)
@@ -119,8 +119,7 @@ def mesh_arrays(obj, depsgraph=None, use_modifiers=False):
                 "%s: the modifiers change the vertex count (%d -> %d), so the map "
                 "cannot be stored on the original vertices. Apply the modifiers, "
                 "disable those that add or remove vertices (Subdivision, Mirror, "
-                "Array, Decimate, ...), or turn off 'Use Modifiers'."
-                % (obj.name, n_orig, n_eval)
+                "Array, Decimate, ...), or turn off 'Use Modifiers'." % (obj.name, n_orig, n_eval)
             )
         return read_vertices(me_eval), read_triangles(me_eval)
     finally:
@@ -130,7 +129,7 @@ def mesh_arrays(obj, depsgraph=None, use_modifiers=False):
 def _has_visible_modifiers(obj):
     """Whether a modifier is shown in the viewport (in Edit mode: also in
     Edit mode), i.e. whether the evaluated mesh can differ from the mesh."""
-    edit = obj.mode == 'EDIT'
+    edit = obj.mode == "EDIT"
     return any(m.show_viewport and (m.show_in_editmode or not edit) for m in obj.modifiers)
 
 
@@ -139,22 +138,22 @@ def _point_attribute(me, name, data_type, collection):
     has that type, else created (in ``collection``) or replaced, so that
     rerunning never piles up attributes."""
     attr = me.attributes.get(name)
-    if attr is not None and (attr.data_type != data_type or attr.domain != 'POINT'):
+    if attr is not None and (attr.data_type != data_type or attr.domain != "POINT"):
         me.attributes.remove(attr)
         attr = None
     if attr is None:
-        attr = collection.new(name, data_type, 'POINT')
+        attr = collection.new(name, data_type, "POINT")
     return attr
 
 
 def _float_attribute(me, name):
     """The float POINT attribute ``name`` of ``me`` (see :func:`_point_attribute`)."""
-    return _point_attribute(me, name, 'FLOAT', me.attributes)
+    return _point_attribute(me, name, "FLOAT", me.attributes)
 
 
 def _color_attribute(me, name):
     """The colour POINT attribute ``name`` of ``me``, made through ``color_attributes``."""
-    return _point_attribute(me, name, 'FLOAT_COLOR', me.color_attributes)
+    return _point_attribute(me, name, "FLOAT_COLOR", me.color_attributes)
 
 
 def _write_attributes(me, roughness, colors, roughness_name, color_name):
@@ -186,18 +185,17 @@ def object_mode(context):
     """Leave mesh Edit mode for the duration of the block, then enter it
     again (mesh attribute arrays cannot be written in Edit mode).  Does
     nothing in Object mode.  All the objects in Edit mode leave it."""
-    if context.mode != 'EDIT_MESH':
+    if context.mode != "EDIT_MESH":
         yield
         return
-    bpy.ops.object.mode_set(mode='OBJECT')
+    bpy.ops.object.mode_set(mode="OBJECT")
     try:
         yield
     finally:
-        bpy.ops.object.mode_set(mode='EDIT')
+        bpy.ops.object.mode_set(mode="EDIT")
 
 
-def write_roughness(obj, roughness, colors, roughness_name=ROUGHNESS_ATTRIBUTE,
-                    color_name=COLOR_ATTRIBUTE):
+def write_roughness(obj, roughness, colors, roughness_name=ROUGHNESS_ATTRIBUTE, color_name=COLOR_ATTRIBUTE):
     """Write the roughness values (float POINT attribute) and their colours
     (FLOAT_COLOR POINT attribute, made the active and render colour) on
     ``obj``'s mesh, replacing earlier ones.  The object must be in Object
@@ -205,7 +203,7 @@ def write_roughness(obj, roughness, colors, roughness_name=ROUGHNESS_ATTRIBUTE,
 
     ``roughness``: (N,) values; ``colors``: (N, 4) scene-linear RGBA.
     """
-    if obj.mode == 'EDIT':
+    if obj.mode == "EDIT":
         raise BridgeError("%s is in Edit mode: write inside bridge.object_mode()" % obj.name)
     me = obj.data
     roughness = np.ascontiguousarray(roughness, dtype=np.float32).ravel()
@@ -236,7 +234,7 @@ def read_point_float(obj, name=ROUGHNESS_ATTRIBUTE):
     ``None`` if it is missing (reads the edit mesh in Edit mode)."""
     with _readable_mesh(obj) as me:
         attr = me.attributes.get(name)
-        if attr is None or attr.data_type != 'FLOAT' or attr.domain != 'POINT':
+        if attr is None or attr.data_type != "FLOAT" or attr.domain != "POINT":
             return None
         out = np.empty(len(me.vertices), dtype=np.float32)
         attr.data.foreach_get("value", out)
@@ -248,7 +246,7 @@ def read_point_color(obj, name=COLOR_ATTRIBUTE):
     float32 (scene-linear), or ``None`` if it is missing."""
     with _readable_mesh(obj) as me:
         attr = me.attributes.get(name)
-        if attr is None or attr.data_type != 'FLOAT_COLOR' or attr.domain != 'POINT':
+        if attr is None or attr.data_type != "FLOAT_COLOR" or attr.domain != "POINT":
             return None
         out = np.empty(len(me.vertices) * 4, dtype=np.float32)
         attr.data.foreach_get("color", out)
@@ -259,7 +257,7 @@ def read_point_color(obj, name=COLOR_ATTRIBUTE):
 def _readable_mesh(obj):
     """The object's mesh with readable attribute arrays: the mesh itself in
     Object mode, a temporary copy of the edit mesh in Edit mode."""
-    if obj.mode != 'EDIT':
+    if obj.mode != "EDIT":
         yield obj.data
         return
     obj.update_from_editmode()
@@ -277,13 +275,12 @@ def write_vertex_group(obj, name, mask, weight=1.0):
 
     (``VertexGroup.add`` takes the index list in one call: no Python loop
     over the vertices.)"""
-    if obj.mode == 'EDIT':
+    if obj.mode == "EDIT":
         raise BridgeError("%s is in Edit mode: write inside bridge.object_mode()" % obj.name)
     mask = np.asarray(mask, dtype=bool).ravel()
     n = len(obj.data.vertices)
     if mask.size != n:
-        raise BridgeError("%s: the mesh has %d vertices but the mask has %d values"
-                          % (obj.name, n, mask.size))
+        raise BridgeError("%s: the mesh has %d vertices but the mask has %d values" % (obj.name, n, mask.size))
     group = obj.vertex_groups.get(name)
     if group is None:
         group = obj.vertex_groups.new(name=name)
@@ -291,7 +288,7 @@ def write_vertex_group(obj, name, mask, weight=1.0):
         group.remove(list(range(n)))
     indices = np.flatnonzero(mask)
     if indices.size:
-        group.add(indices.tolist(), float(weight), 'REPLACE')
+        group.add(indices.tolist(), float(weight), "REPLACE")
     return group
 
 
@@ -300,13 +297,14 @@ def write_point_color(obj, name, colors, make_active=True):
     attribute ``name`` (replacing an attribute of that name and another
     type), made the active and render colour when ``make_active``.  The
     object must be in Object mode."""
-    if obj.mode == 'EDIT':
+    if obj.mode == "EDIT":
         raise BridgeError("%s is in Edit mode: write inside bridge.object_mode()" % obj.name)
     me = obj.data
     colors = np.ascontiguousarray(colors, dtype=np.float32).ravel()
     if colors.size != 4 * len(me.vertices):
-        raise BridgeError("%s: the mesh has %d vertices but %d colours were given"
-                          % (obj.name, len(me.vertices), colors.size // 4))
+        raise BridgeError(
+            "%s: the mesh has %d vertices but %d colours were given" % (obj.name, len(me.vertices), colors.size // 4)
+        )
     attr = _color_attribute(me, name)
     attr.data.foreach_set("color", colors)
     if make_active:
@@ -324,14 +322,13 @@ def write_positions(obj, vertices):
     (writing the mesh alone would be hidden, or undone, by the keys).  The
     object must be in Object mode.  Returns the number of key blocks moved.
     """
-    if obj.mode == 'EDIT':
+    if obj.mode == "EDIT":
         raise BridgeError("%s is in Edit mode: write inside bridge.object_mode()" % obj.name)
     me = obj.data
     n = len(me.vertices)
     new = np.asarray(vertices, dtype=np.float64)
     if new.shape != (n, 3):
-        raise BridgeError("%s: the mesh has %d vertices but %d positions were given"
-                          % (obj.name, n, len(new)))
+        raise BridgeError("%s: the mesh has %d vertices but %d positions were given" % (obj.name, n, len(new)))
     delta = new - read_vertices(me)
     me.vertices.foreach_set("co", np.ascontiguousarray(new, dtype=np.float32).ravel())
     moved = 0
@@ -340,8 +337,7 @@ def write_positions(obj, vertices):
         co = np.empty(3 * n, dtype=np.float32)
         for block in key.key_blocks:
             block.data.foreach_get("co", co)
-            block.data.foreach_set(
-                "co", (co.reshape(n, 3).astype(np.float64) + delta).astype(np.float32).ravel())
+            block.data.foreach_set("co", (co.reshape(n, 3).astype(np.float64) + delta).astype(np.float32).ravel())
             moved += 1
     me.update()
     return moved

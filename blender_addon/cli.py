@@ -107,8 +107,9 @@ def _parse(text, kind, what):
 def _percent(text, lo=0.0, hi=50.0, name="value"):
     value = _parse(text, float, "a number")
     if not (lo < value <= hi):
-        raise argparse.ArgumentTypeError("%g is out of range: it must be > %g and <= %g (percent "
-                                         "of the bounding-box side)" % (value, lo, hi))
+        raise argparse.ArgumentTypeError(
+            "%g is out of range: it must be > %g and <= %g (percent of the bounding-box side)" % (value, lo, hi)
+        )
     return value
 
 
@@ -132,8 +133,9 @@ def _formats(text):
         raise argparse.ArgumentTypeError("empty list")
     bad = [t for t in items if t not in batch.FORMATS]
     if bad:
-        raise argparse.ArgumentTypeError("unknown format %s (choose from %s)" % (
-            ", ".join(repr(b) for b in bad), ",".join(batch.FORMATS)))
+        raise argparse.ArgumentTypeError(
+            "unknown format %s (choose from %s)" % (", ".join(repr(b) for b in bad), ",".join(batch.FORMATS))
+        )
     return tuple(dict.fromkeys(items))
 
 
@@ -163,9 +165,12 @@ def _seed(text):
 
 def build_parser(prog=None):
     """The top-level parser (``PROG COMMAND ...``), for its help."""
-    parser = _Parser(prog=prog or _prog(), description="Batch mesh roughness (Lavoue 2007).",
-                     formatter_class=argparse.RawDescriptionHelpFormatter,
-                     epilog="Run '%(prog)s roughness --help' for the options.")
+    parser = _Parser(
+        prog=prog or _prog(),
+        description="Batch mesh roughness (Lavoue 2007).",
+        formatter_class=argparse.RawDescriptionHelpFormatter,
+        epilog="Run '%(prog)s roughness --help' for the options.",
+    )
     sub = parser.add_subparsers(dest="command", metavar="COMMAND", parser_class=_Parser)
     sub.add_parser(COMMAND, help="compute the roughness map of mesh files")
     return parser
@@ -173,70 +178,131 @@ def build_parser(prog=None):
 
 def build_roughness_parser(prog=None):
     """The parser of ``PROG roughness IN... [options]``."""
-    p = _Parser(prog="%s %s" % (prog or _prog(), COMMAND), description=DESCRIPTION,
-                epilog=EPILOG, formatter_class=argparse.RawDescriptionHelpFormatter)
+    p = _Parser(
+        prog="%s %s" % (prog or _prog(), COMMAND),
+        description=DESCRIPTION,
+        epilog=EPILOG,
+        formatter_class=argparse.RawDescriptionHelpFormatter,
+    )
     add_roughness_arguments(p)
     return p
 
 
 def add_roughness_arguments(p):
-    p.add_argument("inputs", nargs="*", metavar="IN",
-                   help="mesh files (.obj .ply .stl .off .blend), folders or glob patterns")
+    p.add_argument(
+        "inputs", nargs="*", metavar="IN", help="mesh files (.obj .ply .stl .off .blend), folders or glob patterns"
+    )
     g = p.add_argument_group("inputs")
-    g.add_argument("-r", "--recursive", action="store_true",
-                   help="also look in the sub-folders of folder inputs; '**' in patterns")
+    g.add_argument(
+        "-r", "--recursive", action="store_true", help="also look in the sub-folders of folder inputs; '**' in patterns"
+    )
     g = p.add_argument_group("the measure")
-    g.add_argument("-e", "--epsilon", type=lambda t: _percent(t, name="epsilon"), default=1.0,
-                   metavar="PERCENT",
-                   help="scale of the roughness, in percent of the bounding-cube side (default 1, "
-                        "the paper's)")
-    g.add_argument("--curvature-radius", type=lambda t: _percent(t, name="curvature radius"),
-                   default=0.5, metavar="PERCENT",
-                   help="radius of the curvature tensor's window, in percent of the "
-                        "bounding-cube side (default 0.5)")
-    g.add_argument("--iterations", type=_iterations, default=5, metavar="N",
-                   help="iterations of the epsilon-driven Taubin smoothing (default 5)")
+    g.add_argument(
+        "-e",
+        "--epsilon",
+        type=lambda t: _percent(t, name="epsilon"),
+        default=1.0,
+        metavar="PERCENT",
+        help="scale of the roughness, in percent of the bounding-cube side (default 1, the paper's)",
+    )
+    g.add_argument(
+        "--curvature-radius",
+        type=lambda t: _percent(t, name="curvature radius"),
+        default=0.5,
+        metavar="PERCENT",
+        help="radius of the curvature tensor's window, in percent of the bounding-cube side (default 0.5)",
+    )
+    g.add_argument(
+        "--iterations",
+        type=_iterations,
+        default=5,
+        metavar="N",
+        help="iterations of the epsilon-driven Taubin smoothing (default 5)",
+    )
     g = p.add_argument_group("outputs")
-    g.add_argument("-o", "--output-dir", default="roughness_output", metavar="DIR",
-                   help="folder of the outputs and of the summary (default ./roughness_output)")
-    g.add_argument("-f", "--formats", type=_formats, default=batch.DEFAULT_FORMATS,
-                   metavar="LIST",
-                   help="comma-separated output formats among %s (default ply,npz); see below"
-                        % ",".join(batch.FORMATS))
-    g.add_argument("--color-range", nargs=2, type=_float, metavar=("MIN", "MAX"),
-                   help="roughness values mapped to dark blue and red (default: the 1st and "
-                        "99th percentiles of each mesh)")
-    g.add_argument("--png-size", type=_size, default=(640, 480), metavar="WxH",
-                   help="size of the png render (default 640x480)")
-    g.add_argument("--up", choices=batch.UP_AXES, default="auto",
-                   help="the axis that points up in the png and blend outputs: 'auto' (default) "
-                        "Y for OBJ/PLY/OFF/STL files (their usual convention), Z for .blend")
-    g.add_argument("--masking", action="store_true",
-                   help="also write the two noised variants (noise on the rough cluster, on the "
-                        "smooth cluster) and their Hausdorff mean and MSDM2")
-    g.add_argument("--masking-amplitude", type=lambda t: _percent(t, hi=10.0), default=0.15,
-                   metavar="PERCENT",
-                   help="noise amplitude for --masking, percent of the bounding-cube side "
-                        "(default 0.15, the paper's)")
+    g.add_argument(
+        "-o",
+        "--output-dir",
+        default="roughness_output",
+        metavar="DIR",
+        help="folder of the outputs and of the summary (default ./roughness_output)",
+    )
+    g.add_argument(
+        "-f",
+        "--formats",
+        type=_formats,
+        default=batch.DEFAULT_FORMATS,
+        metavar="LIST",
+        help="comma-separated output formats among %s (default ply,npz); see below" % ",".join(batch.FORMATS),
+    )
+    g.add_argument(
+        "--color-range",
+        nargs=2,
+        type=_float,
+        metavar=("MIN", "MAX"),
+        help="roughness values mapped to dark blue and red (default: the 1st and 99th percentiles of each mesh)",
+    )
+    g.add_argument(
+        "--png-size", type=_size, default=(640, 480), metavar="WxH", help="size of the png render (default 640x480)"
+    )
+    g.add_argument(
+        "--up",
+        choices=batch.UP_AXES,
+        default="auto",
+        help="the axis that points up in the png and blend outputs: 'auto' (default) "
+        "Y for OBJ/PLY/OFF/STL files (their usual convention), Z for .blend",
+    )
+    g.add_argument(
+        "--masking",
+        action="store_true",
+        help="also write the two noised variants (noise on the rough cluster, on the "
+        "smooth cluster) and their Hausdorff mean and MSDM2",
+    )
+    g.add_argument(
+        "--masking-amplitude",
+        type=lambda t: _percent(t, hi=10.0),
+        default=0.15,
+        metavar="PERCENT",
+        help="noise amplitude for --masking, percent of the bounding-cube side (default 0.15, the paper's)",
+    )
     g.add_argument("--seed", type=_seed, default=0, help="seed of the masking noise (default 0)")
     g = p.add_argument_group("running")
-    g.add_argument("-j", "--jobs", type=_jobs, default=1, metavar="N",
-                   help="files in N parallel processes (default 1; 0: one per CPU). In Blender "
-                        "these are background Blenders running this script")
-    g.add_argument("--executor", choices=("local", "dask"), default="local",
-                   help="'local' (default): this process or --jobs processes; 'dask': each file "
-                        "one task of a Dask cluster (pip install \"mesh-roughness[dask]\"), a "
-                        "local one of --jobs workers unless --scheduler is given")
-    g.add_argument("--scheduler", metavar="ADDRESS",
-                   help="with --executor dask, the scheduler's address (tcp://host:8786); "
-                        "default $DASK_SCHEDULER_ADDRESS, else a local cluster. The output "
-                        "folder must be storage every worker shares")
-    g.add_argument("--skip-existing", action="store_true",
-                   help="skip the files whose outputs all exist, to resume an interrupted batch")
+    g.add_argument(
+        "-j",
+        "--jobs",
+        type=_jobs,
+        default=1,
+        metavar="N",
+        help="files in N parallel processes (default 1; 0: one per CPU). In Blender "
+        "these are background Blenders running this script",
+    )
+    g.add_argument(
+        "--executor",
+        choices=("local", "dask"),
+        default="local",
+        help="'local' (default): this process or --jobs processes; 'dask': each file "
+        'one task of a Dask cluster (pip install "mesh-roughness[dask]"), a '
+        "local one of --jobs workers unless --scheduler is given",
+    )
+    g.add_argument(
+        "--scheduler",
+        metavar="ADDRESS",
+        help="with --executor dask, the scheduler's address (tcp://host:8786); "
+        "default $DASK_SCHEDULER_ADDRESS, else a local cluster. The output "
+        "folder must be storage every worker shares",
+    )
+    g.add_argument(
+        "--skip-existing",
+        action="store_true",
+        help="skip the files whose outputs all exist, to resume an interrupted batch",
+    )
     g.add_argument("-q", "--quiet", action="store_true", help="no per-file progress lines")
-    g.add_argument("--backend", choices=("auto", "native", "numpy"), default="auto",
-                   help="the roughness kernel: 'auto' (default) the native one where it is "
-                        "built, else numpy")
+    g.add_argument(
+        "--backend",
+        choices=("auto", "native", "numpy"),
+        default="auto",
+        help="the roughness kernel: 'auto' (default) the native one where it is built, else numpy",
+    )
     g.add_argument("--worker", action="store_true", help=argparse.SUPPRESS)
     # Kept so that scripts written for earlier versions still run: the core
     # reads every mesh format now, Blender's importers are no longer used.
@@ -305,9 +371,16 @@ def main(argv=None, prog=None):
         if args.scheduler and args.executor != "dask":
             raise UsageError("--scheduler needs --executor dask")
         opts = options_from_args(args)
-        return batch.run_batch(args.inputs, opts, recursive=args.recursive, jobs=args.jobs,
-                               quiet=args.quiet, argv=argv, executor=args.executor,
-                               scheduler=args.scheduler)
+        return batch.run_batch(
+            args.inputs,
+            opts,
+            recursive=args.recursive,
+            jobs=args.jobs,
+            quiet=args.quiet,
+            argv=argv,
+            executor=args.executor,
+            scheduler=args.scheduler,
+        )
     except (UsageError, batch.BatchUsageError) as exc:
         sys.stderr.write("%s: error: %s\n" % (where, exc))
         sys.stderr.flush()
@@ -319,7 +392,7 @@ def script_argv():
     Blender's executable, all of them in Python."""
     argv = sys.argv
     if "bpy" in sys.modules and getattr(sys.modules["bpy"].app, "binary_path", ""):
-        return argv[argv.index("--") + 1:] if "--" in argv else []
+        return argv[argv.index("--") + 1 :] if "--" in argv else []
     return argv[1:]
 
 

@@ -60,8 +60,7 @@ import numpy as np
 #: Size of the generated mesh: feature_shape(DEMO_SHAPE_N), 6 n^2 + 2 vertices.
 DEMO_SHAPE_N = 64
 #: The paper's numbers on the Lion (Figure 7), for comparison in the JSON.
-PAPER_LION = {"hausdorff_mean": {"rough": 0.71e-3, "smooth": 0.66e-3},
-              "msdm": {"rough": 0.36, "smooth": 0.42}}
+PAPER_LION = {"hausdorff_mean": {"rough": 0.71e-3, "smooth": 0.66e-3}, "msdm": {"rough": 0.36, "smooth": 0.42}}
 
 
 class DemoError(Exception):
@@ -72,30 +71,53 @@ def build_parser():
     p = argparse.ArgumentParser(
         prog="python -m blender_addon.demo",
         description="The paper's Figure 7: the same noise on the rough and on the smooth "
-                    "cluster of a mesh, rendered and measured (Hausdorff mean distance, "
-                    "MSDM2). Needs bpy (pip install bpy) or a Blender binary.")
-    p.add_argument("--mesh", help="OFF, OBJ or PLY file (default: a generated mesh with smooth "
-                                  "parts, sharp edges and a rough region)")
-    p.add_argument("--output-dir", "-o", default=os.path.join("out", "demo"),
-                   help="where the outputs go (default: out/demo)")
-    p.add_argument("--epsilon", type=float, default=1.0,
-                   help="roughness scale, %% of the bounding-box side (default 1, the paper's)")
-    p.add_argument("--amplitude", type=float, default=0.15,
-                   help="noise amplitude, %% of the bounding-box side (default 0.15, the paper's)")
-    p.add_argument("--variant", choices=("cluster", "equal_count"), default="cluster",
-                   help="what figure7.png shows: noise on the whole clusters (the paper's "
-                        "experiment, default) or on the same number of vertices drawn from "
-                        "each; the JSON has both")
+        "cluster of a mesh, rendered and measured (Hausdorff mean distance, "
+        "MSDM2). Needs bpy (pip install bpy) or a Blender binary.",
+    )
+    p.add_argument(
+        "--mesh",
+        help="OFF, OBJ or PLY file (default: a generated mesh with smooth parts, sharp edges and a rough region)",
+    )
+    p.add_argument(
+        "--output-dir", "-o", default=os.path.join("out", "demo"), help="where the outputs go (default: out/demo)"
+    )
+    p.add_argument(
+        "--epsilon",
+        type=float,
+        default=1.0,
+        help="roughness scale, %% of the bounding-box side (default 1, the paper's)",
+    )
+    p.add_argument(
+        "--amplitude",
+        type=float,
+        default=0.15,
+        help="noise amplitude, %% of the bounding-box side (default 0.15, the paper's)",
+    )
+    p.add_argument(
+        "--variant",
+        choices=("cluster", "equal_count"),
+        default="cluster",
+        help="what figure7.png shows: noise on the whole clusters (the paper's "
+        "experiment, default) or on the same number of vertices drawn from "
+        "each; the JSON has both",
+    )
     p.add_argument("--seed", type=int, default=0, help="seed of the noise (default 0)")
-    p.add_argument("--up", choices=("Y", "Z"), default="Y",
-                   help="up axis of the mesh file (default Y, as OBJ/OFF/PLY usually are)")
-    p.add_argument("--turn", type=float, default=0.0,
-                   help="turn the mesh by this many degrees about the up axis before the "
-                        "figure (e.g. 180 to see the other side)")
+    p.add_argument(
+        "--up", choices=("Y", "Z"), default="Y", help="up axis of the mesh file (default Y, as OBJ/OFF/PLY usually are)"
+    )
+    p.add_argument(
+        "--turn",
+        type=float,
+        default=0.0,
+        help="turn the mesh by this many degrees about the up axis before the figure (e.g. 180 to see the other side)",
+    )
     p.add_argument("--width", type=int, default=1800, help="width of figure7.png in pixels")
-    p.add_argument("--shape-n", type=int, default=DEMO_SHAPE_N,
-                   help="resolution of the generated mesh (6 n^2 + 2 vertices; default %d)"
-                        % DEMO_SHAPE_N)
+    p.add_argument(
+        "--shape-n",
+        type=int,
+        default=DEMO_SHAPE_N,
+        help="resolution of the generated mesh (6 n^2 + 2 vertices; default %d)" % DEMO_SHAPE_N,
+    )
     p.add_argument("--blend", action="store_true", help="also save figure7.blend")
     return p
 
@@ -104,7 +126,7 @@ def _argv(argv):
     if argv is not None:
         return list(argv)
     if "--" in sys.argv:  # blender ... --python demo.py -- options
-        return sys.argv[sys.argv.index("--") + 1:]
+        return sys.argv[sys.argv.index("--") + 1 :]
     if os.path.basename(sys.argv[0]).startswith("blender"):
         return []
     return sys.argv[1:]
@@ -140,12 +162,11 @@ def _load(bpy, args, core, bridge):
 
         vertices, faces, _ = feature_shape(args.shape_n, epsilon=args.epsilon / 100.0)
         name = "feature_shape"
-        origin = "generated: core.shapes.feature_shape(n=%d, epsilon=%g)" % (
-            args.shape_n, args.epsilon / 100.0)
+        origin = "generated: core.shapes.feature_shape(n=%d, epsilon=%g)" % (args.shape_n, args.epsilon / 100.0)
         # The noisy patch is around +x; turn it towards the camera (-y).
         rotation = (0.0, 0.0, -math.pi / 2)
     obj = bridge.new_mesh_object(name, vertices, faces, scene.collection)
-    obj.rotation_mode = 'XYZ'
+    obj.rotation_mode = "XYZ"
     # Blender's XYZ Euler turns about x first, then about the world's z (up).
     obj.rotation_euler = (rotation[0], rotation[1], rotation[2] + math.radians(args.turn))
     for o in bpy.context.view_layer.objects:
@@ -167,9 +188,11 @@ def run(args):
     try:
         import bpy
     except ImportError as exc:
-        raise DemoError("the demo needs Blender's Python API: run it with a Python that has the "
-                        "bpy module (pip install bpy==5.0.1, or scripts/demo.sh), or with "
-                        "blender --background --python blender_addon/demo.py -- ...") from exc
+        raise DemoError(
+            "the demo needs Blender's Python API: run it with a Python that has the "
+            "bpy module (pip install bpy==5.0.1, or scripts/demo.sh), or with "
+            "blender --background --python blender_addon/demo.py -- ..."
+        ) from exc
     from . import bridge, core
     from .tasks import classes as classify
     from .tasks import figure as demo_op
@@ -194,8 +217,7 @@ def run(args):
     t0 = time.perf_counter()
     obj, origin = _load(bpy, args, core, bridge)
     timings["load"] = time.perf_counter() - t0
-    print("mesh: %s (%d vertices, %d faces)" % (origin, len(obj.data.vertices),
-                                                 len(obj.data.polygons)))
+    print("mesh: %s (%d vertices, %d faces)" % (origin, len(obj.data.vertices), len(obj.data.polygons)))
 
     t0 = time.perf_counter()
     try:
@@ -205,38 +227,44 @@ def run(args):
     timings["roughness"] = time.perf_counter() - t0
     classes = classify.classify_state(state)
 
-    other = 'EQUAL_COUNT' if variant == 'CLUSTER' else 'CLUSTER'
+    other = "EQUAL_COUNT" if variant == "CLUSTER" else "CLUSTER"
     outputs = {}
     figures = {}
     for v in (variant, other):
         png = "figure7.png" if v == variant else "figure7_%s.png" % v.lower()
         t0 = time.perf_counter()
         try:
-            fig = demo_op.build_figure7(bpy.context, obj, args.amplitude, args.seed, v,
-                                        settings=settings, resolution_width=args.width)
+            fig = demo_op.build_figure7(
+                bpy.context, obj, args.amplitude, args.seed, v, settings=settings, resolution_width=args.width
+            )
         except classify.MaskingError as exc:
             raise DemoError(str(exc)) from exc
         timings["figure7_%s_scene_and_measures" % v.lower()] = time.perf_counter() - t0
         t0 = time.perf_counter()
-        outputs[png] = demo_op.render_scene(bpy.data.scenes[fig.scene_name],
-                                            os.path.join(out_dir, png))
+        outputs[png] = demo_op.render_scene(bpy.data.scenes[fig.scene_name], os.path.join(out_dir, png))
         timings["render_" + png] = time.perf_counter() - t0
         figures[v] = fig
     demo_op.store_figure(settings, figures[variant])
 
     t0 = time.perf_counter()
     rough_scene = demo_op.build_roughness_view(bpy.context, obj, epsilon_percent=args.epsilon)
-    outputs["roughness.png"] = demo_op.render_scene(rough_scene,
-                                                    os.path.join(out_dir, "roughness.png"))
+    outputs["roughness.png"] = demo_op.render_scene(rough_scene, os.path.join(out_dir, "roughness.png"))
     timings["render_roughness"] = time.perf_counter() - t0
 
     npz = os.path.join(out_dir, "roughness.npz")
     tmp = npz + ".partial.npz"
-    np.savez_compressed(tmp, roughness=state.roughness, rough=classes.rough, smooth=classes.smooth,
-                        valid=state.valid, vertices=state.vertices, faces=state.faces,
-                        epsilon=args.epsilon / 100.0,
-                        curvature_radius=settings.curvature_radius_percent / 100.0,
-                        iterations=settings.iterations)
+    np.savez_compressed(
+        tmp,
+        roughness=state.roughness,
+        rough=classes.rough,
+        smooth=classes.smooth,
+        valid=state.valid,
+        vertices=state.vertices,
+        faces=state.faces,
+        epsilon=args.epsilon / 100.0,
+        curvature_radius=settings.curvature_radius_percent / 100.0,
+        iterations=settings.iterations,
+    )
     os.replace(tmp, npz)
     outputs["roughness.npz"] = npz
 
@@ -251,23 +279,25 @@ def run(args):
         report.variants.update(figure.report.variants)
     timings["total"] = time.perf_counter() - t_start
     data = report.as_dict()
-    data.update({
-        "mesh": origin,
-        "vertices": int(len(state.vertices)),
-        "faces": int(len(state.faces)),
-        "blender": bpy.app.version_string,
-        "settings": {
-            "epsilon_percent": args.epsilon,
-            "curvature_radius_percent": float(settings.curvature_radius_percent),
-            "iterations": int(settings.iterations),
-            "amplitude_percent": args.amplitude,
-            "seed": args.seed,
-            "figure_variant": variant.lower(),
-        },
-        "paper_lion": PAPER_LION,
-        "timings_seconds": timings,
-        "outputs": outputs,
-    })
+    data.update(
+        {
+            "mesh": origin,
+            "vertices": int(len(state.vertices)),
+            "faces": int(len(state.faces)),
+            "blender": bpy.app.version_string,
+            "settings": {
+                "epsilon_percent": args.epsilon,
+                "curvature_radius_percent": float(settings.curvature_radius_percent),
+                "iterations": int(settings.iterations),
+                "amplitude_percent": args.amplitude,
+                "seed": args.seed,
+                "figure_variant": variant.lower(),
+            },
+            "paper_lion": PAPER_LION,
+            "timings_seconds": timings,
+            "outputs": outputs,
+        }
+    )
     outputs["masking.json"] = os.path.join(out_dir, "masking.json")
     _write_json(outputs["masking.json"], data)
     return data
@@ -279,12 +309,21 @@ def _print_summary(data):
     for name, entry in data["variants"].items():
         for cluster in ("rough", "smooth"):
             e = entry[cluster]
-            print("%-12s %-8s %10s %22s %8.3f" % (name, cluster, format(e["moved_vertices"], ","),
-                                                  "%.3fe-3" % (1000 * e["hausdorff_mean"]),
-                                                  e["msdm2"]))
+            print(
+                "%-12s %-8s %10s %22s %8.3f"
+                % (
+                    name,
+                    cluster,
+                    format(e["moved_vertices"], ","),
+                    "%.3fe-3" % (1000 * e["hausdorff_mean"]),
+                    e["msdm2"],
+                )
+            )
     c = data["clusters"]
-    print("clusters: %s rough (%.1f%%), %s smooth" % (format(c["rough"], ","),
-                                                       100 * c["rough_share"], format(c["smooth"], ",")))
+    print(
+        "clusters: %s rough (%.1f%%), %s smooth"
+        % (format(c["rough"], ","), 100 * c["rough_share"], format(c["smooth"], ","))
+    )
     print("paper (Lion): Hausdorff mean 0.71e-3 rough vs 0.66e-3 smooth, MSDM 0.36 vs 0.42")
     print("total %.1f s" % data["timings_seconds"]["total"])
     print("outputs:")
@@ -300,8 +339,7 @@ def main(argv=None):
         return int(exc.code or 0)
     if args.amplitude < 0 or args.epsilon <= 0 or args.width < 64 or args.shape_n < 4:
         parser.print_usage(sys.stderr)
-        print("error: --epsilon must be > 0, --amplitude >= 0, --width >= 64, --shape-n >= 4",
-              file=sys.stderr)
+        print("error: --epsilon must be > 0, --amplitude >= 0, --width >= 64, --shape-n >= 4", file=sys.stderr)
         return 2
     try:
         data = run(args)
@@ -320,6 +358,7 @@ def _exit(code):
     run into exit code 139.  Inside Blender, ``sys.exit`` as usual."""
     try:
         import bpy
+
         in_module = not bpy.app.binary_path
     except ImportError:
         in_module = False

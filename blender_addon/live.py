@@ -85,9 +85,9 @@ class Outcome:
     take 0.4 s of numpy, which must not be a frame's."""
 
     request: Request
-    result: object = None       # a RoughnessResult, or None
+    result: object = None  # a RoughnessResult, or None
     error: Optional[str] = None
-    fresh: bool = False         # the stored map already is this value's
+    fresh: bool = False  # the stored map already is this value's
     seconds: float = 0.0
     colors: object = None
     color_range: tuple = (0.0, 0.0)
@@ -102,11 +102,11 @@ class Status:
     running: bool = False
     object_name: str = ""
     started_at: float = 0.0
-    last_seconds: float = 0.0    # compute time of the last written map
-    last_latency: float = 0.0    # from the last change to the written map
-    message: str = ""            # why Live waits or did not write
-    cancelled: int = 0           # computations replaced while they ran
-    longest_poll: float = 0.0    # the main thread's longest stay in the poller, seconds
+    last_seconds: float = 0.0  # compute time of the last written map
+    last_latency: float = 0.0  # from the last change to the written map
+    message: str = ""  # why Live waits or did not write
+    cancelled: int = 0  # computations replaced while they ran
+    longest_poll: float = 0.0  # the main thread's longest stay in the poller, seconds
     #: Every map written (object, epsilon, iterations, rho): the tests read it.
     writes: List[tuple] = field(default_factory=list)
 
@@ -197,21 +197,26 @@ class Worker:
         p = request.params
         try:
             outcome.result = compute_roughness(
-                request.vertices, request.faces, epsilon=p.epsilon,
-                curvature_radius=p.curvature_radius, iterations=p.iterations,
-                progress=lambda fraction, stage: self._is_current(request), cache=self.cache)
+                request.vertices,
+                request.faces,
+                epsilon=p.epsilon,
+                curvature_radius=p.curvature_radius,
+                iterations=p.iterations,
+                progress=lambda fraction, stage: self._is_current(request),
+                cache=self.cache,
+            )
         except ComputationCancelled:
             global _cancelled_in_threads
             _cancelled_in_threads += 1
             return None
         except RoughnessError as exc:
             outcome.error = str(exc)
-        except Exception as exc:  # noqa: BLE001 - shown in the panel, not lost in a thread
+        except Exception as exc:
             outcome.error = "%s: %s" % (type(exc).__name__, exc)
         if outcome.result is not None:
             values = outcome.result.roughness
             # The same colours, range and split as Compute Roughness's apply_results.
-            if p.range_mode == 'FIXED':
+            if p.range_mode == "FIXED":
                 outcome.color_range = (float(p.color_min), float(p.color_max))
             else:
                 outcome.color_range = auto_range(values)
@@ -269,13 +274,13 @@ def _read_request(context, settings, now):
     global _paused
     _paused = False
     obj = context.view_layer.objects.active if context.view_layer else None
-    if obj is None or obj.type != 'MESH':
+    if obj is None or obj.type != "MESH":
         status.message = "Live: no active mesh"
         return None
     if not bridge.is_editable(obj):
         status.message = "Live: %s is linked, cannot be written" % obj.name
         return None
-    if obj.mode == 'EDIT':
+    if obj.mode == "EDIT":
         # Writing needs Object mode, and leaving Edit mode from a timer would
         # cut the user's edit undo history: wait for the user to leave it.
         _paused = True
@@ -292,22 +297,23 @@ def _read_request(context, settings, now):
         status.message = "Live: %s has no faces" % obj.name
         return None
     status.message = ""
-    return Request(obj.name, obj.data.name_full, vertices, faces, params,
-                   str(obj.data.get(work.FINGERPRINT_PROPERTY, "")), now)
+    return Request(
+        obj.name, obj.data.name_full, vertices, faces, params, str(obj.data.get(work.FINGERPRINT_PROPERTY, "")), now
+    )
 
 
 def _large(context):
     obj = context.view_layer.objects.active if context.view_layer else None
-    return obj is not None and obj.type == 'MESH' and len(obj.data.vertices) > LIVE_VERTEX_LIMIT
+    return obj is not None and obj.type == "MESH" and len(obj.data.vertices) > LIVE_VERTEX_LIMIT
 
 
 def _write(context, outcome):
     request = outcome.request
     obj = bpy.data.objects.get(request.object_name)
-    if obj is None or obj.type != 'MESH' or obj.data.name_full != request.mesh_name:
+    if obj is None or obj.type != "MESH" or obj.data.name_full != request.mesh_name:
         status.message = "Live: %s was deleted meanwhile, nothing written" % request.object_name
         return
-    if obj.mode == 'EDIT':
+    if obj.mode == "EDIT":
         status.message = "Live paused in Edit mode"
         return
     if outcome.fresh:
@@ -372,7 +378,7 @@ def _poll_once():
         return None
     if _paused and _changed_at is None:
         obj = context.view_layer.objects.active if context.view_layer else None
-        if obj is None or obj.mode != 'EDIT':
+        if obj is None or obj.mode != "EDIT":
             _changed_at = now  # Edit mode is over: the map is read again
     if _changed_at is not None and (now - _changed_at >= SETTLE_SECONDS or not _large(context)):
         # A change (or several since the last poll) is read once, as the newest.
@@ -426,11 +432,11 @@ def _redraw(context, force=False):
         return
     _redrawn_at = now
     wm = context.window_manager
-    for window in (wm.windows if wm is not None else ()):
+    for window in wm.windows if wm is not None else ():
         for area in window.screen.areas:
-            if area.type == 'VIEW_3D':
+            if area.type == "VIEW_3D":
                 for region in area.regions:
-                    if region.type == 'UI':
+                    if region.type == "UI":
                         region.tag_redraw()
 
 
@@ -472,8 +478,7 @@ def _on_undo(*_args):
         settings_changed()
 
 
-_HANDLERS = (("load_pre", _on_load), ("load_post", _on_load),
-             ("undo_post", _on_undo), ("redo_post", _on_undo))
+_HANDLERS = (("load_pre", _on_load), ("load_post", _on_load), ("undo_post", _on_undo), ("redo_post", _on_undo))
 
 
 def register():

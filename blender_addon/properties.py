@@ -13,6 +13,7 @@ once, when the file is opened.
 """
 
 import bpy
+from bpy.app.handlers import persistent
 from bpy.props import (
     BoolProperty,
     EnumProperty,
@@ -21,37 +22,42 @@ from bpy.props import (
     PointerProperty,
     StringProperty,
 )
-from bpy.app.handlers import persistent
 from bpy.types import PropertyGroup
-
 
 #: Which cluster the masking noise goes on (operator and settings).
 MASKING_TARGETS = (
-    ('ROUGH', "Rough", "Noise on the rough cluster, where the paper says it is masked"),
-    ('SMOOTH', "Smooth", "Noise on the smooth cluster, where it shows"),
-    ('ALL', "All", "Noise on every vertex"),
+    ("ROUGH", "Rough", "Noise on the rough cluster, where the paper says it is masked"),
+    ("SMOOTH", "Smooth", "Noise on the smooth cluster, where it shows"),
+    ("ALL", "All", "Noise on every vertex"),
 )
 #: Which vertices of the cluster are moved.
 MASKING_SELECTIONS = (
-    ('CLUSTER', "Whole Cluster",
-     "Every vertex of the cluster: the paper's experiment (the clusters differ in size)"),
-    ('EQUAL_COUNT', "Equal Count",
-     "As many vertices as the smaller cluster has, drawn at random (seeded) from the "
-     "target cluster: the fair comparison, the same number of vertices whichever cluster "
-     "is noised"),
+    ("CLUSTER", "Whole Cluster", "Every vertex of the cluster: the paper's experiment (the clusters differ in size)"),
+    (
+        "EQUAL_COUNT",
+        "Equal Count",
+        "As many vertices as the smaller cluster has, drawn at random (seeded) from the "
+        "target cluster: the fair comparison, the same number of vertices whichever cluster "
+        "is noised",
+    ),
 )
 #: Where the noisy mesh goes.
 MASKING_OUTPUTS = (
-    ('NEW_OBJECT', "New Object",
-     "A noisy copy beside the original, named after it and the cluster; the original "
-     "is left as it is"),
-    ('IN_PLACE', "In Place", "Move the vertices of the object itself (undo restores them)"),
+    (
+        "NEW_OBJECT",
+        "New Object",
+        "A noisy copy beside the original, named after it and the cluster; the original is left as it is",
+    ),
+    ("IN_PLACE", "In Place", "Move the vertices of the object itself (undo restores them)"),
 )
 #: Variants of the Figure-7 demo.
 DEMO_VARIANTS = (
-    ('CLUSTER', "Whole Clusters", "Noise on the whole rough and the whole smooth cluster, as in the paper"),
-    ('EQUAL_COUNT', "Equal Count",
-     "Noise on the same number of vertices drawn from each cluster (the fair comparison)"),
+    ("CLUSTER", "Whole Clusters", "Noise on the whole rough and the whole smooth cluster, as in the paper"),
+    (
+        "EQUAL_COUNT",
+        "Equal Count",
+        "Noise on the same number of vertices drawn from each cluster (the fair comparison)",
+    ),
 )
 
 
@@ -73,14 +79,12 @@ class ComputeResult(PropertyGroup):
     )
     mean_edge_percent: FloatProperty(
         name="Mean Edge",
-        description="Largest mean edge length of the objects of the last run, "
-                    "as a percentage of their bounding box",
+        description="Largest mean edge length of the objects of the last run, as a percentage of their bounding box",
         default=0.0,
     )
     epsilon_percent: FloatProperty(name="Epsilon Used", default=0.0)
     object_names: StringProperty(name="Objects Done", default="")
-    backend: StringProperty(name="Backend", description="Which kernel ran the window searches",
-                            default="")
+    backend: StringProperty(name="Backend", description="Which kernel ran the window searches", default="")
     threads: IntProperty(name="Threads", default=0)
 
 
@@ -106,8 +110,11 @@ class MaskingResult(PropertyGroup):
     amplitude_percent: FloatProperty(name="Amplitude Used", default=0.0, precision=3)
     measured: BoolProperty(name="Measured", default=False)
     hausdorff_relative: FloatProperty(
-        name="Hausdorff Mean", description="Hausdorff mean distance over the bounding-box side",
-        default=0.0, precision=6)
+        name="Hausdorff Mean",
+        description="Hausdorff mean distance over the bounding-box side",
+        default=0.0,
+        precision=6,
+    )
     hausdorff_max_relative: FloatProperty(name="Hausdorff Max", default=0.0, precision=6)
     msdm2: FloatProperty(name="MSDM2", default=0.0, precision=4)
     seconds: FloatProperty(name="Seconds", default=0.0)
@@ -128,11 +135,13 @@ class DemoResult(PropertyGroup):
 def _live_changed(settings, context):
     # The live module imports the tasks; imported here, the settings load first.
     from . import live
+
     live.settings_changed(settings, context)
 
 
 def _live_toggled(settings, context):
     from . import live
+
     live.live_toggled(settings, context)
 
 
@@ -153,7 +162,7 @@ class RoughnessSettings(PropertyGroup):
         soft_max=5.0,
         step=10,
         precision=2,
-        subtype='PERCENTAGE',
+        subtype="PERCENTAGE",
         update=_live_changed,
     )
     curvature_radius_percent: FloatProperty(
@@ -169,7 +178,7 @@ class RoughnessSettings(PropertyGroup):
         soft_max=5.0,
         step=10,
         precision=2,
-        subtype='PERCENTAGE',
+        subtype="PERCENTAGE",
         update=_live_changed,
     )
     iterations: IntProperty(
@@ -207,13 +216,10 @@ class RoughnessSettings(PropertyGroup):
         name="Colour Range",
         description="Values mapped to dark blue and to red",
         items=(
-            ('AUTO', "Automatic",
-             "From the 1st to the 99th percentile of the values of all the "
-             "objects of the run"),
-            ('FIXED', "Fixed",
-             "A fixed range, to compare objects or runs with each other"),
+            ("AUTO", "Automatic", "From the 1st to the 99th percentile of the values of all the objects of the run"),
+            ("FIXED", "Fixed", "A fixed range, to compare objects or runs with each other"),
         ),
-        default='AUTO',
+        default="AUTO",
     )
     color_min: FloatProperty(
         name="Min",
@@ -233,8 +239,9 @@ class RoughnessSettings(PropertyGroup):
     )
 
     # -- Visual masking ---------------------------------------------------------
-    masking_target: EnumProperty(name="Cluster", description="Which cluster the noise goes on",
-                                 items=MASKING_TARGETS, default='ROUGH')
+    masking_target: EnumProperty(
+        name="Cluster", description="Which cluster the noise goes on", items=MASKING_TARGETS, default="ROUGH"
+    )
     masking_amplitude_percent: FloatProperty(
         name="Amplitude",
         description=(
@@ -242,15 +249,21 @@ class RoughnessSettings(PropertyGroup):
             "the object's bounding box (the paper: 0.15%). Each component of each moved "
             "vertex is drawn uniformly in [-a, a]"
         ),
-        default=0.15, min=0.0, max=10.0, soft_max=2.0, step=1, precision=3,
-        subtype='PERCENTAGE',
+        default=0.15,
+        min=0.0,
+        max=10.0,
+        soft_max=2.0,
+        step=1,
+        precision=3,
+        subtype="PERCENTAGE",
     )
-    masking_seed: IntProperty(name="Seed", description="Seed of the random noise (and draw)",
-                              default=0, min=0)
-    masking_selection: EnumProperty(name="Vertices", description="Which vertices of the cluster move",
-                                    items=MASKING_SELECTIONS, default='CLUSTER')
-    masking_output: EnumProperty(name="Output", description="Where the noisy mesh goes",
-                                 items=MASKING_OUTPUTS, default='NEW_OBJECT')
+    masking_seed: IntProperty(name="Seed", description="Seed of the random noise (and draw)", default=0, min=0)
+    masking_selection: EnumProperty(
+        name="Vertices", description="Which vertices of the cluster move", items=MASKING_SELECTIONS, default="CLUSTER"
+    )
+    masking_output: EnumProperty(
+        name="Output", description="Where the noisy mesh goes", items=MASKING_OUTPUTS, default="NEW_OBJECT"
+    )
     masking_measure: BoolProperty(
         name="Measure",
         description=(
@@ -259,8 +272,9 @@ class RoughnessSettings(PropertyGroup):
         ),
         default=True,
     )
-    demo_variant: EnumProperty(name="Variant", description="Which vertices the demo's noise moves",
-                               items=DEMO_VARIANTS, default='CLUSTER')
+    demo_variant: EnumProperty(
+        name="Variant", description="Which vertices the demo's noise moves", items=DEMO_VARIANTS, default="CLUSTER"
+    )
 
     # -- What the tools last did (shown by the panel, not edited) ------------
     compute_result: PointerProperty(type=ComputeResult)

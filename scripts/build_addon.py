@@ -47,8 +47,7 @@ LIB_REL = os.path.join("core", "native", "lib")
 
 
 def _load_build_native():
-    spec = importlib.util.spec_from_file_location(
-        "_build_native", os.path.join(ROOT, "scripts", "build_native.py"))
+    spec = importlib.util.spec_from_file_location("_build_native", os.path.join(ROOT, "scripts", "build_native.py"))
     module = importlib.util.module_from_spec(spec)
     spec.loader.exec_module(module)
     return module
@@ -84,8 +83,7 @@ def find_blender_ext(explicit=None):
         if spec.origin:
             roots.append(os.path.dirname(spec.origin))
     for root in roots:
-        hits = sorted(glob.glob(os.path.join(
-            root, "*", "scripts", "addons_core", "bl_pkg", "cli", "blender_ext.py")))
+        hits = sorted(glob.glob(os.path.join(root, "*", "scripts", "addons_core", "bl_pkg", "cli", "blender_ext.py")))
         if hits:
             return hits[-1]
     return None
@@ -100,25 +98,37 @@ def native_files(build=True):
     libraries and their build record, built first where missing or stale.
     Empty, with a note, while the package has no kernel source at all."""
     if not os.path.isfile(platforms.SOURCE):
-        print("note: %s does not exist yet: the zips carry no native kernel"
-              % os.path.relpath(platforms.SOURCE, ROOT), flush=True)
+        print(
+            "note: %s does not exist yet: the zips carry no native kernel" % os.path.relpath(platforms.SOURCE, ROOT),
+            flush=True,
+        )
         return []
     problems = build_native.zig_build_problems()
     if problems and build:
-        print("building the native libraries with zig first: " + "; ".join(problems.values()),
-              flush=True)
-        cmd = [build_native.python_executable(), os.path.join(ROOT, "scripts", "build_native.py"),
-               "--source", platforms.SOURCE, "--out", platforms.LIB_DIR, "--target", *problems]
+        print("building the native libraries with zig first: " + "; ".join(problems.values()), flush=True)
+        cmd = [
+            build_native.python_executable(),
+            os.path.join(ROOT, "scripts", "build_native.py"),
+            "--source",
+            platforms.SOURCE,
+            "--out",
+            platforms.LIB_DIR,
+            "--target",
+            *problems,
+        ]
         subprocess.run(cmd)
         problems = build_native.zig_build_problems()
     if problems:
         raise SystemExit(
             "no zip made: it must carry the zig builds of %s for all five platforms, and %s. "
             "Build them with `python scripts/build_native.py --all` (needs the ziglang package)."
-            % (os.path.relpath(platforms.SOURCE, ROOT), "; ".join(problems.values())))
+            % (os.path.relpath(platforms.SOURCE, ROOT), "; ".join(problems.values()))
+        )
     names = [platforms.library_name(tag) for tag in platforms.TARGETS]
-    return [(os.path.join(platforms.LIB_DIR, name), os.path.join(LIB_REL, name))
-            for name in names + [build_native.BUILD_INFO]]
+    return [
+        (os.path.join(platforms.LIB_DIR, name), os.path.join(LIB_REL, name))
+        for name in names + [build_native.BUILD_INFO]
+    ]
 
 
 def shipped_files(extra_exclude=(), native=None):
@@ -133,8 +143,11 @@ def package_files(extra_exclude=()):
     patterns = EXCLUDE + tuple(extra_exclude)
     out = []
     for dirpath, dirnames, filenames in os.walk(SOURCE):
-        dirnames[:] = sorted(d for d in dirnames if not _excluded(d, patterns)
-                             and os.path.relpath(os.path.join(dirpath, d), SOURCE) != LIB_REL)
+        dirnames[:] = sorted(
+            d
+            for d in dirnames
+            if not _excluded(d, patterns) and os.path.relpath(os.path.join(dirpath, d), SOURCE) != LIB_REL
+        )
         for name in sorted(filenames):
             if _excluded(name, patterns):
                 continue
@@ -168,18 +181,19 @@ def build_extension(dist, manifest, blender_ext, files=None):
         subprocess.run([sys.executable, blender_ext, "validate", stage], check=True)
         if os.path.exists(path):
             os.remove(path)
-        subprocess.run([sys.executable, blender_ext, "build", "--source-dir", stage,
-                        "--output-filepath", path], check=True)
+        subprocess.run(
+            [sys.executable, blender_ext, "build", "--source-dir", stage, "--output-filepath", path], check=True
+        )
     return path
 
 
 def main(argv=None):
     parser = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
-    parser.add_argument("--dist", default=os.path.join(ROOT, "dist"),
-                        help="output folder (default: dist/ at the repository root)")
+    parser.add_argument(
+        "--dist", default=os.path.join(ROOT, "dist"), help="output folder (default: dist/ at the repository root)"
+    )
     parser.add_argument("--blender-ext", help="path of blender_ext.py")
-    parser.add_argument("--legacy-only", action="store_true",
-                        help="build only the legacy add-on zip (no bpy needed)")
+    parser.add_argument("--legacy-only", action="store_true", help="build only the legacy add-on zip (no bpy needed)")
     args = parser.parse_args(argv)
 
     manifest = read_manifest()
@@ -191,7 +205,8 @@ def main(argv=None):
         if blender_ext is None:
             raise SystemExit(
                 "blender_ext.py not found: run this with a Python that has the bpy "
-                "wheel installed, pass --blender-ext PATH, or use --legacy-only")
+                "wheel installed, pass --blender-ext PATH, or use --legacy-only"
+            )
     native = native_files()
     built = [build_legacy(dist, manifest, shipped_files(LEGACY_EXCLUDE, native))]
     if blender_ext:

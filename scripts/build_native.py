@@ -82,15 +82,13 @@ sha256 = platforms._sha256
 
 def _python_has_ziglang(python):
     try:
-        return subprocess.run([python, "-c", "import ziglang"], capture_output=True,
-                              timeout=60).returncode == 0
+        return subprocess.run([python, "-c", "import ziglang"], capture_output=True, timeout=60).returncode == 0
     except OSError:
         return False
 
 
 def _venv_python():
-    for path in (os.path.join(ROOT, ".venv", "bin", "python"),
-                 os.path.join(ROOT, ".venv", "Scripts", "python.exe")):
+    for path in (os.path.join(ROOT, ".venv", "bin", "python"), os.path.join(ROOT, ".venv", "Scripts", "python.exe")):
         if os.path.exists(path):
             return path
     return None
@@ -125,17 +123,23 @@ def zig_command():
         raise BuildError(
             "zig is needed to cross-compile the kernel and no Python here has the ziglang "
             "package: run `python -m pip install ziglang` (or scripts/setup_env.sh, then "
-            "this script again), or set ZIG to a zig binary")
+            "this script again), or set ZIG to a zig binary"
+        )
     # A venv being re-created (by setup_env.sh, say) runs as the base Python:
     # pip would then install into that one.
-    probe = subprocess.run([venv_python, "-c", "import sys; print(sys.prefix != sys.base_prefix)"],
-                           capture_output=True, text=True, timeout=60)
+    probe = subprocess.run(
+        [venv_python, "-c", "import sys; print(sys.prefix != sys.base_prefix)"],
+        capture_output=True,
+        text=True,
+        timeout=60,
+    )
     if probe.stdout.strip() != "True":
-        raise BuildError("%s is not a working virtual environment: run scripts/setup_env.sh, "
-                         "then this script again" % os.path.join(ROOT, ".venv"))
+        raise BuildError(
+            "%s is not a working virtual environment: run scripts/setup_env.sh, "
+            "then this script again" % os.path.join(ROOT, ".venv")
+        )
     print("installing %s (a build-time dependency) into .venv" % ZIGLANG, flush=True)
-    proc = subprocess.run([venv_python, "-m", "pip", "install", "-q",
-                           "--disable-pip-version-check", ZIGLANG])
+    proc = subprocess.run([venv_python, "-m", "pip", "install", "-q", "--disable-pip-version-check", ZIGLANG])
     if proc.returncode != 0:
         raise BuildError("pip could not install ziglang into .venv")
     _zig = [venv_python, "-m", "ziglang"]
@@ -157,8 +161,7 @@ def zig_environment():
 def run_compiler(cmd, env=None, cwd=None):
     proc = subprocess.run(cmd, capture_output=True, text=True, env=env, cwd=cwd)
     if proc.returncode != 0:
-        raise BuildError("compiler failed (%s):\n%s%s"
-                         % (" ".join(cmd), proc.stdout, proc.stderr))
+        raise BuildError("compiler failed (%s):\n%s%s" % (" ".join(cmd), proc.stdout, proc.stderr))
     return proc
 
 
@@ -198,8 +201,9 @@ def check_library(path, tag, sanitized=False):
     fmt, arch, minos = EXPECTED[tag]
     problems = []
     if (info["format"], info["arch"], info["kind"]) != (fmt, arch, "shared"):
-        problems.append("is %s %s %s, not a %s %s shared library"
-                        % (info["format"], info["arch"], info["kind"], fmt, arch))
+        problems.append(
+            "is %s %s %s, not a %s %s shared library" % (info["format"], info["arch"], info["kind"], fmt, arch)
+        )
     if minos is not None and info.get("minos") != minos:
         problems.append("needs macOS %s, not %s" % (info.get("minos"), "%d.%d" % minos))
     if fmt == "elf" and not sanitized:
@@ -207,11 +211,11 @@ def check_library(path, tag, sanitized=False):
         if extra:
             problems.append("needs %s beyond libc and libm" % ", ".join(extra))
         if info["glibc"] and info["glibc"] > GLIBC_MAX:
-            problems.append("needs glibc %s, newer than %d.%d"
-                            % (".".join(map(str, info["glibc"])), *GLIBC_MAX))
+            problems.append("needs glibc %s, newer than %d.%d" % (".".join(map(str, info["glibc"])), *GLIBC_MAX))
     if fmt == "pe" and not set(VERSION_SYMBOLS) & set(info["exports"]):
-        problems.append("exports no %s (exports: %s)"
-                        % (" or ".join(VERSION_SYMBOLS), ", ".join(info["exports"]) or "nothing"))
+        problems.append(
+            "exports no %s (exports: %s)" % (" or ".join(VERSION_SYMBOLS), ", ".join(info["exports"]) or "nothing")
+        )
     elif not info["symbols"]:
         problems.append("has no %s symbol" % " or ".join(VERSION_SYMBOLS))
     if not problems and tag == platforms.host_tag() and not sanitized:
@@ -224,15 +228,17 @@ def check_library(path, tag, sanitized=False):
 def load_and_ask_version(path, symbol):
     """Load the library with ctypes in a child Python (so that this process
     holds no handle to it) and return what its version function answers."""
-    code = ("import ctypes, sys\n"
-            "lib = ctypes.CDLL(sys.argv[1])\n"
-            "f = lib.%s\nf.restype = ctypes.c_int; f.argtypes = []\n"
-            "print(f())\n" % symbol)
-    proc = subprocess.run([python_executable(), "-c", code, path], capture_output=True, text=True,
-                          timeout=60)
+    code = (
+        "import ctypes, sys\n"
+        "lib = ctypes.CDLL(sys.argv[1])\n"
+        "f = lib.%s\nf.restype = ctypes.c_int; f.argtypes = []\n"
+        "print(f())\n" % symbol
+    )
+    proc = subprocess.run([python_executable(), "-c", code, path], capture_output=True, text=True, timeout=60)
     if proc.returncode != 0 or not proc.stdout.strip().lstrip("-").isdigit():
-        raise BuildError("%s does not load with ctypes or its %s does not answer:\n%s%s"
-                         % (path, symbol, proc.stdout, proc.stderr))
+        raise BuildError(
+            "%s does not load with ctypes or its %s does not answer:\n%s%s" % (path, symbol, proc.stdout, proc.stderr)
+        )
     return int(proc.stdout.strip())
 
 
@@ -291,23 +297,27 @@ def build_one(tag, compiler, source, out_dir=None, sanitize=False):
             if os.path.exists(tmp):
                 os.remove(tmp)
     version_cmd = (zig_command() + ["version"]) if compiler == "zig" else [cmd[0], "--version"]
-    return final, info, {
-        "compiler": compiler,
-        "compiler_version": tool_version(version_cmd),
-        "command": _portable_command(cmd, built, source, compiler),
-        "source": os.path.basename(source),
-        "source_sha256": sha256(source),
-        "library": os.path.basename(final),
-        "library_sha256": sha256(final),
-        "sanitized": bool(sanitize),
-        "built": datetime.datetime.now(datetime.timezone.utc).strftime("%Y-%m-%dT%H:%M:%SZ"),
-    }
+    return (
+        final,
+        info,
+        {
+            "compiler": compiler,
+            "compiler_version": tool_version(version_cmd),
+            "command": _portable_command(cmd, built, source, compiler),
+            "source": os.path.basename(source),
+            "source_sha256": sha256(source),
+            "library": os.path.basename(final),
+            "library_sha256": sha256(final),
+            "sanitized": bool(sanitize),
+            "built": datetime.datetime.now(datetime.timezone.utc).strftime("%Y-%m-%dT%H:%M:%SZ"),
+        },
+    )
 
 
 def _portable_command(cmd, output, source, compiler):
     """The command as a user would type it (no temporary or absolute paths)."""
     if compiler == "zig":
-        cmd = ["zig"] + cmd[cmd.index("cc"):]
+        cmd = ["zig"] + cmd[cmd.index("cc") :]
     else:
         cmd = [os.path.basename(cmd[0])] + cmd[1:]
     return [(os.path.basename(c) if c in (output, source) else c) for c in cmd]
@@ -350,8 +360,7 @@ def zig_build_problems(source=None, folder=None):
         elif record.get("library_sha256") != sha256(path):
             problems[tag] = "%s was replaced since the zig build (by a host cc build?)" % name
         elif record.get("source_sha256") != source_hash:
-            problems[tag] = "%s was built from another version of %s" % (
-                name, os.path.basename(source))
+            problems[tag] = "%s was built from another version of %s" % (name, os.path.basename(source))
     return problems
 
 
@@ -375,18 +384,31 @@ def main(argv=None):
     which = parser.add_mutually_exclusive_group()
     which.add_argument("--all", action="store_true", help="every platform (the default)")
     which.add_argument("--host", action="store_true", help="this machine's platform only")
-    which.add_argument("--target", nargs="+", metavar="TAG", choices=sorted(platforms.TARGETS),
-                       help="these platforms: " + ", ".join(platforms.TARGETS))
-    parser.add_argument("--source", default=platforms.SOURCE,
-                        help="the C file (default: the package's roughness_kernel.c)")
-    parser.add_argument("--out", help="output folder (default: the package's lib/ folder; "
-                                      "build/native-sanitize/ with --sanitize)")
-    parser.add_argument("--cc", choices=("zig", "cc"), default=None,
-                        help="compiler: zig (default; cross-compiles) or the system cc "
-                             "($CC; this machine's platform only)")
-    parser.add_argument("--sanitize", action="store_true",
-                        help="build this machine's library with cc and AddressSanitizer + "
-                             "UndefinedBehaviorSanitizer, to a separate path")
+    which.add_argument(
+        "--target",
+        nargs="+",
+        metavar="TAG",
+        choices=sorted(platforms.TARGETS),
+        help="these platforms: " + ", ".join(platforms.TARGETS),
+    )
+    parser.add_argument(
+        "--source", default=platforms.SOURCE, help="the C file (default: the package's roughness_kernel.c)"
+    )
+    parser.add_argument(
+        "--out", help="output folder (default: the package's lib/ folder; build/native-sanitize/ with --sanitize)"
+    )
+    parser.add_argument(
+        "--cc",
+        choices=("zig", "cc"),
+        default=None,
+        help="compiler: zig (default; cross-compiles) or the system cc ($CC; this machine's platform only)",
+    )
+    parser.add_argument(
+        "--sanitize",
+        action="store_true",
+        help="build this machine's library with cc and AddressSanitizer + "
+        "UndefinedBehaviorSanitizer, to a separate path",
+    )
     args = parser.parse_args(argv)
 
     host = platforms.host_tag()
@@ -407,8 +429,7 @@ def main(argv=None):
 
     if compiler == "zig":
         env = zig_environment()
-        print("zig %s, cache %s" % (tool_version(zig_command() + ["version"]),
-                                    env["ZIG_GLOBAL_CACHE_DIR"]), flush=True)
+        print("zig %s, cache %s" % (tool_version(zig_command() + ["version"]), env["ZIG_GLOBAL_CACHE_DIR"]), flush=True)
     records, failed = {}, []
     for tag in tags:
         try:
@@ -423,8 +444,7 @@ def main(argv=None):
     for folder, recs in records.items():
         write_build_info(folder, recs)
     if failed:
-        print("build_native: %d of %d failed: %s" % (len(failed), len(tags), " ".join(failed)),
-              file=sys.stderr)
+        print("build_native: %d of %d failed: %s" % (len(failed), len(tags), " ".join(failed)), file=sys.stderr)
         return 1
     return 0
 

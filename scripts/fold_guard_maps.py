@@ -38,10 +38,20 @@ def main(argv):
             dt = time.perf_counter() - t
             zero = float((r.roughness[used] == 0).mean())
             spike = float((r.curvature_smoothed[used] > r.curvature[used].max()).mean())
-            print(f"{name:22s} {rule}: {len(v):7d} vertices  R=0 {100 * zero:5.1f}%  "
-                  f"C_s > max C {100 * spike:.4f}%  max R {r.roughness.max():.3g}  {dt:.0f} s", flush=True)
-            np.savez_compressed(out / f"{Path(name).stem}_{rule}.npz", vertices=v, faces=f, R=r.roughness,
-                                C=r.curvature, C_s=r.curvature_smoothed, smoothed=r.smoothed_vertices)
+            print(
+                f"{name:22s} {rule}: {len(v):7d} vertices  R=0 {100 * zero:5.1f}%  "
+                f"C_s > max C {100 * spike:.4f}%  max R {r.roughness.max():.3g}  {dt:.0f} s",
+                flush=True,
+            )
+            np.savez_compressed(
+                out / f"{Path(name).stem}_{rule}.npz",
+                vertices=v,
+                faces=f,
+                R=r.roughness,
+                C=r.curvature,
+                C_s=r.curvature_smoothed,
+                smoothed=r.smoothed_vertices,
+            )
 
 
 if __name__ == "__main__":

@@ -42,7 +42,7 @@ def _mesh(name, vertices, faces, colors):
     me.polygons.add(len(faces))
     me.polygons.foreach_set("loop_start", np.arange(0, 3 * len(faces), 3, dtype=np.int32))
     me.update(calc_edges=True)
-    attr = me.color_attributes.new("roughness", 'FLOAT_COLOR', 'POINT')
+    attr = me.color_attributes.new("roughness", "FLOAT_COLOR", "POINT")
     attr.data.foreach_set("color", np.ascontiguousarray(colors, dtype=np.float32).ravel())
     me.color_attributes.active_color = attr
     obj = bpy.data.objects.new(name, me)
@@ -79,7 +79,7 @@ def main(argv):
     centre = right * (x - 0.05 * x / len(data)) / 2
 
     cam_data = bpy.data.cameras.new("Camera")
-    cam_data.type = 'ORTHO'
+    cam_data.type = "ORTHO"
     cam_data.ortho_scale = 1.05 * max(x, height * args.width / (args.width * height / x * 1.0 + 1e-9))
     cam = bpy.data.objects.new("Camera", cam_data)
     scene.collection.objects.link(cam)
@@ -87,18 +87,19 @@ def main(argv):
     # Rotation that sends the camera's -Z to view and its +Y to up.
     basis = np.stack([right, up, -view], axis=1)
     import mathutils
+
     cam.rotation_euler = mathutils.Matrix(basis.tolist()).to_euler()
     scene.camera = cam
     cam_data.clip_end = 100 * x
 
-    scene.render.engine = 'BLENDER_WORKBENCH'
-    scene.display.shading.light = 'STUDIO'
-    scene.display.shading.color_type = 'VERTEX'
-    scene.view_settings.view_transform = 'Standard'
+    scene.render.engine = "BLENDER_WORKBENCH"
+    scene.display.shading.light = "STUDIO"
+    scene.display.shading.color_type = "VERTEX"
+    scene.view_settings.view_transform = "Standard"
     scene.render.resolution_x = args.width
     scene.render.resolution_y = max(64, int(args.width * height / x * 1.05))
     scene.render.resolution_percentage = 100
-    scene.render.image_settings.file_format = 'PNG'
+    scene.render.image_settings.file_format = "PNG"
     scene.render.filepath = str(Path(args.output).resolve())
     bpy.ops.render.render(write_still=True)
     print(f"wrote {args.output}: colour range {vmin:.3g} .. {vmax:.3g}")

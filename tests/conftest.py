@@ -17,15 +17,21 @@ def pytest_addoption(parser):
     # collection, and `pytest tests` reads only this conftest (and
     # tests/test*/conftest.py) that early.
     group = parser.getgroup("fuzz", "mesh reader fuzzer (tests/core/test_fuzz_io.py)")
-    group.addoption("--fuzz-count", type=int, default=None,
-                    help="number of mutated files to try (default 2500, or $ROUGHNESS_FUZZ_COUNT)")
-    group.addoption("--fuzz-seed", type=int, default=None,
-                    help="seed of the mutations (default 11, or $ROUGHNESS_FUZZ_SEED)")
+    group.addoption(
+        "--fuzz-count",
+        type=int,
+        default=None,
+        help="number of mutated files to try (default 2500, or $ROUGHNESS_FUZZ_COUNT)",
+    )
+    group.addoption(
+        "--fuzz-seed", type=int, default=None, help="seed of the mutations (default 11, or $ROUGHNESS_FUZZ_SEED)"
+    )
 
 
 def pytest_configure(config):
-    config.addinivalue_line("markers", "in_blender: needs the real Blender binary "
-                            "(tests/blender/run.py runs pytest inside it)")
+    config.addinivalue_line(
+        "markers", "in_blender: needs the real Blender binary (tests/blender/run.py runs pytest inside it)"
+    )
 
 
 @pytest.fixture(scope="session")

@@ -26,7 +26,21 @@ from .summary import MASKING_COLUMNS, SUMMARY_COLUMNS
 from .writers import WRITERS
 
 __all__ = [
-    "BatchUsageError", "DEFAULT_FORMATS", "FORMATS", "FileJob", "MASKING_COLUMNS",
-    "MESH_EXTENSIONS", "Options", "SUMMARY_COLUMNS", "UP_AXES", "WRITERS", "atomic_output",
-    "discover", "file_outputs", "mesh_outputs", "process_file", "run_batch", "worker_main",
+    "BatchUsageError",
+    "DEFAULT_FORMATS",
+    "FORMATS",
+    "FileJob",
+    "MASKING_COLUMNS",
+    "MESH_EXTENSIONS",
+    "Options",
+    "SUMMARY_COLUMNS",
+    "UP_AXES",
+    "WRITERS",
+    "atomic_output",
+    "discover",
+    "file_outputs",
+    "mesh_outputs",
+    "process_file",
+    "run_batch",
+    "worker_main",
 ]

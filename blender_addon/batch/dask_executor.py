@@ -35,8 +35,7 @@ from .inputs import FileJob
 from .options import BatchUsageError, Interrupted, Options
 from .outputs import Journal, remove_all, remove_temporaries
 
-INSTALL_HINT = ('--executor dask needs Dask: pip install "mesh-roughness[dask]" '
-                '(or pip install "dask[distributed]")')
+INSTALL_HINT = '--executor dask needs Dask: pip install "mesh-roughness[dask]" (or pip install "dask[distributed]")'
 ENV_ADDRESS = "DASK_SCHEDULER_ADDRESS"
 CONNECT_TIMEOUT = "20s"
 
@@ -56,8 +55,10 @@ def check_usable():
     from .reading import in_blender_binary
 
     if in_blender_binary():
-        raise BatchUsageError("--executor dask runs in Python, not inside Blender's binary: "
-                              "python -m blender_addon.cli roughness ... --executor dask")
+        raise BatchUsageError(
+            "--executor dask runs in Python, not inside Blender's binary: "
+            "python -m blender_addon.cli roughness ... --executor dask"
+        )
     import_distributed()
 
 
@@ -123,14 +124,22 @@ def _failed(job: FileJob, message):
 
 def _error_rows(job: FileJob, exc, distributed):
     if isinstance(exc, distributed.KilledWorker):
-        return _failed(job, "every Dask worker that ran this file died (%d attempt%s, the last on "
-                       "%s): killed or out of memory; see the workers' logs" % (
-                           exc.allowed_failures + 1, "" if exc.allowed_failures == 0 else "s",
-                           getattr(exc.last_worker, "address", exc.last_worker)))
+        return _failed(
+            job,
+            "every Dask worker that ran this file died (%d attempt%s, the last on "
+            "%s): killed or out of memory; see the workers' logs"
+            % (
+                exc.allowed_failures + 1,
+                "" if exc.allowed_failures == 0 else "s",
+                getattr(exc.last_worker, "address", exc.last_worker),
+            ),
+        )
     if isinstance(exc, (ImportError, AttributeError)):
-        return _failed(job, "the Dask worker cannot run the batch (%s: %s): install this project "
-                       "on the workers (pip install \"mesh-roughness[dask]\")"
-                       % (type(exc).__name__, exc))
+        return _failed(
+            job,
+            "the Dask worker cannot run the batch (%s: %s): install this project "
+            'on the workers (pip install "mesh-roughness[dask]")' % (type(exc).__name__, exc),
+        )
     return _failed(job, "the Dask task failed: %s: %s" % (type(exc).__name__, exc))
 
 
@@ -147,16 +156,22 @@ class DaskExecutor:
         try:
             if self.address is None:
                 self.cluster = self.distributed.LocalCluster(
-                    n_workers=max(1, int(n_workers)), threads_per_worker=1, processes=True,
-                    dashboard_address=None, env={"ROUGHNESS_THREADS": "1"})
+                    n_workers=max(1, int(n_workers)),
+                    threads_per_worker=1,
+                    processes=True,
+                    dashboard_address=None,
+                    env={"ROUGHNESS_THREADS": "1"},
+                )
                 self.client = self.distributed.Client(self.cluster)
             else:
                 self.client = self.distributed.Client(self.address, timeout=CONNECT_TIMEOUT)
         except (OSError, TimeoutError, ValueError) as exc:
             self.close()
             where = "at %s" % self.address if self.address else "on this machine"
-            raise BatchUsageError("cannot start the Dask client %s: %s" % (
-                where, str(exc).splitlines()[0] if str(exc) else type(exc).__name__)) from None
+            raise BatchUsageError(
+                "cannot start the Dask client %s: %s"
+                % (where, str(exc).splitlines()[0] if str(exc) else type(exc).__name__)
+            ) from None
 
     def describe(self):
         n = len(self.client.scheduler_info(n_workers=-1).get("workers", {}))
@@ -187,8 +202,9 @@ class DaskExecutor:
         for k, job in enumerate(sorted(jobs, key=lambda j: -j.size)):
             key = "roughness-%s-%d" % (topic[-8:], k)
             by_key[key] = job
-            futures.append(self.client.submit(run_file_task, job.__dict__.copy(), opts_dict,
-                                              topic, key=key, pure=False))
+            futures.append(
+                self.client.submit(run_file_task, job.__dict__.copy(), opts_dict, topic, key=key, pure=False)
+            )
         reported: Set[str] = set()
         failed_keys: Set[str] = set()
 

@@ -58,8 +58,9 @@ def _inside(path, folder):
 def looks_like_output(name):
     """Whether a file name is one the batch writes (so never an input)."""
     low = name.lower()
-    return (any(low.endswith(OUTPUT_SUFFIX + ext) for ext in (".ply", ".npz", ".csv", ".blend", ".png"))
-            or any(low.endswith(s) for s in MASKING_SUFFIXES))
+    return any(low.endswith(OUTPUT_SUFFIX + ext) for ext in (".ply", ".npz", ".csv", ".blend", ".png")) or any(
+        low.endswith(s) for s in MASKING_SUFFIXES
+    )
 
 
 def _scan_dir(root, recursive, output_dir):
@@ -71,18 +72,21 @@ def _scan_dir(root, recursive, output_dir):
     found = []
     try:
         if recursive:
+
             def fail(exc):
                 raise exc
+
             for dirpath, dirnames, filenames in os.walk(root, onerror=fail):
                 dirnames[:] = sorted(
-                    d for d in dirnames if not d.startswith(".")
-                    and not (out_inside and _inside(os.path.join(dirpath, d), output_dir)))
+                    d
+                    for d in dirnames
+                    if not d.startswith(".") and not (out_inside and _inside(os.path.join(dirpath, d), output_dir))
+                )
                 found += [os.path.join(dirpath, n) for n in sorted(filenames)]
         else:
             found = [os.path.join(root, n) for n in sorted(os.listdir(root))]
     except OSError as exc:
-        raise BatchUsageError("%s: the folder cannot be read (%s)" % (
-            show_path(root), exc.strerror or exc)) from None
+        raise BatchUsageError("%s: the folder cannot be read (%s)" % (show_path(root), exc.strerror or exc)) from None
     files = []
     for p in found:
         name = os.path.basename(p)
@@ -134,14 +138,18 @@ def discover(inputs: Sequence[str], recursive: bool = False, output_dir: Optiona
         if why:
             problems.append(_failed_row(show_path(path), why))
             return
-        jobs.append(FileJob(path=os.path.abspath(path), base=base, display=show_path(path),
-                            size=os.path.getsize(path)))
+        jobs.append(FileJob(path=os.path.abspath(path), base=base, display=show_path(path), size=os.path.getsize(path)))
 
     def add_dir(root):
         files = _scan_dir(root, recursive, output_dir)
         if not files:
-            problems.append(_failed_row(show_path(root), "no mesh file (%s) in this folder%s" % (
-                ", ".join(MESH_EXTENSIONS), "" if recursive else " (use --recursive for sub-folders)")))
+            problems.append(
+                _failed_row(
+                    show_path(root),
+                    "no mesh file (%s) in this folder%s"
+                    % (", ".join(MESH_EXTENSIONS), "" if recursive else " (use --recursive for sub-folders)"),
+                )
+            )
         for p in files:
             add(p, os.path.splitext(os.path.relpath(p, root))[0])
 
@@ -154,9 +162,9 @@ def discover(inputs: Sequence[str], recursive: bool = False, output_dir: Optiona
             for p in matches:
                 if os.path.isdir(p):
                     add_dir(p)
-                elif (os.path.splitext(p)[1].lower() in MESH_EXTENSIONS
-                      and not (output_dir and _inside(p, output_dir)
-                               and looks_like_output(os.path.basename(p)))):
+                elif os.path.splitext(p)[1].lower() in MESH_EXTENSIONS and not (
+                    output_dir and _inside(p, output_dir) and looks_like_output(os.path.basename(p))
+                ):
                     add(p, os.path.splitext(os.path.basename(p))[0])
             continue
         if os.path.isdir(spec):
@@ -166,8 +174,13 @@ def discover(inputs: Sequence[str], recursive: bool = False, output_dir: Optiona
         else:
             ext = os.path.splitext(spec)[1].lower()
             if ext not in MESH_EXTENSIONS:
-                problems.append(_failed_row(show_path(spec), "unsupported format %r (supported: %s)" % (
-                    show_path(ext or os.path.basename(spec)), ", ".join(MESH_EXTENSIONS))))
+                problems.append(
+                    _failed_row(
+                        show_path(spec),
+                        "unsupported format %r (supported: %s)"
+                        % (show_path(ext or os.path.basename(spec)), ", ".join(MESH_EXTENSIONS)),
+                    )
+                )
                 continue
             add(spec, os.path.splitext(os.path.basename(spec))[0])
     _disambiguate(jobs)

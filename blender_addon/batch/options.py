@@ -90,7 +90,7 @@ def check_values(opts: Options):
             raise BatchUsageError("--color-range: MIN and MAX must be finite numbers")
         if not lo < hi:
             raise BatchUsageError("--color-range: MIN must be below MAX")
-    if not isinstance(opts.seed, int) or not 0 <= opts.seed < 2 ** 63:
+    if not isinstance(opts.seed, int) or not 0 <= opts.seed < 2**63:
         raise BatchUsageError("--seed must be an integer >= 0, got %r" % (opts.seed,))
     if opts.up not in UP_AXES:
         raise BatchUsageError("--up must be one of %s" % "|".join(UP_AXES))
@@ -108,8 +108,9 @@ def check_environment(environ=None):
         try:
             value = int(text)
         except ValueError:
-            raise BatchUsageError("ROUGHNESS_THREADS=%r is not an integer (unset it, or give a "
-                                  "number of threads >= 1)" % text) from None
+            raise BatchUsageError(
+                "ROUGHNESS_THREADS=%r is not an integer (unset it, or give a number of threads >= 1)" % text
+            ) from None
         if value < 1:
             raise BatchUsageError("ROUGHNESS_THREADS=%d: it must be >= 1" % value)
 
@@ -132,8 +133,9 @@ def check_output_dir(path):
         with tempfile.TemporaryFile(dir=path):
             pass
     except OSError as exc:
-        raise BatchUsageError("-o %s: the output folder cannot be written (%s)" % (
-            show_path(path), exc.strerror or exc)) from None
+        raise BatchUsageError(
+            "-o %s: the output folder cannot be written (%s)" % (show_path(path), exc.strerror or exc)
+        ) from None
 
 
 def show_path(path):

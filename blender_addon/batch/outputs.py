@@ -35,15 +35,21 @@ def mesh_outputs(opts: Options, base: str) -> Dict[str, str]:
     and the report."""
     out = {fmt: base + OUTPUT_SUFFIX + "." + fmt for fmt in opts.formats if fmt in MESH_FORMATS}
     if opts.masking:
-        out.update(noise_rough=base + "_noise_rough.ply", noise_smooth=base + "_noise_smooth.ply",
-                   masking=base + "_masking.json")
+        out.update(
+            noise_rough=base + "_noise_rough.ply",
+            noise_smooth=base + "_noise_smooth.ply",
+            masking=base + "_masking.json",
+        )
     return {k: os.path.abspath(os.path.join(opts.output_dir, v)) for k, v in out.items()}
 
 
 def file_outputs(opts: Options, base: str) -> Dict[str, str]:
     """``{format: absolute path}`` of the per-file outputs (blend, png)."""
-    return {fmt: os.path.abspath(os.path.join(opts.output_dir, base + OUTPUT_SUFFIX + "." + fmt))
-            for fmt in opts.formats if fmt in FILE_FORMATS}
+    return {
+        fmt: os.path.abspath(os.path.join(opts.output_dir, base + OUTPUT_SUFFIX + "." + fmt))
+        for fmt in opts.formats
+        if fmt in FILE_FORMATS
+    }
 
 
 def record_path(opts: Options, base: str) -> str:
@@ -83,8 +89,7 @@ def atomic_output(final, journal: Optional[Journal] = None):
     the block ends without error, remove it otherwise."""
     d = os.path.dirname(final) or "."
     os.makedirs(d, exist_ok=True)
-    tmp = os.path.join(d, "%s%d-%d%s" % (TEMP_PREFIX, os.getpid(), next(_counter),
-                                          os.path.splitext(final)[1]))
+    tmp = os.path.join(d, "%s%d-%d%s" % (TEMP_PREFIX, os.getpid(), next(_counter), os.path.splitext(final)[1]))
     try:
         yield tmp
         if not os.path.exists(tmp):
@@ -139,9 +144,13 @@ def identity(path):
 
 def write_record(opts: Options, job, outputs: List[str], rows, journal: Optional[Journal]):
     """The input's record, written last (it vouches for the outputs)."""
-    doc = dict(identity(job.path), outputs=[os.path.relpath(p, opts.output_dir) for p in outputs],
-               formats=list(opts.formats), masking=opts.masking,
-               rows=[{k: v for k, v in r.items() if k != "seconds"} for r in rows])
+    doc = dict(
+        identity(job.path),
+        outputs=[os.path.relpath(p, opts.output_dir) for p in outputs],
+        formats=list(opts.formats),
+        masking=opts.masking,
+        rows=[{k: v for k, v in r.items() if k != "seconds"} for r in rows],
+    )
     path = record_path(opts, job.base)
     with atomic_output(path, journal) as tmp:
         with open(tmp, "w", encoding="utf-8", errors="backslashreplace") as f:

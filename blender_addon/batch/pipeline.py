@@ -44,15 +44,25 @@ def compute_item(job: FileJob, item: MeshItem, opts: Options, journal: Journal):
     from ..core.mesh import referenced_vertices
     from .writers import write_mesh_outputs
 
-    row = {"file": job.display, "object": item.object_name if is_blend(job.path) else "",
-           "vertices": int(len(item.vertices)), "faces": int(len(item.faces)),
-           "reader": item.reader, "message": ""}
+    row = {
+        "file": job.display,
+        "object": item.object_name if is_blend(job.path) else "",
+        "vertices": int(len(item.vertices)),
+        "faces": int(len(item.faces)),
+        "reader": item.reader,
+        "message": "",
+    }
     t0 = time.perf_counter()
     try:
-        result = compute_roughness(item.vertices, item.faces, epsilon=opts.epsilon,
-                                   curvature_radius=opts.curvature_radius,
-                                   iterations=opts.iterations, backend=opts.backend,
-                                   threads=opts.threads)
+        result = compute_roughness(
+            item.vertices,
+            item.faces,
+            epsilon=opts.epsilon,
+            curvature_radius=opts.curvature_radius,
+            iterations=opts.iterations,
+            backend=opts.backend,
+            threads=opts.threads,
+        )
     except RoughnessError as exc:
         row.update(status="failed", message=str(exc), roughness_seconds=time.perf_counter() - t0)
         return row, None
@@ -77,8 +87,9 @@ def compute_item(job: FileJob, item: MeshItem, opts: Options, journal: Journal):
 def skipped_row(job: FileJob, record_row: Optional[dict], obj=""):
     """A row for outputs that exist, with the figures of the run that made
     them (from the input's record)."""
-    row = dict(record_row or {}, file=job.display, object=obj, status="skipped",
-               message="outputs exist (--skip-existing)")
+    row = dict(
+        record_row or {}, file=job.display, object=obj, status="skipped", message="outputs exist (--skip-existing)"
+    )
     return row
 
 
@@ -104,8 +115,10 @@ def _read(job: FileJob, opts: Options, bpy):
             add_mesh_object(bpy, item, up_axis(opts, False))
         return [item]
     if bpy is None:
-        raise InputError("a .blend file needs Blender: run under `blender --background --python "
-                         "blender_addon/cli.py -- roughness ...` or in a Python with the bpy module")
+        raise InputError(
+            "a .blend file needs Blender: run under `blender --background --python "
+            "blender_addon/cli.py -- roughness ...` or in a Python with the bpy module"
+        )
     return read_blend_file(bpy, job, opts)
 
 
@@ -131,18 +144,21 @@ def process_file(job: FileJob, opts: Options, journal: Optional[Journal] = None)
         # Without blend/png outputs, the objects of a .blend stand alone: an
         # object whose outputs exist (and whose input matches the record) is
         # not redone.
-        record = read_record(opts, job, complete=False) if (
-            opts.skip_existing and blend_input and not has_file_outputs) else None
-        record_rows = {r.get("object"): r for r in (record or {}).get("rows", ())
-                       if r.get("status") in ("ok", "skipped")}
+        record = (
+            read_record(opts, job, complete=False)
+            if (opts.skip_existing and blend_input and not has_file_outputs)
+            else None
+        )
+        record_rows = {
+            r.get("object"): r for r in (record or {}).get("rows", ()) if r.get("status") in ("ok", "skipped")
+        }
         done = []
         for entry in entries:
             if isinstance(entry, dict):
                 rows.append(entry)
                 continue
             obj = entry.object_name if blend_input else ""
-            if obj in record_rows and all(os.path.isfile(p) for p in
-                                          mesh_outputs(opts, entry.base).values()):
+            if obj in record_rows and all(os.path.isfile(p) for p in mesh_outputs(opts, entry.base).values()):
                 rows.append(skipped_row(job, record_rows[obj], obj))
                 continue
             t_item = time.perf_counter()
@@ -164,21 +180,20 @@ def process_file(job: FileJob, opts: Options, journal: Optional[Journal] = None)
 
             t_w = time.perf_counter()
             try:
-                write_file_outputs(bpy, job, [(i, r, v) for i, r, v, _ in done], opts, journal,
-                                   blend_input)
+                write_file_outputs(bpy, job, [(i, r, v) for i, r, v, _ in done], opts, journal, blend_input)
             except Exception as exc:
                 for *_, row in done:
                     row["status"] = "failed"
-                    row["message"] = _join(row.get("message", ""), "blend/png output: %s: %s" % (
-                        type(exc).__name__, exc))
+                    row["message"] = _join(
+                        row.get("message", ""), "blend/png output: %s: %s" % (type(exc).__name__, exc)
+                    )
             extra = (time.perf_counter() - t_w) / len(done)
             for *_, row in done:
                 row["write_seconds"] = row.get("write_seconds", 0.0) + extra
                 row["seconds"] += extra
         good = [r for r in rows if r.get("status") in ("ok", "skipped")]
         if good and all(r.get("status") != "failed" for r in rows):
-            write_record(opts, job, list(journal.paths) + _kept_outputs(opts, rows, items), rows,
-                         journal)
+            write_record(opts, job, list(journal.paths) + _kept_outputs(opts, rows, items), rows, journal)
     except (Interrupted, KeyboardInterrupt):
         journal.take_back()
         raise

@@ -152,26 +152,32 @@ def read_blend_file(bpy, job: FileJob, opts: Options):
     from .. import bridge
 
     open_blend(bpy, job.path)
-    objects = sorted((o for o in bpy.data.objects if o.type == 'MESH'), key=lambda o: o.name)
+    objects = sorted((o for o in bpy.data.objects if o.type == "MESH"), key=lambda o: o.name)
     bases = object_bases(job, [o.name for o in objects])
     entries = []
     seen = {}
     for obj in objects:
         key = obj.data.name_full
         if key in seen:
-            entries.append({"file": job.display, "object": obj.name, "status": "skipped",
-                            "message": "shares its mesh with %s, done once" % seen[key]})
+            entries.append(
+                {
+                    "file": job.display,
+                    "object": obj.name,
+                    "status": "skipped",
+                    "message": "shares its mesh with %s, done once" % seen[key],
+                }
+            )
             continue
         seen[key] = obj.name
         try:
             v, f = bridge.mesh_arrays(obj)
         except Exception as exc:  # bridge errors name the object
-            entries.append({"file": job.display, "object": obj.name, "status": "failed",
-                            "message": str(exc)})
+            entries.append({"file": job.display, "object": obj.name, "status": "failed", "message": str(exc)})
             continue
         if len(v) == 0 or len(f) == 0:
-            entries.append({"file": job.display, "object": obj.name, "status": "failed",
-                            "message": "the mesh has no faces"})
+            entries.append(
+                {"file": job.display, "object": obj.name, "status": "failed", "message": "the mesh has no faces"}
+            )
             continue
         entries.append(MeshItem(obj.name, v, f, bases[obj.name], "blender:blend", obj.name))
     if not entries:

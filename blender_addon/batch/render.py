@@ -41,10 +41,9 @@ def add_mesh_object(bpy, item, up):
     """The mesh of a file as an object of the scene, Y-up files turned up."""
     from .. import bridge
 
-    obj = bridge.new_mesh_object(item.name, item.vertices, item.faces,
-                                 bpy.context.scene.collection)
+    obj = bridge.new_mesh_object(item.name, item.vertices, item.faces, bpy.context.scene.collection)
     if up == "y":
-        obj.rotation_mode = 'XYZ'
+        obj.rotation_mode = "XYZ"
         obj.rotation_euler = (math.pi / 2, 0.0, 0.0)
     item.object_name = obj.name
     return obj
@@ -55,15 +54,15 @@ def _shading(bpy, opts):
     for screen in bpy.data.screens:
         for area in screen.areas:
             for space in area.spaces:
-                if space.type == 'VIEW_3D':
-                    space.shading.type = 'SOLID'
-                    space.shading.color_type = 'VERTEX'
+                if space.type == "VIEW_3D":
+                    space.shading.type = "SOLID"
+                    space.shading.color_type = "VERTEX"
     shading = scene.display.shading
-    shading.light = 'STUDIO'
-    shading.color_type = 'VERTEX'
-    scene.render.engine = 'BLENDER_WORKBENCH'
+    shading.light = "STUDIO"
+    shading.color_type = "VERTEX"
+    scene.render.engine = "BLENDER_WORKBENCH"
     try:
-        scene.view_settings.view_transform = 'Standard'
+        scene.view_settings.view_transform = "Standard"
     except TypeError:
         pass
     scene.render.film_transparent = False
@@ -72,8 +71,8 @@ def _shading(bpy, opts):
     scene.world.color = BACKGROUND
     scene.render.resolution_x, scene.render.resolution_y = opts.png_size
     scene.render.resolution_percentage = 100
-    scene.render.image_settings.file_format = 'PNG'
-    scene.render.image_settings.color_mode = 'RGB'
+    scene.render.image_settings.file_format = "PNG"
+    scene.render.image_settings.color_mode = "RGB"
 
 
 def _camera(bpy, objects, opts, turn_camera):
@@ -98,7 +97,7 @@ def _camera(bpy, objects, opts, turn_camera):
     cam = bpy.data.objects.new("Roughness Camera", cam_data)
     scene.collection.objects.link(cam)
     direction = Vector((0.55, -1.0, 0.45)).normalized()
-    frame = Matrix.Rotation(-math.pi / 2, 3, 'X') if turn_camera else Matrix.Identity(3)
+    frame = Matrix.Rotation(-math.pi / 2, 3, "X") if turn_camera else Matrix.Identity(3)
     direction = frame @ direction
     fov = cam_data.angle * min(opts.png_size) / max(opts.png_size)
     distance = radius / math.sin(fov / 2) * 1.05
@@ -108,11 +107,14 @@ def _camera(bpy, objects, opts, turn_camera):
     z = direction.normalized()
     x = up.cross(z).normalized()
     y = z.cross(x)
-    cam.matrix_world = Matrix((
-        (x[0], y[0], z[0], cam.location[0]),
-        (x[1], y[1], z[1], cam.location[1]),
-        (x[2], y[2], z[2], cam.location[2]),
-        (0.0, 0.0, 0.0, 1.0)))
+    cam.matrix_world = Matrix(
+        (
+            (x[0], y[0], z[0], cam.location[0]),
+            (x[1], y[1], z[1], cam.location[1]),
+            (x[2], y[2], z[2], cam.location[2]),
+            (0.0, 0.0, 0.0, 1.0),
+        )
+    )
     cam_data.clip_start = distance / 1000
     cam_data.clip_end = distance * 10
     scene.camera = cam

@@ -37,8 +37,10 @@ from .reading import have_bpy
 from .schedulers import clean_for_json, run_serial, run_workers, signals_raise
 from .summary import Progress, _fmt_seconds, environment_info, format_table, write_summary
 
-NEEDS_BLENDER = ("needs Blender: run under `blender --background --python "
-                 "blender_addon/cli.py -- roughness ...` or in a Python with the bpy module")
+NEEDS_BLENDER = (
+    "needs Blender: run under `blender --background --python "
+    "blender_addon/cli.py -- roughness ...` or in a Python with the bpy module"
+)
 
 
 def prepare(inputs, opts: Options, recursive=False):
@@ -62,8 +64,17 @@ def _mode(n, opts):
     return "%d %s" % (n, "Blender processes" if opts.use_blender else "processes")
 
 
-def run_batch(inputs, opts: Options, recursive=False, jobs=1, quiet=False, argv=None,
-              stream=None, executor="local", scheduler=None) -> int:
+def run_batch(
+    inputs,
+    opts: Options,
+    recursive=False,
+    jobs=1,
+    quiet=False,
+    argv=None,
+    stream=None,
+    executor="local",
+    scheduler=None,
+) -> int:
     """Run the batch and write the summary; return the exit code (0 all
     succeeded, 1 some failed, 130/143 interrupted by SIGINT/SIGTERM).
     ``executor="dask"`` runs each file as a task of a Dask cluster, at
@@ -103,12 +114,21 @@ def _run(opts, file_jobs, problems, jobs, quiet, argv, stream, t0, started, clus
         opts = replace(opts, threads=1)  # the cores already go to the files
     for row in problems:
         log("        %s: %s" % (row["file"], row["message"]))
-    log("roughness: %d file%s (%.1f MB) -> %s, %s, epsilon %g%%, curvature radius %g%%, "
-        "%d iteration%s" % (len(file_jobs), "" if len(file_jobs) == 1 else "s",
-                            sum(j.size for j in file_jobs) / 1e6, opts.output_dir,
-                            cluster.describe() if cluster else _mode(n, opts), 100 * opts.epsilon,
-                            100 * opts.curvature_radius,
-                            opts.iterations, "" if opts.iterations == 1 else "s"))
+    log(
+        "roughness: %d file%s (%.1f MB) -> %s, %s, epsilon %g%%, curvature radius %g%%, "
+        "%d iteration%s"
+        % (
+            len(file_jobs),
+            "" if len(file_jobs) == 1 else "s",
+            sum(j.size for j in file_jobs) / 1e6,
+            opts.output_dir,
+            cluster.describe() if cluster else _mode(n, opts),
+            100 * opts.epsilon,
+            100 * opts.curvature_radius,
+            opts.iterations,
+            "" if opts.iterations == 1 else "s",
+        )
+    )
 
     rows_by_path: Dict[str, List[dict]] = {}
     progress = Progress(file_jobs, stream, quiet)
@@ -143,16 +163,16 @@ def _run(opts, file_jobs, problems, jobs, quiet, argv, stream, t0, started, clus
         except KeyboardInterrupt:
             interrupted = signal.SIGINT
         if interrupted is not None:
-            log("interrupted (%s): the summary lists the files done so far"
-                % signal.Signals(interrupted).name)
+            log("interrupted (%s): the summary lists the files done so far" % signal.Signals(interrupted).name)
 
         rows = list(problems)
         for job in file_jobs:
             if job.path in rows_by_path:
                 rows.extend(rows_by_path[job.path])
             else:
-                rows.append({"file": job.display, "object": "", "status": "not run",
-                             "message": "the batch was interrupted"})
+                rows.append(
+                    {"file": job.display, "object": "", "status": "not run", "message": "the batch was interrupted"}
+                )
         rows = clean_for_json(rows)
         n_ok = sum(r.get("status") == "ok" for r in rows)
         n_skip = sum(r.get("status") == "skipped" for r in rows)
@@ -163,27 +183,38 @@ def _run(opts, file_jobs, problems, jobs, quiet, argv, stream, t0, started, clus
             "command": [os.fsdecode(a) for a in argv] if argv is not None else None,
             "started": started,
             "wall_seconds": wall,
-            "environment": dict(environment_info(), jobs=n,
-                                executor="dask" if cluster is not None else "local"),
-            "parameters": {"epsilon_percent": 100 * opts.epsilon,
-                           "curvature_radius_percent": 100 * opts.curvature_radius,
-                           "iterations": opts.iterations, "formats": list(opts.formats),
-                           "masking": opts.masking,
-                           "masking_amplitude_percent": 100 * opts.masking_amplitude,
-                           "seed": opts.seed, "up": opts.up, "backend": opts.backend,
-                           "color_range": list(opts.color_range) if opts.color_range else None},
-            "totals": {"files": len(file_jobs), "rows": len(rows), "ok": n_ok,
-                       "skipped": n_skip, "failed": n_fail, "not_run": n_not_run,
-                       "vertices": int(sum(r.get("vertices") or 0 for r in rows
-                                           if r.get("status") == "ok")),
-                       "interrupted": interrupted is not None},
+            "environment": dict(environment_info(), jobs=n, executor="dask" if cluster is not None else "local"),
+            "parameters": {
+                "epsilon_percent": 100 * opts.epsilon,
+                "curvature_radius_percent": 100 * opts.curvature_radius,
+                "iterations": opts.iterations,
+                "formats": list(opts.formats),
+                "masking": opts.masking,
+                "masking_amplitude_percent": 100 * opts.masking_amplitude,
+                "seed": opts.seed,
+                "up": opts.up,
+                "backend": opts.backend,
+                "color_range": list(opts.color_range) if opts.color_range else None,
+            },
+            "totals": {
+                "files": len(file_jobs),
+                "rows": len(rows),
+                "ok": n_ok,
+                "skipped": n_skip,
+                "failed": n_fail,
+                "not_run": n_not_run,
+                "vertices": int(sum(r.get("vertices") or 0 for r in rows if r.get("status") == "ok")),
+                "interrupted": interrupted is not None,
+            },
         }
         # A second signal while the summary is written must not lose it.
         signal_names = {signal.SIGINT: EXIT_SIGINT, signal.SIGTERM: EXIT_SIGTERM}
         json_path, csv_path = _write_summary_shielded(opts, rows, info)
         stream.write("\n" + format_table(rows, opts.masking) + "\n\n")
-        stream.write("%d ok, %d skipped, %d failed, %d not run in %s; summary: %s, %s\n" % (
-            n_ok, n_skip, n_fail, n_not_run, _fmt_seconds(wall), json_path, csv_path))
+        stream.write(
+            "%d ok, %d skipped, %d failed, %d not run in %s; summary: %s, %s\n"
+            % (n_ok, n_skip, n_fail, n_not_run, _fmt_seconds(wall), json_path, csv_path)
+        )
         stream.flush()
     if interrupted is not None:
         return signal_names.get(interrupted, EXIT_SIGINT)

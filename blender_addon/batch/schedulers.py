@@ -53,18 +53,35 @@ def cli_script_path():
 
 def worker_command():
     if in_blender_binary():
-        return [bpy_module().app.binary_path, "--background", "--factory-startup",
-                "--python-exit-code", "1", "--python", cli_script_path(), "--",
-                "roughness", "--worker"]
+        return [
+            bpy_module().app.binary_path,
+            "--background",
+            "--factory-startup",
+            "--python-exit-code",
+            "1",
+            "--python",
+            cli_script_path(),
+            "--",
+            "roughness",
+            "--worker",
+        ]
     return [sys.executable, cli_script_path(), "roughness", "--worker"]
 
 
 class _Worker:
     def __init__(self, events, opts_line, env):
         self.proc = subprocess.Popen(
-            worker_command(), stdin=subprocess.PIPE, stdout=subprocess.PIPE,
-            stderr=subprocess.STDOUT, text=True, encoding="utf-8", errors="replace", bufsize=1,
-            start_new_session=True, env=env)
+            worker_command(),
+            stdin=subprocess.PIPE,
+            stdout=subprocess.PIPE,
+            stderr=subprocess.STDOUT,
+            text=True,
+            encoding="utf-8",
+            errors="replace",
+            bufsize=1,
+            start_new_session=True,
+            env=env,
+        )
         self.job = None
         self.sent_at = 0.0
         self.written: List[str] = []
@@ -79,7 +96,7 @@ class _Worker:
             for marker, kind in ((ROW_MARKER, "rows"), (WROTE_MARKER, "wrote")):
                 at = line.find(marker)
                 if at >= 0:
-                    events.put((self, kind, json.loads(line[at + len(marker):])))
+                    events.put((self, kind, json.loads(line[at + len(marker) :])))
                     break
             else:
                 if line.strip():
@@ -114,12 +131,10 @@ def _death(job, code, tail):
             name = signal.Signals(-code).name
         except ValueError:
             name = "signal %d" % -code
-        what = ("Blender crashed reading the file" if is_blend(job.path)
-                else "the worker process died")
+        what = "Blender crashed reading the file" if is_blend(job.path) else "the worker process died"
         return "%s (signal %d, %s)" % (what, -code, name)
     detail = " | ".join(list(tail)[-3:])
-    return "the worker process exited with code %s on this file%s" % (
-        code, ": " + detail if detail else "")
+    return "the worker process exited with code %s on this file%s" % (code, ": " + detail if detail else "")
 
 
 def run_workers(jobs: List[FileJob], opts: Options, n: int, on_done: Callable):

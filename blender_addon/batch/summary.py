@@ -19,9 +19,23 @@ from .reading import in_blender_binary
 
 #: Columns of summary.csv, in order (the masking ones only with --masking).
 SUMMARY_COLUMNS = (
-    "file", "object", "status", "vertices", "faces", "seconds",
-    "min", "median", "max", "rough_share", "message", "reader",
-    "read_seconds", "roughness_seconds", "write_seconds", "backend", "threads",
+    "file",
+    "object",
+    "status",
+    "vertices",
+    "faces",
+    "seconds",
+    "min",
+    "median",
+    "max",
+    "rough_share",
+    "message",
+    "reader",
+    "read_seconds",
+    "roughness_seconds",
+    "write_seconds",
+    "backend",
+    "threads",
 )
 MASKING_COLUMNS = ("hausdorff_rough", "hausdorff_smooth", "msdm2_rough", "msdm2_smooth")
 
@@ -82,10 +96,13 @@ class Progress:
             if row.get("status") == "ok":
                 share = row.get("rough_share")
                 detail = "%s vertices, %.2f s, roughness %s / %s / %s%s" % (
-                    format(row.get("vertices", 0), ","), row.get("seconds", 0.0),
-                    _fmt_value(row.get("min")), _fmt_value(row.get("median")),
+                    format(row.get("vertices", 0), ","),
+                    row.get("seconds", 0.0),
+                    _fmt_value(row.get("min")),
+                    _fmt_value(row.get("median")),
                     _fmt_value(row.get("max")),
-                    ", rough %.1f%%" % (100 * share) if share is not None else "")
+                    ", rough %.1f%%" % (100 * share) if share is not None else "",
+                )
             else:
                 detail = row.get("message", "")
             status = row.get("status", "?")
@@ -93,9 +110,10 @@ class Progress:
             if row.get("status") == "ok" and row.get("message"):
                 line += "  (%s)" % row["message"]
             self.stream.write(line + "\n")
-        self.stream.write("%*s elapsed %s, about %s left\n" % (
-            2 * self.width + 3, "", _fmt_seconds(elapsed),
-            "0 s" if left <= 0 else _fmt_seconds(eta)))
+        self.stream.write(
+            "%*s elapsed %s, about %s left\n"
+            % (2 * self.width + 3, "", _fmt_seconds(elapsed), "0 s" if left <= 0 else _fmt_seconds(eta))
+        )
         self.stream.flush()
 
 
@@ -113,9 +131,16 @@ def _row_values(row, columns):
 
 def format_table(rows, masking=False):
     """The summary as a text table."""
-    cols = [("file", "file"), ("vertices", "vertices"), ("seconds", "seconds"),
-            ("min", "min R"), ("median", "median R"), ("max", "max R"),
-            ("rough_share", "rough %"), ("status", "status")]
+    cols = [
+        ("file", "file"),
+        ("vertices", "vertices"),
+        ("seconds", "seconds"),
+        ("min", "min R"),
+        ("median", "median R"),
+        ("max", "max R"),
+        ("rough_share", "rough %"),
+        ("status", "status"),
+    ]
     if masking:
         cols[-1:-1] = [("msdm2_rough", "MSDM2 rough"), ("msdm2_smooth", "MSDM2 smooth")]
     table = [[title for _, title in cols]]
@@ -178,10 +203,10 @@ def _json_default(o):
 def environment_info():
     bpy = sys.modules.get("bpy")
     if bpy is None:
-        return {"python": sys.version.split()[0], "numpy": np.__version__, "blender": None,
-                "mode": "python"}
-    return {"python": sys.version.split()[0], "numpy": np.__version__,
-            "blender": bpy.app.version_string,
-            "mode": "blender" if in_blender_binary() else "bpy-module"}
-
-
+        return {"python": sys.version.split()[0], "numpy": np.__version__, "blender": None, "mode": "python"}
+    return {
+        "python": sys.version.split()[0],
+        "numpy": np.__version__,
+        "blender": bpy.app.version_string,
+        "mode": "blender" if in_blender_binary() else "bpy-module",
+    }

@@ -32,13 +32,16 @@ def write_ply(path, item, result, rough, valid, opts):
 
 def write_npz(path, item, result, rough, valid, opts):
     arrays = dict(
-        roughness=result.roughness, curvature=result.curvature,
+        roughness=result.roughness,
+        curvature=result.curvature,
         curvature_smoothed=result.curvature_smoothed,
         vertices=np.asarray(item.vertices, dtype=np.float64),
         faces=np.asarray(item.faces, dtype=np.int64),
         rough=np.asarray(rough, dtype=bool),
-        epsilon=np.float64(opts.epsilon), curvature_radius=np.float64(opts.curvature_radius),
-        iterations=np.int64(opts.iterations), maxdim=np.float64(result.maxdim),
+        epsilon=np.float64(opts.epsilon),
+        curvature_radius=np.float64(opts.curvature_radius),
+        iterations=np.int64(opts.iterations),
+        maxdim=np.float64(result.maxdim),
     )
     with open(path, "wb") as f:
         np.savez_compressed(f, **arrays)
@@ -47,12 +50,27 @@ def write_npz(path, item, result, rough, valid, opts):
 def write_csv(path, item, result, rough, valid, opts):
     n = len(item.vertices)
     v = item.vertices
-    table = np.column_stack([np.arange(n), v[:, 0], v[:, 1], v[:, 2], result.roughness,
-                             result.curvature, result.curvature_smoothed,
-                             np.asarray(rough, dtype=np.int64)])
+    table = np.column_stack(
+        [
+            np.arange(n),
+            v[:, 0],
+            v[:, 1],
+            v[:, 2],
+            result.roughness,
+            result.curvature,
+            result.curvature_smoothed,
+            np.asarray(rough, dtype=np.int64),
+        ]
+    )
     with open(path, "w", newline="\n") as f:
-        np.savetxt(f, table, fmt=["%d"] + ["%.9g"] * 6 + ["%d"], delimiter=",", comments="",
-                   header="index,x,y,z,roughness,curvature,curvature_smoothed,rough")
+        np.savetxt(
+            f,
+            table,
+            fmt=["%d"] + ["%.9g"] * 6 + ["%d"],
+            delimiter=",",
+            comments="",
+            header="index,x,y,z,roughness,curvature,curvature_smoothed,rough",
+        )
 
 
 #: ``{format: writer(path, item, result, rough, valid, opts)}``.
@@ -66,9 +84,15 @@ def masking(item, result, rough, opts: Options, paths: Dict[str, str], journal: 
     from ..core.experiment import masking_experiment
     from ..core.io import save_ply
 
-    report = masking_experiment(item.vertices, item.faces, result.roughness,
-                                amplitude=opts.masking_amplitude, seed=opts.seed,
-                                selections=("cluster",), rough=rough)
+    report = masking_experiment(
+        item.vertices,
+        item.faces,
+        result.roughness,
+        amplitude=opts.masking_amplitude,
+        seed=opts.seed,
+        selections=("cluster",),
+        rough=rough,
+    )
     for target, noised in report.variants["cluster"].items():
         with atomic_output(paths["noise_" + target], journal) as tmp:
             save_ply(tmp, noised.vertices, item.faces)
@@ -81,8 +105,12 @@ def masking(item, result, rough, opts: Options, paths: Dict[str, str], journal: 
 def summary_figures(report):
     """The report flattened into the summary's masking columns."""
     rough, smooth = report.variants["cluster"]["rough"], report.variants["cluster"]["smooth"]
-    return {"hausdorff_rough": rough.hausdorff_mean, "hausdorff_smooth": smooth.hausdorff_mean,
-            "msdm2_rough": rough.msdm2, "msdm2_smooth": smooth.msdm2}
+    return {
+        "hausdorff_rough": rough.hausdorff_mean,
+        "hausdorff_smooth": smooth.hausdorff_mean,
+        "msdm2_rough": rough.msdm2,
+        "msdm2_smooth": smooth.msdm2,
+    }
 
 
 def write_mesh_outputs(item, result, rough, valid, opts: Options, journal: Journal):

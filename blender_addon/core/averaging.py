@@ -30,6 +30,15 @@ def average_curvature(
     values = np.asarray(curvature, dtype=np.float64)
     if values.shape != (topology.n_vertices,):
         raise ValueError(f"curvature must have shape ({topology.n_vertices},), got {values.shape}")
-    rows = window_rows(VALUES, topology, positions, radius, values, backend=backend, threads=threads,
-                       progress=progress, zordered=zordered)
+    rows = window_rows(
+        VALUES,
+        topology,
+        positions,
+        radius,
+        values,
+        backend=backend,
+        threads=threads,
+        progress=progress,
+        zordered=zordered,
+    )
     return rows[:, 0] / rows[:, 1]

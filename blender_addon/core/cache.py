@@ -81,8 +81,7 @@ class GeometryCache:
             self._curvatures.clear()
         return key, order, topology
 
-    def curvature(self, geometry: Tuple[int, int, str], key: Hashable,
-                  compute: Callable[[], np.ndarray]) -> np.ndarray:
+    def curvature(self, geometry: Tuple[int, int, str], key: Hashable, compute: Callable[[], np.ndarray]) -> np.ndarray:
         """The curvature of the original mesh ``geometry`` (a key from
         :meth:`geometry`) for ``key`` (rho, scale, convention, backend),
         computed by ``compute()`` when it is not kept."""

@@ -31,10 +31,12 @@ def coarse_message(mean_edge, epsilon):
     """What happened, what it means for the map, what to do (the batch's
     summary message)."""
     levels, eps_percent = coarse_advice(mean_edge, epsilon)
-    return ("the mean edge (%.2f%% of the box) is longer than epsilon (%.2f%%), so most "
-            "windows hold only a vertex and its neighbours and the map shows the "
-            "tessellation more than the surface's roughness: subdivide %s, or set epsilon "
-            "to at least %.1f%%" % (100 * mean_edge, 100 * epsilon, times(levels), eps_percent))
+    return (
+        "the mean edge (%.2f%% of the box) is longer than epsilon (%.2f%%), so most "
+        "windows hold only a vertex and its neighbours and the map shows the "
+        "tessellation more than the surface's roughness: subdivide %s, or set epsilon "
+        "to at least %.1f%%" % (100 * mean_edge, 100 * epsilon, times(levels), eps_percent)
+    )
 
 
 def coarse_warning(name, mean_edge, epsilon):

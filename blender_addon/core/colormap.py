@@ -50,9 +50,7 @@ def auto_range(values, percentiles=DEFAULT_PERCENTILES):
         return 0.0, 0.0
     lo_p, hi_p = percentiles
     if not (0.0 <= lo_p <= hi_p <= 100.0):
-        raise ValueError(
-            "percentiles must satisfy 0 <= low <= high <= 100, got %r" % (percentiles,)
-        )
+        raise ValueError("percentiles must satisfy 0 <= low <= high <= 100, got %r" % (percentiles,))
     lo, hi = np.percentile(finite, [lo_p, hi_p])
     return float(lo), float(hi)
 

@@ -17,8 +17,9 @@ from typing import Callable, Optional
 
 import numpy as np
 
-from .mesh import DIHEDRAL_CONVENTIONS, MeshTopology, dihedral_angles, maxdim as bbox_maxdim, validate_mesh
 from . import native
+from .mesh import DIHEDRAL_CONVENTIONS, MeshTopology, dihedral_angles, validate_mesh
+from .mesh import maxdim as bbox_maxdim
 from .native import TENSORS
 from .window_sums import resolve_backend, resolve_threads, window_rows
 
@@ -26,8 +27,15 @@ from .window_sums import resolve_backend, resolve_threads, window_rows
 _UPPER = ((0, 0), (0, 1), (0, 2), (1, 1), (1, 2), (2, 2))
 
 
-def edge_tensors(topology: MeshTopology, positions, dihedral: str = "mepp2", reference=None,
-                 fold_guard: bool = True, backend: str = "numpy", threads: Optional[int] = None):
+def edge_tensors(
+    topology: MeshTopology,
+    positions,
+    dihedral: str = "mepp2",
+    reference=None,
+    fold_guard: bool = True,
+    backend: str = "numpy",
+    threads: Optional[int] = None,
+):
     """``beta(e) * |e| * e_hat e_hat^T`` of every edge, as (E, 6) upper triangles.
 
     ``reference`` and ``fold_guard`` are those of :func:`~.mesh.dihedral_angles`.
@@ -37,8 +45,9 @@ def edge_tensors(topology: MeshTopology, positions, dihedral: str = "mepp2", ref
     if resolve_backend(backend, warn=False) == "native":
         if dihedral not in DIHEDRAL_CONVENTIONS:
             raise ValueError(f"dihedral convention must be one of {DIHEDRAL_CONVENTIONS}, got {dihedral!r}")
-        return native.edge_tensors(topology, positions, dihedral, reference if fold_guard else None,
-                                   resolve_threads(threads))
+        return native.edge_tensors(
+            topology, positions, dihedral, reference if fold_guard else None, resolve_threads(threads)
+        )
     vec = positions[topology.edges[:, 1]] - positions[topology.edges[:, 0]]
     length = np.linalg.norm(vec, axis=1)
     beta = dihedral_angles(topology, positions, dihedral, reference, fold_guard)
@@ -71,8 +80,17 @@ def curvature_tensors(
     # beta stays per edge in numpy; the window sums clip and weigh the edges.
     if edge_t is None:
         edge_t = edge_tensors(topology, positions, dihedral, reference, fold_guard, backend, threads)
-    tensors = window_rows(TENSORS, topology, positions, radius, edge_t, backend=backend, threads=threads,
-                          progress=progress, zordered=zordered)
+    tensors = window_rows(
+        TENSORS,
+        topology,
+        positions,
+        radius,
+        edge_t,
+        backend=backend,
+        threads=threads,
+        progress=progress,
+        zordered=zordered,
+    )
     tensors /= np.pi * float(radius) ** 2
     return tensors
 
@@ -110,8 +128,9 @@ def normal_cycle_curvature(
     the fold guard, unless ``fold_guard=False``. ``edge_t``: see
     :func:`curvature_tensors`.
     """
-    tensors = curvature_tensors(topology, positions, radius, progress, dihedral, reference, fold_guard, backend,
-                                threads, zordered, edge_t)
+    tensors = curvature_tensors(
+        topology, positions, radius, progress, dihedral, reference, fold_guard, backend, threads, zordered, edge_t
+    )
     if resolve_backend(backend, warn=False) == "native":
         # Jacobi in C: eigvalsh's per-matrix cost in numpy is some ten times the search's.
         return native.curvature_magnitudes(tensors, resolve_threads(threads)) * (0.5 * float(maxdim))
@@ -119,9 +138,16 @@ def normal_cycle_curvature(
     return (np.abs(k1) + np.abs(k2)) * (0.5 * float(maxdim))
 
 
-def mesh_curvature(vertices, faces, radius: float, maxdim: Optional[float] = None,
-                   dihedral: str = "mepp2", backend: str = "auto", threads: Optional[int] = None,
-                   topology: Optional[MeshTopology] = None):
+def mesh_curvature(
+    vertices,
+    faces,
+    radius: float,
+    maxdim: Optional[float] = None,
+    dihedral: str = "mepp2",
+    backend: str = "auto",
+    threads: Optional[int] = None,
+    topology: Optional[MeshTopology] = None,
+):
     """``C`` of a mesh given as arrays, the radius in model units (spec §2)."""
     v, f = validate_mesh(vertices, faces)
     topo = topology or MeshTopology.build(len(v), f, backend=backend)

@@ -27,7 +27,8 @@ from typing import Iterator, Optional, Tuple
 import numpy as np
 
 from . import native
-from .mesh import maxdim as bbox_maxdim, validate_mesh
+from .mesh import maxdim as bbox_maxdim
+from .mesh import validate_mesh
 from .zorder import ZOrder, morton_order
 
 __all__ = [
@@ -288,8 +289,8 @@ class TriangleBVH:
         b = self.leaf_size
         step = max(1, _CANDIDATE_BUDGET // b)
         for start in range(0, len(q), step):
-            qq = np.repeat(q[start:start + step], b)
-            slot = (node[start:start + step, None] * b + np.arange(b)).ravel()
+            qq = np.repeat(q[start : start + step], b)
+            slot = (node[start : start + step, None] * b + np.arange(b)).ravel()
             gap = np.sqrt(_dot3(p[qq] - self._centre[slot])) - self._radius[slot]
             near = (gap <= 0) | (gap * gap <= bound[qq])
             qq, slot = qq[near], slot[near]
@@ -326,8 +327,9 @@ class TriangleBVH:
 
     def _native_tree(self):
         if getattr(self, "_checked_tree", None) is None:
-            self._checked_tree = native.CheckedTree(self._levels, self.leaf_size, self._a, self._b, self._c,
-                                                    self._centre, self._radius)
+            self._checked_tree = native.CheckedTree(
+                self._levels, self.leaf_size, self._a, self._b, self._c, self._centre, self._radius
+            )
         return self._checked_tree
 
     def _query_chunk_native(self, p, threads):
@@ -338,8 +340,9 @@ class TriangleBVH:
         native.closest_triangles(self._native_tree(), p, best_d2, best_slot, best_bary, threads)
         return best_d2, best_slot, best_bary
 
-    def closest(self, points, chunk: int = _QUERY_CHUNK, backend: str = "numpy",
-                threads: Optional[int] = None) -> ClosestPoints:
+    def closest(
+        self, points, chunk: int = _QUERY_CHUNK, backend: str = "numpy", threads: Optional[int] = None
+    ) -> ClosestPoints:
         """Closest point on the mesh of every query point, vectorised in chunks of queries.
 
         ``backend="native"`` searches the tree in C (the same triangles, ties
@@ -360,7 +363,7 @@ class TriangleBVH:
         # cache lines; the answers go back to the caller's order.
         order = morton_order(pts) if nq > 1 else np.arange(nq)
         for start in range(0, nq, chunk):
-            idx = order[start:start + chunk]
+            idx = order[start : start + chunk]
             if use_c:
                 d2[idx], slot[idx], bary[idx] = self._query_chunk_native(pts[idx], n_threads)
             else:
@@ -380,8 +383,10 @@ def closest_points(vertices, faces, points) -> ClosestPoints:
 # Fixed-radius neighbours
 # ---------------------------------------------------------------------------
 
-def radius_pairs(points, radius: float, budget: int = _CANDIDATE_BUDGET
-                 ) -> Iterator[Tuple[np.ndarray, np.ndarray, np.ndarray]]:
+
+def radius_pairs(
+    points, radius: float, budget: int = _CANDIDATE_BUDGET
+) -> Iterator[Tuple[np.ndarray, np.ndarray, np.ndarray]]:
     """Every ordered pair ``(i, j)`` with ``|p_i - p_j| <= radius``, ``i == j`` included.
 
     Yields chunks ``(i, j, d2)``; each source ``i`` appears in exactly one
@@ -465,17 +470,17 @@ def radius_chunks(points, radius, budget=_CANDIDATE_BUDGET):
         while a < s1 - s0:
             prev = cum[a - 1] if a else 0
             b = max(int(np.searchsorted(cum, prev + budget, side="right")), a + 1)
-            c = cnt[a * n_off:b * n_off]
+            c = cnt[a * n_off : b * n_off]
             seg = np.cumsum(c) - c
             total = int(cum[b - 1] - prev)
             # Runs of the sorted points: the gathers read memory almost in order.
-            js = np.repeat(first[a * n_off:b * n_off] - seg, c) + np.arange(total)
+            js = np.repeat(first[a * n_off : b * n_off] - seg, c) + np.arange(total)
             i_local = np.repeat(np.arange(b - a), per_source[a:b])
-            diff = np.repeat(spts[s0 + a:s0 + b], per_source[a:b], axis=0)
+            diff = np.repeat(spts[s0 + a : s0 + b], per_source[a:b], axis=0)
             diff -= spts[js]
             d2 = _dot(diff, diff)
             keep = d2 <= r2
-            yield order[s0 + a:s0 + b], i_local[keep], order[js[keep]], d2[keep]
+            yield order[s0 + a : s0 + b], i_local[keep], order[js[keep]], d2[keep]
             a = b
 
 

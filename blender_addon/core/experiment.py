@@ -40,23 +40,26 @@ SELECTIONS = ("cluster", "equal_count")
 class NoisedMesh:
     """One noisy copy: which vertices moved, and how far the result is from the original."""
 
-    target: str                  # "rough", "smooth" or "all"
-    selection: str               # "cluster" or "equal_count"
+    target: str  # "rough", "smooth" or "all"
+    selection: str  # "cluster" or "equal_count"
     moved: int
-    vertices: np.ndarray = field(repr=False)   # (N, 3) the noisy positions
+    vertices: np.ndarray = field(repr=False)  # (N, 3) the noisy positions
     measured: bool = False
-    hausdorff_mean: float = float("nan")        # over D, the larger of the two directions
+    hausdorff_mean: float = float("nan")  # over D, the larger of the two directions
     hausdorff_mean_model_units: float = float("nan")
-    hausdorff_max: float = float("nan")         # over D
+    hausdorff_max: float = float("nan")  # over D
     msdm2: float = float("nan")
     seconds: float = 0.0
 
     def as_dict(self):
         out = {"moved_vertices": int(self.moved)}
         if self.measured:
-            out.update(hausdorff_mean=self.hausdorff_mean,
-                       hausdorff_mean_model_units=self.hausdorff_mean_model_units,
-                       hausdorff_max=self.hausdorff_max, msdm2=self.msdm2)
+            out.update(
+                hausdorff_mean=self.hausdorff_mean,
+                hausdorff_mean_model_units=self.hausdorff_mean_model_units,
+                hausdorff_max=self.hausdorff_max,
+                msdm2=self.msdm2,
+            )
         out["seconds"] = self.seconds
         return out
 
@@ -69,14 +72,14 @@ def _ratio(a, b):
 class MaskingReport:
     """What :func:`masking_experiment` did and measured."""
 
-    amplitude: float             # fraction of D
+    amplitude: float  # fraction of D
     seed: int
-    maxdim: float                # D: the largest side of the bounding box of the used vertices
+    maxdim: float  # D: the largest side of the bounding box of the used vertices
     n_rough: int
     n_smooth: int
     n_unreferenced: int
-    threshold: float             # rough means roughness > threshold (NaN: no split)
-    variants: Dict[str, Dict[str, NoisedMesh]]   # selection -> target -> noisy mesh
+    threshold: float  # rough means roughness > threshold (NaN: no split)
+    variants: Dict[str, Dict[str, NoisedMesh]]  # selection -> target -> noisy mesh
 
     @property
     def amplitude_model_units(self):
@@ -98,13 +101,16 @@ class MaskingReport:
             "amplitude_model_units": self.amplitude_model_units,
             "seed": self.seed,
             "maxdim": self.maxdim,
-            "clusters": {"rough": self.n_rough, "smooth": self.n_smooth,
-                         "unreferenced": self.n_unreferenced,
-                         "rough_share": _ratio(self.n_rough, n_valid),
-                         "threshold": self.threshold},
+            "clusters": {
+                "rough": self.n_rough,
+                "smooth": self.n_smooth,
+                "unreferenced": self.n_unreferenced,
+                "rough_share": _ratio(self.n_rough, n_valid),
+                "threshold": self.threshold,
+            },
             "variants": variants,
             "units": "hausdorff_mean and hausdorff_max are relative to maxdim, "
-                     "*_model_units are not; msdm2 is the symmetric global MSDM2",
+            "*_model_units are not; msdm2 is the symmetric global MSDM2",
         }
 
 
@@ -118,8 +124,9 @@ def noise_masks(rough, valid, selection="cluster", seed=0):
     raise ValueError("unknown selection %r (expected one of %s)" % (selection, ", ".join(SELECTIONS)))
 
 
-def noised_mesh(vertices, faces, mask, amplitude, seed=0, maxdim=None, measure=True,
-                target="rough", selection="cluster"):
+def noised_mesh(
+    vertices, faces, mask, amplitude, seed=0, maxdim=None, measure=True, target="rough", selection="cluster"
+):
     """The vertices of ``mask`` moved by :func:`.masking_noise`, measured against
     the original when ``measure`` (Hausdorff mean distance, MSDM2)."""
     t0 = time.perf_counter()
@@ -136,9 +143,17 @@ def noised_mesh(vertices, faces, mask, amplitude, seed=0, maxdim=None, measure=T
     return out
 
 
-def masking_experiment(vertices, faces, roughness, *, amplitude: float = 0.0015, seed: int = 0,
-                       selections: Sequence[str] = SELECTIONS, measure: bool = True,
-                       rough: Optional[np.ndarray] = None) -> MaskingReport:
+def masking_experiment(
+    vertices,
+    faces,
+    roughness,
+    *,
+    amplitude: float = 0.0015,
+    seed: int = 0,
+    selections: Sequence[str] = SELECTIONS,
+    measure: bool = True,
+    rough: Optional[np.ndarray] = None,
+) -> MaskingReport:
     """The paper's masking experiment on one mesh.
 
     ``vertices`` (N, 3), ``faces`` (M, 3) and its ``roughness`` (N,); the
@@ -163,7 +178,15 @@ def masking_experiment(vertices, faces, roughness, *, amplitude: float = 0.0015,
         masks = noise_masks(rough, valid, selection, seed)
         variants[selection] = {
             target: noised_mesh(v, f, masks[target], amplitude, seed, d, measure, target, selection)
-            for target in TARGETS}
-    return MaskingReport(float(amplitude), int(seed), float(d), int(rough.sum()),
-                         int((valid & ~rough).sum()), int(len(v) - valid.sum()),
-                         float(split.threshold), variants)
+            for target in TARGETS
+        }
+    return MaskingReport(
+        float(amplitude),
+        int(seed),
+        float(d),
+        int(rough.sum()),
+        int((valid & ~rough).sum()),
+        int(len(v) - valid.sum()),
+        float(split.threshold),
+        variants,
+    )

@@ -78,8 +78,15 @@ def two_means_1d(values, valid=None) -> TwoMeans:
     high = np.zeros(x.shape, dtype=bool)
     vals = np.sort(x[idx])
     n = len(vals)
-    nothing = TwoMeans(high, member, float("nan"), float(vals.mean()) if n else float("nan"),
-                       float("nan"), float(((vals - vals.mean()) ** 2).sum()) if n else 0.0, False)
+    nothing = TwoMeans(
+        high,
+        member,
+        float("nan"),
+        float(vals.mean()) if n else float("nan"),
+        float("nan"),
+        float(((vals - vals.mean()) ** 2).sum()) if n else 0.0,
+        False,
+    )
     if n < 2 or vals[0] == vals[-1]:
         return nothing
     # Centring keeps the prefix sums small, so the scan loses no precision
@@ -92,7 +99,7 @@ def two_means_1d(values, valid=None) -> TwoMeans:
     best = int(np.argmax(between))  # the first maximum: the lowest threshold
     threshold = float(vals[best])
     high[idx] = x[idx] > threshold
-    low_vals, high_vals = vals[: best + 1], vals[best + 1:]
+    low_vals, high_vals = vals[: best + 1], vals[best + 1 :]
     within = float(((low_vals - low_vals.mean()) ** 2).sum() + ((high_vals - high_vals.mean()) ** 2).sum())
     return TwoMeans(high, member, threshold, float(low_vals.mean()), float(high_vals.mean()), within, True)
 
@@ -108,8 +115,14 @@ def classify_rough(roughness, valid=None) -> np.ndarray:
     return two_means_1d(roughness, valid).high
 
 
-def masking_noise(vertices, mask=None, amplitude: float = 0.0015, seed: Optional[int] = 0,
-                  absolute: bool = False, maxdim: Optional[float] = None) -> np.ndarray:
+def masking_noise(
+    vertices,
+    mask=None,
+    amplitude: float = 0.0015,
+    seed: Optional[int] = 0,
+    absolute: bool = False,
+    maxdim: Optional[float] = None,
+) -> np.ndarray:
     """A new (N, 3) array: the vertices of ``mask`` moved by uniform noise (spec §5).
 
     Each masked vertex moves by a vector with independent components drawn
@@ -136,8 +149,10 @@ def masking_noise(vertices, mask=None, amplitude: float = 0.0015, seed: Optional
     bad = ~np.isfinite(v).all(axis=1)
     if bad.any():
         first = int(np.flatnonzero(bad)[0])
-        raise MeshError(f"{int(bad.sum())} vertices have NaN or infinite coordinates "
-                        f"(the first is vertex {first}: {v[first].tolist()}): the noise needs a finite box")
+        raise MeshError(
+            f"{int(bad.sum())} vertices have NaN or infinite coordinates "
+            f"(the first is vertex {first}: {v[first].tolist()}): the noise needs a finite box"
+        )
     a = amp if absolute else amp * (bbox_maxdim(v) if maxdim is None else float(maxdim))
     if not np.isfinite(a):
         raise MeshError(f"the noise amplitude {amp:g} x maxdim {maxdim} is not a finite length")
@@ -146,8 +161,9 @@ def masking_noise(vertices, mask=None, amplitude: float = 0.0015, seed: Optional
     return v
 
 
-def equal_count_masks(rough, valid=None, seed: Optional[int] = 0,
-                      count: Optional[int] = None) -> Tuple[np.ndarray, np.ndarray]:
+def equal_count_masks(
+    rough, valid=None, seed: Optional[int] = 0, count: Optional[int] = None
+) -> Tuple[np.ndarray, np.ndarray]:
     """``(rough_pick, smooth_pick)``: the same number of vertices drawn from each cluster.
 
     The fair comparison of spec §5: the clusters differ in size, and noise

@@ -56,10 +56,7 @@ def validate_mesh(vertices, faces):
     out = (f < 0) | (f >= len(v))
     if out.any():
         row = int(np.flatnonzero(out.any(axis=1))[0])
-        raise MeshError(
-            f"face {row} has vertex indices {f[row].tolist()} out of range "
-            f"for {len(v)} vertices"
-        )
+        raise MeshError(f"face {row} has vertex indices {f[row].tolist()} out of range for {len(v)} vertices")
     return v, f
 
 
@@ -190,10 +187,18 @@ class MeshTopology:
     def _from_arrays(cls, n, faces, t):
         ef = t["edge_faces"]
         two = np.flatnonzero(ef[:, 0] >= 0)
-        return cls(n_vertices=n, faces=faces, edges=t["edges"], indptr=t["indptr"], indices=t["indices"],
-                   halfedge_edge=t["halfedge_edge"], halfedge_source=t["halfedge_source"], edge_faces=ef,
-                   referenced=referenced_vertices(n, faces),
-                   face_flip=_face_orientation(len(faces), ef[two, 0], ef[two, 1], t["same_way"][two]))
+        return cls(
+            n_vertices=n,
+            faces=faces,
+            edges=t["edges"],
+            indptr=t["indptr"],
+            indices=t["indices"],
+            halfedge_edge=t["halfedge_edge"],
+            halfedge_source=t["halfedge_source"],
+            edge_faces=ef,
+            referenced=referenced_vertices(n, faces),
+            face_flip=_face_orientation(len(faces), ef[two, 0], ef[two, 1], t["same_way"][two]),
+        )
 
     @property
     def degree(self) -> np.ndarray:
@@ -286,8 +291,9 @@ def oriented_face_normals(topology: MeshTopology, positions):
     return normals, area, degenerate
 
 
-def dihedral_angles(topology: MeshTopology, positions, convention: str = "mepp2", reference=None,
-                    fold_guard: bool = True):
+def dihedral_angles(
+    topology: MeshTopology, positions, convention: str = "mepp2", reference=None, fold_guard: bool = True
+):
     """Signed dihedral angle ``beta(e)`` of every edge, positive where convex (spec §2).
 
     ``theta`` is the angle between the normals of the edge's two faces, the

@@ -16,7 +16,8 @@ import numpy as np
 
 from .curvature import edge_tensors, normal_cycle_curvature
 from .distance import TriangleBVH, radius_chunks, referenced
-from .mesh import MeshTopology, maxdim as bbox_maxdim, validate_mesh
+from .mesh import MeshTopology, validate_mesh
+from .mesh import maxdim as bbox_maxdim
 from .native import MOMENTS
 from .window_sums import release_scratches, resolve_backend, window_rows
 
@@ -123,7 +124,7 @@ def _local_scores(sums, x_curv, y_curv):
 
 def _pool(local):
     """Minkowski pooling of spec §6: ``(mean local^3)^(1/3)``."""
-    return float(np.cbrt(np.mean(local ** 3))) if len(local) else 0.0
+    return float(np.cbrt(np.mean(local**3))) if len(local) else 0.0
 
 
 class _Mesh:
@@ -144,13 +145,17 @@ class _Mesh:
 
 def _scale_curvatures(mesh, d, curvature_fn, backend, threads):
     if curvature_fn is not None:
-        return np.stack([np.asarray(curvature_fn(mesh.v, mesh.f, r * d, maxdim=d), dtype=np.float64)
-                         for r in MSDM2_RADII])
+        return np.stack(
+            [np.asarray(curvature_fn(mesh.v, mesh.f, r * d, maxdim=d), dtype=np.float64) for r in MSDM2_RADII]
+        )
     # The edge tensors do not depend on the radius: one computation for the three scales.
     edge_t = edge_tensors(mesh.topology, mesh.v, backend=backend, threads=threads)
-    return np.stack([normal_cycle_curvature(mesh.topology, mesh.v, r * d, d, backend=backend, threads=threads,
-                                            edge_t=edge_t)
-                     for r in MSDM2_RADII])
+    return np.stack(
+        [
+            normal_cycle_curvature(mesh.topology, mesh.v, r * d, d, backend=backend, threads=threads, edge_t=edge_t)
+            for r in MSDM2_RADII
+        ]
+    )
 
 
 def _directed(samp, samp_curv, tgt, tgt_curv, d, neighbourhood, backend, threads):
@@ -158,8 +163,9 @@ def _directed(samp, samp_curv, tgt, tgt_curv, d, neighbourhood, backend, threads
     used = samp.used
     y = np.zeros_like(samp_curv)
     # Barycentric interpolation of the target's curvature, every scale at once.
-    y[:, used] = tgt.bvh.closest(samp.v[used], backend=backend, threads=threads).interpolate(
-        tgt.bvh.faces, tgt_curv.T).T
+    y[:, used] = (
+        tgt.bvh.closest(samp.v[used], backend=backend, threads=threads).interpolate(tgt.bvh.faces, tgt_curv.T).T
+    )
     windows = [MSDM2_WINDOW * r * d for r in MSDM2_RADII]
     if neighbourhood == "window":
         sums = _window_moments(samp.topology, samp.v, samp_curv, y, windows, backend, threads)[:, :, used]
@@ -202,9 +208,18 @@ def _check_neighbourhood(neighbourhood):
         raise ValueError(f"neighbourhood must be one of {NEIGHBOURHOODS}, got {neighbourhood!r}")
 
 
-def msdm2_directed(ref_v, ref_f, dist_v, dist_f, *, maxdim: Optional[float] = None,
-                   neighbourhood: str = "window", curvature_fn: Optional[Callable] = None,
-                   backend: str = "auto", threads: Optional[int] = None):
+def msdm2_directed(
+    ref_v,
+    ref_f,
+    dist_v,
+    dist_f,
+    *,
+    maxdim: Optional[float] = None,
+    neighbourhood: str = "window",
+    curvature_fn: Optional[Callable] = None,
+    backend: str = "auto",
+    threads: Optional[int] = None,
+):
     """MSDM2 of one direction: each vertex of the distorted mesh matched to the reference.
 
     Returns ``(global, local)``, the global score and the (N_dist,) local
@@ -218,14 +233,31 @@ def msdm2_directed(ref_v, ref_f, dist_v, dist_f, *, maxdim: Optional[float] = No
     d = _resolve_maxdim(dist_v, dist_f, maxdim)
     backend = resolve_backend(backend)
     ref, dist = _Mesh(ref_v, ref_f, backend), _Mesh(dist_v, dist_f, backend)
-    return _directed(dist, _scale_curvatures(dist, d, curvature_fn, backend, threads),
-                     ref, _scale_curvatures(ref, d, curvature_fn, backend, threads), d,
-                     neighbourhood, backend, threads)
+    return _directed(
+        dist,
+        _scale_curvatures(dist, d, curvature_fn, backend, threads),
+        ref,
+        _scale_curvatures(ref, d, curvature_fn, backend, threads),
+        d,
+        neighbourhood,
+        backend,
+        threads,
+    )
 
 
-def msdm2(ref_v, ref_f, dist_v, dist_f, return_local: bool = False, *,
-          maxdim: Optional[float] = None, neighbourhood: str = "window",
-          curvature_fn: Optional[Callable] = None, backend: str = "auto", threads: Optional[int] = None):
+def msdm2(
+    ref_v,
+    ref_f,
+    dist_v,
+    dist_f,
+    return_local: bool = False,
+    *,
+    maxdim: Optional[float] = None,
+    neighbourhood: str = "window",
+    curvature_fn: Optional[Callable] = None,
+    backend: str = "auto",
+    threads: Optional[int] = None,
+):
     """Symmetric MSDM2 (Lavoué, SGP 2011) as spec §6 fixes it; 0 for identical meshes.
 
     At each scale ``i = 0, 1, 2``: the curvature ``C`` of spec §2 with

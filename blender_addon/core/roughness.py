@@ -18,11 +18,11 @@ from typing import Callable, Dict, Optional
 
 import numpy as np
 
+from .averaging import average_curvature
 from .cache import GeometryCache
 from .curvature import normal_cycle_curvature
-from .mesh import (DIHEDRAL_CONVENTIONS, MeshError, MeshTopology, maxdim as bbox_maxdim, mean_edge_length,
-                   referenced_vertices, validate_mesh)
-from .averaging import average_curvature
+from .mesh import DIHEDRAL_CONVENTIONS, MeshError, MeshTopology, mean_edge_length, referenced_vertices, validate_mesh
+from .mesh import maxdim as bbox_maxdim
 from .native import NativeUnavailable
 from .smoothing import TAUBIN_LAMBDA, TAUBIN_MU, adaptive_smoothing
 from .window_sums import release_scratches, resolve_backend, resolve_threads, window_seconds
@@ -152,8 +152,16 @@ def _in_caller_frame(result: RoughnessResult, frame: _Frame, absolute: bool) -> 
     per_length = {}
     if absolute:
         # C and R are per scene unit: a curvature scales as one over a length.
-        per_length = {name: np.ldexp(getattr(result, name), -frame.exponent) for name in (
-            "roughness", "curvature", "curvature_smoothed", "average_curvature", "average_curvature_smoothed")}
+        per_length = {
+            name: np.ldexp(getattr(result, name), -frame.exponent)
+            for name in (
+                "roughness",
+                "curvature",
+                "curvature_smoothed",
+                "average_curvature",
+                "average_curvature_smoothed",
+            )
+        }
     return replace(
         result,
         smoothed_vertices=np.ldexp(result.smoothed_vertices, frame.exponent) + frame.centre,
@@ -166,8 +174,13 @@ def _in_caller_frame(result: RoughnessResult, frame: _Frame, absolute: bool) -> 
 
 
 # Share of the total time each stage takes, to report one smooth progress.
-_STAGE_WEIGHTS = (("smoothing", 0.62), ("curvature", 0.04), ("curvature_smoothed", 0.04),
-                  ("average", 0.15), ("average_smoothed", 0.15))
+_STAGE_WEIGHTS = (
+    ("smoothing", 0.62),
+    ("curvature", 0.04),
+    ("curvature_smoothed", 0.04),
+    ("average", 0.15),
+    ("average_smoothed", 0.15),
+)
 
 
 def _unpermute(values, order):
@@ -196,8 +209,9 @@ def compute_roughness(
     ``epsilon`` and ``curvature_radius`` are fractions of ``maxdim`` (the
     largest side of the axis-aligned bounding box), or scene units with
     ``absolute=True``; then ``C`` and ``R`` are per scene unit rather than
-    per ``maxdim``, so that every rigid motion leaves them unchanged. ``progress(fraction, stage)`` is called often; when
-    it returns ``False`` the computation stops with
+    per ``maxdim``, so that every rigid motion leaves them unchanged.
+    ``progress(fraction, stage)`` is called often; when it returns
+    ``False`` the computation stops with
     :class:`ComputationCancelled`. ``dihedral`` is the convention of the
     dihedral angles (default ``"mepp2"``, ``asin(sin theta)`` as Lavoué's
     MEPP2; ``"angle"``, the angle itself, is the old rule); ``fold_guard``
@@ -285,12 +299,14 @@ def compute_roughness(
     run = dict(backend=which, threads=n_threads, zordered=order is not None)
     searched = window_seconds()
     try:
-        smooth = timed("smoothing", lambda p: adaptive_smoothing(
-            topo, v, eps, iterations, TAUBIN_LAMBDA, TAUBIN_MU, p, **run))
+        smooth = timed(
+            "smoothing", lambda p: adaptive_smoothing(topo, v, eps, iterations, TAUBIN_LAMBDA, TAUBIN_MU, p, **run)
+        )
         # C is made dimensionless with D; with absolute radii D would make it
         # depend on the orientation (the axis-aligned box turns), so it is then
         # measured against one scene unit instead and every rigid motion keeps it.
         scale = 1.0 if absolute else d
+
         def original_curvature(p):
             return normal_cycle_curvature(topo, v, rho, scale, p, dihedral, **run)
 
@@ -298,11 +314,16 @@ def compute_roughness(
             curv = timed("curvature", original_curvature)
         else:
             # C of the original mesh does not depend on epsilon nor on the iterations.
-            curv = timed("curvature", lambda p: cache.curvature(
-                geometry, (rho, scale, dihedral, which), lambda: original_curvature(p)))
-        curv_s = timed("curvature_smoothed",
-                       lambda p: normal_cycle_curvature(topo, smooth, rho, scale, p, dihedral,
-                                                        reference=v, fold_guard=fold_guard, **run))
+            curv = timed(
+                "curvature",
+                lambda p: cache.curvature(geometry, (rho, scale, dihedral, which), lambda: original_curvature(p)),
+            )
+        curv_s = timed(
+            "curvature_smoothed",
+            lambda p: normal_cycle_curvature(
+                topo, smooth, rho, scale, p, dihedral, reference=v, fold_guard=fold_guard, **run
+            ),
+        )
         ac = timed("average", lambda p: average_curvature(topo, v, curv, 2 * eps, p, **run))
         ac_s = timed("average_smoothed", lambda p: average_curvature(topo, smooth, curv_s, 2 * eps, p, **run))
     finally:

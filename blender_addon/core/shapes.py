@@ -74,12 +74,49 @@ def cube_sphere(n: int, radius: float = 1.0):
 
 def icosphere(level: int, radius: float = 1.0):
     """A subdivided icosahedron: 10 * 4^level + 2 vertices, all on the sphere."""
-    t = (1.0 + 5 ** 0.5) / 2.0
-    v = np.array([[-1, t, 0], [1, t, 0], [-1, -t, 0], [1, -t, 0], [0, -1, t], [0, 1, t],
-                  [0, -1, -t], [0, 1, -t], [t, 0, -1], [t, 0, 1], [-t, 0, -1], [-t, 0, 1]], float)
-    f = np.array([[0, 11, 5], [0, 5, 1], [0, 1, 7], [0, 7, 10], [0, 10, 11], [1, 5, 9], [5, 11, 4],
-                  [11, 10, 2], [10, 7, 6], [7, 1, 8], [3, 9, 4], [3, 4, 2], [3, 2, 6], [3, 6, 8],
-                  [3, 8, 9], [4, 9, 5], [2, 4, 11], [6, 2, 10], [8, 6, 7], [9, 8, 1]], np.int64)
+    t = (1.0 + 5**0.5) / 2.0
+    v = np.array(
+        [
+            [-1, t, 0],
+            [1, t, 0],
+            [-1, -t, 0],
+            [1, -t, 0],
+            [0, -1, t],
+            [0, 1, t],
+            [0, -1, -t],
+            [0, 1, -t],
+            [t, 0, -1],
+            [t, 0, 1],
+            [-t, 0, -1],
+            [-t, 0, 1],
+        ],
+        float,
+    )
+    f = np.array(
+        [
+            [0, 11, 5],
+            [0, 5, 1],
+            [0, 1, 7],
+            [0, 7, 10],
+            [0, 10, 11],
+            [1, 5, 9],
+            [5, 11, 4],
+            [11, 10, 2],
+            [10, 7, 6],
+            [7, 1, 8],
+            [3, 9, 4],
+            [3, 4, 2],
+            [3, 2, 6],
+            [3, 6, 8],
+            [3, 8, 9],
+            [4, 9, 5],
+            [2, 4, 11],
+            [6, 2, 10],
+            [8, 6, 7],
+            [9, 8, 1],
+        ],
+        np.int64,
+    )
     v /= np.linalg.norm(v, axis=1, keepdims=True)
     for _ in range(level):
         edges = np.sort(np.concatenate([f[:, [0, 1]], f[:, [1, 2]], f[:, [2, 0]]]), axis=1)
@@ -88,10 +125,11 @@ def icosphere(level: int, radius: float = 1.0):
         mid = v[uniq[:, 0]] + v[uniq[:, 1]]
         mid /= np.linalg.norm(mid, axis=1, keepdims=True)
         m = len(f)
-        ab, bc, ca = inv[:m] + len(v), inv[m:2 * m] + len(v), inv[2 * m:] + len(v)
+        ab, bc, ca = inv[:m] + len(v), inv[m : 2 * m] + len(v), inv[2 * m :] + len(v)
         a, b, c = f[:, 0], f[:, 1], f[:, 2]
-        f = np.concatenate([np.stack([a, ab, ca], 1), np.stack([b, bc, ab], 1),
-                            np.stack([c, ca, bc], 1), np.stack([ab, bc, ca], 1)])
+        f = np.concatenate(
+            [np.stack([a, ab, ca], 1), np.stack([b, bc, ab], 1), np.stack([c, ca, bc], 1), np.stack([ab, bc, ca], 1)]
+        )
         v = np.concatenate([v, mid])
     return v * radius, f
 
@@ -125,8 +163,7 @@ def capped_cylinder(n: int, radius: float = 1.0, height: float = 2.0):
 
 def vertex_normals(vertices, faces):
     """Area-weighted vertex normals (unit; zero where a vertex has no face)."""
-    fn = np.cross(vertices[faces[:, 1]] - vertices[faces[:, 0]],
-                  vertices[faces[:, 2]] - vertices[faces[:, 0]])
+    fn = np.cross(vertices[faces[:, 1]] - vertices[faces[:, 0]], vertices[faces[:, 2]] - vertices[faces[:, 0]])
     n = np.zeros_like(vertices)
     for k in range(3):
         np.add.at(n, faces[:, k], fn)

@@ -39,8 +39,9 @@ def edge_point_umbrella(
     A vertex whose window has no edge point (a small component wholly
     inside the ball) gets ``s = 0`` and so does not move.
     """
-    rows = window_rows(UMBRELLA, topology, positions, epsilon, backend=backend, threads=threads,
-                       progress=progress, zordered=zordered)
+    rows = window_rows(
+        UMBRELLA, topology, positions, epsilon, backend=backend, threads=threads, progress=progress, zordered=zordered
+    )
     total = np.ascontiguousarray(rows[:, :3])
     count = rows[:, 3:]
     np.divide(total, count, out=total, where=count > 0)

@@ -88,14 +88,22 @@ def resolve_backend(backend: str, warn: bool = True) -> str:
     if backend == "native":
         raise native.NativeUnavailable(f"the native backend is unavailable: {reason}")
     if warn:
-        warnings.warn(f"roughness: using the slower numpy backend, because {reason}", RuntimeWarning,
-                      stacklevel=3)
+        warnings.warn(f"roughness: using the slower numpy backend, because {reason}", RuntimeWarning, stacklevel=3)
     return "numpy"
 
 
-def window_rows(mode: int, topology, positions, radius: float, data=None, *, backend: str = "auto",
-                threads: Optional[int] = None, progress: Optional[Callable[[float], None]] = None,
-                zordered: bool = False) -> np.ndarray:
+def window_rows(
+    mode: int,
+    topology,
+    positions,
+    radius: float,
+    data=None,
+    *,
+    backend: str = "auto",
+    threads: Optional[int] = None,
+    progress: Optional[Callable[[float], None]] = None,
+    zordered: bool = False,
+) -> np.ndarray:
     """(N, width) rows of ``mode`` for every vertex (see the module docstring).
 
     ``data``: the (N,) or (N, k) values of ``VALUES``, the (E, 6) edge
@@ -201,8 +209,17 @@ def _numpy_rows(mode, topology, p, r, data, progress, zordered):
     n = topology.n_vertices
     if mode == UMBRELLA:
         out = np.zeros((n, 4))
-        for chunk in iter_local_windows(topology, p, r, edge_vectors=True, members=False, edge_ends=False,
-                                        vector_sums=True, ordered=zordered, progress=progress):
+        for chunk in iter_local_windows(
+            topology,
+            p,
+            r,
+            edge_vectors=True,
+            members=False,
+            edge_ends=False,
+            vector_sums=True,
+            ordered=zordered,
+            progress=progress,
+        ):
             out[chunk.sources, :3] = chunk.ep_vec_sum
             out[chunk.sources, 3] = chunk.ep_count
         return out
@@ -214,16 +231,16 @@ def _numpy_rows(mode, topology, p, r, data, progress, zordered):
         for c in range(k):
             sub = None if progress is None else (lambda f, c=c: progress((c + f) / k))
             col = np.ascontiguousarray(values[:, c])
-            for chunk in iter_local_windows(topology, p, r, members=False, edge_ends=False, values=col,
-                                            ordered=zordered, progress=sub):
+            for chunk in iter_local_windows(
+                topology, p, r, members=False, edge_ends=False, values=col, ordered=zordered, progress=sub
+            ):
                 out[chunk.sources, c] = chunk.value_sum
                 out[chunk.sources, k] = chunk.member_count
         return out
     if mode == TENSORS:
         edge_t = np.asarray(data, dtype=np.float64)
         out = np.zeros((n, 6))
-        for chunk in iter_local_windows(topology, p, r, inside_edges=True, ordered=zordered,
-                                        progress=progress):
+        for chunk in iter_local_windows(topology, p, r, inside_edges=True, ordered=zordered, progress=progress):
             out[chunk.sources] = _tensor_rows(chunk, topology, edge_t)
         return out
     if mode == MOMENTS:
@@ -252,8 +269,7 @@ def moments(n, loc, w, dx, dy):
     """Weighted sums ``W, Sx, Sy, Sxx, Syy, Sxy`` (6, n) per source of the deviations ``dx, dy``."""
     wx = w * dx
     wy = w * dy
-    return np.stack([np.bincount(loc, weights=v, minlength=n)
-                     for v in (w, wx, wy, wx * dx, wy * dy, wx * dy)])
+    return np.stack([np.bincount(loc, weights=v, minlength=n) for v in (w, wx, wy, wx * dx, wy * dy, wx * dy)])
 
 
 def _moment_rows(chunk, points, x, y, h):
@@ -264,13 +280,11 @@ def _moment_rows(chunk, points, x, y, h):
     d2 += diff[:, 2] * diff[:, 2]
     w = np.exp(d2 * (-2.0 / (h * h)))
     cx, cy = x[src], y[src]
-    part = moments(len(src), chunk.vert_src, w,
-                   x[chunk.vert] - cx[chunk.vert_src], y[chunk.vert] - cy[chunk.vert_src])
+    part = moments(len(src), chunk.vert_src, w, x[chunk.vert] - cx[chunk.vert_src], y[chunk.vert] - cy[chunk.vert_src])
     ex = edge_point_values(chunk, x)
     ey = edge_point_values(chunk, y)
     w_edge = np.exp(-2.0)  # d = h, sigma = h / 2
-    part += moments(len(src), chunk.ep_src, np.full(len(ex), w_edge),
-                    ex - cx[chunk.ep_src], ey - cy[chunk.ep_src])
+    part += moments(len(src), chunk.ep_src, np.full(len(ex), w_edge), ex - cx[chunk.ep_src], ey - cy[chunk.ep_src])
     return part.T
 
 

@@ -128,8 +128,22 @@ def iter_local_windows(
     scratch = _take_scratch(n)
     for start in range(0, total, size):
         for src, box in _fit_chunks(index, sources[start : start + size], r):
-            yield _bfs_chunk(xyz, topology.indptr, topology.indices, degree, src, box, r, scratch,
-                             edge_vectors, inside_edges, members, edge_ends, vector_sums, values)
+            yield _bfs_chunk(
+                xyz,
+                topology.indptr,
+                topology.indices,
+                degree,
+                src,
+                box,
+                r,
+                scratch,
+                edge_vectors,
+                inside_edges,
+                members,
+                edge_ends,
+                vector_sums,
+                values,
+            )
         if progress is not None:
             progress(min(start + size, total) / max(total, 1))
     # Only a search that ran to its end leaves the scratch zero: after an
@@ -213,10 +227,11 @@ class _GridIndex:
         """Indices of the vertices in the bounding box of ``src`` grown by ``r``."""
         lo = [c[src].min() - r for c in self.xyz]
         hi = [c[src].max() + r for c in self.xyz]
-        ranges = [np.arange(self._coord(np.float64(lo[a]), a), self._coord(np.float64(hi[a]), a) + 1)
-                  for a in range(3)]
-        cells = ((ranges[0][:, None, None] * self.dims[1] + ranges[1][None, :, None]) * self.dims[2]
-                 + ranges[2][None, None, :]).ravel()
+        ranges = [np.arange(self._coord(np.float64(lo[a]), a), self._coord(np.float64(hi[a]), a) + 1) for a in range(3)]
+        cells = (
+            (ranges[0][:, None, None] * self.dims[1] + ranges[1][None, :, None]) * self.dims[2]
+            + ranges[2][None, None, :]
+        ).ravel()
         first, last = self.start[cells], self.start[cells + 1]
         count = last - first
         ends = np.cumsum(count)
@@ -241,8 +256,22 @@ def _fit_chunks(index, src, r):
     yield from _fit_chunks(index, src[half:], r)
 
 
-def _bfs_chunk(xyz, indptr, indices, degree, src, box, r, scratch, edge_vectors, inside_edges,
-               members=True, edge_ends=True, vector_sums=False, values=None):
+def _bfs_chunk(
+    xyz,
+    indptr,
+    indices,
+    degree,
+    src,
+    box,
+    r,
+    scratch,
+    edge_vectors,
+    inside_edges,
+    members=True,
+    edge_ends=True,
+    vector_sums=False,
+    values=None,
+):
     """The windows of the sources ``src``, whose balls all lie in ``box``.
 
     One BFS level at a time over (source, vertex) pairs: each frontier pair

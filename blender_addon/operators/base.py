@@ -13,26 +13,27 @@ class RoughnessOperator:
     object.
     """
 
-    bl_options = {'REGISTER', 'UNDO'}
-    poll_modes = {'OBJECT', 'EDIT_MESH'}
+    bl_options = {"REGISTER", "UNDO"}
+    poll_modes = {"OBJECT", "EDIT_MESH"}
     poll_target = "selection"
 
     @classmethod
     def poll(cls, context):
         if context.mode not in cls.poll_modes:
-            cls.poll_message_set("Works in Object mode and in mesh Edit mode"
-                                 if len(cls.poll_modes) > 1 else "Works in Object mode")
+            cls.poll_message_set(
+                "Works in Object mode and in mesh Edit mode" if len(cls.poll_modes) > 1 else "Works in Object mode"
+            )
             return False
         if cls.poll_target == "active":
             obj = context.active_object
-            if obj is None or obj.type != 'MESH':
+            if obj is None or obj.type != "MESH":
                 cls.poll_message_set("Make a mesh object active")
                 return False
         elif cls.poll_target == "any":
-            if context.mode == 'OBJECT' and not context.selected_objects:
+            if context.mode == "OBJECT" and not context.selected_objects:
                 cls.poll_message_set("Select one or more mesh objects")
                 return False
-        elif not any(o.type == 'MESH' for o in target_objects(context)):
+        elif not any(o.type == "MESH" for o in target_objects(context)):
             cls.poll_message_set("Select one or more mesh objects")
             return False
         return True

@@ -24,7 +24,7 @@ colours green and blue"""
     def execute(self, context):
         settings = context.scene.roughness
         done = 0
-        objects = [o for o in target_objects(context) if o.type == 'MESH']
+        objects = [o for o in target_objects(context) if o.type == "MESH"]
         seen = set()
         last = None
         for obj in objects:
@@ -34,22 +34,26 @@ colours green and blue"""
             try:
                 state, classes = work.classify_object(context, obj, settings=settings)
             except (work.MaskingError, bridge.BridgeError) as exc:
-                self.report({'WARNING'} if len(objects) > 1 else {'ERROR'}, str(exc))
+                self.report({"WARNING"} if len(objects) > 1 else {"ERROR"}, str(exc))
                 continue
             for note in state.notes:
-                self.report({'INFO'}, note)
+                self.report({"INFO"}, note)
             if not classes.split:
-                self.report({'WARNING'}, "%s: the roughness is constant, so there is no rough "
-                            "cluster: every vertex is smooth" % obj.name)
+                self.report(
+                    {"WARNING"},
+                    "%s: the roughness is constant, so there is no rough cluster: every vertex is smooth" % obj.name,
+                )
             work.store_classes(settings, obj, classes)
             last = (obj, classes, state.computed)
             done += 1
         if not done:
-            return {'CANCELLED'}
+            return {"CANCELLED"}
         show_in_viewport(context)
-        self.report({'INFO'}, "Classes: " + work.classes_message(*last)
-                    + ("" if done == 1 else " (and %d more objects)" % (done - 1)))
-        return {'FINISHED'}
+        self.report(
+            {"INFO"},
+            "Classes: " + work.classes_message(*last) + ("" if done == 1 else " (and %d more objects)" % (done - 1)),
+        )
+        return {"FINISHED"}
 
 
 classes = (MESH_OT_roughness_classify,)

@@ -23,9 +23,19 @@ active_job = None
 #: Events that reach the viewport while the modal operator runs, so that the
 #: user can still look around; all others are blocked (no edits, no undo).
 _NAVIGATION_EVENTS = {
-    'MIDDLEMOUSE', 'WHEELUPMOUSE', 'WHEELDOWNMOUSE', 'WHEELINMOUSE', 'WHEELOUTMOUSE',
-    'MOUSEMOVE', 'INBETWEEN_MOUSEMOVE', 'TRACKPADPAN', 'TRACKPADZOOM', 'MOUSEROTATE',
-    'MOUSESMARTZOOM', 'WINDOW_DEACTIVATE', 'TIMER_REPORT',
+    "MIDDLEMOUSE",
+    "WHEELUPMOUSE",
+    "WHEELDOWNMOUSE",
+    "WHEELINMOUSE",
+    "WHEELOUTMOUSE",
+    "MOUSEMOVE",
+    "INBETWEEN_MOUSEMOVE",
+    "TRACKPADPAN",
+    "TRACKPADZOOM",
+    "MOUSEROTATE",
+    "MOUSESMARTZOOM",
+    "WINDOW_DEACTIVATE",
+    "TIMER_REPORT",
 }
 
 
@@ -45,23 +55,25 @@ store it as the 'roughness' attribute and show it as colours"""
 
     def _finish(self, context, summary):
         for name, reason in summary.skipped:
-            self.report({'WARNING'}, "Skipped %s: %s" % (name, reason))
+            self.report({"WARNING"}, "Skipped %s: %s" % (name, reason))
         for name, message in summary.failed:
-            self.report({'ERROR'} if not summary.done else {'WARNING'}, message
-                        if message.startswith(name) else "%s: %s" % (name, message))
+            self.report(
+                {"ERROR"} if not summary.done else {"WARNING"},
+                message if message.startswith(name) else "%s: %s" % (name, message),
+            )
         for warning in summary.warnings:
-            self.report({'WARNING'}, warning)
+            self.report({"WARNING"}, warning)
         if summary.cancelled:
-            self.report({'WARNING'}, summary.message())
-            return {'CANCELLED'}
+            self.report({"WARNING"}, summary.message())
+            return {"CANCELLED"}
         if not summary.done:
             if not summary.failed:
-                self.report({'ERROR'}, "No mesh object to compute: select mesh objects")
-            return {'CANCELLED'}
+                self.report({"ERROR"}, "No mesh object to compute: select mesh objects")
+            return {"CANCELLED"}
         work.show_in_viewport(context, getattr(self, "_area", None))
         work.redraw_all(context)
-        self.report({'INFO'}, summary.message())
-        return {'FINISHED'}
+        self.report({"INFO"}, summary.message())
+        return {"FINISHED"}
 
     # -- the interactive path ------------------------------------------------
 
@@ -89,21 +101,20 @@ store it as the 'roughness' attribute and show it as colours"""
         active_job = job
         job.start()
         self._update_status(context)
-        return {'RUNNING_MODAL'}
+        return {"RUNNING_MODAL"}
 
     def modal(self, context, event):
         job = self._job
-        if event.type == 'ESC' and event.value == 'PRESS':
+        if event.type == "ESC" and event.value == "PRESS":
             job.cancel()
         if job.finished:
             self._cleanup(context)
-            return self._finish(
-                context, work.apply_results(context, job, self._summary, context.scene.roughness))
-        if event.type == 'TIMER':
+            return self._finish(context, work.apply_results(context, job, self._summary, context.scene.roughness))
+        if event.type == "TIMER":
             self._update_status(context)
         if event.type in _NAVIGATION_EVENTS:
-            return {'PASS_THROUGH'}
-        return {'RUNNING_MODAL'}
+            return {"PASS_THROUGH"}
+        return {"RUNNING_MODAL"}
 
     def cancel(self, context):
         # Blender ends the operator (window closed, file loaded): stop the thread.
@@ -117,7 +128,10 @@ store it as the 'roughness' attribute and show it as colours"""
         job = self._job
         context.window_manager.progress_update(int(1000 * job.fraction))
         text = "Roughness: %s, %s %d%%  (Esc to cancel)" % (
-            job.current or "starting", job.stage.replace("_", " "), int(100 * job.fraction))
+            job.current or "starting",
+            job.stage.replace("_", " "),
+            int(100 * job.fraction),
+        )
         if job._cancel_requested:
             text = "Roughness: cancelling..."
         workspace = getattr(context, "workspace", None)

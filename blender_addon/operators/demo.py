@@ -23,14 +23,22 @@ distortions (Hausdorff mean, MSDM2), labels, camera and light"""
 
     bl_idname = "mesh.roughness_masking_demo"
     bl_label = "Masking Demo (Figure 7)"
-    poll_modes = {'OBJECT'}
+    poll_modes = {"OBJECT"}
     poll_target = "active"
 
     amplitude_percent: FloatProperty(
-        name="Amplitude", description="Noise amplitude, percentage of the bounding-box side",
-        default=0.15, min=0.0, max=10.0, soft_max=2.0, step=1, precision=3, subtype='PERCENTAGE')
+        name="Amplitude",
+        description="Noise amplitude, percentage of the bounding-box side",
+        default=0.15,
+        min=0.0,
+        max=10.0,
+        soft_max=2.0,
+        step=1,
+        precision=3,
+        subtype="PERCENTAGE",
+    )
     seed: IntProperty(name="Seed", default=0, min=0)
-    variant: EnumProperty(name="Variant", items=DEMO_VARIANTS, default='CLUSTER')
+    variant: EnumProperty(name="Variant", items=DEMO_VARIANTS, default="CLUSTER")
 
     @classmethod
     def poll(cls, context):
@@ -41,8 +49,11 @@ distortions (Hausdorff mean, MSDM2), labels, camera and light"""
             return False
         return True
 
-    SETTINGS = (("amplitude_percent", "masking_amplitude_percent"), ("seed", "masking_seed"),
-                ("variant", "demo_variant"))
+    SETTINGS = (
+        ("amplitude_percent", "masking_amplitude_percent"),
+        ("seed", "masking_seed"),
+        ("variant", "demo_variant"),
+    )
 
     def invoke(self, context, event):
         fill_from_settings(self.properties, context.scene.roughness, self.SETTINGS)
@@ -52,13 +63,12 @@ distortions (Hausdorff mean, MSDM2), labels, camera and light"""
         settings = context.scene.roughness
         obj = context.active_object
         try:
-            fig = work.build_figure7(context, obj, self.amplitude_percent, self.seed,
-                                     self.variant, settings=settings)
+            fig = work.build_figure7(context, obj, self.amplitude_percent, self.seed, self.variant, settings=settings)
         except (MaskingError, bridge.BridgeError) as exc:
-            self.report({'ERROR'}, str(exc))
-            return {'CANCELLED'}
+            self.report({"ERROR"}, str(exc))
+            return {"CANCELLED"}
         for note in fig.notes:
-            self.report({'INFO'}, note)
+            self.report({"INFO"}, note)
         work.store_figure(settings, fig)
         scene = bpy.data.scenes[fig.scene_name]
         work.store_figure(scene.roughness, fig)
@@ -66,8 +76,8 @@ distortions (Hausdorff mean, MSDM2), labels, camera and light"""
         if window is not None and not bpy.app.background:
             window.scene = scene
             show_in_viewport(context)
-        self.report({'INFO'}, fig.message())
-        return {'FINISHED'}
+        self.report({"INFO"}, fig.message())
+        return {"FINISHED"}
 
 
 classes = (MESH_OT_roughness_masking_demo,)

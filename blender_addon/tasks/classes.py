@@ -58,11 +58,11 @@ class RoughnessState:
     """The base mesh of an object with an up-to-date roughness map."""
 
     object_name: str
-    vertices: np.ndarray    # (N, 3) float64, object space
-    faces: np.ndarray       # (M, 3) int64
-    roughness: np.ndarray   # (N,) float64, as stored in the attribute
-    valid: np.ndarray       # (N,) bool, referenced by a triangle
-    computed: bool          # computed now (missing or stale) rather than reused
+    vertices: np.ndarray  # (N, 3) float64, object space
+    faces: np.ndarray  # (M, 3) int64
+    roughness: np.ndarray  # (N,) float64, as stored in the attribute
+    valid: np.ndarray  # (N,) bool, referenced by a triangle
+    computed: bool  # computed now (missing or stale) rather than reused
     notes: List[str] = field(default_factory=list)
 
 
@@ -70,7 +70,7 @@ def check_object(obj):
     """Raise :class:`MaskingError` unless the masking tools can write to ``obj``."""
     if obj is None:
         raise MaskingError("No active object: select a mesh object")
-    if obj.type != 'MESH':
+    if obj.type != "MESH":
         raise MaskingError("%s is not a mesh (%s)" % (obj.name, obj.type.lower()))
     if not bridge.is_editable(obj):
         raise MaskingError("%s is linked from a library and cannot be edited" % obj.name)
@@ -80,11 +80,9 @@ def base_notes(obj):
     """What the user should know about the object's shape keys and modifiers."""
     notes = []
     if any(m.show_viewport for m in obj.modifiers):
-        notes.append("%s has modifiers: the masking tools work on the base mesh, "
-                     "under the modifier stack" % obj.name)
+        notes.append("%s has modifiers: the masking tools work on the base mesh, under the modifier stack" % obj.name)
     if obj.data.shape_keys is not None:
-        notes.append("%s has shape keys: the masking tools work on the base mesh (the basis)"
-                     % obj.name)
+        notes.append("%s has shape keys: the masking tools work on the base mesh (the basis)" % obj.name)
     return notes
 
 
@@ -113,24 +111,24 @@ def ensure_roughness(context, obj, params=None, settings=None):
         summary = compute.compute_objects(context, objects=[obj], params=params, settings=settings)
         if obj.name not in summary.done:
             reasons = [m for _, m in summary.failed] + [r for _, r in summary.skipped]
-            raise MaskingError("%s: the roughness could not be computed: %s"
-                               % (obj.name, "; ".join(reasons) or "unknown reason"))
+            raise MaskingError(
+                "%s: the roughness could not be computed: %s" % (obj.name, "; ".join(reasons) or "unknown reason")
+            )
         values = bridge.read_point_float(obj, bridge.ROUGHNESS_ATTRIBUTE)
         computed = True
     valid = referenced_vertices(len(vertices), faces)
-    return RoughnessState(obj.name, vertices, faces, values.astype(np.float64), valid, computed,
-                          base_notes(obj))
+    return RoughnessState(obj.name, vertices, faces, values.astype(np.float64), valid, computed, base_notes(obj))
 
 
 @dataclass
 class Classes:
     """The rough / smooth split of an object's vertices."""
 
-    rough: np.ndarray      # (N,) bool
-    smooth: np.ndarray     # (N,) bool: valid and not rough
-    valid: np.ndarray      # (N,) bool
-    threshold: float       # rough means roughness > threshold (NaN: no split)
-    split: bool            # False when the roughness is constant
+    rough: np.ndarray  # (N,) bool
+    smooth: np.ndarray  # (N,) bool: valid and not rough
+    valid: np.ndarray  # (N,) bool
+    threshold: float  # rough means roughness > threshold (NaN: no split)
+    split: bool  # False when the roughness is constant
 
     @property
     def n_rough(self):
@@ -190,7 +188,11 @@ def store_classes(settings, obj, classes):
 def classes_message(obj, classes, computed):
     n = max(int(classes.valid.sum()), 1)
     msg = "%s: %d rough (%.1f%%), %d smooth vertices" % (
-        obj.name, classes.n_rough, 100.0 * classes.n_rough / n, classes.n_smooth)
+        obj.name,
+        classes.n_rough,
+        100.0 * classes.n_rough / n,
+        classes.n_smooth,
+    )
     if classes.split:
         msg += ", roughness threshold %.4g" % classes.threshold
     if computed:

@@ -47,11 +47,11 @@ FINGERPRINT_PROPERTY = "roughness_fingerprint"
 
 @dataclass
 class Params:
-    epsilon: float = 0.01            # fraction of maxdim
+    epsilon: float = 0.01  # fraction of maxdim
     curvature_radius: float = 0.005  # fraction of maxdim
     iterations: int = 5
     use_modifiers: bool = False
-    range_mode: str = 'AUTO'
+    range_mode: str = "AUTO"
     color_min: float = 0.0
     color_max: float = 1.0
 
@@ -77,8 +77,13 @@ def fingerprint(vertices, faces, params):
     h.update(np.ascontiguousarray(vertices, dtype=np.float32).tobytes())
     h.update(np.ascontiguousarray(faces, dtype=np.int64).tobytes())
     return "v1 eps=%.9g rho=%.9g it=%d n=%d m=%d %s" % (
-        params.epsilon, params.curvature_radius, params.iterations,
-        len(vertices), len(faces), h.hexdigest())
+        params.epsilon,
+        params.curvature_radius,
+        params.iterations,
+        len(vertices),
+        len(faces),
+        h.hexdigest(),
+    )
 
 
 @dataclass
@@ -97,8 +102,8 @@ class Task:
 @dataclass
 class Summary:
     done: List[str] = field(default_factory=list)
-    skipped: List[Tuple[str, str]] = field(default_factory=list)   # (name, reason)
-    failed: List[Tuple[str, str]] = field(default_factory=list)    # (name, message)
+    skipped: List[Tuple[str, str]] = field(default_factory=list)  # (name, reason)
+    failed: List[Tuple[str, str]] = field(default_factory=list)  # (name, message)
     warnings: List[str] = field(default_factory=list)
     cancelled: bool = False
     vertices: int = 0
@@ -116,8 +121,13 @@ class Summary:
             return "Roughness: nothing computed"
         lo, hi = self.value_range
         msg = "Roughness: %d object%s, %s vertices, %.2f s, range %.4g - %.4g" % (
-            len(self.done), "" if len(self.done) == 1 else "s",
-            format(self.vertices, ","), self.seconds, lo, hi)
+            len(self.done),
+            "" if len(self.done) == 1 else "s",
+            format(self.vertices, ","),
+            self.seconds,
+            lo,
+            hi,
+        )
         n_bad = len(self.skipped) + len(self.failed)
         if n_bad:
             msg += " (%d skipped, see the Info log)" % n_bad
@@ -127,7 +137,7 @@ class Summary:
 def target_objects(context):
     """The objects the operator acts on: the objects in Edit mode when in
     Edit mode, else the selected objects."""
-    if context.mode == 'EDIT_MESH':
+    if context.mode == "EDIT_MESH":
         objs = list(getattr(context, "objects_in_mode", None) or [])
         if not objs and context.edit_object is not None:
             objs = [context.edit_object]
@@ -146,7 +156,7 @@ def prepare_tasks(context, objects, params, summary):
     seen_meshes = {}
     depsgraph = context.evaluated_depsgraph_get() if params.use_modifiers else None
     for obj in objects:
-        if obj.type != 'MESH':
+        if obj.type != "MESH":
             summary.skipped.append((obj.name, "not a mesh (%s)" % obj.type.lower()))
             continue
         if not bridge.is_editable(obj):
@@ -154,8 +164,7 @@ def prepare_tasks(context, objects, params, summary):
             continue
         key = obj.data.name_full
         if key in seen_meshes:
-            summary.skipped.append(
-                (obj.name, "shares its mesh with %s, done once" % seen_meshes[key]))
+            summary.skipped.append((obj.name, "shares its mesh with %s, done once" % seen_meshes[key]))
             continue
         seen_meshes[key] = obj.name
         try:
@@ -224,7 +233,8 @@ class RoughnessJob:
                 self.current = task.object_name
                 try:
                     task.result = compute_roughness(
-                        task.vertices, task.faces,
+                        task.vertices,
+                        task.faces,
                         epsilon=self.params.epsilon,
                         curvature_radius=self.params.curvature_radius,
                         iterations=self.params.iterations,
@@ -288,8 +298,7 @@ def _write_all(good, params, color_range, summary):
         summary.threads = max(summary.threads, int(getattr(res, "threads", 1) or 1))
         max_mean_edge = max(max_mean_edge, res.mean_edge_length)
         if res.mean_edge_length > params.epsilon:
-            summary.warnings.append(
-                coarse_warning(task.object_name, res.mean_edge_length, params.epsilon))
+            summary.warnings.append(coarse_warning(task.object_name, res.mean_edge_length, params.epsilon))
     return max_mean_edge, n_rough, share_known
 
 
@@ -314,7 +323,7 @@ def apply_results(context, job, summary, settings=None):
         return summary
 
     all_values = np.concatenate([t.result.roughness for t in good])
-    if params.range_mode == 'FIXED':
+    if params.range_mode == "FIXED":
         color_range = (float(params.color_min), float(params.color_max))
     else:
         color_range = auto_range(all_values)
@@ -323,8 +332,7 @@ def apply_results(context, job, summary, settings=None):
         max_mean_edge, n_rough, share_known = _write_all(good, params, color_range, summary)
 
     if summary.done:
-        done_values = np.concatenate(
-            [t.result.roughness for t in good if t.object_name in summary.done])
+        done_values = np.concatenate([t.result.roughness for t in good if t.object_name in summary.done])
         summary.value_range = (float(done_values.min()), float(done_values.max()))
         summary.color_range = (float(color_range[0]), float(color_range[1]))
         if share_known and summary.vertices:
@@ -383,12 +391,12 @@ def show_in_viewport(context, area=None):
     if area is None:
         area = getattr(context, "area", None)
     try:
-        if area is None or area.type != 'VIEW_3D':
+        if area is None or area.type != "VIEW_3D":
             return
         shading = area.spaces.active.shading
-        if shading.type != 'SOLID':
-            shading.type = 'SOLID'
-        shading.color_type = 'VERTEX'
+        if shading.type != "SOLID":
+            shading.type = "SOLID"
+        shading.color_type = "VERTEX"
         area.tag_redraw()
     except ReferenceError:  # the area was closed meanwhile
         pass
@@ -399,5 +407,5 @@ def redraw_all(context):
     if screen is None:
         return
     for area in screen.areas:
-        if area.type in {'VIEW_3D', 'PROPERTIES'}:
+        if area.type in {"VIEW_3D", "PROPERTIES"}:
             area.tag_redraw()

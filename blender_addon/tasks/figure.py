@@ -38,7 +38,7 @@ from .layout import DEFAULT_WIDTH, ELEVATION_DEGREES, FIGURE_PROPERTY, Slot, lay
 
 #: Colour attribute of the noisy copies (neutral grey).
 NEUTRAL_ATTRIBUTE = "masking_neutral"
-NEUTRAL_COLOR = (0.80, 0.80, 0.80)   # sRGB
+NEUTRAL_COLOR = (0.80, 0.80, 0.80)  # sRGB
 BACKGROUND_COLOR = (0.06, 0.06, 0.07)  # scene-linear (Workbench's world colour)
 #: The copies are flat shaded: each face's own normal shows a displacement
 #: of a vertex fully, where smooth shading averages it away (with flat
@@ -76,7 +76,7 @@ def figure_scene(name):
     return scene
 
 
-_DATA_COLLECTIONS = {'MESH': "meshes", 'FONT': "curves", 'CAMERA': "cameras", 'LIGHT': "lights"}
+_DATA_COLLECTIONS = {"MESH": "meshes", "FONT": "curves", "CAMERA": "cameras", "LIGHT": "lights"}
 
 
 def remove_figure_object(obj):
@@ -120,7 +120,7 @@ class Figure7:
     amplitude_percent: float
     seed: int
     classes_object: str
-    report: MaskingReport        # the experiment, for this variant only
+    report: MaskingReport  # the experiment, for this variant only
     n_rough: int
     n_smooth: int
     n_vertices: int
@@ -143,29 +143,40 @@ class Figure7:
         msg = "Figure 7 of %s in scene '%s'" % (self.source_name, self.scene_name)
         if s.measured and r.measured:
             msg += ": noise on smooth: Hausdorff %s, MSDM2 %.3f; on rough: Hausdorff %s, MSDM2 %.3f" % (
-                format_hausdorff(s.hausdorff_mean), s.msdm2,
-                format_hausdorff(r.hausdorff_mean), r.msdm2)
+                format_hausdorff(s.hausdorff_mean),
+                s.msdm2,
+                format_hausdorff(r.hausdorff_mean),
+                r.msdm2,
+            )
         return msg
 
 
 def _caption(noisy, amplitude_percent):
-    moved = "%s vertices, noise %s%.3g%%" % (format(noisy.moved, ","), "\u00b1",
-                                               amplitude_percent)
+    moved = "%s vertices, noise %s%.3g%%" % (format(noisy.moved, ","), "\u00b1", amplitude_percent)
     if not noisy.measured:
         return moved
-    return "Hausdorff mean %s\nMSDM2 %.3f\n%s" % (format_hausdorff(noisy.hausdorff_mean),
-                                                  noisy.msdm2, moved)
+    return "Hausdorff mean %s\nMSDM2 %.3f\n%s" % (format_hausdorff(noisy.hausdorff_mean), noisy.msdm2, moved)
 
 
-def build_figure7(context, obj, amplitude_percent=0.15, seed=0, variant='CLUSTER', params=None,
-                  settings=None, measure_distortion=True, scene_name=None,
-                  resolution_width=DEFAULT_WIDTH, elevation_degrees=ELEVATION_DEGREES):
+def build_figure7(
+    context,
+    obj,
+    amplitude_percent=0.15,
+    seed=0,
+    variant="CLUSTER",
+    params=None,
+    settings=None,
+    measure_distortion=True,
+    scene_name=None,
+    resolution_width=DEFAULT_WIDTH,
+    elevation_degrees=ELEVATION_DEGREES,
+):
     """Build the Figure-7 scene of ``obj`` (see the module's docstring) and
     return a :class:`Figure7`.  ``variant`` 'CLUSTER' (the paper) or
     'EQUAL_COUNT' (spec §5).  The roughness is computed first if missing or
     stale, and the classes are written on ``obj`` too."""
     t0 = time.perf_counter()
-    if variant not in {'CLUSTER', 'EQUAL_COUNT'}:
+    if variant not in {"CLUSTER", "EQUAL_COUNT"}:
         raise ValueError("unknown variant %r" % (variant,))
     state = classify.ensure_roughness(context, obj, params, settings)
     classes = classify.classify_state(state)
@@ -173,10 +184,11 @@ def build_figure7(context, obj, amplitude_percent=0.15, seed=0, variant='CLUSTER
     if not classes.split or not classes.n_rough or not classes.n_smooth:
         raise classify.MaskingError(
             "%s: the roughness does not split into a rough and a smooth cluster "
-            "(%d rough, %d smooth vertices)" % (obj.name, classes.n_rough, classes.n_smooth))
+            "(%d rough, %d smooth vertices)" % (obj.name, classes.n_rough, classes.n_smooth)
+        )
     with bridge.object_mode(context):
         classify.write_classes(obj, classes)
-    equal = variant == 'EQUAL_COUNT'
+    equal = variant == "EQUAL_COUNT"
     name = scene_name or "Figure 7 - %s%s" % (obj.name, " (equal count)" if equal else "")
     scene = figure_scene(name)
     base = obj.name
@@ -185,12 +197,18 @@ def build_figure7(context, obj, amplitude_percent=0.15, seed=0, variant='CLUSTER
     classify.write_classes(classes_copy, classes)
     n_valid = max(int(classes.valid.sum()), 1)
 
-    report = masking_experiment(state.vertices, state.faces, state.roughness,
-                                amplitude=amplitude_percent / 100.0, seed=seed,
-                                selections=(variant.lower(),), measure=measure_distortion,
-                                rough=classes.rough)
+    report = masking_experiment(
+        state.vertices,
+        state.faces,
+        state.roughness,
+        amplitude=amplitude_percent / 100.0,
+        seed=seed,
+        selections=(variant.lower(),),
+        measure=measure_distortion,
+        rough=classes.rough,
+    )
     copies = {}
-    for target in ('SMOOTH', 'ROUGH'):
+    for target in ("SMOOTH", "ROUGH"):
         noisy = report.variants[variant.lower()][target.lower()]
         copy = _figure_copy(obj, scene, "%s_noise_%s" % (prefix, target.lower()))
         bridge.write_positions(copy, noisy.vertices)
@@ -204,23 +222,47 @@ def build_figure7(context, obj, amplitude_percent=0.15, seed=0, variant='CLUSTER
     vertices = state.vertices
     share = 100.0 * classes.n_rough / n_valid
     slots = [
-        Slot(classes_copy, world_points(obj, vertices), "Rough / smooth classes",
-             "green: rough, %s vertices (%.0f%%)\nblue: smooth, %s vertices" % (
-                 format(classes.n_rough, ","), share, format(classes.n_smooth, ","))),
-        Slot(copies['SMOOTH'], world_points(obj, vertices),
-             "Noise on smooth, equal count" if equal else "Noise on the smooth cluster",
-             _caption(pair["smooth"], amplitude_percent)),
-        Slot(copies['ROUGH'], world_points(obj, vertices),
-             "Noise on rough, equal count" if equal else "Noise on the rough cluster",
-             _caption(pair["rough"], amplitude_percent)),
+        Slot(
+            classes_copy,
+            world_points(obj, vertices),
+            "Rough / smooth classes",
+            "green: rough, %s vertices (%.0f%%)\nblue: smooth, %s vertices"
+            % (format(classes.n_rough, ","), share, format(classes.n_smooth, ",")),
+        ),
+        Slot(
+            copies["SMOOTH"],
+            world_points(obj, vertices),
+            "Noise on smooth, equal count" if equal else "Noise on the smooth cluster",
+            _caption(pair["smooth"], amplitude_percent),
+        ),
+        Slot(
+            copies["ROUGH"],
+            world_points(obj, vertices),
+            "Noise on rough, equal count" if equal else "Noise on the rough cluster",
+            _caption(pair["rough"], amplitude_percent),
+        ),
     ]
     cam, texts = layout_row(scene, slots, name, resolution_width, elevation_degrees)
     notes = list(state.notes)
     if obj.modifiers:
         notes.append("The figure's copies have no modifiers: they show the measured base mesh")
-    fig = Figure7(scene.name, base, variant, float(amplitude_percent), int(seed), classes_copy.name,
-                  report, classes.n_rough, classes.n_smooth,
-                  len(vertices), state.computed, cam.name, [t.name for t in texts], 0.0, notes)
+    fig = Figure7(
+        scene.name,
+        base,
+        variant,
+        float(amplitude_percent),
+        int(seed),
+        classes_copy.name,
+        report,
+        classes.n_rough,
+        classes.n_smooth,
+        len(vertices),
+        state.computed,
+        cam.name,
+        [t.name for t in texts],
+        0.0,
+        notes,
+    )
     fig.seconds = time.perf_counter() - t0
     return fig
 
@@ -247,8 +289,9 @@ def render_scene(scene, path):
 # The roughness map alone (headless demo)
 
 
-def build_roughness_view(context, obj, scene_name=None, resolution_width=1000,
-                         elevation_degrees=ELEVATION_DEGREES, epsilon_percent=None):
+def build_roughness_view(
+    context, obj, scene_name=None, resolution_width=1000, elevation_degrees=ELEVATION_DEGREES, epsilon_percent=None
+):
     """A scene with one copy of ``obj`` showing its roughness colours (the
     map must be there, e.g. from :func:`build_figure7`), framed by a camera."""
     name = scene_name or "Roughness - %s" % obj.name
@@ -263,7 +306,11 @@ def build_roughness_view(context, obj, scene_name=None, resolution_width=1000,
     label = "Roughness map"
     if epsilon_percent is not None:
         label += " (epsilon %.3g%% of the box)" % epsilon_percent
-    layout_row(scene, [Slot(copy, world_points(copy, vertices), label,
-                            "from dark blue (smooth) to red (rough)")],
-               name, resolution_width, elevation_degrees)
+    layout_row(
+        scene,
+        [Slot(copy, world_points(copy, vertices), label, "from dark blue (smooth) to red (rough)")],
+        name,
+        resolution_width,
+        elevation_degrees,
+    )
     return scene

@@ -27,27 +27,27 @@ def own(obj, scene):
 
 def setup_render(scene, resolution):
     """Workbench with studio light and attribute colours, PNG output."""
-    scene.render.engine = 'BLENDER_WORKBENCH'
+    scene.render.engine = "BLENDER_WORKBENCH"
     shading = scene.display.shading
-    shading.light = 'STUDIO'
-    shading.color_type = 'VERTEX'
-    shading.studio_light = 'Default'
+    shading.light = "STUDIO"
+    shading.color_type = "VERTEX"
+    shading.studio_light = "Default"
     shading.show_specular_highlight = True
     # Cavity (ridges and valleys, world and screen space) is what makes a
     # noise of 0.15% of the box plain to see on a smooth surface.
     shading.show_cavity = True
-    shading.cavity_type = 'BOTH'
+    shading.cavity_type = "BOTH"
     shading.curvature_ridge_factor = 2.0
     shading.curvature_valley_factor = 2.0
     try:
-        scene.view_settings.view_transform = 'Standard'
+        scene.view_settings.view_transform = "Standard"
     except TypeError:
         pass
     scene.render.resolution_x, scene.render.resolution_y = resolution
     scene.render.resolution_percentage = 100
     scene.render.film_transparent = False
-    scene.render.image_settings.file_format = 'PNG'
-    scene.render.image_settings.color_mode = 'RGB'
+    scene.render.image_settings.file_format = "PNG"
+    scene.render.image_settings.color_mode = "RGB"
 
 
 def camera_axes(elevation_degrees=ELEVATION_DEGREES):
@@ -70,20 +70,20 @@ class Slot:
     """One object of the row: where it is and the text around it."""
 
     obj: object
-    points: np.ndarray          # world positions of its vertices
+    points: np.ndarray  # world positions of its vertices
     label: str
     caption: str = ""
-    x: float = 0.0              # centre along the camera's right axis, after layout
-    bottom: float = 0.0         # extent along the camera's up axis, after layout
+    x: float = 0.0  # centre along the camera's right axis, after layout
+    bottom: float = 0.0  # extent along the camera's up axis, after layout
     top: float = 0.0
     width: float = 0.0
 
 
 def _text_object(scene, name, body, size, align_y, location, rotation):
-    curve = bpy.data.curves.new(name, type='FONT')
+    curve = bpy.data.curves.new(name, type="FONT")
     curve.body = body
     curve.size = size
-    curve.align_x = 'CENTER'
+    curve.align_x = "CENTER"
     curve.align_y = align_y
     obj = bpy.data.objects.new(name, curve)
     obj.location = location
@@ -91,8 +91,7 @@ def _text_object(scene, name, body, size, align_y, location, rotation):
     return own(obj, scene)
 
 
-def layout_row(scene, slots, name, resolution_width=DEFAULT_WIDTH,
-               elevation_degrees=ELEVATION_DEGREES):
+def layout_row(scene, slots, name, resolution_width=DEFAULT_WIDTH, elevation_degrees=ELEVATION_DEGREES):
     """Put ``slots`` side by side along x (centred on the origin), a text
     above each (label) and under each (caption), a camera that frames them
     and a sun; set the render size to the row's aspect.  Returns the camera
@@ -130,6 +129,7 @@ def layout_row(scene, slots, name, resolution_width=DEFAULT_WIDTH,
     bottom = min(s.bottom for s in slots)
     toward = -view * (depth + 0.1 * h)  # in front of the copies
     hi, lo = top, bottom
+
     def fitted(base_size, bodies):
         # One size for the whole row, small enough for the longest line.
         longest = max([len(line) for b in bodies for line in b.split("\n")] + [1])
@@ -141,14 +141,20 @@ def layout_row(scene, slots, name, resolution_width=DEFAULT_WIDTH,
         if s.label:
             level = top + 0.35 * label_size
             where = level * up + s.x * right + toward
-            texts.append(_text_object(scene, "%s label %d" % (name, i), s.label, label_size,
-                                      'BOTTOM', Vector(where.tolist()), rot))
+            texts.append(
+                _text_object(
+                    scene, "%s label %d" % (name, i), s.label, label_size, "BOTTOM", Vector(where.tolist()), rot
+                )
+            )
             hi = max(hi, level + 1.3 * label_size * (s.label.count("\n") + 1))
         if s.caption:
             level = bottom - 0.45 * caption_size
             where = level * up + s.x * right + toward
-            texts.append(_text_object(scene, "%s caption %d" % (name, i), s.caption,
-                                      caption_size, 'TOP', Vector(where.tolist()), rot))
+            texts.append(
+                _text_object(
+                    scene, "%s caption %d" % (name, i), s.caption, caption_size, "TOP", Vector(where.tolist()), rot
+                )
+            )
             lo = min(lo, level - 1.3 * caption_size * (s.caption.count("\n") + 1))
 
     # Camera: orthographic, along `view`, framing [left, right] x [lo, hi].
@@ -166,20 +172,20 @@ def layout_row(scene, slots, name, resolution_width=DEFAULT_WIDTH,
     centre = 0.5 * (left_edge + right_edge) * right + 0.5 * (hi + lo) * up
     distance = 4.0 * (scale + depth)
     cam_data = bpy.data.cameras.new(name + " camera")
-    cam_data.type = 'ORTHO'
+    cam_data.type = "ORTHO"
     cam_data.ortho_scale = scale
     cam_data.clip_start = distance * 1e-3
     cam_data.clip_end = distance * 4.0
     cam = own(bpy.data.objects.new(name + " camera", cam_data), scene)
     cam.location = Vector((centre - view * distance).tolist())
-    cam.rotation_euler = Vector(view.tolist()).to_track_quat('-Z', 'Y').to_euler()
+    cam.rotation_euler = Vector(view.tolist()).to_track_quat("-Z", "Y").to_euler()
     scene.camera = cam
 
-    light_data = bpy.data.lights.new(name + " sun", type='SUN')
+    light_data = bpy.data.lights.new(name + " sun", type="SUN")
     light_data.energy = 3.0
     sun = own(bpy.data.objects.new(name + " sun", light_data), scene)
     sun_dir = Vector((view + 0.5 * right - 0.6 * up).tolist()).normalized()
-    sun.rotation_euler = sun_dir.to_track_quat('-Z', 'Y').to_euler()
+    sun.rotation_euler = sun_dir.to_track_quat("-Z", "Y").to_euler()
     sun.location = Vector((centre - view * distance * 0.5).tolist())
     setup_render(scene, (res_x, res_y))
     return cam, texts

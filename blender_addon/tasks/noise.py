@@ -49,23 +49,23 @@ from . import classes as classify
 SOURCE_PROPERTY = "roughness_masking_source"
 
 
-def noise_mask(classes, target, selection='CLUSTER', seed=0):
+def noise_mask(classes, target, selection="CLUSTER", seed=0):
     """(N,) bool: the vertices the noise moves.
 
     ``target`` 'ROUGH', 'SMOOTH' or 'ALL' (every vertex a triangle uses);
     ``selection`` 'CLUSTER' (the whole cluster) or 'EQUAL_COUNT' (as many
     vertices as the smaller cluster has, drawn with ``seed``; ignored for
     'ALL')."""
-    if target == 'ALL':
+    if target == "ALL":
         return classes.valid.copy()
-    if target not in {'ROUGH', 'SMOOTH'}:
+    if target not in {"ROUGH", "SMOOTH"}:
         raise ValueError("unknown target %r" % (target,))
-    if selection == 'CLUSTER':
-        return (classes.rough if target == 'ROUGH' else classes.smooth).copy()
-    if selection != 'EQUAL_COUNT':
+    if selection == "CLUSTER":
+        return (classes.rough if target == "ROUGH" else classes.smooth).copy()
+    if selection != "EQUAL_COUNT":
         raise ValueError("unknown selection %r" % (selection,))
     rough_pick, smooth_pick = equal_count_masks(classes.rough, classes.valid, seed=seed)
-    return rough_pick if target == 'ROUGH' else smooth_pick
+    return rough_pick if target == "ROUGH" else smooth_pick
 
 
 @dataclass
@@ -73,12 +73,12 @@ class NoiseOptions:
     """How :func:`apply_masking_noise` noises an object; the Scene's masking
     settings give the defaults (:meth:`from_settings`)."""
 
-    target: str = 'ROUGH'               # 'ROUGH', 'SMOOTH' or 'ALL'
-    amplitude_percent: float = 0.15     # of the bounding box's largest side
+    target: str = "ROUGH"  # 'ROUGH', 'SMOOTH' or 'ALL'
+    amplitude_percent: float = 0.15  # of the bounding box's largest side
     seed: int = 0
-    selection: str = 'CLUSTER'          # or 'EQUAL_COUNT'
-    output: str = 'NEW_OBJECT'          # or 'IN_PLACE'
-    measure: bool = True                # Hausdorff mean and MSDM2 against the original
+    selection: str = "CLUSTER"  # or 'EQUAL_COUNT'
+    output: str = "NEW_OBJECT"  # or 'IN_PLACE'
+    measure: bool = True  # Hausdorff mean and MSDM2 against the original
     # NEW_OBJECT only: the copy's name (default: copy_name()), where it goes
     # (default: the original's collections) and whether it keeps the modifiers.
     name: Optional[str] = None
@@ -87,10 +87,14 @@ class NoiseOptions:
 
     @classmethod
     def from_settings(cls, settings, **overrides):
-        values = dict(target=settings.masking_target,
-                      amplitude_percent=settings.masking_amplitude_percent,
-                      seed=settings.masking_seed, selection=settings.masking_selection,
-                      output=settings.masking_output, measure=settings.masking_measure)
+        values = dict(
+            target=settings.masking_target,
+            amplitude_percent=settings.masking_amplitude_percent,
+            seed=settings.masking_seed,
+            selection=settings.masking_selection,
+            output=settings.masking_output,
+            measure=settings.masking_measure,
+        )
         values.update(overrides)
         return cls(**values)
 
@@ -100,30 +104,34 @@ class NoiseResult:
     """What :func:`apply_masking_noise` did."""
 
     source_name: str
-    object_name: str            # the noisy object: the copy, or the source in place
+    object_name: str  # the noisy object: the copy, or the source in place
     target: str
     selection: str
     output: str
     seed: int
     amplitude_percent: float
-    amplitude: float            # model units
+    amplitude: float  # model units
     maxdim: float
     moved: int
     n_rough: int
     n_smooth: int
     computed_roughness: bool
-    noisy: Optional[NoisedMesh] = None   # its as_dict() is the experiment's schema
+    noisy: Optional[NoisedMesh] = None  # its as_dict() is the experiment's schema
     seconds: float = 0.0
     notes: List[str] = field(default_factory=list)
 
     def message(self):
         what = {"ROUGH": "rough cluster", "SMOOTH": "smooth cluster", "ALL": "all vertices"}[self.target]
         msg = "Noise on the %s of %s (%s vertices, %s%.3g%% of the box)" % (
-            what, self.source_name, format(self.moved, ","), "\u00b1", self.amplitude_percent)
+            what,
+            self.source_name,
+            format(self.moved, ","),
+            "\u00b1",
+            self.amplitude_percent,
+        )
         if self.measured:
-            msg += ": Hausdorff mean %.3g of the box, MSDM2 %.3f" % (
-                self.noisy.hausdorff_mean, self.noisy.msdm2)
-        if self.output == 'NEW_OBJECT':
+            msg += ": Hausdorff mean %.3g of the box, MSDM2 %.3f" % (self.noisy.hausdorff_mean, self.noisy.msdm2)
+        if self.output == "NEW_OBJECT":
             msg += ", in %s" % self.object_name
         return msg
 
@@ -132,10 +140,18 @@ class NoiseResult:
         return self.noisy is not None and self.noisy.measured
 
     def as_dict(self):
-        out = {"object": self.object_name, "source": self.source_name, "target": self.target,
-               "selection": self.selection, "output": self.output, "seed": self.seed,
-               "amplitude_percent": self.amplitude_percent, "amplitude_model_units": self.amplitude,
-               "maxdim": self.maxdim, "seconds": self.seconds}
+        out = {
+            "object": self.object_name,
+            "source": self.source_name,
+            "target": self.target,
+            "selection": self.selection,
+            "output": self.output,
+            "seed": self.seed,
+            "amplitude_percent": self.amplitude_percent,
+            "amplitude_model_units": self.amplitude,
+            "maxdim": self.maxdim,
+            "seconds": self.seconds,
+        }
         if self.noisy is not None:
             out.update(self.noisy.as_dict())
         out["seconds"] = self.seconds
@@ -144,7 +160,7 @@ class NoiseResult:
 
 def copy_name(source_name, target, selection):
     name = "%s_noise_%s" % (source_name, target.lower())
-    if selection == 'EQUAL_COUNT' and target != 'ALL':
+    if selection == "EQUAL_COUNT" and target != "ALL":
         name += "_equal"
     return name
 
@@ -180,8 +196,7 @@ def make_copy(obj, name, collections, keep_modifiers=True):
     return new
 
 
-def apply_masking_noise(context, obj, options=None, settings=None, params=None,
-                        state=None, classes=None):
+def apply_masking_noise(context, obj, options=None, settings=None, params=None, state=None, classes=None):
     """Put the masking noise on ``obj`` as ``options`` (:class:`NoiseOptions`,
     default: the Scene's settings) say; return a :class:`NoiseResult`.
 
@@ -194,7 +209,7 @@ def apply_masking_noise(context, obj, options=None, settings=None, params=None,
         settings = getattr(context.scene, "roughness", None)
     if options is None:
         options = NoiseOptions.from_settings(settings)
-    if options.output not in {'NEW_OBJECT', 'IN_PLACE'}:
+    if options.output not in {"NEW_OBJECT", "IN_PLACE"}:
         raise ValueError("unknown output %r" % (options.output,))
     amplitude_percent = float(options.amplitude_percent)
     if amplitude_percent < 0 or not np.isfinite(amplitude_percent):
@@ -207,41 +222,58 @@ def apply_masking_noise(context, obj, options=None, settings=None, params=None,
     mask = noise_mask(classes, target, selection, options.seed)
     if not mask.any():
         raise classify.MaskingError(
-            "%s: the %s cluster is empty (%s), nothing to noise" % (
-                obj.name, target.lower(),
-                "the roughness is constant" if not classes.split else "no vertex in it"))
+            "%s: the %s cluster is empty (%s), nothing to noise"
+            % (obj.name, target.lower(), "the roughness is constant" if not classes.split else "no vertex in it")
+        )
     v, f = state.vertices, state.faces
     d = bbox_maxdim(v, state.valid)
-    noisy = noised_mesh(v, f, mask, amplitude_percent / 100.0, options.seed, d, options.measure,
-                        target.lower(), selection.lower())
+    noisy = noised_mesh(
+        v, f, mask, amplitude_percent / 100.0, options.seed, d, options.measure, target.lower(), selection.lower()
+    )
     notes = list(state.notes)
 
     with bridge.object_mode(context):
-        if options.output == 'NEW_OBJECT':
+        if options.output == "NEW_OBJECT":
             collections = options.collections
             if collections is None:
                 collections = list(obj.users_collection) or [context.scene.collection]
             had_keys = obj.data.shape_keys is not None
-            new = make_copy(obj, options.name or copy_name(obj.name, target, selection),
-                            collections, options.keep_modifiers)
+            new = make_copy(
+                obj, options.name or copy_name(obj.name, target, selection), collections, options.keep_modifiers
+            )
             if had_keys:
-                notes.append("%s: the shape keys were not copied, the copy is the noisy basis"
-                             % new.name)
+                notes.append("%s: the shape keys were not copied, the copy is the noisy basis" % new.name)
             bridge.write_positions(new, noisy.vertices)
             new.matrix_world = obj.matrix_world @ _offset_matrix(obj)
             target_obj = new
         else:
             moved_keys = bridge.write_positions(obj, noisy.vertices)
             if moved_keys:
-                notes.append("%s: the noise went on all %d shape keys, so each keeps its offset "
-                             "from the basis" % (obj.name, moved_keys))
+                notes.append(
+                    "%s: the noise went on all %d shape keys, so each keeps its offset "
+                    "from the basis" % (obj.name, moved_keys)
+                )
             target_obj = obj
     # The stored roughness no longer describes the moved vertices; the
     # fingerprint says so (positions hash), so the next run recomputes.
-    result = NoiseResult(obj.name, target_obj.name, target, selection, options.output,
-                         int(options.seed), amplitude_percent,
-                         float(amplitude_percent / 100.0 * d), d, noisy.moved, classes.n_rough,
-                         classes.n_smooth, state.computed, noisy, 0.0, notes)
+    result = NoiseResult(
+        obj.name,
+        target_obj.name,
+        target,
+        selection,
+        options.output,
+        int(options.seed),
+        amplitude_percent,
+        float(amplitude_percent / 100.0 * d),
+        d,
+        noisy.moved,
+        classes.n_rough,
+        classes.n_smooth,
+        state.computed,
+        noisy,
+        0.0,
+        notes,
+    )
     target_obj["masking_target"] = target
     target_obj["masking_selection"] = selection
     target_obj["masking_amplitude_percent"] = amplitude_percent

@@ -14,11 +14,11 @@ _MENUS = ("VIEW3D_MT_object", "VIEW3D_MT_edit_mesh")
 def draw_compute_entry(self, context):
     layout = self.layout
     layout.separator()
-    layout.operator(MESH_OT_roughness_compute.bl_idname, icon='MOD_NOISE')
-    layout.operator(MESH_OT_roughness_classify.bl_idname, icon='GROUP_VERTEX')
-    if context.mode == 'OBJECT':
-        layout.operator(MESH_OT_roughness_masking_noise.bl_idname, icon='RNDCURVE')
-        layout.operator(MESH_OT_roughness_masking_demo.bl_idname, icon='SCENE_DATA')
+    layout.operator(MESH_OT_roughness_compute.bl_idname, icon="MOD_NOISE")
+    layout.operator(MESH_OT_roughness_classify.bl_idname, icon="GROUP_VERTEX")
+    if context.mode == "OBJECT":
+        layout.operator(MESH_OT_roughness_masking_noise.bl_idname, icon="RNDCURVE")
+        layout.operator(MESH_OT_roughness_masking_demo.bl_idname, icon="SCENE_DATA")
 
 
 def register():

@@ -18,22 +18,21 @@ from ..tasks.figure import format_hausdorff
 
 
 class RoughnessPanelMixin:
-    bl_space_type = 'VIEW_3D'
-    bl_region_type = 'UI'
+    bl_space_type = "VIEW_3D"
+    bl_region_type = "UI"
     bl_category = "Roughness"
 
     @classmethod
     def poll(cls, context):
-        return context.mode in {'OBJECT', 'EDIT_MESH'}
+        return context.mode in {"OBJECT", "EDIT_MESH"}
 
 
 def _length_text(context, value):
     """``value`` (scene units) as Blender would show a length."""
     unit = context.scene.unit_settings
     try:
-        if unit.system != 'NONE':
-            return bpy.utils.units.to_string(
-                unit.system, 'LENGTH', value * unit.scale_length, precision=3)
+        if unit.system != "NONE":
+            return bpy.utils.units.to_string(unit.system, "LENGTH", value * unit.scale_length, precision=3)
     except (AttributeError, TypeError, ValueError):
         pass
     return "%.4g" % value
@@ -51,17 +50,16 @@ class VIEW3D_PT_roughness(RoughnessPanelMixin, Panel):
         col = layout.column()
         col.prop(settings, "epsilon_percent", text="Epsilon")
         obj = context.active_object
-        if obj is not None and obj.type == 'MESH':
+        if obj is not None and obj.type == "MESH":
             # obj.dimensions is the bounding box Blender already keeps: cheap.
             side = max(obj.dimensions)
             row = col.row()
-            row.alignment = 'RIGHT'
-            row.label(text="= %s on %s" % (
-                _length_text(context, side * settings.epsilon_percent / 100.0), obj.name))
+            row.alignment = "RIGHT"
+            row.label(text="= %s on %s" % (_length_text(context, side * settings.epsilon_percent / 100.0), obj.name))
         col.prop(settings, "use_modifiers")
 
         layout.separator()
-        layout.operator(MESH_OT_roughness_compute.bl_idname, icon='MOD_NOISE')
+        layout.operator(MESH_OT_roughness_compute.bl_idname, icon="MOD_NOISE")
         draw_live(layout, settings, obj)
 
         result = settings.compute_result
@@ -70,12 +68,15 @@ class VIEW3D_PT_roughness(RoughnessPanelMixin, Panel):
         box = layout.box()
         col = box.column(align=True)
         # Short lines: the sidebar is narrow by default and cuts long labels.
-        col.label(text="%d object%s, %s vertices" % (
-            result.objects, "" if result.objects == 1 else "s", format(result.vertices, ",")))
+        col.label(
+            text="%d object%s, %s vertices"
+            % (result.objects, "" if result.objects == 1 else "s", format(result.vertices, ","))
+        )
         col.label(text="Time: %.2f s" % result.seconds)
         if result.backend:
-            col.label(text="Backend: %s, %d thread%s" % (
-                result.backend, result.threads, "" if result.threads == 1 else "s"))
+            col.label(
+                text="Backend: %s, %d thread%s" % (result.backend, result.threads, "" if result.threads == 1 else "s")
+            )
             if result.backend == "numpy":
                 col.label(text="No native kernel: slower")
         col.label(text="Range: %.4g - %.4g" % (result.min, result.max))
@@ -92,20 +93,20 @@ def draw_live(layout, settings, obj):
     from .. import live
 
     col = layout.column(align=True)
-    col.prop(settings, "live", icon='PLAY' if not settings.live else 'PAUSE')
+    col.prop(settings, "live", icon="PLAY" if not settings.live else "PAUSE")
     if not settings.live:
         return
     status = live.status
     if status.running:
-        col.label(text="Computing… %.2f s" % (time.perf_counter() - status.started_at), icon='SORTTIME')
+        col.label(text="Computing… %.2f s" % (time.perf_counter() - status.started_at), icon="SORTTIME")
     elif status.last_seconds:
         col.label(text="Map: %.2f s, shown %.2f s" % (status.last_seconds, status.last_latency))
-    if obj is not None and obj.type == 'MESH' and len(obj.data.vertices) > live.LIVE_VERTEX_LIMIT:
+    if obj is not None and obj.type == "MESH" and len(obj.data.vertices) > live.LIVE_VERTEX_LIMIT:
         # Short lines: the sidebar is narrow.
-        col.label(text="Over %s vertices:" % format(live.LIVE_VERTEX_LIMIT, ","), icon='INFO')
-        col.label(text="computes on release", icon='BLANK1')
+        col.label(text="Over %s vertices:" % format(live.LIVE_VERTEX_LIMIT, ","), icon="INFO")
+        col.label(text="computes on release", icon="BLANK1")
     if status.message:
-        col.label(text=status.message, icon='ERROR')
+        col.label(text=status.message, icon="ERROR")
 
 
 def draw_coarse_warning(col, mean_edge_percent, epsilon_percent):
@@ -114,13 +115,14 @@ def draw_coarse_warning(col, mean_edge_percent, epsilon_percent):
         return
     levels, eps = coarse_advice(mean_edge_percent / 100.0, epsilon_percent / 100.0)
     # Short lines: the sidebar is about 20 characters wide by default.
-    for text, icon in (("Edges > epsilon:", 'ERROR'),
-                       ("the map shows the", 'BLANK1'),
-                       ("mesh's edges more", 'BLANK1'),
-                       ("than its relief.", 'BLANK1'),
-                       ("Subdivide %s," % times(levels),
-                        'BLANK1'),
-                       ("or Epsilon \u2265 %.1f%%" % eps, 'BLANK1')):
+    for text, icon in (
+        ("Edges > epsilon:", "ERROR"),
+        ("the map shows the", "BLANK1"),
+        ("mesh's edges more", "BLANK1"),
+        ("than its relief.", "BLANK1"),
+        ("Subdivide %s," % times(levels), "BLANK1"),
+        ("or Epsilon \u2265 %.1f%%" % eps, "BLANK1"),
+    ):
         row = col.row()
         row.alert = True
         row.label(text=text, icon=icon)
@@ -129,7 +131,7 @@ def draw_coarse_warning(col, mean_edge_percent, epsilon_percent):
 class VIEW3D_PT_roughness_advanced(RoughnessPanelMixin, Panel):
     bl_label = "Advanced"
     bl_parent_id = "VIEW3D_PT_roughness"
-    bl_options = {'DEFAULT_CLOSED'}
+    bl_options = {"DEFAULT_CLOSED"}
 
     def draw(self, context):
         layout = self.layout
@@ -145,13 +147,13 @@ class VIEW3D_PT_roughness_advanced(RoughnessPanelMixin, Panel):
         col = layout.column()
         col.prop(settings, "color_range_mode", text="Colour Range")
         sub = col.column(align=True)
-        sub.enabled = settings.color_range_mode == 'FIXED'
+        sub.enabled = settings.color_range_mode == "FIXED"
         sub.prop(settings, "color_min", text="Min")
         sub.prop(settings, "color_max", text="Max")
         result = settings.compute_result
         if result.done:
             row = col.row()
-            row.alignment = 'RIGHT'
+            row.alignment = "RIGHT"
             row.label(text="Last colours: %.4g - %.4g" % (result.color_min, result.color_max))
 
 
@@ -170,14 +172,13 @@ class VIEW3D_PT_roughness_masking(RoughnessPanelMixin, Panel):
         layout.use_property_decorate = False
         settings = context.scene.roughness
 
-        layout.operator(MESH_OT_roughness_classify.bl_idname, icon='GROUP_VERTEX')
+        layout.operator(MESH_OT_roughness_classify.bl_idname, icon="GROUP_VERTEX")
         classes = settings.classes_result
         if classes.done:
             n = max(classes.rough_count + classes.smooth_count, 1)
             col = layout.box().column(align=True)
             col.label(text=classes.object)
-            col.label(text="Rough: %s (%.1f%%)" % (
-                format(classes.rough_count, ","), 100.0 * classes.rough_count / n))
+            col.label(text="Rough: %s (%.1f%%)" % (format(classes.rough_count, ","), 100.0 * classes.rough_count / n))
             col.label(text="Smooth: %s" % format(classes.smooth_count, ","))
 
         layout.separator()
@@ -188,17 +189,15 @@ class VIEW3D_PT_roughness_masking(RoughnessPanelMixin, Panel):
         col.prop(settings, "masking_selection", text="Vertices")
         col.prop(settings, "masking_output", text="Output")
         col.prop(settings, "masking_measure", text="Measure")
-        layout.operator(MESH_OT_roughness_masking_noise.bl_idname, icon='RNDCURVE')
+        layout.operator(MESH_OT_roughness_masking_noise.bl_idname, icon="RNDCURVE")
 
         noise = settings.masking_result
         if noise.done:
             box = layout.box()
             col = box.column(align=True)
-            col.label(text="%s: noise on the %s" % (
-                noise.object, _TARGET_TEXT.get(noise.target, noise.target)))
+            col.label(text="%s: noise on the %s" % (noise.object, _TARGET_TEXT.get(noise.target, noise.target)))
             col.label(text="%s vertices moved" % format(noise.moved, ","))
-            col.label(text="Noise %s%.3g%%, %.2f s" % (
-                "\u00b1", noise.amplitude_percent, noise.seconds))
+            col.label(text="Noise %s%.3g%%, %.2f s" % ("\u00b1", noise.amplitude_percent, noise.seconds))
             if noise.measured:
                 col.label(text="Hausdorff mean / box: %s" % format_hausdorff(noise.hausdorff_relative))
                 col.label(text="MSDM2: %.3f" % noise.msdm2)
@@ -208,18 +207,16 @@ class VIEW3D_PT_roughness_masking(RoughnessPanelMixin, Panel):
         layout.separator()
         col = layout.column()
         col.prop(settings, "demo_variant", text="Demo")
-        layout.operator(MESH_OT_roughness_masking_demo.bl_idname, icon='SCENE_DATA')
+        layout.operator(MESH_OT_roughness_masking_demo.bl_idname, icon="SCENE_DATA")
         demo = settings.demo_result
         if demo.done:
             box = layout.box()
             col = box.column(align=True)
             col.label(text="Scene: %s" % demo.scene)
             col.label(text="Noise on smooth:")
-            col.label(text="  Hausdorff %s, MSDM2 %.3f" % (
-                format_hausdorff(demo.hausdorff_smooth), demo.msdm2_smooth))
+            col.label(text="  Hausdorff %s, MSDM2 %.3f" % (format_hausdorff(demo.hausdorff_smooth), demo.msdm2_smooth))
             col.label(text="Noise on rough:")
-            col.label(text="  Hausdorff %s, MSDM2 %.3f" % (
-                format_hausdorff(demo.hausdorff_rough), demo.msdm2_rough))
+            col.label(text="  Hausdorff %s, MSDM2 %.3f" % (format_hausdorff(demo.hausdorff_rough), demo.msdm2_rough))
 
 
 classes = (VIEW3D_PT_roughness, VIEW3D_PT_roughness_advanced, VIEW3D_PT_roughness_masking)

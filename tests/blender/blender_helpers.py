@@ -12,7 +12,7 @@ def add_suzanne(name="Suzanne", subdivisions=0):
     obj = bpy.context.active_object
     obj.name = obj.data.name = name
     if subdivisions:
-        mod = obj.modifiers.new("Subdivision", 'SUBSURF')
+        mod = obj.modifiers.new("Subdivision", "SUBSURF")
         mod.levels = subdivisions
         bpy.ops.object.modifier_apply(modifier=mod.name)
     return obj
@@ -38,7 +38,7 @@ class FakeLayout:
         self.use_property_decorate = True
         self.enabled = True
         self.alert = False
-        self.alignment = 'EXPAND'
+        self.alignment = "EXPAND"
 
     def _child(self, *args, **kwargs):
         return FakeLayout(self.log)

@@ -18,8 +18,9 @@ def _in_blender_binary():
 def pytest_collection_modifyitems(config, items):
     if _in_blender_binary():
         return
-    skip = pytest.mark.skip(reason="needs the real Blender binary: run by test_blender_binary.py "
-                                   "through tests/blender/run.py")
+    skip = pytest.mark.skip(
+        reason="needs the real Blender binary: run by test_blender_binary.py through tests/blender/run.py"
+    )
     for item in items:
         if "in_blender" in item.keywords:
             item.add_marker(skip)
@@ -46,5 +47,5 @@ def clean(addon, bpy_module):
     bpy = bpy_module
     bpy.ops.wm.read_factory_settings(use_empty=True)
     yield bpy
-    if bpy.context.object is not None and bpy.context.object.mode != 'OBJECT':
-        bpy.ops.object.mode_set(mode='OBJECT')
+    if bpy.context.object is not None and bpy.context.object.mode != "OBJECT":
+        bpy.ops.object.mode_set(mode="OBJECT")

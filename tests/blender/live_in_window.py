@@ -36,7 +36,7 @@ import blender_addon  # noqa: E402
 from blender_addon import bridge, live  # noqa: E402
 from blender_addon.core import compute_roughness, load_mesh  # noqa: E402
 
-argv = sys.argv[sys.argv.index("--") + 1:] if "--" in sys.argv else []
+argv = sys.argv[sys.argv.index("--") + 1 :] if "--" in sys.argv else []
 
 
 def _opt(name, default=None):
@@ -46,7 +46,7 @@ def _opt(name, default=None):
 RESULT = _opt("--result")
 MESH = os.path.abspath(_opt("--mesh", os.path.join(ROOT, "..", "shared", "meshes", "armadillo.obj")))
 SCREENSHOTS = _opt("--screenshots")
-VALUES = [0.6 + 0.15 * i for i in range(10)]   # percent, 50 ms apart
+VALUES = [0.6 + 0.15 * i for i in range(10)]  # percent, 50 ms apart
 SHOTS = [0.5, 1.0, 2.0, 4.0]
 STEP_SECONDS = 0.05
 WATCHDOG_SECONDS = 300
@@ -58,7 +58,7 @@ gaps = {"last": None, "max": 0.0, "count": 0, "on": False}
 
 def view3d():
     win = bpy.context.window_manager.windows[0]
-    area = max((a for a in win.screen.areas if a.type == 'VIEW_3D'), key=lambda a: a.width)
+    area = max((a for a in win.screen.areas if a.type == "VIEW_3D"), key=lambda a: a.width)
     return win, area
 
 
@@ -67,8 +67,7 @@ def watch():
     now = time.perf_counter()
     if gaps["on"] and gaps["last"] is not None:
         if now - gaps["last"] > gaps["max"]:
-            gaps["worst_at"] = [round(now - STARTED, 3), state["step"], state["i"],
-                                live.status.running]
+            gaps["worst_at"] = [round(now - STARTED, 3), state["step"], state["i"], live.status.running]
         gaps["max"] = max(gaps["max"], now - gaps["last"])
         gaps["count"] += 1
     gaps["last"] = now
@@ -76,8 +75,11 @@ def watch():
 
 
 def idle():
-    return not live.status.running and live._changed_at is None and \
-        not any(w.busy() or w.outcome is not None for w in live._workers.values())
+    return (
+        not live.status.running
+        and live._changed_at is None
+        and not any(w.busy() or w.outcome is not None for w in live._workers.values())
+    )
 
 
 def finish(code=0):
@@ -101,16 +103,16 @@ def setup():
     obj.select_set(True)  # for view_selected; deselected once framed
     win, area = view3d()
     space = area.spaces.active
-    space.shading.type = 'SOLID'
-    space.shading.color_type = 'VERTEX'
+    space.shading.type = "SOLID"
+    space.shading.color_type = "VERTEX"
     space.overlay.show_text = True
     for name in ("show_ortho_grid", "show_axis_x", "show_axis_y", "show_cursor"):
         setattr(space.overlay, name, False)  # the lines and the cursor cross the mesh
-    win.event_simulate(type='ESC', value='PRESS')   # the splash screen
-    win.event_simulate(type='ESC', value='RELEASE')
-    region = next(r for r in area.regions if r.type == 'WINDOW')
+    win.event_simulate(type="ESC", value="PRESS")  # the splash screen
+    win.event_simulate(type="ESC", value="RELEASE")
+    region = next(r for r in area.regions if r.type == "WINDOW")
     with bpy.context.temp_override(window=win, area=area, region=region):
-        bpy.ops.view3d.view_axis(type='FRONT')
+        bpy.ops.view3d.view_axis(type="FRONT")
         bpy.ops.view3d.view_selected()
         for _ in range(2):
             bpy.ops.view3d.zoom(delta=-1)  # room above the ears for the view's label
@@ -135,7 +137,7 @@ def screenshot(path):
     win, area = view3d()
     with bpy.context.temp_override(window=win, area=area):
         bpy.ops.screen.screenshot(filepath=path)
-    region = next(r for r in area.regions if r.type == 'WINDOW')
+    region = next(r for r in area.regions if r.type == "WINDOW")
     return path, (region.x, region.y, region.width, region.height)
 
 
@@ -156,8 +158,8 @@ def combine(shots, output):
         # overlap the view; the view is zoomed out enough to leave it room.
         lw, top, bottom = min(cw, 330), h - 130, h - 45
         floor = h // 6  # empty below the feet once zoomed out
-        crop = px[y + floor:y + bottom, x0:x0 + cw].copy()
-        crop[top - floor:bottom - floor, :lw] = px[y + top:y + bottom, x + 50:x + 50 + lw]
+        crop = px[y + floor : y + bottom, x0 : x0 + cw].copy()
+        crop[top - floor : bottom - floor, :lw] = px[y + top : y + bottom, x + 50 : x + 50 + lw]
         crops.append(crop)
         bpy.data.images.remove(img)
     h = min(c.shape[0] for c in crops)
@@ -165,7 +167,7 @@ def combine(shots, output):
     img = bpy.data.images.new("live_epsilon", strip.shape[1], strip.shape[0], alpha=False)
     img.pixels.foreach_set(np.ascontiguousarray(strip).ravel())
     img.filepath_raw = output
-    img.file_format = 'PNG'
+    img.file_format = "PNG"
     img.save()
     return list(strip.shape[:2])
 
@@ -181,7 +183,7 @@ def step():
         s.update(step="baseline", i=0)
         return 0.5
     settings = bpy.context.scene.roughness
-    if s["step"] == "baseline":            # the same drag with Live off: what drawing costs
+    if s["step"] == "baseline":  # the same drag with Live off: what drawing costs
         if s["i"] < len(VALUES):
             if s["i"] == 0:
                 gaps.update(on=True, max=0.0, count=0, last=None)
@@ -197,7 +199,7 @@ def step():
         settings.live = True
         s.update(step="first", i=0)
         return 0.05
-    if s["step"] == "first":               # the first map, before the drag
+    if s["step"] == "first":  # the first map, before the drag
         if not idle() or not live.status.writes:
             return 0.05
         out["first_write_latency"] = live.status.last_latency
@@ -206,7 +208,7 @@ def step():
         gaps.update(on=True, max=0.0, count=0, last=None)
         s.update(step="drag", i=0, t=time.perf_counter())
         return 0.0
-    if s["step"] == "drag":                # ten values, 50 ms apart
+    if s["step"] == "drag":  # ten values, 50 ms apart
         settings.epsilon_percent = VALUES[s["i"]]
         s["i"] += 1
         if s["i"] == len(VALUES):
@@ -230,9 +232,13 @@ def step():
         me = obj.data
         v = bridge.read_vertices(me)
         f = bridge.read_triangles(me)
-        expected = compute_roughness(v, f, epsilon=settings.epsilon_percent / 100.0,
-                                     curvature_radius=settings.curvature_radius_percent / 100.0,
-                                     iterations=settings.iterations).roughness.astype(np.float32)
+        expected = compute_roughness(
+            v,
+            f,
+            epsilon=settings.epsilon_percent / 100.0,
+            curvature_radius=settings.curvature_radius_percent / 100.0,
+            iterations=settings.iterations,
+        ).roughness.astype(np.float32)
         got = stored()
         out["final_equals_core"] = bool(got is not None and np.array_equal(got, expected))
         out["final_epsilon_percent"] = settings.compute_result.epsilon_percent
@@ -250,7 +256,7 @@ def step():
             return 0.1
         if not idle():
             return 0.05
-        if time.perf_counter() - s["t"] < 1.0:   # the view redraws the new colours
+        if time.perf_counter() - s["t"] < 1.0:  # the view redraws the new colours
             return 0.1
         obj = bpy.context.view_layer.objects.active
         if not s.get("named"):
@@ -258,8 +264,7 @@ def step():
             s["named"] = True
             return 0.5
         s["named"] = False
-        path = os.path.join(os.path.dirname(os.path.abspath(SCREENSHOTS)),
-                            ".live_%d.png" % s["i"])
+        path = os.path.join(os.path.dirname(os.path.abspath(SCREENSHOTS)), ".live_%d.png" % s["i"])
         s["shots"].append(screenshot(path))
         s["i"] += 1
         s["waiting"] = False
@@ -278,7 +283,7 @@ def step():
 def tick():
     try:
         return step()
-    except Exception:  # noqa: BLE001 - recorded, then quit so that no Blender is left
+    except Exception:
         out["errors"].append(traceback.format_exc())
         finish(1)
         return None

@@ -29,14 +29,14 @@ from blender_helpers import add_suzanne, select_only  # noqa: E402
 
 import blender_addon  # noqa: E402
 
-argv = sys.argv[sys.argv.index("--") + 1:] if "--" in sys.argv else []
+argv = sys.argv[sys.argv.index("--") + 1 :] if "--" in sys.argv else []
 
 
 def _opt(name, default=None, n=1):
     if name not in argv:
         return default
     i = argv.index(name)
-    return argv[i + 1] if n == 1 else argv[i + 1:i + 1 + n]
+    return argv[i + 1] if n == 1 else argv[i + 1 : i + 1 + n]
 
 
 OUTPUT = os.path.abspath(_opt("--output", "panel.png"))
@@ -47,7 +47,7 @@ state = {"step": 0}
 
 def view3d():
     win = bpy.context.window_manager.windows[0]
-    area = max((a for a in win.screen.areas if a.type == 'VIEW_3D'), key=lambda a: a.width)
+    area = max((a for a in win.screen.areas if a.type == "VIEW_3D"), key=lambda a: a.width)
     return win, area
 
 
@@ -59,19 +59,21 @@ def setup():
     with bpy.context.temp_override(window=win, area=area):
         obj = add_suzanne(subdivisions=SUBDIVISIONS)
         select_only(obj)
-        assert bpy.ops.mesh.roughness_compute('EXEC_DEFAULT') == {'FINISHED'}
+        assert bpy.ops.mesh.roughness_compute("EXEC_DEFAULT") == {"FINISHED"}
     space = area.spaces.active
     space.show_region_ui = True
-    space.shading.type = 'SOLID'
-    space.shading.color_type = 'VERTEX'
-    win.event_simulate(type='ESC', value='PRESS')   # the splash screen
-    win.event_simulate(type='ESC', value='RELEASE')
-    sidebar = next(r for r in area.regions if r.type == 'UI')
-    info = {"sidebar": [sidebar.x, sidebar.y, sidebar.width, sidebar.height],
-            "area": [area.x, area.y, area.width, area.height],
-            "category": blender_addon.ui.panels.VIEW3D_PT_roughness.bl_category,
-            "vertices": len(obj.data.vertices),
-            "mean_edge_percent": bpy.context.scene.roughness.compute_result.mean_edge_percent}
+    space.shading.type = "SOLID"
+    space.shading.color_type = "VERTEX"
+    win.event_simulate(type="ESC", value="PRESS")  # the splash screen
+    win.event_simulate(type="ESC", value="RELEASE")
+    sidebar = next(r for r in area.regions if r.type == "UI")
+    info = {
+        "sidebar": [sidebar.x, sidebar.y, sidebar.width, sidebar.height],
+        "area": [area.x, area.y, area.width, area.height],
+        "category": blender_addon.ui.panels.VIEW3D_PT_roughness.bl_category,
+        "vertices": len(obj.data.vertices),
+        "mean_edge_percent": bpy.context.scene.roughness.compute_result.mean_edge_percent,
+    }
     print("PANEL " + json.dumps(info), flush=True)
 
 
@@ -83,15 +85,15 @@ def tick():
             return 1.0
         if state["step"] == 2:
             win, area = view3d()
-            region = next(r for r in area.regions if r.type == 'WINDOW')
+            region = next(r for r in area.regions if r.type == "WINDOW")
             with bpy.context.temp_override(window=win, area=area, region=region):
-                bpy.ops.view3d.view_axis(type='FRONT')
+                bpy.ops.view3d.view_axis(type="FRONT")
                 bpy.ops.view3d.view_selected()
         if state["step"] == 2 and CLICK:
             x, y = int(CLICK[0]), int(CLICK[1])
-            win.event_simulate(type='MOUSEMOVE', value='NOTHING', x=x, y=y)
-            win.event_simulate(type='LEFTMOUSE', value='PRESS', x=x, y=y)
-            win.event_simulate(type='LEFTMOUSE', value='RELEASE', x=x, y=y)
+            win.event_simulate(type="MOUSEMOVE", value="NOTHING", x=x, y=y)
+            win.event_simulate(type="LEFTMOUSE", value="PRESS", x=x, y=y)
+            win.event_simulate(type="LEFTMOUSE", value="RELEASE", x=x, y=y)
             return 1.0
         if state["step"] <= 3:
             return 1.0

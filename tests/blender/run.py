@@ -30,6 +30,7 @@ ROOT = os.path.dirname(os.path.dirname(HERE))
 def _find_pytest():
     try:
         import pytest
+
         return pytest
     except ImportError:
         pass
@@ -44,14 +45,15 @@ def _find_pytest():
                 continue
             print("run.py: pytest from %s (Blender's Python has none)" % site, flush=True)
             return pytest
-    sys.stderr.write("run.py: Blender's Python (%s) has no pytest: apt-get install "
-                     "python3-pytest, or make .venv-core with scripts/setup_env.sh core\n"
-                     % sys.executable)
+    sys.stderr.write(
+        "run.py: Blender's Python (%s) has no pytest: apt-get install "
+        "python3-pytest, or make .venv-core with scripts/setup_env.sh core\n" % sys.executable
+    )
     sys.exit(2)
 
 
 def main():
-    argv = sys.argv[sys.argv.index("--") + 1:] if "--" in sys.argv else []
+    argv = sys.argv[sys.argv.index("--") + 1 :] if "--" in sys.argv else []
     pytest = _find_pytest()
     if ROOT not in sys.path:
         sys.path.insert(0, ROOT)

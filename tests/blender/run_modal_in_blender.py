@@ -41,7 +41,7 @@ from blender_addon.tasks import compute as compute_task  # noqa: E402
 _core_compute = compute_task.compute_roughness
 compute_task.compute_roughness = lambda *a, **k: _core_compute(*a, **dict(k, backend="numpy"))
 
-argv = sys.argv[sys.argv.index("--") + 1:] if "--" in sys.argv else []
+argv = sys.argv[sys.argv.index("--") + 1 :] if "--" in sys.argv else []
 RESULT = argv[argv.index("--result") + 1] if "--result" in argv else None
 
 out = {"errors": [], "runs": {}}
@@ -50,8 +50,8 @@ state = {"step": "start", "t0": 0.0, "samples": [], "ticks": 0}
 
 def view3d():
     win = bpy.context.window_manager.windows[0]
-    area = next(a for a in win.screen.areas if a.type == 'VIEW_3D')
-    region = next(r for r in area.regions if r.type == 'WINDOW')
+    area = next(a for a in win.screen.areas if a.type == "VIEW_3D")
+    region = next(r for r in area.regions if r.type == "WINDOW")
     return win, area, region
 
 
@@ -67,7 +67,7 @@ def roughness_values(obj):
 def invoke():
     win, area, region = view3d()
     with bpy.context.temp_override(window=win, area=area, region=region):
-        return sorted(bpy.ops.mesh.roughness_compute('INVOKE_DEFAULT'))
+        return sorted(bpy.ops.mesh.roughness_compute("INVOKE_DEFAULT"))
 
 
 def finish(code=0):
@@ -118,7 +118,7 @@ def step():
         me.update()
         out["vertices"] = len(me.vertices)
         win, area, region = view3d()
-        area.spaces.active.shading.type = 'WIREFRAME'
+        area.spaces.active.shading.type = "WIREFRAME"
         out["runs"]["full"] = {"invoke": invoke()}
         s.update(step="full", t0=time.perf_counter(), samples=[])
         return 0.05
@@ -134,8 +134,9 @@ def step():
         values = roughness_values(obj)
         run["written"] = values is not None
         run["max"] = float(values.max()) if values is not None else None
-        run["active_color"] = obj.data.color_attributes.active_color.name \
-            if obj.data.color_attributes.active_color else None
+        run["active_color"] = (
+            obj.data.color_attributes.active_color.name if obj.data.color_attributes.active_color else None
+        )
         win, area, region = view3d()
         shading = area.spaces.active.shading
         run["shading"] = [shading.type, shading.color_type]
@@ -152,8 +153,8 @@ def step():
             s["samples"].append(round(job.fraction, 4))
             if not s["esc"] and job.fraction > 0.15:
                 win, _, _ = view3d()
-                win.event_simulate(type='ESC', value='PRESS')
-                win.event_simulate(type='ESC', value='RELEASE')
+                win.event_simulate(type="ESC", value="PRESS")
+                win.event_simulate(type="ESC", value="RELEASE")
                 s["esc"] = True
                 out["runs"]["cancel"]["esc_at"] = job.fraction
             return 0.05

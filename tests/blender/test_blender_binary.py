@@ -36,8 +36,15 @@ def blender_env():
 def run(cmd, cwd, timeout):
     """Run ``cmd`` in its own process group, killed whole on timeout (so no
     Blender outlives the test), and return (returncode, stdout + stderr)."""
-    proc = subprocess.Popen(cmd, cwd=cwd, env=blender_env(), stdout=subprocess.PIPE,
-                            stderr=subprocess.STDOUT, text=True, start_new_session=True)
+    proc = subprocess.Popen(
+        cmd,
+        cwd=cwd,
+        env=blender_env(),
+        stdout=subprocess.PIPE,
+        stderr=subprocess.STDOUT,
+        text=True,
+        start_new_session=True,
+    )
     try:
         out, _ = proc.communicate(timeout=timeout)
     except subprocess.TimeoutExpired:
@@ -48,9 +55,21 @@ def run(cmd, cwd, timeout):
 
 
 def run_pytest_in_blender(tmp_path, *pytest_args, timeout=900):
-    cmd = [blender_binary(), "--background", "--factory-startup", "--python-exit-code", "1",
-           "--python", RUNNER, "--", *pytest_args, "-q", "-rs",
-           "--basetemp", str(tmp_path / "pytest")]
+    cmd = [
+        blender_binary(),
+        "--background",
+        "--factory-startup",
+        "--python-exit-code",
+        "1",
+        "--python",
+        RUNNER,
+        "--",
+        *pytest_args,
+        "-q",
+        "-rs",
+        "--basetemp",
+        str(tmp_path / "pytest"),
+    ]
     return run(cmd, str(tmp_path), timeout=timeout)
 
 
@@ -67,9 +86,13 @@ def test_the_legacy_zip_installs_and_runs_in_the_real_binary(tmp_path):
 @pytest.mark.skipif(blender_binary() is None, reason=NO_BINARY)
 def test_the_add_on_tests_pass_in_the_real_binary(tmp_path):
     code, log = run_pytest_in_blender(
-        tmp_path, "tests/blender/test_blender_operator.py", "tests/blender/test_blender_settings.py",
-        "tests/blender/test_blender_masking.py", "tests/blender/test_blender_render.py",
-        timeout=1500)
+        tmp_path,
+        "tests/blender/test_blender_operator.py",
+        "tests/blender/test_blender_settings.py",
+        "tests/blender/test_blender_masking.py",
+        "tests/blender/test_blender_render.py",
+        timeout=1500,
+    )
     assert code == 0, log[-6000:]
     assert " passed" in log and " failed" not in log, log[-3000:]
 
@@ -77,31 +100,45 @@ def test_the_add_on_tests_pass_in_the_real_binary(tmp_path):
 MODAL_SCRIPT = os.path.join(HERE, "run_modal_in_blender.py")
 
 
-@pytest.mark.skipif(blender_binary() is None or shutil.which("xvfb-run") is None,
-                    reason="needs a blender binary and xvfb-run (apt-get install xvfb) "
-                           "for a Blender with a window")
+@pytest.mark.skipif(
+    blender_binary() is None or shutil.which("xvfb-run") is None,
+    reason="needs a blender binary and xvfb-run (apt-get install xvfb) for a Blender with a window",
+)
 def test_modal_operator_in_a_window_progress_and_esc_cancel(tmp_path):
     import json
 
     result = tmp_path / "modal.json"
-    cmd = ["xvfb-run", "-a", "-s", "-screen 0 1280x800x24", blender_binary(),
-           "--factory-startup", "--enable-event-simulate", "--python-exit-code", "1",
-           "--python", MODAL_SCRIPT, "--", "--result", str(result)]
+    cmd = [
+        "xvfb-run",
+        "-a",
+        "-s",
+        "-screen 0 1280x800x24",
+        blender_binary(),
+        "--factory-startup",
+        "--enable-event-simulate",
+        "--python-exit-code",
+        "1",
+        "--python",
+        MODAL_SCRIPT,
+        "--",
+        "--result",
+        str(result),
+    ]
     code, log = run(cmd, str(tmp_path), timeout=600)
     assert result.is_file(), log[-6000:]
     out = json.loads(result.read_text())
     assert out["errors"] == [] and out["exit"] == 0, out["errors"] or log
 
     full = out["runs"]["full"]
-    assert full["invoke"] == ["RUNNING_MODAL"]      # a big mesh runs in the modal path
+    assert full["invoke"] == ["RUNNING_MODAL"]  # a big mesh runs in the modal path
     assert full["written"] and full["has_result"] and full["max"] > 0.0
     assert full["active_color"] == "roughness_color"
-    assert full["shading"] == ["SOLID", "VERTEX"]   # the view shows the colours
+    assert full["shading"] == ["SOLID", "VERTEX"]  # the view shows the colours
     samples = full["samples"]
     assert len(samples) >= 2 and samples == sorted(samples) and samples[-1] > samples[0]
 
     cancel = out["runs"]["cancel"]
     assert cancel["invoke"] == ["RUNNING_MODAL"]
-    assert "esc_at" in cancel                          # Esc was pressed mid-run
-    assert cancel["unchanged"]                          # ... and the map is the old one
-    assert cancel["last_epsilon_percent"] == 1.0        # the stats are the old run's
+    assert "esc_at" in cancel  # Esc was pressed mid-run
+    assert cancel["unchanged"]  # ... and the map is the old one
+    assert cancel["last_epsilon_percent"] == 1.0  # the stats are the old run's

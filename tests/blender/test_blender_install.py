@@ -40,7 +40,9 @@ def check_native_files(names, prefix=""):
     # Only the five builds: no host cc or sanitizer build, no temporary file.
     lib_dir = prefix + "core/native/lib/"
     assert sorted(n for n in names if n.startswith(lib_dir)) == sorted(
-        prefix + n for n in NATIVE if n.startswith("core/native/lib/") and HAS_KERNEL)
+        prefix + n for n in NATIVE if n.startswith("core/native/lib/") and HAS_KERNEL
+    )
+
 
 CHILD = textwrap.dedent(r"""
     import json, sys
@@ -98,7 +100,10 @@ NATIVE_STATUS = textwrap.dedent(r"""
 def build_zips(dist):
     build = subprocess.run(
         [sys.executable, os.path.join(ROOT, "scripts", "build_addon.py"), "--dist", str(dist)],
-        capture_output=True, text=True, timeout=900)
+        capture_output=True,
+        text=True,
+        timeout=900,
+    )
     assert build.returncode == 0, build.stdout + build.stderr
     return build
 
@@ -143,11 +148,17 @@ def test_build_and_install_the_extension(tmp_path):
     env.pop("ROUGHNESS_NATIVE_LIB", None)
     # Run from the temporary folder, so that the repo's package cannot be
     # imported by accident instead of the installed one.
-    proc = subprocess.run([sys.executable, str(script), str(ext_zip)], cwd=str(tmp_path),
-                          env=env, capture_output=True, text=True, timeout=300)
+    proc = subprocess.run(
+        [sys.executable, str(script), str(ext_zip)],
+        cwd=str(tmp_path),
+        env=env,
+        capture_output=True,
+        text=True,
+        timeout=300,
+    )
     lines = [ln for ln in proc.stdout.splitlines() if ln.startswith("RESULT ")]
     assert proc.returncode == 0 and lines, proc.stdout[-3000:] + proc.stderr[-3000:]
-    out = json.loads(lines[-1][len("RESULT "):])
+    out = json.loads(lines[-1][len("RESULT ") :])
     assert out["install"] == ["FINISHED"]
     assert "bl_ext.user_default.mesh_roughness" in out["addons"]
     assert out["has_operator"]
@@ -178,8 +189,9 @@ def blender_binary():
     return os.environ.get("ROUGHNESS_BLENDER") or shutil.which("blender")
 
 
-@pytest.mark.skipif(blender_binary() is None,
-                    reason="no blender binary on PATH (apt-get install blender python3-numpy)")
+@pytest.mark.skipif(
+    blender_binary() is None, reason="no blender binary on PATH (apt-get install blender python3-numpy)"
+)
 def test_legacy_zip_installs_in_the_blender_binary_with_its_library(tmp_path):
     """Debian's Blender 3.4 installs the legacy zip as the Preferences do,
     and the installed copy's library for this machine loads."""
@@ -196,12 +208,28 @@ def test_legacy_zip_installs_in_the_blender_binary_with_its_library(tmp_path):
     # Debian's blender finds its Python (and python3-numpy) through PATH.
     binary = os.path.realpath(blender_binary())
     env["PATH"] = os.pathsep.join([os.path.dirname(binary), "/usr/bin", env.get("PATH", "")])
-    proc = subprocess.run([binary, "--background", "--factory-startup", "--python-exit-code", "1",
-                           "--python", str(script), "--", str(legacy_zip), str(user)],
-                          cwd=str(tmp_path), env=env, capture_output=True, text=True, timeout=300)
+    proc = subprocess.run(
+        [
+            binary,
+            "--background",
+            "--factory-startup",
+            "--python-exit-code",
+            "1",
+            "--python",
+            str(script),
+            "--",
+            str(legacy_zip),
+            str(user),
+        ],
+        cwd=str(tmp_path),
+        env=env,
+        capture_output=True,
+        text=True,
+        timeout=300,
+    )
     lines = [ln for ln in proc.stdout.splitlines() if ln.startswith("RESULT ")]
     assert proc.returncode == 0 and lines, proc.stdout[-3000:] + proc.stderr[-3000:]
-    out = json.loads(lines[-1][len("RESULT "):])
+    out = json.loads(lines[-1][len("RESULT ") :])
     assert out["install"] == ["FINISHED"] and out["enable"] == ["FINISHED"]
     assert out["module"].startswith(str(user))
     check_installed_native(out["native"], user)

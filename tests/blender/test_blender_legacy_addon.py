@@ -36,9 +36,9 @@ def installed(tmp_path_factory):
     os.makedirs(user_dir)
     # Read by Blender each time it looks up the user's script folder.
     os.environ["BLENDER_USER_SCRIPTS"] = user_dir
-    assert bpy.utils.user_resource('SCRIPTS') == user_dir
-    assert bpy.ops.preferences.addon_install(filepath=zip_path, overwrite=True) == {'FINISHED'}
-    assert bpy.ops.preferences.addon_enable(module=MODULE) == {'FINISHED'}
+    assert bpy.utils.user_resource("SCRIPTS") == user_dir
+    assert bpy.ops.preferences.addon_install(filepath=zip_path, overwrite=True) == {"FINISHED"}
+    assert bpy.ops.preferences.addon_enable(module=MODULE) == {"FINISHED"}
     mod = importlib.import_module(MODULE)
     assert os.path.abspath(mod.__file__).startswith(os.path.abspath(user_dir)), mod.__file__
     yield mod
@@ -62,17 +62,18 @@ def test_the_installed_copy_writes_the_cores_map(home):
     me.calc_loop_triangles()
     tris = np.empty(3 * len(me.loop_triangles), np.int32)
     me.loop_triangles.foreach_get("vertices", tris)
-    assert bpy.ops.mesh.roughness_compute('EXEC_DEFAULT') == {'FINISHED'}
+    assert bpy.ops.mesh.roughness_compute("EXEC_DEFAULT") == {"FINISHED"}
     got = np.empty(n, np.float32)
     me.attributes["roughness"].data.foreach_get("value", got)
-    expected = core.compute_roughness(co.reshape(-1, 3).astype(np.float64),
-                                      tris.reshape(-1, 3).astype(np.int64)).roughness
+    expected = core.compute_roughness(
+        co.reshape(-1, 3).astype(np.float64), tris.reshape(-1, 3).astype(np.int64)
+    ).roughness
     np.testing.assert_array_equal(got, expected.astype(np.float32))
     assert me.color_attributes.active_color.name == "roughness_color"
     s = bpy.context.scene.roughness
     assert s.compute_result.vertices == n and "roughness_fingerprint" in me
     # Classify reuses the map (no "computed first") and writes the groups.
-    assert bpy.ops.mesh.roughness_classify() == {'FINISHED'}
+    assert bpy.ops.mesh.roughness_classify() == {"FINISHED"}
     assert {"rough", "smooth"} <= set(obj.vertex_groups.keys())
 
 
@@ -84,9 +85,9 @@ def test_the_installed_copy_builds_and_renders_figure_7(home, tmp_path):
     obj = bridge.new_mesh_object("Shape", v, f, bpy.context.scene.collection)
     bpy.context.view_layer.objects.active = obj
     obj.select_set(True)
-    assert bpy.ops.mesh.roughness_masking_demo() == {'FINISHED'}
+    assert bpy.ops.mesh.roughness_masking_demo() == {"FINISHED"}
     fig = bpy.data.scenes["Figure 7 - Shape"]
-    assert len([o for o in fig.objects if o.type == 'FONT']) >= 5
+    assert len([o for o in fig.objects if o.type == "FONT"]) >= 5
     fig.render.resolution_x, fig.render.resolution_y = 600, 280
     path = figure.render_scene(fig, str(tmp_path / "figure7.png"))
     img = bpy.data.images.load(path)
@@ -95,9 +96,9 @@ def test_the_installed_copy_builds_and_renders_figure_7(home, tmp_path):
     img.pixels.foreach_get(px)
     px = px.reshape(h, w, 4)[::-1, :, :3]
     assert (w, h) == (600, 280)
-    assert (px[: h // 8].mean(axis=2) > 0.4).mean() > 0.01          # light labels
+    assert (px[: h // 8].mean(axis=2) > 0.4).mean() > 0.01  # light labels
     left = px[:, : w // 3]
-    assert (left[..., 2] > left[..., 0] + 0.3).mean() > 0.1          # blue smooth class
+    assert (left[..., 2] > left[..., 0] + 0.3).mean() > 0.1  # blue smooth class
 
 
 def test_the_installed_copys_headless_demo(home, tmp_path):

@@ -78,20 +78,19 @@ def expected_classes(obj):
 
 
 def noise_op(**kwargs):
-    return bpy.ops.mesh.roughness_masking_noise('EXEC_DEFAULT', **kwargs)
+    return bpy.ops.mesh.roughness_masking_noise("EXEC_DEFAULT", **kwargs)
 
 
 # -- registration -------------------------------------------------------------------
 
 
 def test_operators_panel_and_settings_are_registered(clean):
-    for name in ("MESH_OT_roughness_classify", "MESH_OT_roughness_masking_noise",
-                 "MESH_OT_roughness_masking_demo"):
+    for name in ("MESH_OT_roughness_classify", "MESH_OT_roughness_masking_noise", "MESH_OT_roughness_masking_demo"):
         op = getattr(bpy.types, name)
-        assert op.bl_options == {'REGISTER', 'UNDO'}, name
+        assert op.bl_options == {"REGISTER", "UNDO"}, name
     assert bpy.types.VIEW3D_PT_roughness_masking.bl_parent_id == "VIEW3D_PT_roughness"
     s = bpy.context.scene.roughness
-    assert (s.masking_target, s.masking_selection, s.masking_output) == ('ROUGH', 'CLUSTER', 'NEW_OBJECT')
+    assert (s.masking_target, s.masking_selection, s.masking_output) == ("ROUGH", "CLUSTER", "NEW_OBJECT")
     assert s.masking_amplitude_percent == pytest.approx(0.15)
     assert not bpy.ops.mesh.roughness_masking_noise.poll()  # nothing active
     add_shape()
@@ -102,13 +101,16 @@ def test_operators_panel_and_settings_are_registered(clean):
 # -- classify -------------------------------------------------------------------------
 
 
-@pytest.mark.xfail(reason="since the spec §2 curvature of main's 47d94ba, 28% of the generated "
-                          "shape's rough cluster lies outside its noisy patch (0.9 asserted); "
-                          "for the core's owner to settle", strict=False)
+@pytest.mark.xfail(
+    reason="since the spec §2 curvature of main's 47d94ba, 28% of the generated "
+    "shape's rough cluster lies outside its noisy patch (0.9 asserted); "
+    "for the core's owner to settle",
+    strict=False,
+)
 def test_classify_writes_groups_and_colours_of_the_core_2_means(clean):
     obj, noisy = add_shape()
     assert bridge.read_point_float(obj) is None
-    assert bpy.ops.mesh.roughness_classify() == {'FINISHED'}
+    assert bpy.ops.mesh.roughness_classify() == {"FINISHED"}
     # computed first: the attribute is the core's roughness with the settings
     v, f = positions(obj), triangles(obj)
     core = compute_roughness(v, f, epsilon=0.01, curvature_radius=0.005, iterations=5).roughness
@@ -127,7 +129,7 @@ def test_classify_writes_groups_and_colours_of_the_core_2_means(clean):
     me = obj.data
     assert me.color_attributes.active_color.name == "roughness_classes"
     attr = me.attributes["roughness_classes"]
-    assert (attr.domain, attr.data_type) == ('POINT', 'FLOAT_COLOR')
+    assert (attr.domain, attr.data_type) == ("POINT", "FLOAT_COLOR")
     col = np.empty(4 * len(me.vertices), np.float32)
     attr.data.foreach_get("color", col)
     col = col.reshape(-1, 4)[:, :3]
@@ -136,7 +138,7 @@ def test_classify_writes_groups_and_colours_of_the_core_2_means(clean):
     np.testing.assert_allclose(col[rough], np.broadcast_to(green, (rough.sum(), 3)), atol=1e-6)
     np.testing.assert_allclose(col[~rough], np.broadcast_to(blue, ((~rough).sum(), 3)), atol=1e-6)
     assert green[1] > green[0] + 0.3 and green[1] > green[2] + 0.3  # green
-    assert blue[2] > blue[0] + 0.3 and blue[2] > blue[1] + 0.3      # blue
+    assert blue[2] > blue[0] + 0.3 and blue[2] > blue[1] + 0.3  # blue
 
     s = bpy.context.scene.roughness
     assert s.classes_result.done and s.classes_result.rough_count == rough.sum()
@@ -154,32 +156,32 @@ def test_roughness_is_reused_when_fresh_and_recomputed_when_stale(clean, monkeyp
         return real(*args, **kwargs)
 
     monkeypatch.setattr(compute, "compute_objects", counting)
-    assert bpy.ops.mesh.roughness_classify() == {'FINISHED'}
-    assert bpy.ops.mesh.roughness_classify() == {'FINISHED'}
-    assert len(calls) == 1                              # fresh: reused
+    assert bpy.ops.mesh.roughness_classify() == {"FINISHED"}
+    assert bpy.ops.mesh.roughness_classify() == {"FINISHED"}
+    assert len(calls) == 1  # fresh: reused
 
-    bpy.context.scene.roughness.epsilon_percent = 2.0   # other settings: stale
-    assert bpy.ops.mesh.roughness_classify() == {'FINISHED'}
+    bpy.context.scene.roughness.epsilon_percent = 2.0  # other settings: stale
+    assert bpy.ops.mesh.roughness_classify() == {"FINISHED"}
     assert len(calls) == 2
 
-    me = obj.data                                       # moved vertex: stale
+    me = obj.data  # moved vertex: stale
     co = positions(obj)
     co[0, 0] += 0.01
     me.vertices.foreach_set("co", co.astype(np.float32).ravel())
     me.update()
-    assert bpy.ops.mesh.roughness_classify() == {'FINISHED'}
+    assert bpy.ops.mesh.roughness_classify() == {"FINISHED"}
     assert len(calls) == 3
 
     # Compute Roughness stores the fingerprint of its map: Classify reuses it.
-    assert bpy.ops.mesh.roughness_compute() == {'FINISHED'}
+    assert bpy.ops.mesh.roughness_compute() == {"FINISHED"}
     assert len(calls) == 4
-    assert bpy.ops.mesh.roughness_classify() == {'FINISHED'}
+    assert bpy.ops.mesh.roughness_classify() == {"FINISHED"}
     assert len(calls) == 4
 
     # A map without a fingerprint (another tool's) is redone once.
     del me[classify.FINGERPRINT_PROPERTY]
-    assert bpy.ops.mesh.roughness_classify() == {'FINISHED'}
-    assert bpy.ops.mesh.roughness_classify() == {'FINISHED'}
+    assert bpy.ops.mesh.roughness_classify() == {"FINISHED"}
+    assert bpy.ops.mesh.roughness_classify() == {"FINISHED"}
     assert len(calls) == 5
 
 
@@ -194,18 +196,18 @@ def test_compute_then_classify_then_noise_computes_the_map_once(clean, monkeypat
         return real(*args, **kwargs)
 
     monkeypatch.setattr(compute, "compute_roughness", counting)
-    assert bpy.ops.mesh.roughness_compute() == {'FINISHED'}
-    assert bpy.ops.mesh.roughness_classify() == {'FINISHED'}
-    assert noise_op(target='ROUGH', measure=False) == {'FINISHED'}
+    assert bpy.ops.mesh.roughness_compute() == {"FINISHED"}
+    assert bpy.ops.mesh.roughness_classify() == {"FINISHED"}
+    assert noise_op(target="ROUGH", measure=False) == {"FINISHED"}
     assert len(runs) == 1
 
 
 def test_classify_in_edit_mode_keeps_edit_mode(clean):
     obj, _ = add_shape()
-    bpy.ops.object.mode_set(mode='EDIT')
-    assert bpy.ops.mesh.roughness_classify() == {'FINISHED'}
-    assert obj.mode == 'EDIT'
-    bpy.ops.object.mode_set(mode='OBJECT')
+    bpy.ops.object.mode_set(mode="EDIT")
+    assert bpy.ops.mesh.roughness_classify() == {"FINISHED"}
+    assert obj.mode == "EDIT"
+    bpy.ops.object.mode_set(mode="OBJECT")
     rough, _ = expected_classes(obj)
     np.testing.assert_array_equal(group_members(obj, "rough")[0], rough)
 
@@ -214,31 +216,31 @@ def test_constant_roughness_has_no_rough_cluster(clean):
     v, f = feature_shape(8)[:2]
     bpy.ops.mesh.primitive_plane_add()  # flat: roughness 0 everywhere
     obj = bpy.context.active_object
-    assert bpy.ops.mesh.roughness_classify() == {'FINISHED'}
+    assert bpy.ops.mesh.roughness_classify() == {"FINISHED"}
     assert not group_members(obj, "rough")[0].any()
     with pytest.raises(RuntimeError, match="rough cluster is empty"):
-        noise_op(target='ROUGH')
+        noise_op(target="ROUGH")
 
 
 # -- noise -------------------------------------------------------------------------------
 
 
-@pytest.mark.parametrize("target", ['ROUGH', 'SMOOTH', 'ALL'])
+@pytest.mark.parametrize("target", ["ROUGH", "SMOOTH", "ALL"])
 def test_noise_moves_only_the_cluster_by_at_most_the_amplitude(clean, target):
     obj, _ = add_shape()
     before = positions(obj)
-    assert noise_op(target=target, seed=3) == {'FINISHED'}
+    assert noise_op(target=target, seed=3) == {"FINISHED"}
     copy = bpy.data.objects["Shape_noise_%s" % target.lower()]
-    np.testing.assert_array_equal(positions(obj), before)   # the original is left alone
+    np.testing.assert_array_equal(positions(obj), before)  # the original is left alone
     rough, valid = expected_classes(obj)
-    mask = {'ROUGH': rough, 'SMOOTH': valid & ~rough, 'ALL': valid}[target]
+    mask = {"ROUGH": rough, "SMOOTH": valid & ~rough, "ALL": valid}[target]
     after = positions(copy)
     delta = after - before
     a = 0.0015 * maxdim(before)
     moved = np.any(delta != 0, axis=1)
     np.testing.assert_array_equal(moved, mask)
     assert np.abs(delta).max() <= a * (1 + 1e-5)
-    assert np.abs(delta).max() > 0.8 * a            # and the noise is that large
+    assert np.abs(delta).max() > 0.8 * a  # and the noise is that large
     expected = masking_noise(before, mask, amplitude=0.0015, seed=3, maxdim=maxdim(before))
     np.testing.assert_allclose(after, expected, atol=1e-6)
     # Beside the original, selected and active; the copy remembers its origin.
@@ -249,7 +251,7 @@ def test_noise_moves_only_the_cluster_by_at_most_the_amplitude(clean, target):
 
 def test_noise_reports_hausdorff_mean_and_msdm2_of_the_core(clean):
     obj, _ = add_shape()
-    assert noise_op(target='SMOOTH') == {'FINISHED'}
+    assert noise_op(target="SMOOTH") == {"FINISHED"}
     copy = bpy.data.objects["Shape_noise_smooth"]
     v, f = positions(obj), triangles(obj)
     rough, valid = expected_classes(obj)
@@ -270,7 +272,7 @@ def test_noise_reports_hausdorff_mean_and_msdm2_of_the_core(clean):
 
 def test_noise_message_in_the_status_bar(clean):
     obj, _ = add_shape()
-    res = masking.apply_masking_noise(bpy.context, obj, masking.NoiseOptions(target='ROUGH'))
+    res = masking.apply_masking_noise(bpy.context, obj, masking.NoiseOptions(target="ROUGH"))
     msg = res.message()
     assert "rough cluster" in msg and "Hausdorff mean" in msg and "MSDM2" in msg
     assert "Shape_noise_rough" in msg
@@ -278,16 +280,16 @@ def test_noise_message_in_the_status_bar(clean):
 
 def test_rerun_replaces_the_copy_and_same_seed_same_noise(clean):
     obj, _ = add_shape()
-    assert noise_op(seed=5) == {'FINISHED'}
+    assert noise_op(seed=5) == {"FINISHED"}
     first = positions(bpy.data.objects["Shape_noise_rough"])
     select_only(obj)
     n_objects, n_meshes = len(bpy.data.objects), len(bpy.data.meshes)
-    assert noise_op(seed=5) == {'FINISHED'}
+    assert noise_op(seed=5) == {"FINISHED"}
     assert len(bpy.data.objects) == n_objects and len(bpy.data.meshes) == n_meshes
     assert "Shape_noise_rough.001" not in bpy.data.objects
     np.testing.assert_array_equal(positions(bpy.data.objects["Shape_noise_rough"]), first)
     select_only(obj)
-    assert noise_op(seed=6) == {'FINISHED'}
+    assert noise_op(seed=6) == {"FINISHED"}
     assert not np.array_equal(positions(bpy.data.objects["Shape_noise_rough"]), first)
 
 
@@ -295,8 +297,9 @@ def test_in_place_and_one_undo_restores(clean):
     obj, _ = add_shape()
     before = positions(obj)
     bpy.ops.ed.undo_push(message="start")
-    assert bpy.ops.mesh.roughness_masking_noise('EXEC_DEFAULT', True, output='IN_PLACE',
-                                                target='SMOOTH') == {'FINISHED'}
+    assert bpy.ops.mesh.roughness_masking_noise("EXEC_DEFAULT", True, output="IN_PLACE", target="SMOOTH") == {
+        "FINISHED"
+    }
     obj = bpy.data.objects["Shape"]
     after = positions(obj)
     moved = np.any(after != before, axis=1)
@@ -305,7 +308,7 @@ def test_in_place_and_one_undo_restores(clean):
     assert "Shape_noise_smooth" not in bpy.data.objects
     assert bpy.context.scene.roughness.masking_result.object == "Shape"
 
-    assert bpy.ops.ed.undo() == {'FINISHED'}
+    assert bpy.ops.ed.undo() == {"FINISHED"}
     obj = bpy.data.objects["Shape"]
     np.testing.assert_array_equal(positions(obj), before)
     assert not bpy.context.scene.roughness.masking_result.done
@@ -313,9 +316,9 @@ def test_in_place_and_one_undo_restores(clean):
 
 def test_equal_count_draws_as_many_vertices_from_each_cluster(clean):
     obj, _ = add_shape()
-    assert noise_op(target='ROUGH', selection='EQUAL_COUNT', seed=2) == {'FINISHED'}
+    assert noise_op(target="ROUGH", selection="EQUAL_COUNT", seed=2) == {"FINISHED"}
     select_only(obj)
-    assert noise_op(target='SMOOTH', selection='EQUAL_COUNT', seed=2) == {'FINISHED'}
+    assert noise_op(target="SMOOTH", selection="EQUAL_COUNT", seed=2) == {"FINISHED"}
     before = positions(obj)
     rough, valid = expected_classes(obj)
     k = min(rough.sum(), (valid & ~rough).sum())
@@ -341,17 +344,17 @@ def test_invoke_takes_the_scene_settings_the_caller_did_not_set(clean):
             return name in self.given
 
     s = bpy.context.scene.roughness
-    s.masking_target, s.masking_amplitude_percent, s.masking_seed = 'SMOOTH', 0.3, 7
-    s.masking_selection, s.masking_output, s.masking_measure = 'EQUAL_COUNT', 'IN_PLACE', False
+    s.masking_target, s.masking_amplitude_percent, s.masking_seed = "SMOOTH", 0.3, 7
+    s.masking_selection, s.masking_output, s.masking_measure = "EQUAL_COUNT", "IN_PLACE", False
     props = Props({"seed": 1})
     op = MESH_OT_roughness_masking_noise
     fill_from_settings(props, s, op.SETTINGS)
-    assert (props.target, props.amplitude_percent, props.seed) == ('SMOOTH', pytest.approx(0.3), 1)
-    assert (props.selection, props.output, props.measure) == ('EQUAL_COUNT', 'IN_PLACE', False)
-    s.demo_variant = 'EQUAL_COUNT'
+    assert (props.target, props.amplitude_percent, props.seed) == ("SMOOTH", pytest.approx(0.3), 1)
+    assert (props.selection, props.output, props.measure) == ("EQUAL_COUNT", "IN_PLACE", False)
+    s.demo_variant = "EQUAL_COUNT"
     props = Props({})
     fill_from_settings(props, s, MESH_OT_roughness_masking_demo.SETTINGS)
-    assert (props.variant, props.seed) == ('EQUAL_COUNT', 7)
+    assert (props.variant, props.seed) == ("EQUAL_COUNT", 7)
 
 
 def test_shape_keys_in_place_move_every_key_and_copy_is_the_basis(clean):
@@ -364,14 +367,14 @@ def test_shape_keys_in_place_move_every_key_and_copy_is_the_basis(clean):
     key.data.foreach_set("co", bulge.astype(np.float32).ravel())
     key.value = 0.5
 
-    assert noise_op(target='SMOOTH') == {'FINISHED'}      # a copy: the noisy basis
+    assert noise_op(target="SMOOTH") == {"FINISHED"}  # a copy: the noisy basis
     copy = bpy.data.objects["Shape_noise_smooth"]
     assert copy.data.shape_keys is None
-    assert obj.data.shape_keys is not None                # the original keeps its keys
+    assert obj.data.shape_keys is not None  # the original keeps its keys
     assert np.any(positions(copy) != base)
 
     select_only(obj)
-    assert noise_op(target='SMOOTH', output='IN_PLACE') == {'FINISHED'}
+    assert noise_op(target="SMOOTH", output="IN_PLACE") == {"FINISHED"}
     noisy = positions(obj)
     delta = noisy - base
     co = np.empty(3 * n, np.float32)
@@ -384,12 +387,12 @@ def test_shape_keys_in_place_move_every_key_and_copy_is_the_basis(clean):
 
 def test_modifiers_noise_goes_on_the_base_mesh(clean):
     obj, _ = add_shape()
-    obj.modifiers.new("Subdivision", 'SUBSURF')
+    obj.modifiers.new("Subdivision", "SUBSURF")
     before = positions(obj)
-    res = masking.apply_masking_noise(bpy.context, obj, masking.NoiseOptions(target='SMOOTH'))
+    res = masking.apply_masking_noise(bpy.context, obj, masking.NoiseOptions(target="SMOOTH"))
     assert any("modifiers" in note for note in res.notes)
     copy = bpy.data.objects[res.object_name]
-    assert [m.type for m in copy.modifiers] == ['SUBSURF']  # kept, on top of the noise
+    assert [m.type for m in copy.modifiers] == ["SUBSURF"]  # kept, on top of the noise
     assert len(copy.data.vertices) == len(before)
     rough, valid = expected_classes(obj)
     np.testing.assert_array_equal(np.any(positions(copy) != before, axis=1), valid & ~rough)
@@ -414,23 +417,24 @@ def test_masking_effect_on_the_generated_shape(clean):
     comparable and MSDM2 is still clearly lower on the rough cluster."""
     obj, _ = add_shape(n=24)
     figures = {}
-    for selection in ('CLUSTER', 'EQUAL_COUNT'):
-        for target in ('ROUGH', 'SMOOTH'):
+    for selection in ("CLUSTER", "EQUAL_COUNT"):
+        for target in ("ROUGH", "SMOOTH"):
             select_only(obj)
             res = masking.apply_masking_noise(
-                bpy.context, obj, masking.NoiseOptions(target=target, selection=selection, seed=0))
+                bpy.context, obj, masking.NoiseOptions(target=target, selection=selection, seed=0)
+            )
             figures[selection, target] = res
-    for selection in ('CLUSTER', 'EQUAL_COUNT'):
-        r = figures[selection, 'ROUGH'].noisy
-        s = figures[selection, 'SMOOTH'].noisy
+    for selection in ("CLUSTER", "EQUAL_COUNT"):
+        r = figures[selection, "ROUGH"].noisy
+        s = figures[selection, "SMOOTH"].noisy
         assert r.msdm2 < 0.6 * s.msdm2, (selection, r, s)
-    r = figures['EQUAL_COUNT', 'ROUGH']
-    s = figures['EQUAL_COUNT', 'SMOOTH']
+    r = figures["EQUAL_COUNT", "ROUGH"]
+    s = figures["EQUAL_COUNT", "SMOOTH"]
     assert r.moved == s.moved
     ratio = r.noisy.hausdorff_mean / s.noisy.hausdorff_mean
     assert 0.5 < ratio < 2.0, ratio
     # Whole clusters: the Hausdorff means follow the cluster sizes.
-    rc, sc = figures['CLUSTER', 'ROUGH'], figures['CLUSTER', 'SMOOTH']
+    rc, sc = figures["CLUSTER", "ROUGH"], figures["CLUSTER", "SMOOTH"]
     assert rc.moved < sc.moved
     assert rc.noisy.hausdorff_mean < sc.noisy.hausdorff_mean
 
@@ -442,38 +446,39 @@ def test_demo_builds_figure_7_in_its_own_scene(clean):
     obj, _ = add_shape()
     user_scene = bpy.context.scene
     engine = user_scene.render.engine
-    assert bpy.ops.mesh.roughness_masking_demo() == {'FINISHED'}
+    assert bpy.ops.mesh.roughness_masking_demo() == {"FINISHED"}
     s = user_scene.roughness
     assert s.demo_result.done and s.demo_result.scene == "Figure 7 - Shape"
     fig = bpy.data.scenes["Figure 7 - Shape"]
-    assert user_scene.render.engine == engine            # the user's scene is left alone
-    assert fig.render.engine == 'BLENDER_WORKBENCH'
-    assert fig.display.shading.color_type == 'VERTEX'
+    assert user_scene.render.engine == engine  # the user's scene is left alone
+    assert fig.render.engine == "BLENDER_WORKBENCH"
+    assert fig.display.shading.color_type == "VERTEX"
 
     names = ["Shape_fig7_classes", "Shape_fig7_noise_smooth", "Shape_fig7_noise_rough"]
     copies = [bpy.data.objects[n] for n in names]
     assert all(c.name in fig.objects for c in copies)
     assert all(c.name not in user_scene.objects for c in copies)
     xs = [c.matrix_world.translation.x for c in copies]
-    assert xs[0] < xs[1] < xs[2]                          # side by side, in that order
+    assert xs[0] < xs[1] < xs[2]  # side by side, in that order
     assert copies[0].data.color_attributes.active_color.name == "roughness_classes"
     for c in copies[1:]:
         assert c.data.color_attributes.active_color.name == demo.NEUTRAL_ATTRIBUTE
         assert not c.modifiers and c.data.shape_keys is None
 
-    texts = [o for o in fig.objects if o.type == 'FONT']
+    texts = [o for o in fig.objects if o.type == "FONT"]
     bodies = [t.data.body for t in texts]
     assert any("smooth cluster" in b for b in bodies) and any("rough cluster" in b for b in bodies)
     captions = [b for b in bodies if "MSDM2" in b]
     assert len(captions) == 2
     assert any(demo.format_hausdorff(s.demo_result.hausdorff_smooth) in b for b in captions)
     assert any("MSDM2 %.3f" % s.demo_result.msdm2_rough in b for b in captions)
-    assert fig.camera is not None and fig.camera.data.type == 'ORTHO'
-    assert any(o.type == 'LIGHT' for o in fig.objects)
+    assert fig.camera is not None and fig.camera.data.type == "ORTHO"
+    assert any(o.type == "LIGHT" for o in fig.objects)
     assert s.demo_result.msdm2_rough < s.demo_result.msdm2_smooth
 
     # The copies are in the camera's frame (their centres project inside it).
     from bpy_extras.object_utils import world_to_camera_view
+
     for c in copies + texts:
         p = world_to_camera_view(fig, fig.camera, c.matrix_world.translation)
         assert 0.0 < p.x < 1.0 and 0.0 < p.y < 1.0, (c.name, p)
@@ -482,10 +487,10 @@ def test_demo_builds_figure_7_in_its_own_scene(clean):
     n_objects = len(bpy.data.objects)
     bpy.context.window_manager  # noqa: B018 - (no window in background)
     select_only(obj)
-    assert bpy.ops.mesh.roughness_masking_demo(variant='EQUAL_COUNT') == {'FINISHED'}
+    assert bpy.ops.mesh.roughness_masking_demo(variant="EQUAL_COUNT") == {"FINISHED"}
     assert "Figure 7 - Shape (equal count)" in bpy.data.scenes
     select_only(obj)
-    assert bpy.ops.mesh.roughness_masking_demo() == {'FINISHED'}
+    assert bpy.ops.mesh.roughness_masking_demo() == {"FINISHED"}
     assert len([o for o in bpy.data.objects if o.name.startswith("Shape_fig7_")]) == 6
     assert "Shape_fig7_classes.001" not in bpy.data.objects
     del n_objects
@@ -506,7 +511,7 @@ def high_frequency(img):
     """Mean absolute difference of each pixel from its 3x3 neighbourhood."""
     g = img.mean(axis=2)
     pad = np.pad(g, 1, mode="edge")
-    blur = sum(pad[i:i + g.shape[0], j:j + g.shape[1]] for i in range(3) for j in range(3)) / 9.0
+    blur = sum(pad[i : i + g.shape[0], j : j + g.shape[1]] for i in range(3) for j in range(3)) / 9.0
     return np.abs(g - blur)
 
 
@@ -516,8 +521,7 @@ def test_headless_demo_writes_png_and_json_and_the_noise_shows(clean, tmp_path):
     out = tmp_path / "demo"
     code = main_job.main(["--output-dir", str(out), "--shape-n", "32", "--width", "900"])
     assert code == 0
-    for name in ("figure7.png", "figure7_equal_count.png", "roughness.png", "roughness.npz",
-                 "masking.json"):
+    for name in ("figure7.png", "figure7_equal_count.png", "roughness.png", "roughness.npz", "masking.json"):
         assert (out / name).is_file(), name
     data = json.loads((out / "masking.json").read_text())
     for variant in ("cluster", "equal_count"):
@@ -550,8 +554,8 @@ def test_headless_demo_writes_png_and_json_and_the_noise_shows(clean, tmp_path):
         for dj in range(-2, 3):
             inner &= np.roll(np.roll(blue, di, 0), dj, 1)
     hf = high_frequency(img)
-    middle = hf[:, third:2 * third][inner].mean()
-    right = hf[:, 2 * third:3 * third][inner].mean()
+    middle = hf[:, third : 2 * third][inner].mean()
+    right = hf[:, 2 * third : 3 * third][inner].mean()
     assert middle > 1.5 * right, (middle, right)
 
 
@@ -565,23 +569,27 @@ def test_demo_command_line_missing_and_bad_mesh(tmp_path):
     assert main_job.main(["--mesh", str(bad), "-o", str(tmp_path)]) == 1
 
 
-@pytest.mark.skipif(bool(bpy.app.binary_path),
-                    reason="inside the Blender binary, sys.executable is a Python without bpy")
+@pytest.mark.skipif(
+    bool(bpy.app.binary_path), reason="inside the Blender binary, sys.executable is a Python without bpy"
+)
 def test_python_m_blender_addon_demo_runs(tmp_path):
     out = tmp_path / "out"
     env = dict(os.environ)
     env["PYTHONPATH"] = ROOT + os.pathsep + env.get("PYTHONPATH", "")
-    proc = subprocess.run([sys.executable, "-m", "blender_addon.demo", "--shape-n", "12",
-                           "--width", "400", "-o", str(out)], cwd=ROOT, env=env,
-                          capture_output=True, text=True, timeout=300)
+    proc = subprocess.run(
+        [sys.executable, "-m", "blender_addon.demo", "--shape-n", "12", "--width", "400", "-o", str(out)],
+        cwd=ROOT,
+        env=env,
+        capture_output=True,
+        text=True,
+        timeout=300,
+    )
     assert proc.returncode == 0, proc.stderr[-3000:]
     assert "figure7.png" in proc.stdout and (out / "figure7.png").is_file()
     assert (out / "masking.json").is_file()
 
 
 # -- the panel ----------------------------------------------------------------------------
-
-
 
 
 def draw_masking_panel():
@@ -595,21 +603,26 @@ def draw_masking_panel():
 def test_panel_draws_the_buttons_and_the_last_figures(clean):
     obj, _ = add_shape()
     log = draw_masking_panel()
-    for op in ("mesh.roughness_classify", "mesh.roughness_masking_noise",
-               "mesh.roughness_masking_demo"):
+    for op in ("mesh.roughness_classify", "mesh.roughness_masking_noise", "mesh.roughness_masking_demo"):
         assert ("operator", op) in log
-    for prop in ("masking_target", "masking_amplitude_percent", "masking_seed",
-                 "masking_selection", "masking_output", "demo_variant"):
+    for prop in (
+        "masking_target",
+        "masking_amplitude_percent",
+        "masking_seed",
+        "masking_selection",
+        "masking_output",
+        "demo_variant",
+    ):
         assert ("prop", prop) in log
     assert not any("MSDM2" in t for kind, t in log if kind == "label")
 
-    assert noise_op(target='SMOOTH') == {'FINISHED'}
+    assert noise_op(target="SMOOTH") == {"FINISHED"}
     s = bpy.context.scene.roughness
     labels = [t for kind, t in draw_masking_panel() if kind == "label"]
     assert "MSDM2: %.3f" % s.masking_result.msdm2 in labels
     assert "Hausdorff mean / box: %s" % demo.format_hausdorff(s.masking_result.hausdorff_relative) in labels
     select_only(obj)
-    assert bpy.ops.mesh.roughness_classify() == {'FINISHED'}
+    assert bpy.ops.mesh.roughness_classify() == {"FINISHED"}
     labels = [t for kind, t in draw_masking_panel() if kind == "label"]
     assert "Shape" in labels
     assert any(t.startswith("Rough: %s (" % format(s.classes_result.rough_count, ",")) for t in labels)

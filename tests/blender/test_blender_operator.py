@@ -2,7 +2,6 @@
 operator, its attributes, undo, cancel, skipped objects, Edit mode and
 modifiers.  Every test starts from an empty factory scene (``clean``)."""
 
-
 import numpy as np
 import pytest
 
@@ -54,7 +53,7 @@ def user_attributes(me):
 
 def run_operator(undo=False):
     # From Python an operator pushes an undo step only when asked (undo=True).
-    return bpy.ops.mesh.roughness_compute('EXEC_DEFAULT', undo)
+    return bpy.ops.mesh.roughness_compute("EXEC_DEFAULT", undo)
 
 
 def run_operator_error(match):
@@ -66,7 +65,8 @@ def run_operator_error(match):
 
 def core_values(vertices, faces, settings):
     return compute_roughness(
-        vertices, faces,
+        vertices,
+        faces,
         epsilon=settings.epsilon_percent / 100.0,
         curvature_radius=settings.curvature_radius_percent / 100.0,
         iterations=settings.iterations,
@@ -79,8 +79,8 @@ def assert_map_matches_core(obj, vertices, faces):
     n = len(me.vertices)
     rough = me.attributes["roughness"]
     color = me.attributes["roughness_color"]
-    assert (rough.domain, rough.data_type) == ('POINT', 'FLOAT')
-    assert (color.domain, color.data_type) == ('POINT', 'FLOAT_COLOR')
+    assert (rough.domain, rough.data_type) == ("POINT", "FLOAT")
+    assert (color.domain, color.data_type) == ("POINT", "FLOAT_COLOR")
     assert len(rough.data) == n and len(color.data) == n
     assert me.color_attributes.active_color.name == "roughness_color"
 
@@ -104,10 +104,10 @@ def test_register_exposes_operator_settings_and_panels(clean):
     assert s.epsilon_percent == pytest.approx(1.0)
     assert s.curvature_radius_percent == pytest.approx(0.5)
     assert s.iterations == 5
-    assert s.color_range_mode == 'AUTO'
+    assert s.color_range_mode == "AUTO"
     assert not s.use_modifiers
     op = bpy.types.MESH_OT_roughness_compute
-    assert op.bl_options == {'REGISTER', 'UNDO'}
+    assert op.bl_options == {"REGISTER", "UNDO"}
     assert bpy.types.VIEW3D_PT_roughness.bl_category == "Roughness"
 
 
@@ -133,7 +133,7 @@ def test_poll_needs_a_selection(clean):
 def test_suzanne_attributes_equal_core(clean):
     obj = add_suzanne()
     vertices, faces = arrays(obj.data)
-    assert run_operator() == {'FINISHED'}
+    assert run_operator() == {"FINISHED"}
     values = assert_map_matches_core(obj, vertices, faces)
 
     s = bpy.context.scene.roughness
@@ -145,14 +145,15 @@ def test_suzanne_attributes_equal_core(clean):
     assert 0.0 < s.compute_result.rough_share < 1.0
     assert s.compute_result.backend in {"numpy", "native"} and s.compute_result.threads >= 1
     assert obj.data[compute.FINGERPRINT_PROPERTY] == compute.fingerprint(
-        vertices, faces, compute.Params.from_settings(s))
+        vertices, faces, compute.Params.from_settings(s)
+    )
 
 
 def test_subdivided_mesh_attributes_equal_core(clean):
     obj = add_suzanne(subdivisions=2)
     vertices, faces = arrays(obj.data)
     assert len(vertices) > 7000
-    assert run_operator() == {'FINISHED'}
+    assert run_operator() == {"FINISHED"}
     values = assert_map_matches_core(obj, vertices, faces)
     assert values.max() > 0.0
 
@@ -170,26 +171,26 @@ def test_rerun_replaces_attributes(clean):
     obj = add_suzanne()
     me = obj.data
     # A user attribute of the same name but another kind is replaced too.
-    me.color_attributes.new("roughness", 'BYTE_COLOR', 'CORNER')
-    assert run_operator() == {'FINISHED'}
+    me.color_attributes.new("roughness", "BYTE_COLOR", "CORNER")
+    assert run_operator() == {"FINISHED"}
     first = point_float(me, "roughness")
     n_attrs = len(me.attributes)
     n_colors = len(me.color_attributes)
     bpy.context.scene.roughness.epsilon_percent = 2.0
-    assert run_operator() == {'FINISHED'}
+    assert run_operator() == {"FINISHED"}
     assert len(me.attributes) == n_attrs
     assert len(me.color_attributes) == n_colors
     assert user_attributes(me) == ["roughness", "roughness_color"]
-    assert me.attributes["roughness"].data_type == 'FLOAT'
+    assert me.attributes["roughness"].data_type == "FLOAT"
     assert not np.array_equal(first, point_float(me, "roughness"))
 
 
 def test_fixed_colour_range(clean):
     obj = add_suzanne()
     s = bpy.context.scene.roughness
-    s.color_range_mode = 'FIXED'
+    s.color_range_mode = "FIXED"
     s.color_min, s.color_max = 0.0, 1.0e-6
-    assert run_operator() == {'FINISHED'}
+    assert run_operator() == {"FINISHED"}
     values = point_float(obj.data, "roughness")
     colors = point_color(obj.data, "roughness_color")
     rough = values > 1.0e-6
@@ -203,7 +204,7 @@ def test_several_objects_share_one_colour_range(clean):
     b = add_suzanne("B", subdivisions=1)
     b.location.x = 3.0
     select_only(a, b)
-    assert run_operator() == {'FINISHED'}
+    assert run_operator() == {"FINISHED"}
     s = bpy.context.scene.roughness
     assert s.compute_result.objects == 2
     assert s.compute_result.vertices == len(a.data.vertices) + len(b.data.vertices)
@@ -233,17 +234,17 @@ def test_one_undo_removes_what_the_operator_wrote(clean):
     bpy.ops.ed.undo_push(message="start")
     obj.location.x = 1.0
     bpy.ops.ed.undo_push(message="moved")
-    assert run_operator(undo=True) == {'FINISHED'}
+    assert run_operator(undo=True) == {"FINISHED"}
     assert user_attributes(obj.data) == ["roughness", "roughness_color"]
     assert bpy.context.scene.roughness.compute_result.done
 
-    assert bpy.ops.ed.undo() == {'FINISHED'}
+    assert bpy.ops.ed.undo() == {"FINISHED"}
     obj = bpy.data.objects["Suzanne"]  # undo reloads the data
     assert user_attributes(obj.data) == []
     assert obj.location.x == 1.0  # only the operator's step was undone
     assert not bpy.context.scene.roughness.compute_result.done
 
-    assert bpy.ops.ed.redo() == {'FINISHED'}
+    assert bpy.ops.ed.redo() == {"FINISHED"}
     obj = bpy.data.objects["Suzanne"]
     assert user_attributes(obj.data) == ["roughness", "roughness_color"]
 
@@ -251,15 +252,15 @@ def test_one_undo_removes_what_the_operator_wrote(clean):
 def test_undo_in_edit_mode(clean):
     obj = add_suzanne()
     bpy.ops.ed.undo_push(message="start")
-    bpy.ops.object.mode_set(mode='EDIT')
+    bpy.ops.object.mode_set(mode="EDIT")
     bpy.ops.ed.undo_push(message="edit")
-    assert run_operator(undo=True) == {'FINISHED'}
-    assert obj.mode == 'EDIT'
+    assert run_operator(undo=True) == {"FINISHED"}
+    assert obj.mode == "EDIT"
     bm = bmesh.from_edit_mesh(obj.data)
     assert "roughness" in bm.verts.layers.float.keys()
-    assert bpy.ops.ed.undo() == {'FINISHED'}
+    assert bpy.ops.ed.undo() == {"FINISHED"}
     obj = bpy.data.objects["Suzanne"]
-    assert obj.mode == 'EDIT'
+    assert obj.mode == "EDIT"
     bm = bmesh.from_edit_mesh(obj.data)
     assert "roughness" not in bm.verts.layers.float.keys()
 
@@ -289,7 +290,7 @@ def test_cancel_leaves_a_fresh_mesh_untouched(clean):
 
 def test_cancel_keeps_the_previous_map(clean):
     obj = add_suzanne()
-    assert run_operator() == {'FINISHED'}
+    assert run_operator() == {"FINISHED"}
     first = point_float(obj.data, "roughness")
     first_colors = point_color(obj.data, "roughness_color")
     s = bpy.context.scene.roughness
@@ -307,8 +308,7 @@ def test_cancel_of_several_objects_writes_none(clean):
     b = add_suzanne("B")
     select_only(a, b)
     # Cancel while the second object is computed: the first is done by then.
-    summary = compute.compute_objects(
-        bpy.context, progress=lambda f, stage: f < 0.75)
+    summary = compute.compute_objects(bpy.context, progress=lambda f, stage: f < 0.75)
     assert summary.cancelled
     assert user_attributes(a.data) == [] and user_attributes(b.data) == []
 
@@ -326,8 +326,8 @@ def test_threaded_job_gives_the_same_map_and_cancels(clean):
     compute.apply_results(context, job, summary, context.scene.roughness)
     v, f = arrays(obj.data)
     np.testing.assert_array_equal(
-        point_float(obj.data, "roughness"),
-        core_values(v, f, context.scene.roughness).astype(np.float32))
+        point_float(obj.data, "roughness"), core_values(v, f, context.scene.roughness).astype(np.float32)
+    )
 
     # Cancel from the main thread while the job runs in its thread.
     context.scene.roughness.epsilon_percent = 2.0
@@ -389,7 +389,7 @@ def test_linked_objects_are_skipped(clean, tmp_path):
     assert [n for n, _ in summary.skipped] == ["LibMonkey"]
     assert "linked" in summary.skipped[0][1]
     assert user_attributes(linked.data) == []
-    assert run_operator() == {'FINISHED'}
+    assert run_operator() == {"FINISHED"}
 
 
 def test_bad_meshes_give_a_clear_error_and_are_left_untouched(clean):
@@ -397,8 +397,7 @@ def test_bad_meshes_give_a_clear_error_and_are_left_untouched(clean):
     loose = bpy.data.meshes.new("Loose")
     loose.from_pydata([(0, 0, 0), (1, 0, 0), (0, 1, 0)], [], [])
     nan = bpy.data.meshes.new("NaN")
-    nan.from_pydata([(0, 0, 0), (1, 0, 0), (0, 1, 0), (0, 0, 1)], [],
-                    [(0, 1, 2), (0, 1, 3), (1, 2, 3), (0, 2, 3)])
+    nan.from_pydata([(0, 0, 0), (1, 0, 0), (0, 1, 0), (0, 0, 1)], [], [(0, 1, 2), (0, 1, 3), (1, 2, 3), (0, 2, 3)])
     co = np.empty(12, np.float32)
     nan.vertices.foreach_get("co", co)
     co[3] = np.nan
@@ -424,21 +423,21 @@ def test_bad_meshes_give_a_clear_error_and_are_left_untouched(clean):
 
 def test_edit_mode_uses_the_edit_mesh_and_the_result_survives(clean):
     obj = add_suzanne()
-    bpy.ops.object.mode_set(mode='EDIT')
-    bpy.ops.mesh.select_all(action='DESELECT')
+    bpy.ops.object.mode_set(mode="EDIT")
+    bpy.ops.mesh.select_all(action="DESELECT")
     bm = bmesh.from_edit_mesh(obj.data)
     bm.verts.ensure_lookup_table()
-    bm.verts[0].co.x += 0.3   # an edit not yet in the Mesh
+    bm.verts[0].co.x += 0.3  # an edit not yet in the Mesh
     bm.verts[5].select = True
     bmesh.update_edit_mesh(obj.data)
     edited_x = bm.verts[0].co.x
 
-    assert run_operator() == {'FINISHED'}
-    assert obj.mode == 'EDIT'  # still editing
+    assert run_operator() == {"FINISHED"}
+    assert obj.mode == "EDIT"  # still editing
     bm = bmesh.from_edit_mesh(obj.data)
     assert "roughness" in bm.verts.layers.float.keys()
 
-    bpy.ops.object.mode_set(mode='OBJECT')
+    bpy.ops.object.mode_set(mode="OBJECT")
     me = obj.data
     vertices, faces = arrays(me)
     assert vertices[0, 0] == pytest.approx(edited_x)  # the map used the edit
@@ -450,16 +449,16 @@ def test_edit_mode_uses_the_edit_mesh_and_the_result_survives(clean):
 
 def test_edit_mode_edit_changes_the_result(clean):
     obj = add_suzanne()
-    assert run_operator() == {'FINISHED'}
+    assert run_operator() == {"FINISHED"}
     before = point_float(obj.data, "roughness")
-    bpy.ops.object.mode_set(mode='EDIT')
+    bpy.ops.object.mode_set(mode="EDIT")
     bm = bmesh.from_edit_mesh(obj.data)
     bm.verts.ensure_lookup_table()
     for i in range(0, len(bm.verts), 7):  # a few bumps
         bm.verts[i].co.z += 0.05
     bmesh.update_edit_mesh(obj.data)
-    assert run_operator() == {'FINISHED'}
-    bpy.ops.object.mode_set(mode='OBJECT')
+    assert run_operator() == {"FINISHED"}
+    bpy.ops.object.mode_set(mode="OBJECT")
     assert not np.array_equal(before, point_float(obj.data, "roughness"))
 
 
@@ -490,12 +489,12 @@ def test_rough_share_leaves_out_vertices_no_face_uses(clean):
     loose = np.tile([[5.0, 5.0, 5.0]], (n_loose, 1)).astype(np.float32)
     co = np.empty(3 * len(me.vertices), np.float32)
     me.vertices.foreach_get("co", co)
-    co[3 * len(vertices):] = loose.ravel()
+    co[3 * len(vertices) :] = loose.ravel()
     me.vertices.foreach_set("co", co)
     me.update()
-    assert run_operator() == {'FINISHED'}
+    assert run_operator() == {"FINISHED"}
     values = point_float(me, "roughness").astype(np.float64)
-    assert np.all(values[len(vertices):] == 0.0)
+    assert np.all(values[len(vertices) :] == 0.0)
     used = referenced_vertices(len(values), faces)
     expected = int(classify_rough(values, used).sum())
     unmasked = int(classify_rough(values).sum())
@@ -506,58 +505,56 @@ def test_rough_share_leaves_out_vertices_no_face_uses(clean):
 
 def test_use_modifiers_computes_on_the_evaluated_mesh(clean):
     obj = add_suzanne()
-    mod = obj.modifiers.new("Smooth", 'SMOOTH')
+    mod = obj.modifiers.new("Smooth", "SMOOTH")
     mod.factor, mod.iterations = 1.0, 5
     plain_v, plain_f = arrays(obj.data)
     eval_v, eval_f = evaluated_arrays(obj)
     assert not np.allclose(plain_v, eval_v)
 
     s = bpy.context.scene.roughness
-    assert run_operator() == {'FINISHED'}
-    np.testing.assert_array_equal(point_float(obj.data, "roughness"),
-                                  core_values(plain_v, plain_f, s).astype(np.float32))
+    assert run_operator() == {"FINISHED"}
+    np.testing.assert_array_equal(
+        point_float(obj.data, "roughness"), core_values(plain_v, plain_f, s).astype(np.float32)
+    )
     s.use_modifiers = True
-    assert run_operator() == {'FINISHED'}
-    np.testing.assert_array_equal(point_float(obj.data, "roughness"),
-                                  core_values(eval_v, eval_f, s).astype(np.float32))
+    assert run_operator() == {"FINISHED"}
+    np.testing.assert_array_equal(point_float(obj.data, "roughness"), core_values(eval_v, eval_f, s).astype(np.float32))
     # The modifier stack is left as it was.
     assert [m.name for m in obj.modifiers] == ["Smooth"]
 
 
 def test_modifiers_that_change_the_vertex_count_give_a_clear_error(clean):
     obj = add_suzanne()
-    obj.modifiers.new("Subdivision", 'SUBSURF')
+    obj.modifiers.new("Subdivision", "SUBSURF")
     bpy.context.scene.roughness.use_modifiers = True
     summary = compute.compute_objects(bpy.context)
     assert not summary.done
-    (name, message), = summary.failed
+    ((name, message),) = summary.failed
     assert name == "Suzanne" and "vertex count" in message and "507" in message
     assert user_attributes(obj.data) == []
     run_operator_error("vertex count")
     # Without the option the original mesh is used.
     bpy.context.scene.roughness.use_modifiers = False
-    assert run_operator() == {'FINISHED'}
+    assert run_operator() == {"FINISHED"}
 
 
 def test_use_modifiers_in_edit_mode(clean):
     obj = add_suzanne()
-    mod = obj.modifiers.new("Smooth", 'SMOOTH')
+    mod = obj.modifiers.new("Smooth", "SMOOTH")
     mod.factor, mod.iterations = 1.0, 3
     mod.show_in_editmode = True  # else Blender does not apply it in Edit mode
     bpy.context.scene.roughness.use_modifiers = True
-    bpy.ops.object.mode_set(mode='EDIT')
-    assert run_operator() == {'FINISHED'}
-    bpy.ops.object.mode_set(mode='OBJECT')
+    bpy.ops.object.mode_set(mode="EDIT")
+    assert run_operator() == {"FINISHED"}
+    bpy.ops.object.mode_set(mode="OBJECT")
     eval_v, eval_f = evaluated_arrays(obj)
     assert not np.allclose(eval_v, arrays(obj.data)[0])
     np.testing.assert_array_equal(
-        point_float(obj.data, "roughness"),
-        core_values(eval_v, eval_f, bpy.context.scene.roughness).astype(np.float32))
+        point_float(obj.data, "roughness"), core_values(eval_v, eval_f, bpy.context.scene.roughness).astype(np.float32)
+    )
 
 
 # -- the panel -------------------------------------------------------------------
-
-
 
 
 def draw_panel(panel_cls):
@@ -580,18 +577,17 @@ def test_panels_draw_settings_and_results_without_computing(clean):
     assert not any("Range" in t for kind, t in log if kind == "label")
 
     advanced = draw_panel(panels.VIEW3D_PT_roughness_advanced)
-    for name in ("curvature_radius_percent", "iterations", "color_range_mode",
-                 "color_min", "color_max"):
+    for name in ("curvature_radius_percent", "iterations", "color_range_mode", "color_min", "color_max"):
         assert ("prop", name) in advanced
     assert not any(name == "use_workers" for _, name in advanced)
 
-    assert run_operator() == {'FINISHED'}
+    assert run_operator() == {"FINISHED"}
     log = draw_panel(panels.VIEW3D_PT_roughness)
     labels = [t for kind, t in log if kind == "label"]
     assert any(t.startswith("Range:") for t in labels)
     assert any(t.startswith("Rough cluster") for t in labels)
 
-    bpy.ops.object.mode_set(mode='EDIT')
+    bpy.ops.object.mode_set(mode="EDIT")
     assert panels.VIEW3D_PT_roughness.poll(bpy.context)
     draw_panel(panels.VIEW3D_PT_roughness)
 

@@ -18,8 +18,7 @@ RES = 160
 
 
 def make_half_rough_grid(subdivisions=100, amplitude=0.006, seed=1):
-    bpy.ops.mesh.primitive_grid_add(x_subdivisions=subdivisions, y_subdivisions=subdivisions,
-                                    size=2.0)
+    bpy.ops.mesh.primitive_grid_add(x_subdivisions=subdivisions, y_subdivisions=subdivisions, size=2.0)
     obj = bpy.context.active_object
     me = obj.data
     co = np.empty(3 * len(me.vertices), np.float32)
@@ -35,20 +34,20 @@ def make_half_rough_grid(subdivisions=100, amplitude=0.006, seed=1):
 
 def setup_render(scene, path):
     cam_data = bpy.data.cameras.new("Camera")
-    cam_data.type = 'ORTHO'
+    cam_data.type = "ORTHO"
     cam_data.ortho_scale = 2.0
     cam = bpy.data.objects.new("Camera", cam_data)
     cam.location = (0.0, 0.0, 5.0)  # looking down -Z, x to the right
     scene.collection.objects.link(cam)
     scene.camera = cam
 
-    scene.render.engine = 'BLENDER_WORKBENCH'
-    scene.display.shading.light = 'FLAT'
-    scene.display.shading.color_type = 'VERTEX'
-    scene.view_settings.view_transform = 'Standard'
+    scene.render.engine = "BLENDER_WORKBENCH"
+    scene.display.shading.light = "FLAT"
+    scene.display.shading.color_type = "VERTEX"
+    scene.view_settings.view_transform = "Standard"
     scene.render.resolution_x = scene.render.resolution_y = RES
     scene.render.resolution_percentage = 100
-    scene.render.image_settings.file_format = 'PNG'
+    scene.render.image_settings.file_format = "PNG"
     scene.render.filepath = path
 
 
@@ -67,7 +66,7 @@ def test_workbench_render_shows_rough_red_and_smooth_blue(clean, tmp_path):
     obj = make_half_rough_grid()
     scene = bpy.context.scene
     scene.roughness.epsilon_percent = 2.0
-    assert bpy.ops.mesh.roughness_compute() == {'FINISHED'}
+    assert bpy.ops.mesh.roughness_compute() == {"FINISHED"}
     assert obj.data.color_attributes.active_color.name == "roughness_color"
 
     out_dir = os.environ.get("ROUGHNESS_RENDER_DIR") or str(tmp_path)
@@ -82,8 +81,8 @@ def test_workbench_render_shows_rough_red_and_smooth_blue(clean, tmp_path):
     # Stay clear of the middle line (the windows reach across it) and of
     # the grid's border.
     band = slice(int(0.1 * RES), int(0.9 * RES))
-    left = px[band, int(0.08 * RES):int(0.38 * RES)].reshape(-1, 3)
-    right = px[band, int(0.62 * RES):int(0.92 * RES)].reshape(-1, 3)
+    left = px[band, int(0.08 * RES) : int(0.38 * RES)].reshape(-1, 3)
+    right = px[band, int(0.62 * RES) : int(0.92 * RES)].reshape(-1, 3)
 
     # Smooth half: the map's dark blue (0, 0, 0.5) nearly everywhere.
     r_mean = right.mean(axis=0)

@@ -27,10 +27,20 @@ def test_old_flat_results_are_migrated_once_on_load(clean, tmp_path):
     then the file is saved and opened, which runs the load_post handler."""
     add_suzanne()
     s = bpy.context.scene.roughness
-    old = {"has_result": True, "last_objects": 2, "last_vertices": 507, "last_min": 0.25,
-           "last_object_names": "Suzanne, Cube", "has_classes": True, "last_rough_count": 40,
-           "last_masking_object": "Suzanne_noise_rough", "last_msdm2": 0.31,
-           "has_demo": True, "last_demo_msdm2_rough": 0.12, "use_workers": True}
+    old = {
+        "has_result": True,
+        "last_objects": 2,
+        "last_vertices": 507,
+        "last_min": 0.25,
+        "last_object_names": "Suzanne, Cube",
+        "has_classes": True,
+        "last_rough_count": 40,
+        "last_masking_object": "Suzanne_noise_rough",
+        "last_msdm2": 0.31,
+        "has_demo": True,
+        "last_demo_msdm2_rough": 0.12,
+        "use_workers": True,
+    }
     for key, value in old.items():
         s[key] = value
     s.epsilon_percent = 2.5
@@ -39,7 +49,7 @@ def test_old_flat_results_are_migrated_once_on_load(clean, tmp_path):
     bpy.ops.wm.open_mainfile(filepath=path)
 
     s = bpy.context.scene.roughness
-    assert s.epsilon_percent == pytest.approx(2.5)   # inputs untouched
+    assert s.epsilon_percent == pytest.approx(2.5)  # inputs untouched
     r = s.compute_result
     assert r.done and r.objects == 2 and r.vertices == 507
     assert r.min == pytest.approx(0.25) and r.object_names == "Suzanne, Cube"
@@ -48,8 +58,8 @@ def test_old_flat_results_are_migrated_once_on_load(clean, tmp_path):
     assert s.masking_result.msdm2 == pytest.approx(0.31)
     assert s.demo_result.done and s.demo_result.msdm2_rough == pytest.approx(0.12)
     left = set(s.keys())
-    assert not left & set(old), left & set(old)     # the old values are gone: migrated once
+    assert not left & set(old), left & set(old)  # the old values are gone: migrated once
 
-    s.compute_result.objects = 5                      # a second run changes nothing
+    s.compute_result.objects = 5  # a second run changes nothing
     assert properties.migrate_settings(s) == 0
     assert s.compute_result.objects == 5

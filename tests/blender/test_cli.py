@@ -84,10 +84,18 @@ class Runner:
         if self.kind == "bpy-module":
             cmd = [self.exe, "-m", "blender_addon.cli", *args]
         else:
-            cmd = [self.exe, "--background", "--factory-startup", "--python-exit-code", "1",
-                   "--python", CLI, "--", *args]
-        return subprocess.run(cmd, cwd=ROOT, env=env, capture_output=True, text=True,
-                              timeout=timeout)
+            cmd = [
+                self.exe,
+                "--background",
+                "--factory-startup",
+                "--python-exit-code",
+                "1",
+                "--python",
+                CLI,
+                "--",
+                *args,
+            ]
+        return subprocess.run(cmd, cwd=ROOT, env=env, capture_output=True, text=True, timeout=timeout)
 
     def python(self, code, *args, timeout=300):
         """Run ``code`` in this Blender; return what it printed after RESULT."""
@@ -98,13 +106,21 @@ class Runner:
         if self.kind == "bpy-module":
             cmd = [self.exe, script, *map(str, args)]
         else:
-            cmd = [self.exe, "--background", "--factory-startup", "--python-exit-code", "1",
-                   "--python", script, "--", *map(str, args)]
-        proc = subprocess.run(cmd, cwd=ROOT, env=env, capture_output=True, text=True,
-                              timeout=timeout)
+            cmd = [
+                self.exe,
+                "--background",
+                "--factory-startup",
+                "--python-exit-code",
+                "1",
+                "--python",
+                script,
+                "--",
+                *map(str, args),
+            ]
+        proc = subprocess.run(cmd, cwd=ROOT, env=env, capture_output=True, text=True, timeout=timeout)
         lines = [ln for ln in proc.stdout.splitlines() if ln.startswith("RESULT ")]
         assert proc.returncode == 0 and lines, proc.stdout[-3000:] + proc.stderr[-3000:]
-        return json.loads(lines[-1][len("RESULT "):])
+        return json.loads(lines[-1][len("RESULT ") :])
 
 
 MAKE_BLEND = """
@@ -179,9 +195,11 @@ def make_inputs(folder, runner):
     vs, fs = shapes.cube_sphere(6)
     save_ply(os.path.join(folder, "sphere.ply"), vs, fs)
     with open(os.path.join(folder, "ascii.ply"), "w") as fh:
-        fh.write("ply\nformat ascii 1.0\nelement vertex %d\nproperty float x\nproperty float y\n"
-                 "property float z\nelement face %d\nproperty list uchar int vertex_indices\n"
-                 "end_header\n" % (len(v), len(f)))
+        fh.write(
+            "ply\nformat ascii 1.0\nelement vertex %d\nproperty float x\nproperty float y\n"
+            "property float z\nelement face %d\nproperty list uchar int vertex_indices\n"
+            "end_header\n" % (len(v), len(f))
+        )
         for p in v.tolist():
             fh.write("%r %r %r\n" % tuple(p))
         for t in f.tolist():
@@ -223,8 +241,20 @@ def batch_run(runner, tmp_path_factory):
     folder = str(tmp_path_factory.mktemp("in-" + runner.kind))
     extra = make_inputs(folder, runner)
     out = str(tmp_path_factory.mktemp("out-" + runner.kind))
-    proc = runner.cli("roughness", folder, "-o", out, "--formats", "ply,npz,blend,png",
-                      "--epsilon", EPS * 100, "--iterations", ITER, "--png-size", "200x150")
+    proc = runner.cli(
+        "roughness",
+        folder,
+        "-o",
+        out,
+        "--formats",
+        "ply,npz,blend,png",
+        "--epsilon",
+        EPS * 100,
+        "--iterations",
+        ITER,
+        "--png-size",
+        "200x150",
+    )
     summary = os.path.join(out, "summary.json")
     assert os.path.isfile(summary), proc.stdout[-3000:] + proc.stderr[-3000:]
     with open(summary) as fh:
@@ -248,7 +278,8 @@ def _core_reads_stl():
 
 CORE_READS_STL = _core_reads_stl()
 MESH_FILES = ["feature.off", "loose.obj", "cube.obj", "quads.obj", "sphere.ply", "ascii.ply"] + (
-    ["part.stl"] if CORE_READS_STL else [])
+    ["part.stl"] if CORE_READS_STL else []
+)
 
 
 def npz(out, base):
@@ -274,8 +305,7 @@ def test_exit_code_outputs_and_rows(batch_run, runner):
     assert rows[("broken.obj", "")]["status"] == "failed"
     assert not [n for n in os.listdir(out) if ".partial-" in n]
     env = batch_run["doc"]["environment"]
-    assert env["blender"] and env["mode"] == ("bpy-module" if runner.kind == "bpy-module"
-                                              else "blender")
+    assert env["blender"] and env["mode"] == ("bpy-module" if runner.kind == "bpy-module" else "blender")
 
 
 def test_readers_and_vertex_order(batch_run):
@@ -296,17 +326,18 @@ def test_npz_equals_the_core(batch_run):
     bases = [os.path.splitext(n)[0] for n in MESH_FILES] + ["scene_Suzanne", "scene_Ball"]
     for base in bases:
         d = npz(out, base)
-        ref = compute_roughness(d["vertices"], d["faces"], epsilon=EPS, curvature_radius=0.005,
-                                iterations=ITER)
+        ref = compute_roughness(d["vertices"], d["faces"], epsilon=EPS, curvature_radius=0.005, iterations=ITER)
         # Blender 3.4 runs Debian's numpy (1.24), this test maybe another:
         # the sums may round differently, by a few ulps of the curvature,
         # and R is a difference of curvature averages.
         atol = 1e-12 * max(1.0, float(np.abs(ref.curvature).max()))
         for key in ("roughness", "curvature", "curvature_smoothed"):
             assert np.allclose(d[key], getattr(ref, key), rtol=1e-12, atol=atol), (base, key)
-        row = batch_run["rows"][("scene.blend", base[6:]) if base.startswith("scene_")
-                                else (base + os.path.splitext(
-                                    [n for n in MESH_FILES if n.startswith(base + ".")][0])[1], "")]
+        row = batch_run["rows"][
+            ("scene.blend", base[6:])
+            if base.startswith("scene_")
+            else (base + os.path.splitext([n for n in MESH_FILES if n.startswith(base + ".")][0])[1], "")
+        ]
         used = np.unique(d["faces"])
         assert row["max"] == pytest.approx(float(d["roughness"][used].max()))
         assert row["vertices"] == len(d["vertices"])
@@ -329,7 +360,7 @@ def test_blend_output(batch_run, runner):
     info = runner.python(READ_BLEND, os.path.join(out, "feature_roughness.blend"))
     assert info["shading"] == ["VERTEX"] and info["render_color_type"] == "VERTEX"
     assert info["engine"] == "BLENDER_WORKBENCH" and info["camera"]
-    (name, obj), = info["objects"].items()
+    ((name, obj),) = info["objects"].items()
     assert obj["active_color"] == "roughness_color"
     d = npz(out, "feature")
     assert np.allclose(obj["roughness"], d["roughness"].astype(np.float32), rtol=0, atol=0)
@@ -353,8 +384,21 @@ def test_jobs_2_equals_jobs_1(batch_run, runner, tmp_path):
     outs = {}
     for jobs in (1, 2):
         out = str(tmp_path / ("j%d" % jobs))
-        proc = runner.cli("roughness", folder, "-o", out, "--formats", "npz", "--jobs", jobs,
-                          "--epsilon", EPS * 100, "--iterations", ITER, timeout=600)
+        proc = runner.cli(
+            "roughness",
+            folder,
+            "-o",
+            out,
+            "--formats",
+            "npz",
+            "--jobs",
+            jobs,
+            "--epsilon",
+            EPS * 100,
+            "--iterations",
+            ITER,
+            timeout=600,
+        )
         assert proc.returncode == 1, proc.stdout[-3000:] + proc.stderr[-3000:]
         if jobs == 2:
             assert "2 Blender processes" in proc.stdout  # the .blend needs Blender
@@ -370,16 +414,28 @@ def test_jobs_2_equals_jobs_1(batch_run, runner, tmp_path):
     docs = []
     for jobs in (1, 2):
         with open(os.path.join(outs[jobs], "summary.json")) as fh:
-            docs.append(sorted((r["file"], r["object"], r["status"], r["vertices"], r["max"])
-                               for r in json.load(fh)["rows"]))
+            docs.append(
+                sorted((r["file"], r["object"], r["status"], r["vertices"], r["max"]) for r in json.load(fh)["rows"])
+            )
     assert docs[0] == docs[1]
 
 
 def test_skip_existing_after_an_interruption(batch_run, runner, tmp_path):
     folder = batch_run["folder"]
     out = str(tmp_path / "out")
-    args = ("roughness", folder, "-o", out, "--formats", "npz,blend", "--epsilon", EPS * 100,
-            "--iterations", ITER, "-q")
+    args = (
+        "roughness",
+        folder,
+        "-o",
+        out,
+        "--formats",
+        "npz,blend",
+        "--epsilon",
+        EPS * 100,
+        "--iterations",
+        ITER,
+        "-q",
+    )
     assert runner.cli(*args).returncode == 1
     kept = os.path.join(out, "sphere_roughness.npz")
     mtime = os.stat(kept).st_mtime_ns
@@ -408,8 +464,9 @@ def test_skip_existing_after_an_interruption(batch_run, runner, tmp_path):
 
 
 def test_exit_codes_0_and_2(batch_run, runner, tmp_path):
-    proc = runner.cli("roughness", os.path.join(batch_run["folder"], "sphere.ply"), "-o",
-                      tmp_path, "--formats", "npz", "-q")
+    proc = runner.cli(
+        "roughness", os.path.join(batch_run["folder"], "sphere.ply"), "-o", tmp_path, "--formats", "npz", "-q"
+    )
     assert proc.returncode == 0, proc.stdout[-2000:] + proc.stderr[-2000:]
     proc = runner.cli("roughness", "x.off", "--formats", "gif")
     assert proc.returncode == 2
@@ -423,7 +480,8 @@ def test_cli_command_registration(runner):
     bpy module cannot parse ``--command`` itself, so the callback is called
     as Blender would call it.  On 3.4 registration does nothing."""
     out = os.path.join(runner.tmp, "cmd-out")
-    info = runner.python("""
+    info = runner.python(
+        """
         import sys, json, os
         import bpy
         from blender_addon import cli
@@ -442,7 +500,9 @@ def test_cli_command_registration(runner):
         print("RESULT " + json.dumps({"has": has, "registered": registered, "code": code,
                                       "bad": bad, "after": cli._cli_handle is None,
                                       "npz": os.path.isfile(os.path.join(out, "ball_roughness.npz"))}))
-    """, out)
+    """,
+        out,
+    )
     assert info["registered"] == info["has"]
     assert info["code"] == 0 and info["npz"] and info["bad"] == 2 and info["after"]
 
@@ -492,8 +552,12 @@ def test_installed_extension_registers_the_command(tmp_path):
     if not python:
         pytest.skip("needs a Python with the bpy module (pip install bpy)")
     dist = tmp_path / "dist"
-    build = subprocess.run([python, os.path.join(ROOT, "scripts", "build_addon.py"),
-                            "--dist", str(dist)], capture_output=True, text=True, timeout=300)
+    build = subprocess.run(
+        [python, os.path.join(ROOT, "scripts", "build_addon.py"), "--dist", str(dist)],
+        capture_output=True,
+        text=True,
+        timeout=300,
+    )
     assert build.returncode == 0, build.stdout + build.stderr
     ext_zip = next(p for p in dist.iterdir() if not p.name.endswith("-legacy.zip"))
     meshes = tmp_path / "in"
@@ -507,12 +571,17 @@ def test_installed_extension_registers_the_command(tmp_path):
     user.mkdir()
     env = dict(os.environ, BLENDER_USER_RESOURCES=str(user))
     env.pop("PYTHONPATH", None)
-    proc = subprocess.run([python, str(script), str(ext_zip), str(tmp_path / "out"),
-                           str(meshes / "a.off"), str(meshes / "b.obj")], cwd=str(tmp_path),
-                          env=env, capture_output=True, text=True, timeout=300)
+    proc = subprocess.run(
+        [python, str(script), str(ext_zip), str(tmp_path / "out"), str(meshes / "a.off"), str(meshes / "b.obj")],
+        cwd=str(tmp_path),
+        env=env,
+        capture_output=True,
+        text=True,
+        timeout=300,
+    )
     lines = [ln for ln in proc.stdout.splitlines() if ln.startswith("RESULT ")]
     assert proc.returncode == 0 and lines, proc.stdout[-3000:] + proc.stderr[-3000:]
-    info = json.loads(lines[-1][len("RESULT "):])
+    info = json.loads(lines[-1][len("RESULT ") :])
     assert info["install"] == ["FINISHED"]
     if not info["registered"]:
         pytest.skip("the add-on's register() does not call cli.register_cli_command() yet")
@@ -543,10 +612,24 @@ def test_a_blend_never_runs_its_scripts(runner, tmp_path):
     assert not os.path.exists(marker)
     out = tmp_path / "out"
     if runner.kind == "blender-binary":
-        cmd = [runner.exe, "--background", "-y", "--python-exit-code", "1", "--python", CLI,
-               "--", "roughness", blend, "-o", str(out), "--formats", "npz", "-q"]
-        proc = subprocess.run(cmd, cwd=ROOT, env=blender_env(), capture_output=True, text=True,
-                              timeout=300)
+        cmd = [
+            runner.exe,
+            "--background",
+            "-y",
+            "--python-exit-code",
+            "1",
+            "--python",
+            CLI,
+            "--",
+            "roughness",
+            blend,
+            "-o",
+            str(out),
+            "--formats",
+            "npz",
+            "-q",
+        ]
+        proc = subprocess.run(cmd, cwd=ROOT, env=blender_env(), capture_output=True, text=True, timeout=300)
     else:
         proc = runner.cli("roughness", blend, "-o", out, "--formats", "npz", "-q")
     assert proc.returncode == 0, proc.stdout[-2000:] + proc.stderr[-2000:]
@@ -584,8 +667,22 @@ def test_a_y_up_scan_renders_standing_on_grey(runner, tmp_path):
     info = {}
     for up in ("auto", "z"):
         out = tmp_path / up
-        proc = runner.cli("roughness", src, "-o", out, "--formats", "png", "--up", up, "-q",
-                          "--png-size", "240x240", "--iterations", "1", timeout=600)
+        proc = runner.cli(
+            "roughness",
+            src,
+            "-o",
+            out,
+            "--formats",
+            "png",
+            "--up",
+            up,
+            "-q",
+            "--png-size",
+            "240x240",
+            "--iterations",
+            "1",
+            timeout=600,
+        )
         assert proc.returncode == 0, proc.stdout[-2000:] + proc.stderr[-2000:]
         info[up] = runner.python(PNG_INFO, str(out / "armadillo_roughness.png"))
     assert info["auto"]["height"] > 1.2 * info["auto"]["width"], info

@@ -15,10 +15,10 @@ import pytest
 
 bpy = pytest.importorskip("bpy", reason="needs the bpy module (pip install bpy)")
 
-from blender_addon import live  # noqa: E402
-from blender_addon.core import compute_roughness  # noqa: E402
 from blender_helpers import FakeLayout, add_suzanne, select_only  # noqa: E402
 
+from blender_addon import live  # noqa: E402
+from blender_addon.core import compute_roughness  # noqa: E402
 
 # -- helpers ------------------------------------------------------------------
 
@@ -43,9 +43,13 @@ def stored(obj):
 
 
 def core_map(vertices, faces, epsilon_percent, settings):
-    return compute_roughness(vertices, faces, epsilon=epsilon_percent / 100.0,
-                             curvature_radius=settings.curvature_radius_percent / 100.0,
-                             iterations=settings.iterations).roughness.astype(np.float32)
+    return compute_roughness(
+        vertices,
+        faces,
+        epsilon=epsilon_percent / 100.0,
+        curvature_radius=settings.curvature_radius_percent / 100.0,
+        iterations=settings.iterations,
+    ).roughness.astype(np.float32)
 
 
 def pump(timeout=60.0, until=None):
@@ -82,6 +86,7 @@ def gate(monkeypatch):
             g.started.set()
             g.released.wait(30)
             return progress(fraction, stage)
+
         return real(*args, progress=wait_then, **kwargs)
 
     monkeypatch.setattr(live, "compute_roughness", held)
@@ -136,10 +141,10 @@ def test_a_second_change_cancels_the_first_and_only_the_last_is_written(scene, g
     obj = add_suzanne(subdivisions=1)
     v, f = arrays(obj.data)
     scene.live = True
-    live._poll()                      # the first value (1%) goes to the worker
-    assert gate.started.wait(10)      # ... and is computing
+    live._poll()  # the first value (1%) goes to the worker
+    assert gate.started.wait(10)  # ... and is computing
     cancelled = live._cancelled_in_threads
-    for eps in (1.5, 2.0, 3.0):       # newer values while it runs
+    for eps in (1.5, 2.0, 3.0):  # newer values while it runs
         scene.epsilon_percent = eps
         live._poll()
     gate.open()
@@ -156,8 +161,8 @@ def test_a_replaced_value_that_finished_is_not_written(scene, gate):
     assert gate.started.wait(10)
     worker = live._workers["Suzanne"]
     gate.open()
-    live.wait_idle()                  # the 1% map is done but not yet written ...
-    scene.epsilon_percent = 4.0       # ... when a newer value arrives
+    live.wait_idle()  # the 1% map is done but not yet written ...
+    scene.epsilon_percent = 4.0  # ... when a newer value arrives
     pump()
     assert [w[1] for w in live.status.writes] == [0.04]
     assert worker.cache.geometry_hits >= 1
@@ -208,22 +213,22 @@ def test_undo_brings_back_the_map_of_the_restored_value(scene):
     obj = add_suzanne(subdivisions=1)
     v, f = arrays(obj.data)
     live_on(scene)
-    bpy.ops.ed.undo_push(message="start")      # the 1% map is in this step
+    bpy.ops.ed.undo_push(message="start")  # the 1% map is in this step
     scene.epsilon_percent = 3.0
-    bpy.ops.ed.undo_push(message="Epsilon")    # what releasing the slider pushes
-    pump()                                      # the live write pushes nothing
+    bpy.ops.ed.undo_push(message="Epsilon")  # what releasing the slider pushes
+    pump()  # the live write pushes nothing
     np.testing.assert_array_equal(stored(obj), core_map(v, f, 3.0, scene))
     writes = len(live.status.writes)
 
-    assert bpy.ops.ed.undo() == {'FINISHED'}   # one step back: the slider's change
+    assert bpy.ops.ed.undo() == {"FINISHED"}  # one step back: the slider's change
     scene = bpy.context.scene.roughness
     obj = bpy.data.objects["Suzanne"]
     assert scene.epsilon_percent == pytest.approx(1.0)
     pump()
     np.testing.assert_array_equal(stored(obj), core_map(v, f, 1.0, scene))
-    assert len(live.status.writes) == writes    # the restored map was the right one
+    assert len(live.status.writes) == writes  # the restored map was the right one
 
-    assert bpy.ops.ed.redo() == {'FINISHED'}   # the 3% step holds the 1% map: recomputed
+    assert bpy.ops.ed.redo() == {"FINISHED"}  # the 3% step holds the 1% map: recomputed
     scene = bpy.context.scene.roughness
     obj = bpy.data.objects["Suzanne"]
     assert scene.epsilon_percent == pytest.approx(3.0)
@@ -243,7 +248,7 @@ def test_undo_during_a_computation_drops_its_result(scene, gate):
     bpy.ops.ed.undo_push(message="Epsilon")
     live._poll()
     assert gate.started.wait(10)
-    bpy.ops.ed.undo()                           # back to 1% while 3% computes
+    bpy.ops.ed.undo()  # back to 1% while 3% computes
     gate.open()
     pump()
     assert [w[1] for w in live.status.writes] == [0.01]
@@ -258,13 +263,13 @@ def test_undo_during_a_computation_drops_its_result(scene, gate):
 def test_edit_mode_pauses_live_until_it_is_left(scene):
     obj = add_suzanne()
     live_on(scene)
-    bpy.ops.object.mode_set(mode='EDIT')
+    bpy.ops.object.mode_set(mode="EDIT")
     scene.epsilon_percent = 2.0
     pump(timeout=1.0, until=lambda: live.status.message != "")
     assert live.status.message == "Live paused in Edit mode"
     assert len(live.status.writes) == 1
     assert live._poll() == live.PAUSED_INTERVAL  # waiting, cheaply
-    bpy.ops.object.mode_set(mode='OBJECT')
+    bpy.ops.object.mode_set(mode="OBJECT")
     pump()
     v, f = arrays(obj.data)
     np.testing.assert_array_equal(stored(obj), core_map(v, f, 2.0, scene))
@@ -273,7 +278,7 @@ def test_edit_mode_pauses_live_until_it_is_left(scene):
 
 def test_use_modifiers_computes_on_the_evaluated_mesh(scene):
     obj = add_suzanne()
-    mod = obj.modifiers.new("Displace", 'DISPLACE')
+    mod = obj.modifiers.new("Displace", "DISPLACE")
     mod.strength = 0.05
     scene.use_modifiers = True
     live_on(scene)
@@ -290,7 +295,7 @@ def test_use_modifiers_computes_on_the_evaluated_mesh(scene):
 
 def test_modifiers_that_change_the_vertex_count_say_so_and_write_nothing(scene):
     obj = add_suzanne()
-    obj.modifiers.new("Subdivision", 'SUBSURF')
+    obj.modifiers.new("Subdivision", "SUBSURF")
     scene.use_modifiers = True
     live_on(scene)
     assert stored(obj) is None
@@ -381,13 +386,22 @@ def test_a_live_map_is_written_as_compute_roughness_writes_it(scene):
         colors = np.empty(4 * len(obj.data.vertices), np.float32)
         a.data.foreach_get("color", colors)
         r = scene.compute_result
-        figures = (r.vertices, r.min, r.max, r.color_min, r.color_max, r.rough_share,
-                   r.mean_edge_percent, r.epsilon_percent, r.object_names)
+        figures = (
+            r.vertices,
+            r.min,
+            r.max,
+            r.color_min,
+            r.color_max,
+            r.rough_share,
+            r.mean_edge_percent,
+            r.epsilon_percent,
+            r.object_names,
+        )
         return stored(obj), colors, obj.data["roughness_fingerprint"], figures
 
     by_live = written()
     scene.live = False
-    assert bpy.ops.mesh.roughness_compute('EXEC_DEFAULT') == {'FINISHED'}
+    assert bpy.ops.mesh.roughness_compute("EXEC_DEFAULT") == {"FINISHED"}
     by_operator = written()
     np.testing.assert_array_equal(by_live[0], by_operator[0])
     np.testing.assert_array_equal(by_live[1], by_operator[1])

@@ -9,7 +9,6 @@ import os
 import shutil
 
 import pytest
-
 from test_blender_binary import NO_BINARY, blender_binary, run, run_pytest_in_blender
 
 HERE = os.path.dirname(os.path.abspath(__file__))
@@ -31,14 +30,31 @@ def test_the_live_tests_pass_in_the_real_binary(tmp_path):
     assert " passed" in log and " failed" not in log, log[-3000:]
 
 
-@pytest.mark.skipif(blender_binary() is None or shutil.which("xvfb-run") is None,
-                    reason="needs a blender binary and xvfb-run (apt-get install xvfb)")
+@pytest.mark.skipif(
+    blender_binary() is None or shutil.which("xvfb-run") is None,
+    reason="needs a blender binary and xvfb-run (apt-get install xvfb)",
+)
 @pytest.mark.skipif(not os.path.isfile(ARMADILLO), reason="needs /work/shared/meshes/armadillo.obj")
 def test_live_follows_ten_values_and_writes_only_the_last_in_a_window(tmp_path):
     result = tmp_path / "live.json"
-    cmd = ["xvfb-run", "-a", "-s", "-screen 0 1280x800x24", blender_binary(),
-           "--factory-startup", "--enable-event-simulate", "--python-exit-code", "1",
-           "--python", SCRIPT, "--", "--result", str(result), "--mesh", os.path.abspath(ARMADILLO)]
+    cmd = [
+        "xvfb-run",
+        "-a",
+        "-s",
+        "-screen 0 1280x800x24",
+        blender_binary(),
+        "--factory-startup",
+        "--enable-event-simulate",
+        "--python-exit-code",
+        "1",
+        "--python",
+        SCRIPT,
+        "--",
+        "--result",
+        str(result),
+        "--mesh",
+        os.path.abspath(ARMADILLO),
+    ]
     code, log = run(cmd, str(tmp_path), timeout=600)
     assert result.is_file(), log[-6000:]
     out = json.loads(result.read_text())
@@ -50,6 +66,6 @@ def test_live_follows_ten_values_and_writes_only_the_last_in_a_window(tmp_path):
     assert out["writes"][0][1] == pytest.approx(out["last_value_percent"] / 100.0, rel=1e-5)  # float32
     assert out["final_equals_core"]
     assert out["final_epsilon_percent"] == pytest.approx(out["last_value_percent"], rel=1e-5)
-    assert out["cancelled"] >= 1              # the drag replaced running computations
+    assert out["cancelled"] >= 1  # the drag replaced running computations
     assert out["longest_poll_seconds"] < POLL_BUDGET_SECONDS
     assert out["max_gap_seconds"] < out["baseline_max_gap_seconds"] + STALL_MARGIN_SECONDS

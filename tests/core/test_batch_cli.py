@@ -42,9 +42,11 @@ def make_inputs(folder):
     save_ply(os.path.join(folder, "sphere.ply"), vs, fs)
     meshes["sphere.ply"] = (vs, fs)
     with open(os.path.join(folder, "ascii.ply"), "w") as fh:
-        fh.write("ply\nformat ascii 1.0\nelement vertex %d\nproperty float x\nproperty float y\n"
-                 "property float z\nelement face %d\nproperty list uchar int vertex_indices\n"
-                 "end_header\n" % (len(vs), len(fs)))
+        fh.write(
+            "ply\nformat ascii 1.0\nelement vertex %d\nproperty float x\nproperty float y\n"
+            "property float z\nelement face %d\nproperty list uchar int vertex_indices\n"
+            "end_header\n" % (len(vs), len(fs))
+        )
         for p in vs.tolist():
             fh.write("%r %r %r\n" % tuple(p))
         for t in fs.tolist():
@@ -64,8 +66,14 @@ def run_cli(*args, cwd=ROOT, timeout=120):
     """``python -m blender_addon.cli ARGS``."""
     args = list(args)
     env = dict(os.environ, PYTHONPATH=ROOT)
-    proc = subprocess.run([sys.executable, "-m", "blender_addon.cli", *map(str, args)],
-                          cwd=cwd, env=env, capture_output=True, text=True, timeout=timeout)
+    proc = subprocess.run(
+        [sys.executable, "-m", "blender_addon.cli", *map(str, args)],
+        cwd=cwd,
+        env=env,
+        capture_output=True,
+        text=True,
+        timeout=timeout,
+    )
     return proc
 
 
@@ -83,8 +91,9 @@ def inputs(tmp_path_factory):
 def first_run(inputs, tmp_path_factory):
     folder, meshes = inputs
     out = str(tmp_path_factory.mktemp("out"))
-    proc = run_cli("roughness", folder, "--recursive", "-o", out, "--formats", "ply,npz,csv",
-                   "--epsilon", "2", "--iterations", "3")
+    proc = run_cli(
+        "roughness", folder, "--recursive", "-o", out, "--formats", "ply,npz,csv", "--epsilon", "2", "--iterations", "3"
+    )
     return folder, meshes, out, proc
 
 
@@ -118,8 +127,7 @@ def test_npz_equals_the_core(first_run):
             # File vertex order, all of them (the OBJ's unused vertex too).
             np.testing.assert_array_equal(d["vertices"], v_file)
             np.testing.assert_array_equal(d["faces"], f_file)
-            ref = compute_roughness(d["vertices"], d["faces"], epsilon=0.02,
-                                    curvature_radius=0.005, iterations=3)
+            ref = compute_roughness(d["vertices"], d["faces"], epsilon=0.02, curvature_radius=0.005, iterations=3)
             for key in ("roughness", "curvature", "curvature_smoothed"):
                 assert d[key].shape == (len(v_file),)
                 assert np.allclose(d[key], getattr(ref, key), rtol=1e-12, atol=1e-14), (name, key)
@@ -150,8 +158,7 @@ def test_ply_and_csv_outputs(first_run):
     with open(os.path.join(out, out_name("feature.off", "csv")), newline="") as fh:
         rows = list(csv.DictReader(fh))
     assert len(rows) == len(v0)
-    assert list(rows[0])[:7] == ["index", "x", "y", "z", "roughness", "curvature",
-                                 "curvature_smoothed"]
+    assert list(rows[0])[:7] == ["index", "x", "y", "z", "roughness", "curvature", "curvature_smoothed"]
     got = np.array([float(r["roughness"]) for r in rows])
     assert np.allclose(got, rough_ref, rtol=1e-8, atol=1e-15)
     assert [int(r["index"]) for r in rows[:3]] == [0, 1, 2]
@@ -191,25 +198,35 @@ def test_summary_json_and_csv(first_run):
 def test_all_good_exits_0_and_globs(inputs, tmp_path):
     folder, _ = inputs
     # Inputs before and after the options.
-    proc = run_cli("roughness", os.path.join(folder, "*.off"), "-o", tmp_path, "-q",
-                   os.path.join(folder, "s*.ply"), "--formats", "npz")
+    proc = run_cli(
+        "roughness",
+        os.path.join(folder, "*.off"),
+        "-o",
+        tmp_path,
+        "-q",
+        os.path.join(folder, "s*.ply"),
+        "--formats",
+        "npz",
+    )
     assert proc.returncode == 0, proc.stdout + proc.stderr
     names = sorted(n for n in os.listdir(tmp_path) if not n.startswith("."))  # not the records
-    assert names == ["feature_roughness.npz", "sphere_roughness.npz", "summary.csv",
-                     "summary.json"]
+    assert names == ["feature_roughness.npz", "sphere_roughness.npz", "summary.csv", "summary.json"]
     assert "[1/" not in proc.stdout  # --quiet: no progress lines, only the table
 
 
-@pytest.mark.parametrize("args, needle", [
-    (["roughness", "x.off", "--epsilon", "-1"], "--epsilon"),
-    (["roughness", "x.off", "--epsilon", "abc"], "not a number"),
-    (["roughness", "x.off", "--formats", "ply,gif"], "unknown format 'gif'"),
-    (["roughness", "x.off", "--iterations", "1000"], "out of range"),
-    (["roughness", "x.off", "--no-such-option"], "unrecognized arguments"),
-    (["roughness", "x.off", "--jobs", "-3"], "--jobs"),
-    (["roughness"], "no input"),
-    (["frobnicate"], "unknown command"),
-])
+@pytest.mark.parametrize(
+    "args, needle",
+    [
+        (["roughness", "x.off", "--epsilon", "-1"], "--epsilon"),
+        (["roughness", "x.off", "--epsilon", "abc"], "not a number"),
+        (["roughness", "x.off", "--formats", "ply,gif"], "unknown format 'gif'"),
+        (["roughness", "x.off", "--iterations", "1000"], "out of range"),
+        (["roughness", "x.off", "--no-such-option"], "unrecognized arguments"),
+        (["roughness", "x.off", "--jobs", "-3"], "--jobs"),
+        (["roughness"], "no input"),
+        (["frobnicate"], "unknown command"),
+    ],
+)
 def test_usage_errors_exit_2_with_one_line(args, needle, tmp_path):
     proc = run_cli(*args, cwd=str(tmp_path))
     assert proc.returncode == 2, proc.stdout + proc.stderr
@@ -224,9 +241,21 @@ def test_help_is_complete():
     proc = run_cli("roughness", "--help")
     assert proc.returncode == 0
     text = proc.stdout
-    for option in ("--epsilon", "--curvature-radius", "--iterations", "--output-dir",
-                   "--formats", "--masking", "--jobs", "--skip-existing", "--recursive",
-                   "--up", "--color-range", "--png-size", "--seed"):
+    for option in (
+        "--epsilon",
+        "--curvature-radius",
+        "--iterations",
+        "--output-dir",
+        "--formats",
+        "--masking",
+        "--jobs",
+        "--skip-existing",
+        "--recursive",
+        "--up",
+        "--color-range",
+        "--png-size",
+        "--seed",
+    ):
         assert option in text, option
     assert "examples:" in text
     assert "blender --background --python-exit-code 1 --python blender_addon/cli.py" in text
@@ -242,8 +271,7 @@ def test_help_is_complete():
 @pytest.mark.skipif(HAVE_BPY, reason="this Python has bpy, so Blender's formats work")
 def test_blender_only_things_say_they_need_blender(inputs, tmp_path):
     folder, _ = inputs
-    proc = run_cli("roughness", os.path.join(folder, "feature.off"), "-o", tmp_path,
-                   "--formats", "npz,png")
+    proc = run_cli("roughness", os.path.join(folder, "feature.off"), "-o", tmp_path, "--formats", "npz,png")
     assert proc.returncode == 2
     assert "needs Blender" in proc.stderr and len(proc.stderr.strip().splitlines()) == 1
 
@@ -266,9 +294,17 @@ def test_blender_only_things_say_they_need_blender(inputs, tmp_path):
 
 def test_missing_and_unsupported_inputs_are_rows(inputs, tmp_path):
     folder, _ = inputs
-    proc = run_cli("roughness", os.path.join(folder, "feature.off"),
-                   os.path.join(folder, "nope.obj"), os.path.join(folder, "notes.txt"),
-                   os.path.join(folder, "*.xyz"), "-o", tmp_path, "--formats", "npz")
+    proc = run_cli(
+        "roughness",
+        os.path.join(folder, "feature.off"),
+        os.path.join(folder, "nope.obj"),
+        os.path.join(folder, "notes.txt"),
+        os.path.join(folder, "*.xyz"),
+        "-o",
+        tmp_path,
+        "--formats",
+        "npz",
+    )
     assert proc.returncode == 1
     doc, _ = read_summary(str(tmp_path))
     msgs = {os.path.basename(r["file"]): (r["status"], r["message"]) for r in doc["rows"]}
@@ -289,16 +325,28 @@ def _npz_arrays(out):
 
 
 def _comparable(rows):
-    keep = ("file", "object", "status", "vertices", "faces", "min", "median", "max",
-            "rough_share", "message", "reader")
+    keep = ("file", "object", "status", "vertices", "faces", "min", "median", "max", "rough_share", "message", "reader")
     return sorted((tuple(r.get(k) for k in keep) for r in rows), key=str)
 
 
 def test_jobs_2_gives_the_same_results_as_jobs_1(first_run, tmp_path):
     folder, _, out1, proc1 = first_run
     out2 = str(tmp_path / "j2")
-    proc2 = run_cli("roughness", folder, "--recursive", "-o", out2, "--formats", "ply,npz,csv",
-                    "--epsilon", "2", "--iterations", "3", "--jobs", "2")
+    proc2 = run_cli(
+        "roughness",
+        folder,
+        "--recursive",
+        "-o",
+        out2,
+        "--formats",
+        "ply,npz,csv",
+        "--epsilon",
+        "2",
+        "--iterations",
+        "3",
+        "--jobs",
+        "2",
+    )
     assert proc2.returncode == proc1.returncode == 1, proc2.stdout + proc2.stderr
     assert "2 processes" in proc2.stdout
     a, b = _npz_arrays(out1), _npz_arrays(out2)
@@ -308,8 +356,10 @@ def test_jobs_2_gives_the_same_results_as_jobs_1(first_run, tmp_path):
         for key in a[name]:
             np.testing.assert_array_equal(a[name][key], b[name][key], err_msg=name + ":" + key)
     for name in GOOD:
-        with open(os.path.join(out1, out_name(name, "ply")), "rb") as f1, \
-                open(os.path.join(out2, out_name(name, "ply")), "rb") as f2:
+        with (
+            open(os.path.join(out1, out_name(name, "ply")), "rb") as f1,
+            open(os.path.join(out2, out_name(name, "ply")), "rb") as f2,
+        ):
             assert f1.read() == f2.read(), name
     assert _comparable(read_summary(out1)[0]["rows"]) == _comparable(read_summary(out2)[0]["rows"])
     assert read_summary(out2)[0]["environment"]["jobs"] == 2
@@ -362,8 +412,17 @@ def test_a_writer_failing_half_way_leaves_no_file(inputs, tmp_path, monkeypatch,
 
     monkeypatch.setitem(writers.WRITERS, "npz", broken_writer)
     out = str(tmp_path)
-    code = cli.main(["roughness", os.path.join(folder, "feature.off"),
-                     os.path.join(folder, "sphere.ply"), "-o", out, "--formats", "ply,npz"])
+    code = cli.main(
+        [
+            "roughness",
+            os.path.join(folder, "feature.off"),
+            os.path.join(folder, "sphere.ply"),
+            "-o",
+            out,
+            "--formats",
+            "ply,npz",
+        ]
+    )
     assert code == 1
     names = os.listdir(out)
     assert not [n for n in names if n.endswith(".npz") or n.startswith(".rtmp-")], names
@@ -376,24 +435,20 @@ def test_discover_names_and_collisions(tmp_path):
     (tmp_path / "a").mkdir()
     (tmp_path / "a" / "deeper").mkdir()
     (tmp_path / "out").mkdir()
-    for p in ("a/bunny.obj", "a/bunny.ply", "a/deeper/x.off", "out/old_roughness.ply",
-              "a/.hidden.obj", "a/readme.md"):
+    for p in ("a/bunny.obj", "a/bunny.ply", "a/deeper/x.off", "out/old_roughness.ply", "a/.hidden.obj", "a/readme.md"):
         (tmp_path / p).write_text("")
-    jobs, problems = batch.discover([str(tmp_path / "a")], recursive=False,
-                                    output_dir=str(tmp_path / "out"))
+    jobs, problems = batch.discover([str(tmp_path / "a")], recursive=False, output_dir=str(tmp_path / "out"))
     assert sorted(j.base for j in jobs) == ["bunny_obj", "bunny_ply"]
     jobs, _ = batch.discover([str(tmp_path)], recursive=True, output_dir=str(tmp_path / "out"))
     bases = sorted(j.base.replace(os.sep, "/") for j in jobs)
     assert bases == ["a/bunny_obj", "a/bunny_ply", "a/deeper/x"]  # never the output folder
     jobs, problems = batch.discover([str(tmp_path / "**" / "*.off")], recursive=True)
     assert [j.base for j in jobs] == ["x"] and not problems
-    jobs, problems = batch.discover([str(tmp_path / "out")], recursive=False,
-                                    output_dir=str(tmp_path / "out"))
+    jobs, problems = batch.discover([str(tmp_path / "out")], recursive=False, output_dir=str(tmp_path / "out"))
     # The output folder as the input: its outputs are never inputs.
     assert not jobs and problems and "no mesh file" in problems[0]["message"]
     (tmp_path / "out" / "scan.obj").write_text("")
-    jobs, problems = batch.discover([str(tmp_path / "out")], recursive=False,
-                                    output_dir=str(tmp_path / "out"))
+    jobs, problems = batch.discover([str(tmp_path / "out")], recursive=False, output_dir=str(tmp_path / "out"))
     assert [j.base for j in jobs] == ["scan"] and not problems
 
 
@@ -402,10 +457,23 @@ def test_script_mode(inputs, tmp_path):
     folder, _ = inputs
     env = dict(os.environ)
     env.pop("PYTHONPATH", None)
-    proc = subprocess.run([sys.executable, os.path.join(ROOT, "blender_addon", "cli.py"),
-                           "roughness", os.path.join(folder, "sphere.ply"), "-o", str(tmp_path),
-                           "--formats", "npz"],
-                          cwd=str(tmp_path), env=env, capture_output=True, text=True, timeout=120)
+    proc = subprocess.run(
+        [
+            sys.executable,
+            os.path.join(ROOT, "blender_addon", "cli.py"),
+            "roughness",
+            os.path.join(folder, "sphere.ply"),
+            "-o",
+            str(tmp_path),
+            "--formats",
+            "npz",
+        ],
+        cwd=str(tmp_path),
+        env=env,
+        capture_output=True,
+        text=True,
+        timeout=120,
+    )
     assert proc.returncode == 0, proc.stdout + proc.stderr
     assert os.path.isfile(tmp_path / "sphere_roughness.npz")
 
@@ -415,8 +483,7 @@ def test_masking_outputs(tmp_path):
     src = tmp_path / "feature.off"
     save_off(str(src), v, f)
     out = tmp_path / "out"
-    proc = run_cli("roughness", src, "-o", out, "--masking", "--formats", "npz",
-                   "--epsilon", "2")
+    proc = run_cli("roughness", src, "-o", out, "--masking", "--formats", "npz", "--epsilon", "2")
     assert proc.returncode == 0, proc.stdout + proc.stderr
     for name in ("feature_noise_rough.ply", "feature_noise_smooth.ply", "feature_masking.json"):
         assert (out / name).is_file(), name

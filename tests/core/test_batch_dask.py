@@ -35,8 +35,14 @@ def _env(**extra):
 
 
 def run_cli(*args, env=None, timeout=300):
-    return subprocess.run([sys.executable, "-m", "blender_addon.cli", *map(str, args)], cwd=ROOT,
-                          env=env or _env(), capture_output=True, text=True, timeout=timeout)
+    return subprocess.run(
+        [sys.executable, "-m", "blender_addon.cli", *map(str, args)],
+        cwd=ROOT,
+        env=env or _env(),
+        capture_output=True,
+        text=True,
+        timeout=timeout,
+    )
 
 
 def summary(out):
@@ -46,8 +52,7 @@ def summary(out):
 
 def outputs(out):
     """{name: bytes} of the per-mesh outputs of a folder."""
-    return {n: open(os.path.join(out, n), "rb").read() for n in sorted(os.listdir(out))
-            if "_roughness." in n}
+    return {n: open(os.path.join(out, n), "rb").read() for n in sorted(os.listdir(out)) if "_roughness." in n}
 
 
 def temporaries(out):
@@ -82,16 +87,17 @@ def _statuses(doc):
 
 
 def _figures(doc):
-    return {os.path.basename(r["file"]): (r["vertices"], r["faces"], r["min"], r["median"],
-                                          r["max"], r["rough_share"]) for r in doc["rows"]}
+    return {
+        os.path.basename(r["file"]): (r["vertices"], r["faces"], r["min"], r["median"], r["max"], r["rough_share"])
+        for r in doc["rows"]
+    }
 
 
 @needs_dask
 @needs_shared
 def test_local_cluster_outputs_equal_local_executor(inputs, local_run, tmp_path):
     out = str(tmp_path / "dask-out")
-    proc = run_cli("roughness", inputs, "-o", out, "--formats", "ply,npz,csv",
-                   "--executor", "dask", "--jobs", "2")
+    proc = run_cli("roughness", inputs, "-o", out, "--formats", "ply,npz,csv", "--executor", "dask", "--jobs", "2")
     assert proc.returncode == 0, proc.stdout + proc.stderr
     assert "Dask, a local cluster of 2 worker processes" in proc.stdout
     got, want = outputs(out), outputs(local_run)
@@ -111,8 +117,7 @@ def test_local_cluster_outputs_equal_local_executor(inputs, local_run, tmp_path)
 
 
 def _start(cmd, log, env):
-    return subprocess.Popen(cmd, cwd=ROOT, env=env, stdout=log, stderr=subprocess.STDOUT,
-                            start_new_session=True)
+    return subprocess.Popen(cmd, cwd=ROOT, env=env, stdout=log, stderr=subprocess.STDOUT, start_new_session=True)
 
 
 def _kill_group(proc):
@@ -137,8 +142,25 @@ def hand_cluster(tmp_path_factory):
     sched_file = str(d / "scheduler.json")
     log = open(str(d / "cluster.log"), "wb")
     env = _env(DASK_DISTRIBUTED__SCHEDULER__ALLOWED_FAILURES="0")
-    procs = [_start([sys.executable, "-m", "dask", "scheduler", "--host", "127.0.0.1",
-                     "--port", "0", "--no-dashboard", "--scheduler-file", sched_file], log, env)]
+    procs = [
+        _start(
+            [
+                sys.executable,
+                "-m",
+                "dask",
+                "scheduler",
+                "--host",
+                "127.0.0.1",
+                "--port",
+                "0",
+                "--no-dashboard",
+                "--scheduler-file",
+                sched_file,
+            ],
+            log,
+            env,
+        )
+    ]
     try:
         deadline = time.monotonic() + 60
         while not os.path.isfile(sched_file):
@@ -149,9 +171,26 @@ def hand_cluster(tmp_path_factory):
         with open(sched_file) as f:
             address = json.load(f)["address"]
         for _ in range(2):
-            procs.append(_start([sys.executable, "-m", "dask", "worker", address, "--nthreads",
-                                 "1", "--nworkers", "1", "--host", "127.0.0.1",
-                                 "--no-dashboard"], log, env))
+            procs.append(
+                _start(
+                    [
+                        sys.executable,
+                        "-m",
+                        "dask",
+                        "worker",
+                        address,
+                        "--nthreads",
+                        "1",
+                        "--nworkers",
+                        "1",
+                        "--host",
+                        "127.0.0.1",
+                        "--no-dashboard",
+                    ],
+                    log,
+                    env,
+                )
+            )
         client = Client(address, timeout="30s")
         client.wait_for_workers(2, timeout=60)
         yield address, client
@@ -167,15 +206,26 @@ def hand_cluster(tmp_path_factory):
 def test_hand_started_cluster_same_outputs(inputs, local_run, hand_cluster, tmp_path):
     address, _ = hand_cluster
     out = str(tmp_path / "out")
-    proc = run_cli("roughness", inputs, "-o", out, "--formats", "ply,npz,csv",
-                   "--executor", "dask", "--scheduler", address)
+    proc = run_cli(
+        "roughness", inputs, "-o", out, "--formats", "ply,npz,csv", "--executor", "dask", "--scheduler", address
+    )
     assert proc.returncode == 0, proc.stdout + proc.stderr
     assert "scheduler %s" % address in proc.stdout
     assert outputs(out) == outputs(local_run)
     # The address from the environment instead of --scheduler.
     out2 = str(tmp_path / "out2")
-    proc = run_cli("roughness", inputs, "-o", out2, "--formats", "ply,npz", "--executor", "dask",
-                   "-q", env=_env(DASK_SCHEDULER_ADDRESS=address))
+    proc = run_cli(
+        "roughness",
+        inputs,
+        "-o",
+        out2,
+        "--formats",
+        "ply,npz",
+        "--executor",
+        "dask",
+        "-q",
+        env=_env(DASK_SCHEDULER_ADDRESS=address),
+    )
     assert proc.returncode == 0, proc.stdout + proc.stderr
     assert {k: v for k, v in outputs(local_run).items() if not k.endswith(".csv")} == outputs(out2)
 
@@ -193,18 +243,31 @@ def test_killed_worker_fails_its_file_and_skip_existing_resumes(hand_cluster, tm
     v, f, _ = shapes.feature_shape(12, 0.02)
     save_off(str(folder / "small.off"), v, f)
     out = str(tmp_path / "out")
-    cmd = [sys.executable, "-m", "blender_addon.cli", "roughness", str(folder), "-o", out,
-           "--executor", "dask", "--scheduler", address, "--backend", "numpy"]
-    batch = subprocess.Popen(cmd, cwd=ROOT, env=_env(), stdout=subprocess.PIPE,
-                             stderr=subprocess.STDOUT, text=True, start_new_session=True)
+    cmd = [
+        sys.executable,
+        "-m",
+        "blender_addon.cli",
+        "roughness",
+        str(folder),
+        "-o",
+        out,
+        "--executor",
+        "dask",
+        "--scheduler",
+        address,
+        "--backend",
+        "numpy",
+    ]
+    batch = subprocess.Popen(
+        cmd, cwd=ROOT, env=_env(), stdout=subprocess.PIPE, stderr=subprocess.STDOUT, text=True, start_new_session=True
+    )
     try:
         victim = None
         deadline = time.monotonic() + 120
         while victim is None:
             assert time.monotonic() < deadline, "no task started"
             assert batch.poll() is None, batch.stdout.read()
-            busy = [w for w, keys in client.processing().items()
-                    if any(str(k).startswith("roughness-") for k in keys)]
+            busy = [w for w, keys in client.processing().items() if any(str(k).startswith("roughness-") for k in keys)]
             if busy:
                 victim = busy[0]
             else:
@@ -227,14 +290,16 @@ def test_killed_worker_fails_its_file_and_skip_existing_resumes(hand_cluster, tm
         assert "every Dask worker that ran this file died" in r["message"], r
         stem = os.path.splitext(os.path.basename(r["file"]))[0]
         # Nothing of a failed file stays: neither output nor record.
-        assert not [n for n in os.listdir(out) if n.startswith(stem + "_") or
-                    n.startswith("." + stem + ".")], os.listdir(out)
+        assert not [n for n in os.listdir(out) if n.startswith(stem + "_") or n.startswith("." + stem + ".")], (
+            os.listdir(out)
+        )
     assert doc["totals"]["ok"] + doc["totals"]["failed"] == 5
     assert doc["totals"]["failed"] == len(failed)
     assert not temporaries(out)
 
-    again = run_cli("roughness", str(folder), "-o", out, "--executor", "dask", "--scheduler",
-                    address, "--skip-existing")
+    again = run_cli(
+        "roughness", str(folder), "-o", out, "--executor", "dask", "--scheduler", address, "--skip-existing"
+    )
     assert again.returncode == 0, again.stdout + again.stderr
     st2 = _statuses(summary(out))
     for name, status in st.items():
@@ -249,10 +314,27 @@ def test_sigint_cancels_the_rest_and_writes_a_true_summary(tmp_path):
     for k in range(6):
         shutil.copyfile(os.path.join(MESHES, "bimba_original.off"), str(folder / ("b%d.off" % k)))
     out = str(tmp_path / "out")
-    batch = subprocess.Popen([sys.executable, "-m", "blender_addon.cli", "roughness", str(folder),
-                              "-o", out, "--executor", "dask", "--jobs", "2"], cwd=ROOT,
-                             env=_env(), stdout=subprocess.PIPE, stderr=subprocess.STDOUT,
-                             text=True, start_new_session=True)
+    batch = subprocess.Popen(
+        [
+            sys.executable,
+            "-m",
+            "blender_addon.cli",
+            "roughness",
+            str(folder),
+            "-o",
+            out,
+            "--executor",
+            "dask",
+            "--jobs",
+            "2",
+        ],
+        cwd=ROOT,
+        env=_env(),
+        stdout=subprocess.PIPE,
+        stderr=subprocess.STDOUT,
+        text=True,
+        start_new_session=True,
+    )
     try:
         lines = []
         for line in batch.stdout:
@@ -305,12 +387,20 @@ def test_without_dask_exits_2_with_how_to_install(tmp_path):
     hide = tmp_path / "hide"
     hide.mkdir()
     (hide / "sitecustomize.py").write_text(
-        "import sys\nsys.modules['distributed'] = None\nsys.modules['dask'] = None\n")
+        "import sys\nsys.modules['distributed'] = None\nsys.modules['dask'] = None\n"
+    )
     out = tmp_path / "out"
     v, f = shapes.cube(2)
     save_obj(str(tmp_path / "cube.obj"), v, f)
-    proc = run_cli("roughness", str(tmp_path / "cube.obj"), "-o", str(out), "--executor", "dask",
-                   env=dict(os.environ, PYTHONPATH=os.pathsep.join([str(hide), ROOT])))
+    proc = run_cli(
+        "roughness",
+        str(tmp_path / "cube.obj"),
+        "-o",
+        str(out),
+        "--executor",
+        "dask",
+        env=dict(os.environ, PYTHONPATH=os.pathsep.join([str(hide), ROOT])),
+    )
     assert proc.returncode == 2, proc.stdout + proc.stderr
     lines = proc.stderr.strip().splitlines()
     assert len(lines) == 1, proc.stderr

@@ -21,8 +21,14 @@ ROOT = os.path.dirname(os.path.dirname(os.path.dirname(os.path.abspath(__file__)
 
 def run_cli(*args, env=None, timeout=120, **kw):
     env = dict(os.environ if env is None else env, PYTHONPATH=ROOT)
-    return subprocess.run([sys.executable, "-m", "blender_addon.cli", *map(os.fsdecode, args)],
-                          cwd=ROOT, env=env, capture_output=True, timeout=timeout, **kw)
+    return subprocess.run(
+        [sys.executable, "-m", "blender_addon.cli", *map(os.fsdecode, args)],
+        cwd=ROOT,
+        env=env,
+        capture_output=True,
+        timeout=timeout,
+        **kw,
+    )
 
 
 def summary(out):
@@ -49,7 +55,7 @@ def many(tmp_path_factory):
 def _outputs_on_disk(out):
     names = os.listdir(out)
     assert not [n for n in names if n.startswith(".rtmp-")], names  # no partial file
-    return {n[:-len("_roughness.npz")] for n in names if n.endswith("_roughness.npz")}
+    return {n[: -len("_roughness.npz")] for n in names if n.endswith("_roughness.npz")}
 
 
 @pytest.mark.parametrize("jobs", ["1", "2"])
@@ -59,15 +65,33 @@ def test_an_interrupt_stops_within_a_second_and_the_summary_is_true(many, tmp_pa
     partial file, and the summary's ok rows are exactly the outputs on disk."""
     out = tmp_path / "out"
     env = dict(os.environ, PYTHONPATH=ROOT)
-    proc = subprocess.Popen([sys.executable, "-m", "blender_addon.cli", "roughness", str(many),
-                             "-o", str(out), "--formats", "npz", "--jobs", jobs,
-                             "--iterations", "5"],
-                            cwd=ROOT, env=env, stdout=subprocess.PIPE, stderr=subprocess.PIPE,
-                            text=True)
+    proc = subprocess.Popen(
+        [
+            sys.executable,
+            "-m",
+            "blender_addon.cli",
+            "roughness",
+            str(many),
+            "-o",
+            str(out),
+            "--formats",
+            "npz",
+            "--jobs",
+            jobs,
+            "--iterations",
+            "5",
+        ],
+        cwd=ROOT,
+        env=env,
+        stdout=subprocess.PIPE,
+        stderr=subprocess.PIPE,
+        text=True,
+    )
     # Wait for the first file done, so that some are done and some are not.
     deadline = time.monotonic() + 60
-    while time.monotonic() < deadline and not (out.is_dir() and any(
-            n.endswith("_roughness.npz") for n in os.listdir(out))):
+    while time.monotonic() < deadline and not (
+        out.is_dir() and any(n.endswith("_roughness.npz") for n in os.listdir(out))
+    ):
         time.sleep(0.05)
     children = _children(proc.pid)
     t0 = time.monotonic()
@@ -102,11 +126,14 @@ def _running(pid):
         return False
 
 
-@pytest.mark.parametrize("args, needle", [
-    (["--color-range", "0", "inf"], "finite"),
-    (["--seed", "-5"], "seed"),
-    (["--up", "x"], "--up"),
-])
+@pytest.mark.parametrize(
+    "args, needle",
+    [
+        (["--color-range", "0", "inf"], "finite"),
+        (["--seed", "-5"], "seed"),
+        (["--up", "x"], "--up"),
+    ],
+)
 def test_bad_values_exit_2_with_one_line(tmp_path, args, needle):
     """A bad value: exit 2, one line, nothing written."""
     src = tmp_path / "a.off"
@@ -242,8 +269,7 @@ def test_special_files_are_not_read(tmp_path):
     fifo = tmp_path / "x.obj"
     os.mkfifo(fifo)
     small_mesh(tmp_path / "a.off")
-    proc = run_cli("roughness", tmp_path, "-o", tmp_path / "out", "--formats", "npz",
-                   text=True, timeout=60)
+    proc = run_cli("roughness", tmp_path, "-o", tmp_path / "out", "--formats", "npz", text=True, timeout=60)
     assert proc.returncode == 1
     rows = {os.path.basename(r["file"]): r for r in summary(tmp_path / "out")["rows"]}
     assert rows["a.off"]["status"] == "ok"
@@ -255,10 +281,26 @@ def test_a_worker_that_crashes_costs_its_file_only(many, tmp_path):
     file fails with the signal, a new worker does the rest, exit 1."""
     out = tmp_path / "out"
     env = dict(os.environ, PYTHONPATH=ROOT)
-    proc = subprocess.Popen([sys.executable, "-m", "blender_addon.cli", "roughness", str(many),
-                             "-o", str(out), "--formats", "npz", "--jobs", "2"],
-                            cwd=ROOT, env=env, stdout=subprocess.PIPE, stderr=subprocess.PIPE,
-                            text=True)
+    proc = subprocess.Popen(
+        [
+            sys.executable,
+            "-m",
+            "blender_addon.cli",
+            "roughness",
+            str(many),
+            "-o",
+            str(out),
+            "--formats",
+            "npz",
+            "--jobs",
+            "2",
+        ],
+        cwd=ROOT,
+        env=env,
+        stdout=subprocess.PIPE,
+        stderr=subprocess.PIPE,
+        text=True,
+    )
     deadline = time.monotonic() + 60
     children = []
     while time.monotonic() < deadline and len(children) < 2:

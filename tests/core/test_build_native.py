@@ -29,17 +29,18 @@ HOST = platforms.host_tag()
 
 
 def run_build(*args):
-    proc = subprocess.run([sys.executable, SCRIPT, *args], capture_output=True, text=True,
-                          timeout=900)
+    proc = subprocess.run([sys.executable, SCRIPT, *args], capture_output=True, text=True, timeout=900)
     assert proc.returncode == 0, proc.stdout + proc.stderr
     return proc.stdout
 
 
 needs_zig = pytest.mark.skipif(
-    build_native.find_zig() is None,
-    reason="no zig: pip install ziglang into this Python or .venv (or set ZIG)")
-needs_cc = pytest.mark.skipif(shutil.which(os.environ.get("CC", "cc")) is None or HOST is None,
-                              reason="no system cc, or no platform tag for this machine")
+    build_native.find_zig() is None, reason="no zig: pip install ziglang into this Python or .venv (or set ZIG)"
+)
+needs_cc = pytest.mark.skipif(
+    shutil.which(os.environ.get("CC", "cc")) is None or HOST is None,
+    reason="no system cc, or no platform tag for this machine",
+)
 
 
 @pytest.fixture(scope="module")
@@ -56,8 +57,7 @@ def zig_libs(tmp_path_factory):
 def test_zig_builds_the_five_libraries_and_nothing_else(zig_libs):
     out, log = zig_libs
     names = sorted(os.listdir(out))
-    assert names == sorted([platforms.library_name(t) for t in platforms.TARGETS]
-                           + [build_native.BUILD_INFO])
+    assert names == sorted([platforms.library_name(t) for t in platforms.TARGETS] + [build_native.BUILD_INFO])
     assert log.count(" -> ") == 5
 
 
@@ -150,18 +150,24 @@ def test_a_failed_compile_leaves_nothing_where_the_loader_looks(tmp_path):
     bad = tmp_path / "bad.c"
     bad.write_text("int roughness_kernel_version(void) { return }\n")
     out = tmp_path / "lib"
-    proc = subprocess.run([sys.executable, SCRIPT, "--host", "--cc", "cc", "--source", str(bad),
-                           "--out", str(out)], capture_output=True, text=True, timeout=300)
+    proc = subprocess.run(
+        [sys.executable, SCRIPT, "--host", "--cc", "cc", "--source", str(bad), "--out", str(out)],
+        capture_output=True,
+        text=True,
+        timeout=300,
+    )
     assert proc.returncode != 0 and "compiler failed" in proc.stderr
     assert os.listdir(out) == []
 
 
 def test_bad_arguments_are_refused_with_a_reason(tmp_path):
-    proc = subprocess.run([sys.executable, SCRIPT, "--target", "macos-arm64", "--cc", "cc"],
-                          capture_output=True, text=True, timeout=60)
+    proc = subprocess.run(
+        [sys.executable, SCRIPT, "--target", "macos-arm64", "--cc", "cc"], capture_output=True, text=True, timeout=60
+    )
     assert proc.returncode == 2 and "this machine's library" in proc.stderr
-    proc = subprocess.run([sys.executable, SCRIPT, "--source", str(tmp_path / "none.c")],
-                          capture_output=True, text=True, timeout=60)
+    proc = subprocess.run(
+        [sys.executable, SCRIPT, "--source", str(tmp_path / "none.c")], capture_output=True, text=True, timeout=60
+    )
     assert proc.returncode == 2 and "no C source" in proc.stderr
 
 
@@ -172,13 +178,11 @@ def libasan():
     cc = shutil.which(os.environ.get("CC", "cc"))
     if cc is None or not sys.platform.startswith("linux"):
         return None
-    path = subprocess.run([cc, "-print-file-name=libasan.so"], capture_output=True,
-                          text=True).stdout.strip()
+    path = subprocess.run([cc, "-print-file-name=libasan.so"], capture_output=True, text=True).stdout.strip()
     return path if os.path.isabs(path) and os.path.exists(path) else None
 
 
-needs_asan = pytest.mark.skipif(libasan() is None,
-                                reason="needs cc with libasan on Linux (apt-get install gcc)")
+needs_asan = pytest.mark.skipif(libasan() is None, reason="needs cc with libasan on Linux (apt-get install gcc)")
 
 # Calls the placeholder through ctypes, in bounds or past the end of its buffer.
 PLACEHOLDER_CHILD = textwrap.dedent(r"""
@@ -193,14 +197,22 @@ PLACEHOLDER_CHILD = textwrap.dedent(r"""
     print("sum", f(x, out, ctypes.c_ssize_t(n)))
 """)
 
-SANITIZER_REPORTS = ("ERROR: AddressSanitizer", "runtime error:", "ERROR: LeakSanitizer",
-                     "SUMMARY: UndefinedBehaviorSanitizer")
+SANITIZER_REPORTS = (
+    "ERROR: AddressSanitizer",
+    "runtime error:",
+    "ERROR: LeakSanitizer",
+    "SUMMARY: UndefinedBehaviorSanitizer",
+)
 
 
 def sanitized_env(lib):
-    env = dict(os.environ, LD_PRELOAD=libasan(), ROUGHNESS_NATIVE_LIB=str(lib),
-               ASAN_OPTIONS="detect_leaks=0",
-               UBSAN_OPTIONS="halt_on_error=1:print_stacktrace=1")
+    env = dict(
+        os.environ,
+        LD_PRELOAD=libasan(),
+        ROUGHNESS_NATIVE_LIB=str(lib),
+        ASAN_OPTIONS="detect_leaks=0",
+        UBSAN_OPTIONS="halt_on_error=1:print_stacktrace=1",
+    )
     env.pop("PYTHONPATH", None)
     return env
 
@@ -213,8 +225,7 @@ def sanitized_placeholder(tmp_path_factory):
 
 
 @needs_asan
-def test_the_sanitized_build_is_a_separate_library_linked_to_the_sanitizers(
-        sanitized_placeholder):
+def test_the_sanitized_build_is_a_separate_library_linked_to_the_sanitizers(sanitized_placeholder):
     assert os.path.basename(sanitized_placeholder) != platforms.library_name(HOST)
     assert not sanitized_placeholder.startswith(platforms.LIB_DIR)
     needed = build_native.library_headers.inspect(sanitized_placeholder)["needed"]
@@ -227,33 +238,39 @@ def test_the_sanitizers_watch_a_call_through_ctypes(sanitized_placeholder, tmp_p
     script = tmp_path / "child.py"
     script.write_text(PLACEHOLDER_CHILD)
     env = sanitized_env(sanitized_placeholder)
-    ok = subprocess.run([sys.executable, str(script), "1000"], env=env, capture_output=True,
-                        text=True, timeout=300)
+    ok = subprocess.run([sys.executable, str(script), "1000"], env=env, capture_output=True, text=True, timeout=300)
     assert ok.returncode == 0, ok.stdout + ok.stderr
     assert not any(r in ok.stdout + ok.stderr for r in SANITIZER_REPORTS), ok.stderr
     assert "sum" in ok.stdout
     # The control: one element past the end is reported, and the process fails.
-    over = subprocess.run([sys.executable, str(script), "1001"], env=env, capture_output=True,
-                          text=True, timeout=300)
+    over = subprocess.run([sys.executable, str(script), "1001"], env=env, capture_output=True, text=True, timeout=300)
     assert over.returncode != 0
     assert "ERROR: AddressSanitizer: " in over.stderr and "overflow" in over.stderr
 
 
 @needs_asan
-@pytest.mark.skipif(not HAS_KERNEL, reason="the kernel's source is not in the package yet "
-                                           "(the placeholder test above covers the mechanism)")
+@pytest.mark.skipif(
+    not HAS_KERNEL,
+    reason="the kernel's source is not in the package yet (the placeholder test above covers the mechanism)",
+)
 def test_window_and_degenerate_tests_run_clean_on_the_sanitized_kernel(tmp_path):
     run_build("--sanitize", "--out", str(tmp_path))
     lib = build_native.sanitized_library_path(HOST, str(tmp_path))
     # Whole files, not a -k selection: with ROUGHNESS_NATIVE_LIB set, every
     # test whose backend is "native" or "auto" calls the sanitized library
     # (test_native.py holds the two backends' window and degenerate cases).
-    files = [os.path.join(ROOT, "tests", "core", name)
-             for name in ("test_windows.py", "test_degenerate.py", "test_native.py")]
+    files = [
+        os.path.join(ROOT, "tests", "core", name)
+        for name in ("test_windows.py", "test_degenerate.py", "test_native.py")
+    ]
     proc = subprocess.run(
-        [sys.executable, "-m", "pytest", "-q", "-p", "no:cacheprovider",
-         *[f for f in files if os.path.isfile(f)]],
-        cwd=ROOT, env=sanitized_env(lib), capture_output=True, text=True, timeout=1800)
+        [sys.executable, "-m", "pytest", "-q", "-p", "no:cacheprovider", *[f for f in files if os.path.isfile(f)]],
+        cwd=ROOT,
+        env=sanitized_env(lib),
+        capture_output=True,
+        text=True,
+        timeout=1800,
+    )
     log = proc.stdout + proc.stderr
     assert not any(r in log for r in SANITIZER_REPORTS), log[-6000:]
     assert proc.returncode == 0, log[-6000:]

@@ -15,15 +15,25 @@ def bumpy():
     return displace(v, f, v[:, 2] > 0.3, 0.01, 0.1, seed=1), f
 
 
-FIELDS = ("roughness", "curvature", "curvature_smoothed", "average_curvature",
-          "average_curvature_smoothed", "smoothed_vertices")
+FIELDS = (
+    "roughness",
+    "curvature",
+    "curvature_smoothed",
+    "average_curvature",
+    "average_curvature_smoothed",
+    "smoothed_vertices",
+)
 
 
 def assert_same(a, b):
     for name in FIELDS:
         np.testing.assert_array_equal(getattr(a, name), getattr(b, name), err_msg=name)
-    assert (a.maxdim, a.epsilon, a.curvature_radius, a.mean_edge_length) == \
-        (b.maxdim, b.epsilon, b.curvature_radius, b.mean_edge_length)
+    assert (a.maxdim, a.epsilon, a.curvature_radius, a.mean_edge_length) == (
+        b.maxdim,
+        b.epsilon,
+        b.curvature_radius,
+        b.mean_edge_length,
+    )
 
 
 @pytest.mark.parametrize("backend", ["numpy", "native"])
@@ -82,10 +92,8 @@ def test_a_cancelled_run_keeps_the_cache_usable(bumpy):
     v, f = bumpy
     cache = GeometryCache()
     with pytest.raises(ComputationCancelled):
-        compute_roughness(v, f, backend="numpy", cache=cache,
-                          progress=lambda fraction, stage: stage != "curvature")
-    assert_same(compute_roughness(v, f, backend="numpy", cache=cache),
-                compute_roughness(v, f, backend="numpy"))
+        compute_roughness(v, f, backend="numpy", cache=cache, progress=lambda fraction, stage: stage != "curvature")
+    assert_same(compute_roughness(v, f, backend="numpy", cache=cache), compute_roughness(v, f, backend="numpy"))
 
 
 def test_topology_and_cache_together_are_refused(bumpy):

@@ -17,7 +17,7 @@ def test_coarse_advice_clears_the_warning_when_followed():
     # Subdividing halves the edges; the advised levels bring them under epsilon.
     for mean_edge, eps in ((0.035, 0.01), (0.011, 0.01), (0.02, 0.01), (0.0201, 0.01)):
         levels, eps_percent = coarse_advice(mean_edge, eps)
-        assert mean_edge / 2 ** levels <= eps < mean_edge / 2 ** (levels - 1)
+        assert mean_edge / 2**levels <= eps < mean_edge / 2 ** (levels - 1)
         assert eps_percent / 100.0 >= mean_edge and eps_percent / 100.0 - mean_edge < 0.001
     assert coarse_advice(0.005, 0.01)[0] == 0
 
@@ -34,10 +34,24 @@ def test_the_batch_summary_gives_the_same_advice(tmp_path):
     mean_edge = compute_roughness(v, f).mean_edge_length
     assert mean_edge > 0.01
     out = tmp_path / "out"
-    proc = subprocess.run([sys.executable, "-m", "blender_addon.cli", "roughness",
-                           str(tmp_path / "coarse.off"), "-o", str(out), "--formats", "npz"],
-                          cwd=ROOT, env=dict(os.environ, PYTHONPATH=ROOT),
-                          capture_output=True, text=True, timeout=120)
+    proc = subprocess.run(
+        [
+            sys.executable,
+            "-m",
+            "blender_addon.cli",
+            "roughness",
+            str(tmp_path / "coarse.off"),
+            "-o",
+            str(out),
+            "--formats",
+            "npz",
+        ],
+        cwd=ROOT,
+        env=dict(os.environ, PYTHONPATH=ROOT),
+        capture_output=True,
+        text=True,
+        timeout=120,
+    )
     assert proc.returncode == 0, proc.stdout + proc.stderr
     with open(out / "summary.json") as fh:
         row = json.load(fh)["rows"][0]

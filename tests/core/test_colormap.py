@@ -12,8 +12,7 @@ def test_stops_run_from_dark_blue_to_red():
     names = {(0.0, 1.0, 1.0): "cyan", (0.0, 1.0, 0.0): "green", (1.0, 1.0, 0.0): "yellow"}
     seen = [names[c] for _, c in COLORMAP_STOPS if c in names]
     assert seen == ["cyan", "green", "yellow"]
-    np.testing.assert_allclose(colormap(np.array([0.0, 0.6, 1.0])),
-                               [[0, 0, 0.5], [0, 1, 0], [1, 0, 0]])
+    np.testing.assert_allclose(colormap(np.array([0.0, 0.6, 1.0])), [[0, 0, 0.5], [0, 1, 0], [1, 0, 0]])
 
 
 def test_range_clips_and_is_returned():
@@ -21,15 +20,15 @@ def test_range_clips_and_is_returned():
     assert rng == (0.0, 1.0)
     assert colors.shape == (5, 4) and colors.dtype == np.float32
     np.testing.assert_allclose(colors[:, 3], 1.0)
-    np.testing.assert_allclose(colors[0], colors[1])   # below vmin: dark blue
-    np.testing.assert_allclose(colors[3], colors[4])   # above vmax: red
+    np.testing.assert_allclose(colors[0], colors[1])  # below vmin: dark blue
+    np.testing.assert_allclose(colors[3], colors[4])  # above vmax: red
     np.testing.assert_allclose(colors[4, :3], [1, 0, 0])
 
 
 def test_auto_range_uses_percentiles():
     values = np.r_[np.zeros(900), np.linspace(0.0, 1.0, 100), 1000.0]
     lo, hi = auto_range(values)
-    assert lo == 0.0 and hi < 1.0   # the outlier does not squash the map
+    assert lo == 0.0 and hi < 1.0  # the outlier does not squash the map
     _, rng = roughness_colors(values)
     assert rng == (lo, hi)
     assert auto_range(values, (0.0, 100.0)) == (0.0, 1000.0)

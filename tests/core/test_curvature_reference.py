@@ -49,12 +49,12 @@ def _read_off(path):
     assert tokens[0].endswith(b"OFF"), tokens[0]
     nv, nf = int(tokens[1]), int(tokens[2])
     pos = 4
-    v = np.array(tokens[pos:pos + 3 * nv], dtype=np.float64).reshape(nv, 3)
+    v = np.array(tokens[pos : pos + 3 * nv], dtype=np.float64).reshape(nv, 3)
     pos += 3 * nv
     faces = []
     for _ in range(nf):
         k = int(tokens[pos])
-        idx = [int(x) for x in tokens[pos + 1:pos + 1 + k]]
+        idx = [int(x) for x in tokens[pos + 1 : pos + 1 + k]]
         pos += 1 + k
         faces += [[idx[0], idx[i], idx[i + 1]] for i in range(1, k - 1)]
     return v, np.array(faces, dtype=np.int64)
@@ -124,8 +124,7 @@ def test_mepp2_convention_matches_vertex_by_vertex_where_the_ball_holds_the_inci
     np.testing.assert_allclose(c[clipped], ref[clipped, 2], rtol=1e-9, atol=1e-9)
     scale = ref[:, 1].max()
     np.testing.assert_allclose(np.abs(k_large[clipped]), ref[clipped, 1], rtol=0, atol=1e-9 * scale)
-    np.testing.assert_allclose(k_small[clipped] * np.sign(k_large[clipped]), ref[clipped, 0],
-                               rtol=0, atol=1e-9 * scale)
+    np.testing.assert_allclose(k_small[clipped] * np.sign(k_large[clipped]), ref[clipped, 0], rtol=0, atol=1e-9 * scale)
 
 
 @RADII

@@ -31,8 +31,7 @@ def sphere():
 
 
 def _sane(res, n):
-    for name in ("roughness", "curvature", "curvature_smoothed", "average_curvature",
-                 "average_curvature_smoothed"):
+    for name in ("roughness", "curvature", "curvature_smoothed", "average_curvature", "average_curvature_smoothed"):
         a = getattr(res, name)
         assert a.shape == (n,), name
         assert np.all(np.isfinite(a)), name
@@ -83,8 +82,12 @@ def _bad(sphere_vf):
         ("epsilon not a number", (v, f), {"epsilon": "big"}, r"epsilon must be a number"),
         ("epsilon 5.0", (v, f), {"epsilon": 5.0}, r"epsilon = 5 .*out of range"),
         ("epsilon 0.6", (v, f), {"epsilon": 0.6}, r"epsilon .*out of range"),
-        ("absolute epsilon huge", (v, f), {"epsilon": 5.0, "absolute": True},
-         r"epsilon = 5 scene units = 2.5 .*out of range"),
+        (
+            "absolute epsilon huge",
+            (v, f),
+            {"epsilon": 5.0, "absolute": True},
+            r"epsilon = 5 scene units = 2.5 .*out of range",
+        ),
         ("rho < 0", (v, f), {"curvature_radius": -0.005}, r"curvature_radius must be positive"),
         ("rho 0", (v, f), {"curvature_radius": 0}, r"curvature_radius must be positive"),
         ("rho huge", (v, f), {"curvature_radius": 3.0}, r"curvature_radius .*out of range"),
@@ -224,7 +227,7 @@ def test_duplicate_vertices_along_a_cut_seam(sphere):
     assert np.all((ratios[0] + ratios[1] > 0.5) & (ratios[0] + ratios[1] < 1.0))
     # Away from the seam the curvature is the closed sphere's.
     far = np.abs(v[:, 2]) > 4 * base.curvature_radius
-    np.testing.assert_allclose(res.curvature[:len(v)][far], base.curvature[far], rtol=1e-12)
+    np.testing.assert_allclose(res.curvature[: len(v)][far], base.curvature[far], rtol=1e-12)
 
 
 def test_triangle_soup_has_no_curvature_and_no_roughness(sphere):
@@ -242,10 +245,14 @@ def test_triangle_soup_has_no_curvature_and_no_roughness(sphere):
 def test_loose_vertices_get_zero_and_change_nothing_else(sphere):
     v, f, base = sphere
     n = len(v)
-    loose = np.array([[100.0, 100.0, 100.0],  # far away: would change maxdim if it counted
-                      v[17],                   # coincident with a surface vertex
-                      0.99 * v[300],           # just under the surface
-                      [0.0, 0.0, 0.0]])
+    loose = np.array(
+        [
+            [100.0, 100.0, 100.0],  # far away: would change maxdim if it counted
+            v[17],  # coincident with a surface vertex
+            0.99 * v[300],  # just under the surface
+            [0.0, 0.0, 0.0],
+        ]
+    )
     v2 = np.concatenate([v, loose])
     res = compute_roughness(v2, f, **K)
     _sane(res, len(v2))
@@ -263,8 +270,8 @@ def test_loose_vertices_get_zero_and_change_nothing_else(sphere):
     # Loose vertices first, the mesh after: the same (order is not meaning).
     v3 = np.concatenate([loose, v])
     res3 = compute_roughness(v3, f + len(loose), **K)
-    assert np.all(res3.roughness[:len(loose)] == 0.0)
-    np.testing.assert_allclose(res3.roughness[len(loose):], base.roughness, rtol=0, atol=1e-12 * scale)
+    assert np.all(res3.roughness[: len(loose)] == 0.0)
+    np.testing.assert_allclose(res3.roughness[len(loose) :], base.roughness, rtol=0, atol=1e-12 * scale)
 
 
 def test_open_cylinder_boundaries():
@@ -333,9 +340,10 @@ def test_non_manifold_fin_on_a_sphere(sphere):
     res = compute_roughness(v2, f2, **K)
     _sane(res, len(v2))
     assert res.curvature[a] < base.curvature[a]
-    far = (np.linalg.norm(v - v[a], axis=1) > 4 * base.curvature_radius) & \
-          (np.linalg.norm(v - v[b], axis=1) > 4 * base.curvature_radius)
-    np.testing.assert_allclose(res.curvature[:len(v)][far], base.curvature[far], rtol=1e-12)
+    far = (np.linalg.norm(v - v[a], axis=1) > 4 * base.curvature_radius) & (
+        np.linalg.norm(v - v[b], axis=1) > 4 * base.curvature_radius
+    )
+    np.testing.assert_allclose(res.curvature[: len(v)][far], base.curvature[far], rtol=1e-12)
 
 
 def test_collinear_triangles_only():
@@ -370,8 +378,7 @@ def test_progress_fractions_and_stage_names():
     assert set(stages) == STAGES
     # Stages come in pipeline order, each in one run.
     order = [s for i, s in enumerate(stages) if i == 0 or stages[i - 1] != s]
-    assert order == ["smoothing", "curvature", "curvature_smoothed", "average",
-                     "average_smoothed", "done"]
+    assert order == ["smoothing", "curvature", "curvature_smoothed", "average", "average_smoothed", "done"]
     # The same result as without a callback.
     np.testing.assert_array_equal(res.roughness, compute_roughness(v, f, **K).roughness)
 

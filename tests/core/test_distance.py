@@ -5,6 +5,7 @@ from pathlib import Path
 import numpy as np
 import pytest
 
+from blender_addon.core import native
 from blender_addon.core.distance import (
     TriangleBVH,
     closest_point_on_triangles,
@@ -13,15 +14,15 @@ from blender_addon.core.distance import (
     radius_pairs,
     surface_distance,
 )
-from blender_addon.core import native
-from blender_addon.core.msdm2 import msdm2, msdm2_directed
 from blender_addon.core.masking import masking_noise
+from blender_addon.core.msdm2 import msdm2, msdm2_directed
 from blender_addon.core.shapes import cube_sphere, displace, grid, icosphere
 
 SHARED = Path(__file__).resolve().parents[2].parent / "shared"
 
 
 # --- independent references ---------------------------------------------------
+
 
 def brute_point_triangle(p, a, b, c):
     """Squared distance point-triangle by another route: the plane projection
@@ -67,6 +68,7 @@ def bumpy_sphere(level=4, seed=0):
 
 # --- point-triangle ------------------------------------------------------------
 
+
 def test_point_triangle_against_brute_force():
     rng = np.random.default_rng(0)
     k = 20000
@@ -106,8 +108,12 @@ def test_point_on_a_corner_gets_exact_unit_coordinates():
 # --- the BVH -------------------------------------------------------------------
 
 NATIVE_OK, NATIVE_WHY = native.available()
-BACKENDS = ["numpy", pytest.param("native", marks=pytest.mark.skipif(
-    not NATIVE_OK, reason=f"the native kernel is unavailable: {NATIVE_WHY}"))]
+BACKENDS = [
+    "numpy",
+    pytest.param(
+        "native", marks=pytest.mark.skipif(not NATIVE_OK, reason=f"the native kernel is unavailable: {NATIVE_WHY}")
+    ),
+]
 
 
 @pytest.mark.parametrize("backend", BACKENDS)
@@ -116,11 +122,15 @@ def test_bvh_against_brute_force_on_a_triangle_soup(seed, backend):
     rng = np.random.default_rng(seed)
     v = rng.uniform(size=(400, 3))
     f = rng.integers(0, 400, size=(700, 3))  # some faces repeat an index: degenerate
-    pts = np.concatenate([rng.uniform(-0.2, 1.2, size=(1500, 3)),
-                          rng.normal(scale=20.0, size=(50, 3)),  # far outside
-                          v[:50]])  # on the surface
+    pts = np.concatenate(
+        [
+            rng.uniform(-0.2, 1.2, size=(1500, 3)),
+            rng.normal(scale=20.0, size=(50, 3)),  # far outside
+            v[:50],
+        ]
+    )  # on the surface
     res = TriangleBVH(v, f, leaf_size=[2, 4, 8, 16][seed]).closest(pts, backend=backend)
-    np.testing.assert_allclose(res.distance ** 2, brute_closest(v, f, pts), rtol=1e-9, atol=1e-14)
+    np.testing.assert_allclose(res.distance**2, brute_closest(v, f, pts), rtol=1e-9, atol=1e-14)
     np.testing.assert_array_equal(res.distance[-50:], 0.0)
     # The face and barycentric coordinates give the closest point and its distance.
     tri = v[f[res.face]]
@@ -144,7 +154,7 @@ def test_bvh_native_equals_numpy_and_does_not_depend_on_threads(monkeypatch):
     assert (got.face == want.face).mean() > 0.98
     values = rng.normal(size=len(v))
     np.testing.assert_allclose(got.interpolate(f, values), want.interpolate(f, values), rtol=0, atol=1e-12)
-    np.testing.assert_array_equal(got.distance[-len(v):], 0.0)
+    np.testing.assert_array_equal(got.distance[-len(v) :], 0.0)
     monkeypatch.setattr(native, "_MIN_PER_THREAD", 100)  # split even these few queries
     for threads in (2, 3):
         again = bvh.closest(pts, chunk=1000, backend="native", threads=threads)
@@ -156,7 +166,7 @@ def test_bvh_on_a_mesh_near_the_surface():
     rng = np.random.default_rng(2)
     pts = v + rng.uniform(-0.02, 0.02, size=v.shape)
     res = closest_points(v, f, pts)
-    np.testing.assert_allclose(res.distance ** 2, brute_closest(v, f, pts), rtol=1e-9, atol=1e-14)
+    np.testing.assert_allclose(res.distance**2, brute_closest(v, f, pts), rtol=1e-9, atol=1e-14)
 
 
 def test_bvh_vertex_queries_interpolate_exactly():
@@ -179,6 +189,7 @@ def test_bvh_single_triangle_and_rejects_non_finite_queries():
 
 # --- fixed-radius neighbours ---------------------------------------------------
 
+
 @pytest.mark.parametrize("radius,budget", [(0.05, 1 << 21), (0.12, 3000), (5.0, 1 << 21), (1e-4, 500)])
 def test_radius_pairs_against_brute_force(radius, budget):
     rng = np.random.default_rng(0)
@@ -200,13 +211,14 @@ def test_radius_pairs_against_brute_force(radius, budget):
 
 def test_radius_pairs_edge_cases():
     assert list(radius_pairs(np.zeros((0, 3)), 1.0)) == []
-    (i, j, d2), = list(radius_pairs(np.ones((1, 3)), 1.0))
+    ((i, j, d2),) = list(radius_pairs(np.ones((1, 3)), 1.0))
     assert i.tolist() == [0] and j.tolist() == [0] and d2.tolist() == [0.0]
     with pytest.raises(ValueError):
         list(radius_pairs(np.ones((2, 3)), 0.0))
 
 
 # --- Hausdorff mean ------------------------------------------------------------
+
 
 def test_hausdorff_of_a_mesh_with_itself_is_zero():
     v, f = bumpy_sphere(3)
@@ -256,6 +268,7 @@ def test_hausdorff_ignores_unreferenced_vertices():
 
 # --- MSDM2 ---------------------------------------------------------------------
 
+
 @pytest.fixture(scope="module")
 def sphere():
     return bumpy_sphere(4)
@@ -272,8 +285,10 @@ def test_msdm2_of_a_mesh_with_itself_is_zero(sphere, neighbourhood):
 @pytest.mark.parametrize("neighbourhood", ["window", "ball"])
 def test_msdm2_grows_with_noise_amplitude(sphere, neighbourhood):
     v, f = sphere
-    values = [msdm2(v, f, masking_noise(v, None, a, seed=1), f, neighbourhood=neighbourhood)
-              for a in (0.00025, 0.0005, 0.001, 0.002, 0.004)]
+    values = [
+        msdm2(v, f, masking_noise(v, None, a, seed=1), f, neighbourhood=neighbourhood)
+        for a in (0.00025, 0.0005, 0.001, 0.002, 0.004)
+    ]
     assert all(0 < x < 1 for x in values)
     assert np.all(np.diff(values) > 0), values
 
@@ -285,8 +300,8 @@ def test_msdm2_local_maps_and_pooling(sphere):
     res = msdm2(v, f, noisy, f, return_local=True)
     assert res.local_dist.shape == (len(v),) and res.local_ref.shape == (len(v),)
     assert res.local_dist.min() >= 0 and res.local_dist.max() < 1
-    assert res.dist_to_ref == pytest.approx(np.cbrt(np.mean(res.local_dist ** 3)), rel=1e-12)
-    assert res.ref_to_dist == pytest.approx(np.cbrt(np.mean(res.local_ref ** 3)), rel=1e-12)
+    assert res.dist_to_ref == pytest.approx(np.cbrt(np.mean(res.local_dist**3)), rel=1e-12)
+    assert res.ref_to_dist == pytest.approx(np.cbrt(np.mean(res.local_ref**3)), rel=1e-12)
     assert res.value == pytest.approx(0.5 * (res.dist_to_ref + res.ref_to_dist), rel=1e-12)
     assert res.value == msdm2(v, f, noisy, f)
     # The noise is on the top half: the local map shows it there.
@@ -386,6 +401,7 @@ def bimba():
     if not path.is_file():
         pytest.skip(f"the shared data folder is absent ({path} not found)")
     from blender_addon.core.io import load_mesh
+
     return load_mesh(path)
 
 
@@ -405,6 +421,7 @@ def test_msdm2_against_mepp2_on_bimba(bimba, name):
     vertices where the curvatures differ (see the reference README).
     """
     from blender_addon.core.io import load_mesh
+
     v0, f0 = bimba
     v1, f1 = load_mesh(SHARED / "reference" / name)
     res = msdm2(v0, f0, v1, f1, return_local=True)
@@ -430,4 +447,4 @@ def test_bvh_far_queries_and_split_chunks(monkeypatch):
     rng = np.random.default_rng(9)
     pts = np.concatenate([rng.normal(scale=8.0, size=(120, 3)), v[:30] * 1.01])
     res = TriangleBVH(v, f, leaf_size=4).closest(pts)
-    np.testing.assert_allclose(res.distance ** 2, brute_closest(v, f, pts), rtol=1e-9, atol=1e-14)
+    np.testing.assert_allclose(res.distance**2, brute_closest(v, f, pts), rtol=1e-9, atol=1e-14)

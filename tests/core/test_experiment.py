@@ -54,17 +54,29 @@ def test_as_dict_is_the_documented_json_schema(shape):
     rep = masking_experiment(v, f, r, amplitude=0.002, seed=0)
     data = json.loads(json.dumps(rep.as_dict()))
     assert data["schema"] == SCHEMA
-    assert set(data) == {"schema", "amplitude", "amplitude_model_units", "seed", "maxdim",
-                         "clusters", "variants", "units"}
+    assert set(data) == {
+        "schema",
+        "amplitude",
+        "amplitude_model_units",
+        "seed",
+        "maxdim",
+        "clusters",
+        "variants",
+        "units",
+    }
     assert set(data["clusters"]) == {"rough", "smooth", "unreferenced", "rough_share", "threshold"}
     assert set(data["variants"]) == {"cluster", "equal_count"}
     for entry in data["variants"].values():
-        assert set(entry) == {"rough", "smooth", "msdm2_rough_over_smooth",
-                              "hausdorff_rough_over_smooth"}
+        assert set(entry) == {"rough", "smooth", "msdm2_rough_over_smooth", "hausdorff_rough_over_smooth"}
         for side in ("rough", "smooth"):
-            assert set(entry[side]) == {"moved_vertices", "hausdorff_mean",
-                                        "hausdorff_mean_model_units", "hausdorff_max", "msdm2",
-                                        "seconds"}
+            assert set(entry[side]) == {
+                "moved_vertices",
+                "hausdorff_mean",
+                "hausdorff_mean_model_units",
+                "hausdorff_max",
+                "msdm2",
+                "seconds",
+            }
             assert entry[side]["hausdorff_mean"] > 0 and entry[side]["msdm2"] > 0
     assert data["amplitude_model_units"] == pytest.approx(0.002 * data["maxdim"])
 

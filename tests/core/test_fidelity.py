@@ -90,5 +90,4 @@ def test_fold_guard_zeroes_the_edges_of_a_turned_face():
     assert np.abs(unguarded).max() == pytest.approx(np.pi / 2)
     slight = v.copy()
     slight[3] = [0.5, -1, -0.5]  # 26.6 degrees: under the guard's 60
-    np.testing.assert_allclose(dihedral_angles(topo, slight, reference=v),
-                               dihedral_angles(topo, slight), atol=0)
+    np.testing.assert_allclose(dihedral_angles(topo, slight, reference=v), dihedral_angles(topo, slight), atol=0)

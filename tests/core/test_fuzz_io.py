@@ -58,10 +58,13 @@ def _written(vertices, faces, tag):
 
     out = {}
     writers = [
-        (".off", save_off, {}), (".obj", save_obj, {}),
-        (".ply", save_ply, {"encoding": "ascii"}), (".ply", save_ply, {}),
+        (".off", save_off, {}),
+        (".obj", save_obj, {}),
+        (".ply", save_ply, {"encoding": "ascii"}),
+        (".ply", save_ply, {}),
         (".ply", save_ply, {"encoding": "binary_big_endian", "dtype": np.float32}),
-        (".stl", save_stl, {"ascii": True}), (".stl", save_stl, {}),
+        (".stl", save_stl, {"ascii": True}),
+        (".stl", save_stl, {}),
     ]
     with tempfile.TemporaryDirectory() as folder:
         for k, (ext, save, options) in enumerate(writers):
@@ -73,23 +76,25 @@ def _written(vertices, faces, tag):
 
 HAND_MADE = {
     ("coff", ".off"): b"COFF\n# colours\n4 2 0\n0 0 0 255 0 0 255\n1 0 0 0 255 0 255\n"
-                      b"1 1 0 0 0 255 255\n0 1 0 9 9 9 255\n3 0 1 2 255 0 0\n4 0 2 3 1 0.1 0.2 0.3 1.0\n",
+    b"1 1 0 0 0 255 255\n0 1 0 9 9 9 255\n3 0 1 2 255 0 0\n4 0 2 3 1 0.1 0.2 0.3 1.0\n",
     ("noff", ".off"): b"NOFF 3 1 0\n0 0 0 0 0 1\n1 0 0 0 0 1\n0 1 0 0 0 1\n3 0 1 2\n",
     ("4off", ".off"): b"4OFF\n3 1 0\n0 0 0 2\n2 0 0 2\n0 4 0 2\n3 0 1 2\n",
-    ("boff", ".off"): b"OFF BINARY\n" + np.array([4, 2, 0], ">i4").tobytes()
-                      + np.array([0, 0, 0, 1, 0, 0, 1, 1, 0, 0, 1, 0], ">f4").tobytes()
-                      + np.array([3, 0, 1, 2, 0, 4, 0, 1, 2, 3, 0], ">i4").tobytes(),
+    ("boff", ".off"): b"OFF BINARY\n"
+    + np.array([4, 2, 0], ">i4").tobytes()
+    + np.array([0, 0, 0, 1, 0, 0, 1, 1, 0, 0, 1, 0], ">f4").tobytes()
+    + np.array([3, 0, 1, 2, 0, 4, 0, 1, 2, 3, 0], ">i4").tobytes(),
     ("objx", ".obj"): b"# x\nmtllib a.mtl\nv 0 0 0\nv 1 0 0 1.0\nv 1 1 0 1 0 0\nv 0 1 \\\n 0\nvt 0 0\nvn 0 0 1\n"
-                      b"g g\nf 1/1/1 2/1/1 3/1/1 4/1/1\nf -4//1 -3//1 -1//1\nl 1 2\n",
+    b"g g\nf 1/1/1 2/1/1 3/1/1 4/1/1\nf -4//1 -3//1 -1//1\nl 1 2\n",
     ("plyx", ".ply"): b"ply\nformat ascii 1.0\ncomment c\nelement material 1\nproperty list uchar float d\n"
-                      b"element vertex 4\nproperty double x\nproperty float y\nproperty short z\n"
-                      b"property list uchar int nb\nelement face 2\nproperty uchar flags\n"
-                      b"property list uchar int vertex_indices\nproperty float q\nend_header\n"
-                      b"2 0.5 0.5\n0 0 0 1 3\n1 0 0 0\n1 1 0 2 0 1\n0 1 0 0\n1 3 0 1 2 0.5\n2 4 0 1 2 3 0.5\n",
+    b"element vertex 4\nproperty double x\nproperty float y\nproperty short z\n"
+    b"property list uchar int nb\nelement face 2\nproperty uchar flags\n"
+    b"property list uchar int vertex_indices\nproperty float q\nend_header\n"
+    b"2 0.5 0.5\n0 0 0 1 3\n1 0 0 0\n1 1 0 2 0 1\n0 1 0 0\n1 3 0 1 2 0.5\n2 4 0 1 2 3 0.5\n",
     ("plyb", ".ply"): b"ply\nformat binary_big_endian 1.0\nelement vertex 3\nproperty float x\nproperty float y\n"
-                      b"property float z\nelement face 1\nproperty list int64 uint vertex_index\nend_header\n"
-                      + np.array([0, 0, 0, 1, 0, 0, 0, 1, 0], ">f4").tobytes()
-                      + np.array([3], ">i8").tobytes() + np.array([0, 1, 2], ">u4").tobytes(),
+    b"property float z\nelement face 1\nproperty list int64 uint vertex_index\nend_header\n"
+    + np.array([0, 0, 0, 1, 0, 0, 0, 1, 0], ">f4").tobytes()
+    + np.array([3], ">i8").tobytes()
+    + np.array([0, 1, 2], ">u4").tobytes(),
 }
 
 
@@ -123,15 +128,62 @@ def seeds():
 
 # -------------------------------------------------------------- mutations
 
-HUGE = [b"1000000000000", b"1" + b"0" * 30, b"4294967295", b"18446744073709551615", b"2147483647",
-        b"-1", b"1e300", b"\xc2\xb2", b"1_0", b"0", b"nan", b"9" * 120, b"+3", b"3.5"]
-JUNK = [b" nan ", b"1_0", b"\xef\xbb\xbf", b"/", b"//", b"\x00" * 7, b"\n", b"inf", b"-", b" 1e999 ",
-        b"\r", b"#", b"\\\n", b"element junk 1000000000\n", b"property list uint64 int x\n",
-        b"property float w\n", b"f 1 2 3\n", b"v 1 2\n", b"3 0 1 2\n", b"solid\n", b"vertex 1 2 3\n",
-        b"end_header\n", b"\xff\xfe", b"\t\t", b"1/2"]
-TYPE_SWAPS = [(b"float", b"double"), (b"double", b"float"), (b"uchar", b"int64"), (b"int", b"uint64"),
-              (b"little", b"big"), (b"big", b"little"), (b"uchar", b"float"), (b"binary_little_endian", b"ascii"),
-              (b"ascii", b"binary_little_endian"), (b"vertex_indices", b"vertex_index"), (b"OFF", b"COFF")]
+HUGE = [
+    b"1000000000000",
+    b"1" + b"0" * 30,
+    b"4294967295",
+    b"18446744073709551615",
+    b"2147483647",
+    b"-1",
+    b"1e300",
+    b"\xc2\xb2",
+    b"1_0",
+    b"0",
+    b"nan",
+    b"9" * 120,
+    b"+3",
+    b"3.5",
+]
+JUNK = [
+    b" nan ",
+    b"1_0",
+    b"\xef\xbb\xbf",
+    b"/",
+    b"//",
+    b"\x00" * 7,
+    b"\n",
+    b"inf",
+    b"-",
+    b" 1e999 ",
+    b"\r",
+    b"#",
+    b"\\\n",
+    b"element junk 1000000000\n",
+    b"property list uint64 int x\n",
+    b"property float w\n",
+    b"f 1 2 3\n",
+    b"v 1 2\n",
+    b"3 0 1 2\n",
+    b"solid\n",
+    b"vertex 1 2 3\n",
+    b"end_header\n",
+    b"\xff\xfe",
+    b"\t\t",
+    b"1/2",
+]
+TYPE_SWAPS = [
+    (b"float", b"double"),
+    (b"double", b"float"),
+    (b"uchar", b"int64"),
+    (b"int", b"uint64"),
+    (b"little", b"big"),
+    (b"big", b"little"),
+    (b"uchar", b"float"),
+    (b"binary_little_endian", b"ascii"),
+    (b"ascii", b"binary_little_endian"),
+    (b"vertex_indices", b"vertex_index"),
+    (b"OFF", b"COFF"),
+]
 _NUMBER = re.compile(rb"[0-9]+(?:\.[0-9]+)?")
 
 
@@ -217,9 +269,15 @@ def _type_swap(rng, data):
 
 
 MUTATIONS = {
-    "truncation": _truncate, "byte flip": _byte_flip, "bit flip": _bit_flip,
-    "header number": _header_edit, "huge count": _huge_count, "wrong size": _wrong_size,
-    "inserted junk": _junk, "lines moved": _lines, "ply/off type": _type_swap,
+    "truncation": _truncate,
+    "byte flip": _byte_flip,
+    "bit flip": _bit_flip,
+    "header number": _header_edit,
+    "huge count": _huge_count,
+    "wrong size": _wrong_size,
+    "inserted junk": _junk,
+    "lines moved": _lines,
+    "ply/off type": _type_swap,
 }
 
 
@@ -246,8 +304,13 @@ def _outcome(path, size):
 
 
 def _valid(vertices, faces):
-    if not (isinstance(vertices, np.ndarray) and vertices.dtype == np.float64 and vertices.ndim == 2
-            and vertices.shape[1] == 3 and np.isfinite(vertices).all()):
+    if not (
+        isinstance(vertices, np.ndarray)
+        and vertices.dtype == np.float64
+        and vertices.ndim == 2
+        and vertices.shape[1] == 3
+        and np.isfinite(vertices).all()
+    ):
         return f"bad vertices {getattr(vertices, 'dtype', None)} {getattr(vertices, 'shape', None)}"
     if not (isinstance(faces, np.ndarray) and faces.dtype == np.int64 and faces.ndim == 2 and faces.shape[1] == 3):
         return f"bad faces {getattr(faces, 'dtype', None)} {getattr(faces, 'shape', None)}"
@@ -285,9 +348,11 @@ def _print_table(table, stats, seed):
     size, peak, seconds = np.array(stats).T
     big = size >= 4096
     ratio = (peak[big] / size[big]).max() if big.any() else float("nan")
-    print(f"\nreader fuzzer, seed {seed}: {len(stats)} inputs of up to {int(size.max())} bytes; "
-          f"peak traced memory at most {int(peak.max())} bytes, {ratio:.1f}x the size of files over 4 KiB "
-          f"(bound {BOUND_FACTOR}x + 2 MiB); slowest input {seconds.max():.2f} s (a log, not a test)")
+    print(
+        f"\nreader fuzzer, seed {seed}: {len(stats)} inputs of up to {int(size.max())} bytes; "
+        f"peak traced memory at most {int(peak.max())} bytes, {ratio:.1f}x the size of files over 4 KiB "
+        f"(bound {BOUND_FACTOR}x + 2 MiB); slowest input {seconds.max():.2f} s (a log, not a test)"
+    )
     print(f"{'mutation':<15} {'tried':>7} {'loaded':>7} {'refused':>8} {'defects':>8}")
     for kind in sorted(table):
         t = table[kind]

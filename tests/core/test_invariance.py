@@ -78,8 +78,7 @@ def test_uniform_scaling_leaves_the_roughness_unchanged(shape, base):
     _assert_same(res.roughness, base.roughness)
     _assert_same(res.curvature, base.curvature)
     _assert_same(res.curvature_smoothed, base.curvature_smoothed)
-    np.testing.assert_allclose(res.smoothed_vertices, 3.7 * base.smoothed_vertices,
-                               rtol=0, atol=1e-10 * res.maxdim)
+    np.testing.assert_allclose(res.smoothed_vertices, 3.7 * base.smoothed_vertices, rtol=0, atol=1e-10 * res.maxdim)
 
 
 def test_translation_leaves_the_roughness_unchanged(shape, base):
@@ -89,8 +88,7 @@ def test_translation_leaves_the_roughness_unchanged(shape, base):
     assert res.maxdim == pytest.approx(base.maxdim, rel=1e-12)
     _assert_same(res.roughness, base.roughness)
     _assert_same(res.curvature, base.curvature)
-    np.testing.assert_allclose(res.smoothed_vertices, base.smoothed_vertices + shift,
-                               rtol=0, atol=1e-10 * res.maxdim)
+    np.testing.assert_allclose(res.smoothed_vertices, base.smoothed_vertices + shift, rtol=0, atol=1e-10 * res.maxdim)
 
 
 def _quantisation_tolerance(v, f, offset, values):
@@ -105,14 +103,19 @@ def _quantisation_tolerance(v, f, offset, values):
     edges = np.concatenate([f[:, [0, 1]], f[:, [1, 2]], f[:, [2, 0]]])
     edge = np.linalg.norm(v[edges[:, 0]] - v[edges[:, 1]], axis=1).mean()
     u = np.spacing(float(np.abs(offset).max()))
-    return 10.0 * u * maxdim(v) / edge ** 2 * np.abs(values).max() + 1e-9 * np.abs(values).max()
+    return 10.0 * u * maxdim(v) / edge**2 * np.abs(values).max() + 1e-9 * np.abs(values).max()
 
 
 # Far away: a scan in survey coordinates (UTM: easting ~5e5, northing ~5e6)
 # and translations up to 1e6. Before the degenerate-face tolerance followed
 # the mesh's own box, every R was 0 from 1e5 on.
-FAR = {"1e3": [1e3, 1e3, 1e3], "1e4": [-1e4, 0.0, 1e4], "1e5": [1e5, 1e5, -1e5], "1e6": [1e6, 1e6, 1e6],
-       "utm": [5e5, 5e6, 120.0]}
+FAR = {
+    "1e3": [1e3, 1e3, 1e3],
+    "1e4": [-1e4, 0.0, 1e4],
+    "1e5": [1e5, 1e5, -1e5],
+    "1e6": [1e6, 1e6, 1e6],
+    "utm": [5e5, 5e6, 120.0],
+}
 
 
 @pytest.mark.parametrize("name", sorted(FAR))
@@ -121,13 +124,17 @@ def test_far_translation_leaves_the_roughness_unchanged(shape, base, name):
     shift = np.array(FAR[name])
     res = compute_roughness(v + shift, f, epsilon=EPS, curvature_radius=RHO)
     assert res.maxdim == pytest.approx(base.maxdim, rel=1e-9)
-    for got, expected in ((res.roughness, base.roughness), (res.curvature, base.curvature),
-                          (res.curvature_smoothed, base.curvature_smoothed)):
+    for got, expected in (
+        (res.roughness, base.roughness),
+        (res.curvature, base.curvature),
+        (res.curvature_smoothed, base.curvature_smoothed),
+    ):
         tol = _quantisation_tolerance(v, f, shift, expected)
         assert tol < 1e-4 * np.abs(expected).max()  # the tolerance itself stays tight
         np.testing.assert_allclose(got, expected, rtol=0, atol=tol)
-    np.testing.assert_allclose(res.smoothed_vertices, base.smoothed_vertices + shift,
-                               rtol=0, atol=1e3 * np.spacing(np.abs(shift).max()))
+    np.testing.assert_allclose(
+        res.smoothed_vertices, base.smoothed_vertices + shift, rtol=0, atol=1e3 * np.spacing(np.abs(shift).max())
+    )
 
 
 def test_a_far_loose_vertex_changes_nothing(shape, base):
@@ -145,8 +152,9 @@ def test_a_far_loose_vertex_on_a_far_mesh(shape, base):
     shift = np.array(FAR["utm"])
     far = np.concatenate([v + shift, [[-1e6, 0.0, 0.0]]])
     res = compute_roughness(far, f, epsilon=EPS, curvature_radius=RHO)
-    np.testing.assert_allclose(res.roughness[:-1], base.roughness, rtol=0,
-                               atol=_quantisation_tolerance(v, f, shift, base.roughness))
+    np.testing.assert_allclose(
+        res.roughness[:-1], base.roughness, rtol=0, atol=_quantisation_tolerance(v, f, shift, base.roughness)
+    )
     np.testing.assert_allclose(res.smoothed_vertices[-1], far[-1], rtol=0, atol=0)
 
 
@@ -166,15 +174,19 @@ def test_extreme_scales_give_the_same_map(shape, base, factor):
     _assert_same(res.curvature, base.curvature)
     assert res.maxdim == pytest.approx(factor * base.maxdim, rel=1e-12)
     assert res.epsilon == pytest.approx(factor * base.epsilon, rel=1e-12)
-    np.testing.assert_allclose(res.smoothed_vertices / factor, base.smoothed_vertices, rtol=0,
-                               atol=1e-10 * base.maxdim)
+    np.testing.assert_allclose(res.smoothed_vertices / factor, base.smoothed_vertices, rtol=0, atol=1e-10 * base.maxdim)
 
 
 @pytest.mark.parametrize("factor", EXTREME, ids=[f"{x:g}" for x in EXTREME])
 def test_extreme_scales_with_absolute_radii_are_per_scene_unit(shape, base_abs, factor):
     v, f, _ = shape
-    res = compute_roughness(v * factor, f, epsilon=base_abs.epsilon * factor,
-                            curvature_radius=base_abs.curvature_radius * factor, absolute=True)
+    res = compute_roughness(
+        v * factor,
+        f,
+        epsilon=base_abs.epsilon * factor,
+        curvature_radius=base_abs.curvature_radius * factor,
+        absolute=True,
+    )
     assert np.isfinite(res.roughness).all()
     # A curvature is one over a length: per scene unit, it scales as 1 / factor.
     _assert_same(res.roughness * factor, base_abs.roughness)
@@ -193,8 +205,7 @@ def test_axis_permutations_leave_the_roughness_unchanged(shape, base, name):
     _assert_same(res.roughness, base.roughness)
     _assert_same(res.curvature, base.curvature)
     _assert_same(res.curvature_smoothed, base.curvature_smoothed)
-    np.testing.assert_allclose(res.smoothed_vertices, base.smoothed_vertices @ q.T,
-                               rtol=0, atol=1e-10 * res.maxdim)
+    np.testing.assert_allclose(res.smoothed_vertices, base.smoothed_vertices @ q.T, rtol=0, atol=1e-10 * res.maxdim)
 
 
 def test_general_rotation_changes_maxdim(shape):
@@ -217,8 +228,7 @@ def _rigid(v, seed):
 def base_abs(shape, base):
     """The same radii as ``base``, given in scene units."""
     v, f, _ = shape
-    res = compute_roughness(v, f, epsilon=base.epsilon, curvature_radius=base.curvature_radius,
-                            absolute=True)
+    res = compute_roughness(v, f, epsilon=base.epsilon, curvature_radius=base.curvature_radius, absolute=True)
     assert res.epsilon == base.epsilon and res.curvature_radius == base.curvature_radius
     # With absolute radii C is per scene unit, with relative ones per maxdim: the
     # same map up to that unit, so that no rotation can change it through D.
@@ -235,21 +245,24 @@ def test_absolute_radii_any_rigid_motion_leaves_the_roughness_unchanged(shape, b
     v, f, _ = shape
     moved, q, shift = _rigid(v, seed)
     assert abs(maxdim(moved) / maxdim(v) - 1) > 0.05  # a rotation that changes the box
-    res = compute_roughness(moved, f, epsilon=base_abs.epsilon,
-                            curvature_radius=base_abs.curvature_radius, absolute=True)
+    res = compute_roughness(
+        moved, f, epsilon=base_abs.epsilon, curvature_radius=base_abs.curvature_radius, absolute=True
+    )
     _assert_same(res.roughness, base_abs.roughness)
     _assert_same(res.curvature, base_abs.curvature)
     _assert_same(res.curvature_smoothed, base_abs.curvature_smoothed)
     # The smoothed mesh moves with the mesh.
-    np.testing.assert_allclose(res.smoothed_vertices, base_abs.smoothed_vertices @ q.T + shift,
-                               rtol=0, atol=1e-10 * res.maxdim)
+    np.testing.assert_allclose(
+        res.smoothed_vertices, base_abs.smoothed_vertices @ q.T + shift, rtol=0, atol=1e-10 * res.maxdim
+    )
 
 
 def test_absolute_radii_axis_permutation_and_translation_leave_the_roughness_unchanged(shape, base_abs):
     v, f, _ = shape
     moved = v @ SIGNED_PERMUTATIONS["quarter_y"].T + np.array([-4.0, 2.0, 9.5])
-    res = compute_roughness(moved, f, epsilon=base_abs.epsilon,
-                            curvature_radius=base_abs.curvature_radius, absolute=True)
+    res = compute_roughness(
+        moved, f, epsilon=base_abs.epsilon, curvature_radius=base_abs.curvature_radius, absolute=True
+    )
     _assert_same(res.roughness, base_abs.roughness)
 
 
@@ -257,8 +270,9 @@ def test_absolute_radii_scale_with_the_model(shape, base_abs):
     """Absolute radii do not follow a scaling: twice the size with the same radii in
     scene units sees relatively finer detail, a different map."""
     v, f, _ = shape
-    res = compute_roughness(2.0 * v, f, epsilon=base_abs.epsilon,
-                            curvature_radius=base_abs.curvature_radius, absolute=True)
+    res = compute_roughness(
+        2.0 * v, f, epsilon=base_abs.epsilon, curvature_radius=base_abs.curvature_radius, absolute=True
+    )
     assert np.all(np.isfinite(res.roughness))
     assert np.abs(res.roughness - base_abs.roughness / 2).max() > 0.05 * base_abs.roughness.max()
 
@@ -295,5 +309,4 @@ def test_vertex_order_permutes_the_result_the_same_way(shape, base, base_abs, ab
     _assert_same(res.roughness, base.roughness[perm])
     _assert_same(res.curvature, base.curvature[perm])
     _assert_same(res.average_curvature_smoothed, base.average_curvature_smoothed[perm])
-    np.testing.assert_allclose(res.smoothed_vertices, base.smoothed_vertices[perm],
-                               rtol=0, atol=1e-12 * base.maxdim)
+    np.testing.assert_allclose(res.smoothed_vertices, base.smoothed_vertices[perm], rtol=0, atol=1e-12 * base.maxdim)

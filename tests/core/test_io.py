@@ -21,9 +21,7 @@ from blender_addon.core.io import (
 SHARED = Path(__file__).resolve().parents[2].parent / "shared" / "meshes"
 
 # A unit square (quad 0-1-2-3) with an apex 4 above it: a square pyramid.
-PYRAMID_V = np.array(
-    [[0, 0, 0], [1, 0, 0], [1, 1, 0], [0, 1, 0], [0.5, 0.5, 1]], dtype=np.float64
-)
+PYRAMID_V = np.array([[0, 0, 0], [1, 0, 0], [1, 1, 0], [0, 1, 0], [0.5, 0.5, 1]], dtype=np.float64)
 PYRAMID_POLYS = [[0, 1, 2, 3], [0, 1, 4], [1, 2, 4], [2, 3, 4], [3, 0, 4]]
 PYRAMID_F = np.array([[0, 1, 2], [0, 2, 3], [0, 1, 4], [1, 2, 4], [2, 3, 4], [3, 0, 4]])
 
@@ -53,8 +51,11 @@ def real_mesh(name):
 
 
 def test_off_plain_quad_is_fan_triangulated(tmp_path):
-    path = write(tmp_path, "p.off", "OFF\n5 5 0\n0 0 0\n1 0 0\n1 1 0\n0 1 0\n0.5 0.5 1\n"
-                 "4 0 1 2 3\n3 0 1 4\n3 1 2 4\n3 2 3 4\n3 3 0 4\n")
+    path = write(
+        tmp_path,
+        "p.off",
+        "OFF\n5 5 0\n0 0 0\n1 0 0\n1 1 0\n0 1 0\n0.5 0.5 1\n4 0 1 2 3\n3 0 1 4\n3 1 2 4\n3 2 3 4\n3 3 0 4\n",
+    )
     check(path, PYRAMID_V, PYRAMID_F)
     v, (indices, counts) = load_mesh_polygons(path)
     np.testing.assert_array_equal(counts, [4, 3, 3, 3, 3])
@@ -88,11 +89,14 @@ def test_coff_vertex_and_face_colours_are_ignored(tmp_path):
     check(write(tmp_path, "c.off", content), PYRAMID_V[:4], [[0, 1, 2], [0, 2, 3]])
 
 
-@pytest.mark.parametrize("keyword, extra", [
-    ("CNOFF", " 0 0 1 1 1 1 1"),
-    ("STOFF", " 0.25 0.75"),
-    ("STCNOFF", " 0 0 1 1 1 1 1 0.5 0.5"),
-])
+@pytest.mark.parametrize(
+    "keyword, extra",
+    [
+        ("CNOFF", " 0 0 1 1 1 1 1"),
+        ("STOFF", " 0.25 0.75"),
+        ("STCNOFF", " 0 0 1 1 1 1 1 0.5 0.5"),
+    ],
+)
 def test_off_variants_with_extra_vertex_columns(tmp_path, keyword, extra):
     rows = "".join(" ".join(map(repr, p)) + extra + "\n" for p in PYRAMID_V.tolist())
     content = f"{keyword}\n5 5 0\n{rows}4 0 1 2 3\n3 0 1 4\n3 1 2 4\n3 2 3 4\n3 3 0 4\n"
@@ -100,12 +104,21 @@ def test_off_variants_with_extra_vertex_columns(tmp_path, keyword, extra):
 
 
 def test_off_without_keyword_homogeneous_and_ndim(tmp_path):
-    check(write(tmp_path, "bare.off", "3 1 0\n0 0 0\n1 0 0\n0 1 0\n3 0 1 2\n"),
-          [[0, 0, 0], [1, 0, 0], [0, 1, 0]], [[0, 1, 2]])
-    check(write(tmp_path, "h.off", "4OFF\n3 1 0\n0 0 0 2\n2 0 0 2\n0 4 0 2\n3 0 1 2\n"),
-          [[0, 0, 0], [1, 0, 0], [0, 2, 0]], [[0, 1, 2]])
-    check(write(tmp_path, "n.off", "nOFF\n3\n3 1 0\n0 0 0\n1 0 0\n0 1 0\n3 0 1 2\n"),
-          [[0, 0, 0], [1, 0, 0], [0, 1, 0]], [[0, 1, 2]])
+    check(
+        write(tmp_path, "bare.off", "3 1 0\n0 0 0\n1 0 0\n0 1 0\n3 0 1 2\n"),
+        [[0, 0, 0], [1, 0, 0], [0, 1, 0]],
+        [[0, 1, 2]],
+    )
+    check(
+        write(tmp_path, "h.off", "4OFF\n3 1 0\n0 0 0 2\n2 0 0 2\n0 4 0 2\n3 0 1 2\n"),
+        [[0, 0, 0], [1, 0, 0], [0, 2, 0]],
+        [[0, 1, 2]],
+    )
+    check(
+        write(tmp_path, "n.off", "nOFF\n3\n3 1 0\n0 0 0\n1 0 0\n0 1 0\n3 0 1 2\n"),
+        [[0, 0, 0], [1, 0, 0], [0, 1, 0]],
+        [[0, 1, 2]],
+    )
     with pytest.raises(MeshFormatError, match=r"n4\.off: line 1: unsupported dimension 4"):
         load_mesh(write(tmp_path, "n4.off", "nOFF 4\n1 0 0\n0 0 0 0\n"))
 
@@ -126,8 +139,7 @@ def test_off_binary(tmp_path):
     # all-triangle faces with a colour each take the vectorised path
     body = struct.pack(">3i", 4, 2, 0) + struct.pack(">12f", *PYRAMID_V[:4].ravel())
     body += struct.pack(">5i3f", 3, 0, 1, 2, 3, 1, 0, 0) + struct.pack(">5i3f", 3, 0, 2, 3, 3, 0, 1, 0)
-    check(write(tmp_path, "t.off", b"# binary\nOFF BINARY\n" + body), PYRAMID_V[:4],
-          [[0, 1, 2], [0, 2, 3]])
+    check(write(tmp_path, "t.off", b"# binary\nOFF BINARY\n" + body), PYRAMID_V[:4], [[0, 1, 2], [0, 2, 3]])
     with pytest.raises(MeshFormatError, match=r"t\.off: truncated: expected 2 faces, found 1"):
         load_mesh(write(tmp_path, "t.off", b"OFF BINARY\n" + body[:-4]))
 
@@ -167,8 +179,8 @@ def test_obj_vt_vn_tokens_quads_negative_indices_and_ignored_statements(tmp_path
         "mtllib pyramid.mtl\n"
         "o pyramid\n"
         "v 0 0 0\n"
-        "v 1 0 0 1.0\n"            # with w
-        "v 1 1 0 1 0 0\n"          # with r g b
+        "v 1 0 0 1.0\n"  # with w
+        "v 1 1 0 1 0 0\n"  # with r g b
         "v 0 1 0 1.0 0.5 0.5 0.5\n"
         "vt 0 0\nvt 1 0\nvt 1 1\n"
         "vn 0 0 1\nvp 0.5\n"
@@ -176,8 +188,8 @@ def test_obj_vt_vn_tokens_quads_negative_indices_and_ignored_statements(tmp_path
         "f 1/1/1 2/2/1 3/3/1 4/1/1\n"  # v/vt/vn quad
         "v 0.5 0.5 1\n"
         "s 1\n"
-        "f -5//1 -4//1 -1//1\n"        # relative, v//vn
-        "f 2/2 3/3 5/1\n"              # v/vt
+        "f -5//1 -4//1 -1//1\n"  # relative, v//vn
+        "f 2/2 3/3 5/1\n"  # v/vt
         "f 3 4 -1\n"
         "l 1 2\n"
         "f -2 -5 -1 # trailing comment\n"
@@ -192,8 +204,7 @@ def test_obj_line_continuation_crlf_and_short_faces(tmp_path):
     content = "v 0 0 0\r\nv 1 \\\r\n 0 0\r\nv 0 1 0\r\nf 1 2\r\nf 1 \\\n2 3\r\nf 1 2 4\r\n"
     with pytest.raises(MeshFormatError, match=r"^c\.obj: line 8: vertex index 4 out of range"):
         load_mesh(write(tmp_path, "c.obj", content))
-    check(write(tmp_path, "c.obj", content.rsplit("f 1 2 4", 1)[0]),
-          [[0, 0, 0], [1, 0, 0], [0, 1, 0]], [[0, 1, 2]])
+    check(write(tmp_path, "c.obj", content.rsplit("f 1 2 4", 1)[0]), [[0, 0, 0], [1, 0, 0], [0, 1, 0]], [[0, 1, 2]])
 
 
 def test_obj_errors_name_file_and_line(tmp_path):
@@ -264,8 +275,7 @@ PLY_ASCII_BODY = """3 0.1 0.2 0.3 1
 def ply_binary(endian, count="uchar", index="int", name="vertex_indices", faces=PYRAMID_POLYS):
     """The PLY_HEADER layout in binary, packed with struct."""
     codes = {"uchar": "B", "ushort": "H", "int": "i", "uint": "I", "short": "h"}
-    header = PLY_HEADER.format(fmt=f"binary_{endian}_endian", count=count, index=index, name=name,
-                               nfaces=len(faces))
+    header = PLY_HEADER.format(fmt=f"binary_{endian}_endian", count=count, index=index, name=name, nfaces=len(faces))
     e = "<" if endian == "little" else ">"
     body = struct.pack(e + "B3fB", 3, 0.1, 0.2, 0.3, 1) + struct.pack(e + "BB", 0, 2)
     neighbours = [[1, 3], [], [0, 1, 2, 3], [4], [0]]
@@ -289,34 +299,42 @@ def test_ply_ascii_extra_properties_lists_and_elements(tmp_path):
 
 
 def test_ply_ascii_uniform_triangles_crlf(tmp_path):
-    content = ("ply\r\nformat ascii 1.0\r\nelement vertex 4\r\nproperty float x\r\nproperty float y\r\n"
-               "property float z\r\nelement face 2\r\nproperty list uchar uint vertex_index\r\n"
-               "end_header\r\n0 0 0\r\n1 0 0\r\n1 1 0\r\n0 1 0\r\n3 0 1 2\r\n3 0 2 3\r\n")
+    content = (
+        "ply\r\nformat ascii 1.0\r\nelement vertex 4\r\nproperty float x\r\nproperty float y\r\n"
+        "property float z\r\nelement face 2\r\nproperty list uchar uint vertex_index\r\n"
+        "end_header\r\n0 0 0\r\n1 0 0\r\n1 1 0\r\n0 1 0\r\n3 0 1 2\r\n3 0 2 3\r\n"
+    )
     check(write(tmp_path, "u.ply", content), PYRAMID_V[:4], [[0, 1, 2], [0, 2, 3]])
 
 
 @pytest.mark.parametrize("endian", ["little", "big"])
-@pytest.mark.parametrize("count, index, name", [
-    ("uchar", "int", "vertex_indices"),
-    ("int", "uint", "vertex_index"),
-    ("ushort", "short", "vertex_indices"),
-])
+@pytest.mark.parametrize(
+    "count, index, name",
+    [
+        ("uchar", "int", "vertex_indices"),
+        ("int", "uint", "vertex_index"),
+        ("ushort", "short", "vertex_indices"),
+    ],
+)
 def test_ply_binary_both_byte_orders(tmp_path, endian, count, index, name):
     check(write(tmp_path, "b.ply", ply_binary(endian, count, index, name)), PYRAMID_V, PYRAMID_F)
     # all triangles: the one-frombuffer path
     triangles = PYRAMID_F.tolist()
-    check(write(tmp_path, "t.ply", ply_binary(endian, count, index, name, triangles)),
-          PYRAMID_V, PYRAMID_F)
+    check(write(tmp_path, "t.ply", ply_binary(endian, count, index, name, triangles)), PYRAMID_V, PYRAMID_F)
 
 
 def test_ply_point_cloud_and_empty_elements(tmp_path):
-    content = ("ply\nformat binary_little_endian 1.0\nelement vertex 2\nproperty float x\n"
-               "property float y\nproperty float z\nelement face 0\n"
-               "property list uchar int vertex_indices\nend_header\n").encode() + \
-        struct.pack("<6f", 1, 2, 3, 4, 5, 6)
+    content = (
+        "ply\nformat binary_little_endian 1.0\nelement vertex 2\nproperty float x\n"
+        "property float y\nproperty float z\nelement face 0\n"
+        "property list uchar int vertex_indices\nend_header\n"
+    ).encode() + struct.pack("<6f", 1, 2, 3, 4, 5, 6)
     check(write(tmp_path, "p.ply", content), [[1, 2, 3], [4, 5, 6]], np.zeros((0, 3)))
-    check(write(tmp_path, "q.ply", content.replace(b"element face 0\nproperty list uchar int vertex_indices\n", b"")),
-          [[1, 2, 3], [4, 5, 6]], np.zeros((0, 3)))
+    check(
+        write(tmp_path, "q.ply", content.replace(b"element face 0\nproperty list uchar int vertex_indices\n", b"")),
+        [[1, 2, 3], [4, 5, 6]],
+        np.zeros((0, 3)),
+    )
 
 
 def test_ply_errors(tmp_path):
@@ -354,8 +372,13 @@ def test_ply_errors(tmp_path):
     with pytest.raises(MeshFormatError, match=r"^h\.ply: no 'vertex' element"):
         load_mesh(write(tmp_path, "h.ply", "ply\nformat ascii 1.0\nend_header\n"))
     with pytest.raises(MeshFormatError, match=r"^h\.ply: element 'vertex' has no scalar property 'z'"):
-        load_mesh(write(tmp_path, "h.ply", "ply\nformat ascii 1.0\nelement vertex 1\n"
-                        "property float x\nproperty float y\nend_header\n1 2\n"))
+        load_mesh(
+            write(
+                tmp_path,
+                "h.ply",
+                "ply\nformat ascii 1.0\nelement vertex 1\nproperty float x\nproperty float y\nend_header\n1 2\n",
+            )
+        )
     with pytest.raises(MeshFormatError, match=r"^h\.ply: line 2: unsupported format line 'format binary 1.0'"):
         load_mesh(write(tmp_path, "h.ply", "ply\nformat binary 1.0\nend_header\n"))
     with pytest.raises(MeshFormatError, match=r"^h\.ply: the header has no 'format' line"):
@@ -435,11 +458,14 @@ def test_triangulate_polygons():
 # ---------------------------------------------------------- real meshes
 
 
-@pytest.mark.parametrize("name, nv, nf, maxdim", [
-    ("bimba_original.off", 8857, 17710, 1.0),
-    ("armadillo.obj", 40002, 80000, 1.0),
-    ("fandisk.obj", 6475, 12946, 5.24),
-])
+@pytest.mark.parametrize(
+    "name, nv, nf, maxdim",
+    [
+        ("bimba_original.off", 8857, 17710, 1.0),
+        ("armadillo.obj", 40002, 80000, 1.0),
+        ("fandisk.obj", 6475, 12946, 5.24),
+    ],
+)
 def test_real_meshes(name, nv, nf, maxdim):
     vertices, faces = load_mesh(real_mesh(name))
     assert vertices.shape == (nv, 3) and faces.shape == (nf, 3)

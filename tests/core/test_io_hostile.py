@@ -47,13 +47,16 @@ PLY_HEAD = "ply\nformat {fmt} 1.0\nelement vertex {nv}\nproperty float x\nproper
 # ------------------------------------------------ headers that claim too much
 
 
-@pytest.mark.parametrize("extra", [
-    "element junk 1000000000\n",                                            # no properties at all
-    "element junk 1000000000\nproperty uchar a\n",
-    "element face 1000000000000\nproperty list uchar int vertex_indices\n",  # 10^12
-    "element face 1000000000000000000000000000000\nproperty list uchar int vertex_indices\n",  # 10^30
-    "element face 4294967295\nproperty list uint64 int vertex_indices\n",
-])
+@pytest.mark.parametrize(
+    "extra",
+    [
+        "element junk 1000000000\n",  # no properties at all
+        "element junk 1000000000\nproperty uchar a\n",
+        "element face 1000000000000\nproperty list uchar int vertex_indices\n",  # 10^12
+        "element face 1000000000000000000000000000000\nproperty list uchar int vertex_indices\n",  # 10^30
+        "element face 4294967295\nproperty list uint64 int vertex_indices\n",
+    ],
+)
 @pytest.mark.parametrize("fmt", ["ascii", "binary_little_endian", "binary_big_endian"])
 def test_huge_element_counts_are_checked_against_the_body_before_allocating(tmp_path, fmt, extra):
     head = PLY_HEAD.format(fmt=fmt, nv=3) + extra + "end_header\n"
@@ -102,18 +105,20 @@ def test_element_and_off_counts_take_ascii_digits_only(tmp_path, count):
         except UnicodeEncodeError:
             continue
         head = PLY_HEAD.format(fmt="ascii", nv=count)
-        refused(write(tmp_path, "c.ply", (head + "end_header\n0 0 0\n").encode(encoding)),
-                r"line 3: bad element count")
-        refused(write(tmp_path, "c.off", f"OFF\n{count} 0 0\n0 0 0\n".encode(encoding)),
-                r"line 2: bad vertex count")
+        refused(write(tmp_path, "c.ply", (head + "end_header\n0 0 0\n").encode(encoding)), r"line 3: bad element count")
+        refused(write(tmp_path, "c.off", f"OFF\n{count} 0 0\n0 0 0\n".encode(encoding)), r"line 2: bad vertex count")
 
 
 @pytest.mark.parametrize("token", ["1_0", "nan", "inf", "-Infinity", "1/2", "0x1p3", "\u0661", "1e5e3", "1-2", "--1"])
 def test_numbers_follow_a_strict_ascii_grammar(tmp_path, token):
-    refused(write(tmp_path, "v.obj", f"v {token} 0 0\nv 1 0 0\nv 0 1 0\nf 1 2 3\n".encode()),
-            r"^v\.obj: line 1: bad vertex coordinate")
-    refused(write(tmp_path, "v.off", TRIANGLE_OFF.replace("1 0 0", f"{token} 0 0").encode("utf-8")),
-            r"^v\.off: line 4: bad number")
+    refused(
+        write(tmp_path, "v.obj", f"v {token} 0 0\nv 1 0 0\nv 0 1 0\nf 1 2 3\n".encode()),
+        r"^v\.obj: line 1: bad vertex coordinate",
+    )
+    refused(
+        write(tmp_path, "v.off", TRIANGLE_OFF.replace("1 0 0", f"{token} 0 0").encode("utf-8")),
+        r"^v\.off: line 4: bad number",
+    )
     ply = PLY_HEAD.format(fmt="ascii", nv=1) + f"end_header\n{token} 0 0\n"
     refused(write(tmp_path, "v.ply", ply.encode("utf-8")), r"^v\.ply: line 8: bad number")
 
@@ -122,14 +127,15 @@ def test_non_finite_binary_coordinates_are_refused(tmp_path):
     head = PLY_HEAD.format(fmt="binary_little_endian", nv=2) + "end_header\n"
     path = write(tmp_path, "n.ply", head.encode() + struct.pack("<6f", 0, 0, 0, 1, float("nan"), 0))
     refused(path, r"^n\.ply: vertex 1: non-finite coordinate")
-    refused(write(tmp_path, "w.off", "4OFF\n3 1 0\n0 0 0 1\n1 0 0 0\n0 1 0 1\n3 0 1 2\n"),
-            r"vertex 1: non-finite")
+    refused(write(tmp_path, "w.off", "4OFF\n3 1 0\n0 0 0 1\n1 0 0 0\n0 1 0 1\n3 0 1 2\n"), r"vertex 1: non-finite")
 
 
 def test_obj_vertex_indices_beyond_int64_are_refused(tmp_path):
     refused(write(tmp_path, "i.obj", "v 0 0 0\nv 1 0 0\nv 0 1 0\nf 1 2 1e300\n"), r"line 4: bad vertex index")
-    refused(write(tmp_path, "j.obj", "v 0 0 0\nv 1 0 0\nv 0 1 0\nf 1 2 99999999999999999999999\n"),
-            r"line 4: bad vertex index")
+    refused(
+        write(tmp_path, "j.obj", "v 0 0 0\nv 1 0 0\nv 0 1 0\nf 1 2 99999999999999999999999\n"),
+        r"line 4: bad vertex index",
+    )
 
 
 # ------------------------------------------------- read right or refuse
@@ -140,30 +146,48 @@ def test_obj_with_a_utf8_bom_keeps_its_first_vertex(tmp_path):
     vertices, faces = load_mesh(path)
     np.testing.assert_array_equal(vertices, [[0, 0, 0], [1, 0, 0], [0, 1, 0]])
     np.testing.assert_array_equal(faces, [[0, 1, 2]])
-    for name, text in [("bom.off", TRIANGLE_OFF),
-                       ("bom.ply", PLY_HEAD.format(fmt="ascii", nv=3) + "end_header\n0 0 0\n1 0 0\n0 1 0\n")]:
+    for name, text in [
+        ("bom.off", TRIANGLE_OFF),
+        ("bom.ply", PLY_HEAD.format(fmt="ascii", nv=3) + "end_header\n0 0 0\n1 0 0\n0 1 0\n"),
+    ]:
         vertices, _ = load_mesh(write(tmp_path, name, b"\xef\xbb\xbf" + text.encode()))
         assert vertices.shape == (3, 3)
 
 
 def test_obj_slashes_only_in_faces(tmp_path):
-    refused(write(tmp_path, "s.obj", "v 1/2 0 0\nv 1 0 0\nv 0 1 0\nf 1 2 3\n"),
-            r"^s\.obj: line 1: bad vertex coordinate '1/2'$")
+    refused(
+        write(tmp_path, "s.obj", "v 1/2 0 0\nv 1 0 0\nv 0 1 0\nf 1 2 3\n"),
+        r"^s\.obj: line 1: bad vertex coordinate '1/2'$",
+    )
     refused(write(tmp_path, "t.obj", "v 0 0 0\nv 1 0 0\nv 0 1 0\nf 1 /2 3\n"), r"line 4: bad vertex index '/2'")
     # a slash in a vertex line is named even when faces have slashes too
-    refused(write(tmp_path, "u.obj", "v 0 0 0\nv 1 0 0\nf 1/1 2/2 3/3\nv 0 1/5 0\n"),
-            r"line 4: bad vertex coordinate '1/5'")
+    refused(
+        write(tmp_path, "u.obj", "v 0 0 0\nv 1 0 0\nf 1/1 2/2 3/3\nv 0 1/5 0\n"), r"line 4: bad vertex coordinate '1/5'"
+    )
 
 
 @pytest.mark.parametrize("index_type", ["int8", "uint8", "int16", "uint16", "int32", "uint32", "int64", "uint64"])
 @pytest.mark.parametrize("count_type", ["uchar", "char", "ushort", "int", "int64", "uint64"])
 @pytest.mark.parametrize("e", ["<", ">"])
 def test_binary_ply_list_types_of_every_size_in_both_byte_orders(tmp_path, e, count_type, index_type):
-    codes = {"uchar": "B", "char": "b", "ushort": "H", "int": "i", "int64": "q", "uint64": "Q",
-             "int8": "b", "uint8": "B", "int16": "h", "uint16": "H", "int32": "i", "uint32": "I"}
+    codes = {
+        "uchar": "B",
+        "char": "b",
+        "ushort": "H",
+        "int": "i",
+        "int64": "q",
+        "uint64": "Q",
+        "int8": "b",
+        "uint8": "B",
+        "int16": "h",
+        "uint16": "H",
+        "int32": "i",
+        "uint32": "I",
+    }
     fmt = "binary_little_endian" if e == "<" else "binary_big_endian"
     head = PLY_HEAD.format(fmt=fmt, nv=4) + (
-        f"element face 2\nproperty list {count_type} {index_type} vertex_indices\nend_header\n")
+        f"element face 2\nproperty list {count_type} {index_type} vertex_indices\nend_header\n"
+    )
     body = struct.pack(e + "12f", 0, 0, 0, 1, 0, 0, 1, 1, 0, 0, 1, 0)
     body += struct.pack(e + codes[count_type] + 3 * codes[index_type], 3, 0, 1, 2)
     body += struct.pack(e + codes[count_type] + 4 * codes[index_type], 4, 0, 2, 3, 1)  # varying lengths
@@ -173,7 +197,8 @@ def test_binary_ply_list_types_of_every_size_in_both_byte_orders(tmp_path, e, co
 
 def test_binary_ply_body_longer_or_shorter_than_declared(tmp_path):
     head = PLY_HEAD.format(fmt="binary_little_endian", nv=3) + (
-        "element face 1\nproperty list uchar int vertex_indices\nend_header\n")
+        "element face 1\nproperty list uchar int vertex_indices\nend_header\n"
+    )
     good = head.encode() + struct.pack("<9f", 0, 0, 0, 1, 0, 0, 0, 1, 0) + struct.pack("<B3i", 3, 0, 1, 2)
     assert load_mesh(write(tmp_path, "g.ply", good))[1].tolist() == [[0, 1, 2]]
     refused(write(tmp_path, "long.ply", good + b"\n"), r"^long\.ply: 1 bytes after the elements")
@@ -182,19 +207,24 @@ def test_binary_ply_body_longer_or_shorter_than_declared(tmp_path):
     double = head.encode() + struct.pack("<9d", 0, 0, 0, 1, 0, 0, 0, 1, 0) + struct.pack("<B3i", 3, 0, 1, 2)
     refused(write(tmp_path, "d.ply", double), r"after the elements|truncated|out of range|list length")
     ascii_head = PLY_HEAD.format(fmt="ascii", nv=3) + "end_header\n"
-    refused(write(tmp_path, "a.ply", ascii_head + "0 0 0\n1 0 0\n0 1 0\n3 0 1 2\n"),
-            r"^a\.ply: line 11: 4 numbers after the elements")
+    refused(
+        write(tmp_path, "a.ply", ascii_head + "0 0 0\n1 0 0\n0 1 0\n3 0 1 2\n"),
+        r"^a\.ply: line 11: 4 numbers after the elements",
+    )
 
 
 def test_off_counts_must_match_the_body(tmp_path):
     # '2 1 0' with three vertex lines: the third would be read as a face and
     # the face as trailing junk. Refused: guessing would read another mesh.
-    refused(write(tmp_path, "o.off", "OFF\n2 1 0\n0 0 0\n1 0 0\n0 1 0\n3 0 1 2\n"),
-            r"^o\.off: line (5|6): ")
-    refused(write(tmp_path, "m.off", TRIANGLE_OFF + "3 0 1 2\n"),
-            r"^m\.off: line 7: more lines than the header declares \(3 vertices, 1 faces\)")
-    refused(write(tmp_path, "c.off", TRIANGLE_OFF.replace("3 0 1 2", "3 0 1 2 1 1")),
-            r"line 6: face 0: 3 vertex indices and 2 more numbers")
+    refused(write(tmp_path, "o.off", "OFF\n2 1 0\n0 0 0\n1 0 0\n0 1 0\n3 0 1 2\n"), r"^o\.off: line (5|6): ")
+    refused(
+        write(tmp_path, "m.off", TRIANGLE_OFF + "3 0 1 2\n"),
+        r"^m\.off: line 7: more lines than the header declares \(3 vertices, 1 faces\)",
+    )
+    refused(
+        write(tmp_path, "c.off", TRIANGLE_OFF.replace("3 0 1 2", "3 0 1 2 1 1")),
+        r"line 6: face 0: 3 vertex indices and 2 more numbers",
+    )
     # comments and blank lines after the faces are fine, and so is a colour
     coloured = TRIANGLE_OFF.replace("3 0 1 2", "3 0 1 2 0.5 0.5 0.5") + "\n# end\n\n"
     _, faces = load_mesh(write(tmp_path, "k.off", coloured))
@@ -202,8 +232,9 @@ def test_off_counts_must_match_the_body(tmp_path):
 
 
 def test_binary_off_trailing_words_are_refused(tmp_path):
-    body = (struct.pack(">3i", 3, 1, 0) + struct.pack(">9f", 0, 0, 0, 1, 0, 0, 0, 1, 0)
-            + struct.pack(">5i", 3, 0, 1, 2, 0))
+    body = (
+        struct.pack(">3i", 3, 1, 0) + struct.pack(">9f", 0, 0, 0, 1, 0, 0, 0, 1, 0) + struct.pack(">5i", 3, 0, 1, 2, 0)
+    )
     assert load_mesh(write(tmp_path, "b.off", b"OFF BINARY\n" + body))[1].tolist() == [[0, 1, 2]]
     refused(write(tmp_path, "c.off", b"OFF BINARY\n" + body + struct.pack(">i", 7)), r"4 bytes after the 1 faces")
     refused(write(tmp_path, "d.off", b"OFF BINARY\n" + body + b"\n"), r"not whole 4-byte words")

@@ -76,8 +76,7 @@ def test_ply_round_trip(mesh, encoding):
 
 
 @ROUND_TRIP
-@given(meshes(width=32), st.sampled_from(["ascii", "binary_little_endian", "binary_big_endian"]),
-       st.booleans())
+@given(meshes(width=32), st.sampled_from(["ascii", "binary_little_endian", "binary_big_endian"]), st.booleans())
 def test_ply_float32_and_colours_round_trip(mesh, encoding, alpha):
     vertices, faces = mesh
     colours = np.arange(len(vertices) * (3 + alpha)).reshape(len(vertices), -1) % 256

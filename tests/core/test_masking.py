@@ -149,6 +149,7 @@ def test_two_means_rejects_2d_input():
 
 # --- masking noise -----------------------------------------------------------
 
+
 def _cloud(n=500, seed=0):
     rng = np.random.default_rng(seed)
     v = rng.uniform(-1, 1, size=(n, 3))
@@ -216,6 +217,7 @@ def test_noise_rejects_bad_input():
 
 
 # --- equal-count draws -------------------------------------------------------
+
 
 def test_equal_count_masks():
     rng = np.random.default_rng(0)

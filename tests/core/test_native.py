@@ -18,22 +18,35 @@ import warnings
 
 import numpy as np
 import pytest
+from test_windows import _adjacency, _reference_window  # the plain BFS of spec §1
 
-from blender_addon.core import (ComputationCancelled, MeshTopology, RoughnessError, average_curvature,
-                                compute_roughness, load_mesh, shapes)
-from blender_addon.core import native, window_sums
+from blender_addon.core import (
+    ComputationCancelled,
+    MeshTopology,
+    RoughnessError,
+    average_curvature,
+    compute_roughness,
+    load_mesh,
+    native,
+    shapes,
+    window_sums,
+)
 from blender_addon.core.curvature import curvature_tensors, edge_tensors, normal_cycle_curvature
 from blender_addon.core.msdm2 import msdm2
 from blender_addon.core.native import MOMENTS, TENSORS, UMBRELLA, VALUES, platforms
 from blender_addon.core.smoothing import adaptive_smoothing
 
-from test_windows import _adjacency, _reference_window  # the plain BFS of spec §1
-
 ok, why = native.available()
 pytestmark = pytest.mark.skipif(not ok, reason=f"the native kernel is unavailable: {why}")
 
-ARRAYS = ("roughness", "curvature", "curvature_smoothed", "average_curvature", "average_curvature_smoothed",
-          "smoothed_vertices")
+ARRAYS = (
+    "roughness",
+    "curvature",
+    "curvature_smoothed",
+    "average_curvature",
+    "average_curvature_smoothed",
+    "smoothed_vertices",
+)
 
 
 def assert_close(got, want, rel=1e-12):
@@ -89,8 +102,9 @@ def _all_rows(topo, v, r, backend, threads=2):
     et = edge_tensors(topo, v)
     curv = rng.random((len(v), 2))
     data = {UMBRELLA: None, VALUES: values, TENSORS: et, MOMENTS: curv}
-    return {m: window_sums.window_rows(m, topo, v, r, d, backend=backend, threads=threads)
-            for m, d in data.items()}, data
+    return {
+        m: window_sums.window_rows(m, topo, v, r, d, backend=backend, threads=threads) for m, d in data.items()
+    }, data
 
 
 def _reference_rows(topo, v, r, data):
@@ -196,17 +210,21 @@ def test_gangs_are_chosen_by_the_radius_in_edge_lengths(random_mesh):
 
 def test_stages_agree_on_both_backends(random_mesh):
     v, _, topo = random_mesh
-    for fn in (lambda b: adaptive_smoothing(topo, v, 0.3, 5, backend=b),
-               lambda b: curvature_tensors(topo, v, 0.4, backend=b),
-               lambda b: normal_cycle_curvature(topo, v, 0.4, 2.0, backend=b, reference=v * 1.01),
-               lambda b: average_curvature(topo, v, v[:, 0] ** 2, 0.6, backend=b)):
+    for fn in (
+        lambda b: adaptive_smoothing(topo, v, 0.3, 5, backend=b),
+        lambda b: curvature_tensors(topo, v, 0.4, backend=b),
+        lambda b: normal_cycle_curvature(topo, v, 0.4, 2.0, backend=b, reference=v * 1.01),
+        lambda b: average_curvature(topo, v, v[:, 0] ** 2, 0.6, backend=b),
+    ):
         assert_close(fn("native"), fn("numpy"))
-    assert np.array_equal(adaptive_smoothing(topo, v, 0.3, 5, backend="native"),
-                          adaptive_smoothing(topo, v, 0.3, 5, backend="numpy"))
+    assert np.array_equal(
+        adaptive_smoothing(topo, v, 0.3, 5, backend="native"), adaptive_smoothing(topo, v, 0.3, 5, backend="numpy")
+    )
 
 
-@pytest.mark.parametrize("name", ["random", "boundary", "duplicate_and_loose", "zero_length", "non_manifold",
-                                  "flipped_faces"])
+@pytest.mark.parametrize(
+    "name", ["random", "boundary", "duplicate_and_loose", "zero_length", "non_manifold", "flipped_faces"]
+)
 def test_edge_tensors_in_c_equal_numpy(random_mesh, name):
     if name == "random":
         v, f, _ = random_mesh
@@ -232,12 +250,16 @@ def test_per_item_kernels_do_not_depend_on_threads(random_mesh, monkeypatch):
     v, _, topo = random_mesh
     moved = v * 1.01 + 0.003 * np.sin(7 * v)
     tensors = curvature_tensors(topo, v, 0.4, backend="native")
-    one = (edge_tensors(topo, moved, "mepp2", v, backend="native", threads=1),
-           native.curvature_magnitudes(tensors, threads=1))
+    one = (
+        edge_tensors(topo, moved, "mepp2", v, backend="native", threads=1),
+        native.curvature_magnitudes(tensors, threads=1),
+    )
     monkeypatch.setattr(native, "_MIN_PER_THREAD", 7)  # split even this small mesh, unevenly
     for threads in (2, 3):
-        many = (edge_tensors(topo, moved, "mepp2", v, backend="native", threads=threads),
-                native.curvature_magnitudes(tensors, threads=threads))
+        many = (
+            edge_tensors(topo, moved, "mepp2", v, backend="native", threads=threads),
+            native.curvature_magnitudes(tensors, threads=threads),
+        )
         for a, b in zip(one, many):
             assert np.array_equal(a, b)
 
@@ -249,8 +271,10 @@ def _topology_cases():
     flipped[::3] = flipped[::3, ::-1]
     cases["flipped_faces"] = (v, flipped)
     # Collapsed faces (self-loops), a face twice, an edge of three faces, an unused vertex.
-    cases["collapsed_and_repeated"] = (np.vstack([v, [[9.0, 9, 9]]]),
-                                       np.vstack([f, [[0, 0, 1], [0, 1, 0], [2, 2, 2], f[5], [1, 0, 7]]]))
+    cases["collapsed_and_repeated"] = (
+        np.vstack([v, [[9.0, 9, 9]]]),
+        np.vstack([f, [[0, 0, 1], [0, 1, 0], [2, 2, 2], f[5], [1, 0, 7]]]),
+    )
     rng = np.random.default_rng(0)
     cases["soup"] = (rng.normal(size=(50, 3)), rng.integers(0, 50, size=(300, 3)))
     return cases
@@ -261,8 +285,17 @@ def test_topology_in_c_is_numpys_exactly(name):
     v, f = _topology_cases()[name]
     want = MeshTopology.build(len(v), f)
     got = MeshTopology.build(len(v), f, backend="native")
-    for field in ("faces", "edges", "indptr", "indices", "halfedge_edge", "halfedge_source", "edge_faces",
-                  "referenced", "face_flip"):
+    for field in (
+        "faces",
+        "edges",
+        "indptr",
+        "indices",
+        "halfedge_edge",
+        "halfedge_source",
+        "edge_faces",
+        "referenced",
+        "face_flip",
+    ):
         a, b = getattr(got, field), getattr(want, field)
         assert a.dtype == b.dtype and np.array_equal(a, b), field
     with pytest.raises(ValueError, match="out of range"):
@@ -322,8 +355,7 @@ def test_cancel_stops_the_threads_soon(monkeypatch):
         return len(calls) < 5
 
     with pytest.raises(ComputationCancelled):
-        compute_roughness(v, f, epsilon=0.05, curvature_radius=0.02, backend="native", threads=2,
-                          progress=progress)
+        compute_roughness(v, f, epsilon=0.05, curvature_radius=0.02, backend="native", threads=2, progress=progress)
     assert len(calls) == 5
     # The pool is gone and the scratches are reusable: the next run is whole.
     r = compute_roughness(v, f, epsilon=0.05, curvature_radius=0.02, backend="native", threads=2)
@@ -349,12 +381,18 @@ def _cc(tmp_path, body, name):
     return str(lib)
 
 
-@pytest.mark.skipif(not platforms.host_tag() or not platforms.host_tag().startswith("linux"),
-                    reason="builds test libraries with cc for Linux")
+@pytest.mark.skipif(
+    not platforms.host_tag() or not platforms.host_tag().startswith("linux"),
+    reason="builds test libraries with cc for Linux",
+)
 def test_a_library_of_another_version_is_refused_never_called(tmp_path, fresh_loader):
     # Its rk_windows would crash the process if it were ever called.
-    lib = _cc(tmp_path, "#include <stdint.h>\nint32_t rk_version(void){return 999;}\n"
-                        "int32_t rk_windows(void){ *(volatile int*)0 = 1; return 0; }\n", "old")
+    lib = _cc(
+        tmp_path,
+        "#include <stdint.h>\nint32_t rk_version(void){return 999;}\n"
+        "int32_t rk_windows(void){ *(volatile int*)0 = 1; return 0; }\n",
+        "old",
+    )
     fresh_loader.setenv("ROUGHNESS_NATIVE_LIB", lib)
     with pytest.raises(native.NativeUnavailable, match=f"version 999.*needs {native.KERNEL_VERSION}"):
         native.load()
@@ -411,8 +449,12 @@ def test_a_recorded_build_is_never_rebuilt_even_when_older_than_its_source(tmp_p
     native.load()
     target = lib_dir / platforms.library_name(platforms.host_tag())
     assert target.is_file()
-    record = {platforms.host_tag(): {"library_sha256": platforms._sha256(str(target)),
-                                     "source_sha256": platforms._sha256(platforms.SOURCE)}}
+    record = {
+        platforms.host_tag(): {
+            "library_sha256": platforms._sha256(str(target)),
+            "source_sha256": platforms._sha256(platforms.SOURCE),
+        }
+    }
     (lib_dir / platforms.BUILD_INFO).write_text(json.dumps(record))
     os.utime(target, (0, 0))
     native._reset_for_tests()
@@ -437,8 +479,9 @@ def test_bad_backend_and_threads_are_clear_errors():
 def test_the_wrapper_checks_what_the_kernel_trusts(random_mesh):
     v, _, topo = random_mesh
     with pytest.raises(ValueError, match="finite"):
-        window_sums.window_rows(UMBRELLA, topo, np.where(np.arange(len(v))[:, None] == 3, np.nan, v), 0.3,
-                                backend="native")
+        window_sums.window_rows(
+            UMBRELLA, topo, np.where(np.arange(len(v))[:, None] == 3, np.nan, v), 0.3, backend="native"
+        )
     with pytest.raises(ValueError, match="shape"):
         window_sums.window_rows(UMBRELLA, topo, v[:-1], 0.3, backend="native")
     with pytest.raises(ValueError, match="shape"):
@@ -467,8 +510,12 @@ def test_curvature_magnitudes_equal_eigvalsh_on_hard_tensors():
     n /= np.linalg.norm(n, axis=1)[:, None]
     nn = n[:, :, None] * n[:, None, :]
     k = rng.uniform(0.1, 10, size=(3000, 1, 1))
-    cases = [rng.normal(size=(3000, 6)), np.zeros((4, 6)), rng.normal(size=(100, 6)) * 1e-200,
-             rng.normal(size=(100, 6)) * 1e150]
+    cases = [
+        rng.normal(size=(3000, 6)),
+        np.zeros((4, 6)),
+        rng.normal(size=(100, 6)) * 1e-200,
+        rng.normal(size=(100, 6)) * 1e150,
+    ]
     for full in ((np.eye(3)[None] - nn) * k, nn * k):
         t = np.stack([full[:, i, j] for i, j in ((0, 0), (0, 1), (0, 2), (1, 1), (1, 2), (2, 2))], axis=1)
         cases += [t, t + 1e-12 * rng.normal(size=t.shape)]
@@ -493,5 +540,4 @@ def test_msdm2_at_extreme_scales_equals_msdm2_at_scale_one(random_mesh):
             assert got == pytest.approx(base, rel=1e-9), (scale, shift)
     # An explicit maxdim is in the caller's units.
     d = 3.0
-    assert msdm2(v * 1e155, f, w * 1e155, f, maxdim=d * 1e155) == pytest.approx(msdm2(v, f, w, f, maxdim=d),
-                                                                                rel=1e-9)
+    assert msdm2(v * 1e155, f, w * 1e155, f, maxdim=d * 1e155) == pytest.approx(msdm2(v, f, w, f, maxdim=d), rel=1e-9)

@@ -91,8 +91,10 @@ def _dragon_needs_native():
 
     # The backend that ran a tiny map says whether the native kernel loads.
     if compute_roughness(*shapes.icosphere(1)).backend != "native":
-        pytest.skip("the dragon (437K vertices) takes minutes per map with the numpy backend; this test "
-                    "runs when the native kernel loads (scripts/fold_guard_maps.py runs it once)")
+        pytest.skip(
+            "the dragon (437K vertices) takes minutes per map with the numpy backend; this test "
+            "runs when the native kernel loads (scripts/fold_guard_maps.py runs it once)"
+        )
 
 
 def test_dragon_fold_holes_close():

@@ -11,8 +11,7 @@ NO_NUMPY = "import sys, runpy; sys.modules['numpy'] = None; sys.argv = ['x', '--
 
 
 def run(code):
-    return subprocess.run([sys.executable, "-c", NO_NUMPY + code], cwd=ROOT,
-                          capture_output=True, text=True, timeout=60)
+    return subprocess.run([sys.executable, "-c", NO_NUMPY + code], cwd=ROOT, capture_output=True, text=True, timeout=60)
 
 
 def test_demo_help_without_numpy_is_one_line_and_exit_1():
@@ -25,9 +24,11 @@ def test_demo_help_without_numpy_is_one_line_and_exit_1():
 
 
 def test_inside_blender_it_is_an_import_error_not_an_exit():
-    proc = run("sys.modules['bpy'] = type(sys)('bpy')\n"
-               "try:\n    import blender_addon._requires\n"
-               "except ImportError as exc:\n    print('IMPORT ERROR', exc)\n")
+    proc = run(
+        "sys.modules['bpy'] = type(sys)('bpy')\n"
+        "try:\n    import blender_addon._requires\n"
+        "except ImportError as exc:\n    print('IMPORT ERROR', exc)\n"
+    )
     assert proc.returncode == 0, proc.stderr
     assert "IMPORT ERROR mesh roughness: numpy is missing" in proc.stdout
 

@@ -13,9 +13,11 @@ SCRIPT = os.path.join(ROOT, "scripts", "test.sh")
 def status_after(*codes):
     """The script's overall status after runs that exit with ``codes``,
     using its own run() function (taken from the script, not restated)."""
-    shell = ('eval "$(sed -n \'/^run() {/,/^}/p\' %s)"; status=0; ' % SCRIPT
-             + "".join('run bash -c "exit %d" >/dev/null; ' % c for c in codes)
-             + 'echo "$status"')
+    shell = (
+        "eval \"$(sed -n '/^run() {/,/^}/p' %s)\"; status=0; " % SCRIPT
+        + "".join('run bash -c "exit %d" >/dev/null; ' % c for c in codes)
+        + 'echo "$status"'
+    )
     out = subprocess.run(["bash", "-c", shell], capture_output=True, text=True, timeout=30)
     return int(out.stdout.strip())
 

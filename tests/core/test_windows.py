@@ -104,8 +104,7 @@ def test_fan_rim_vertex_window_by_hand():
     topo = MeshTopology.build(5, FAN_F)
     w = local_window(topo, FAN_V, 1, 1.2)
     assert w.vertices.tolist() == [0, 1]
-    expected = {(1, 2): 1.2 / sqrt(2), (1, 4): 1.2 / sqrt(2),
-                (0, 2): sqrt(0.44), (0, 4): sqrt(0.44), (0, 3): 0.2}
+    expected = {(1, 2): 1.2 / sqrt(2), (1, 4): 1.2 / sqrt(2), (0, 2): sqrt(0.44), (0, 4): sqrt(0.44), (0, 3): 0.2}
     got = _edge_point_dict(w)
     assert set(got) == set(expected)
     for k, t in expected.items():
@@ -132,9 +131,18 @@ def test_grid_centre_window_by_hand():
     w = local_window(topo, v, 4, 1.2)
     assert w.vertices.tolist() == [1, 3, 4, 5, 7]
     s = sqrt(0.44)
-    expected = {(4, 0): 1.2 / sqrt(2), (4, 8): 1.2 / sqrt(2),
-                (1, 0): s, (1, 2): s, (3, 0): s, (3, 6): s,
-                (5, 2): s, (5, 8): s, (7, 6): s, (7, 8): s}
+    expected = {
+        (4, 0): 1.2 / sqrt(2),
+        (4, 8): 1.2 / sqrt(2),
+        (1, 0): s,
+        (1, 2): s,
+        (3, 0): s,
+        (3, 6): s,
+        (5, 2): s,
+        (5, 8): s,
+        (7, 6): s,
+        (7, 8): s,
+    }
     got = _edge_point_dict(w)
     assert set(got) == set(expected)
     for k, t in expected.items():
@@ -162,8 +170,15 @@ def test_grid_corner_window_by_hand():
     w = local_window(topo, v, 0, 1.2)
     assert w.vertices.tolist() == [0, 1, 3]
     q = (sqrt(1.88) - 1) / 2
-    expected = {(0, 4): 1.2 / sqrt(2), (1, 2): 0.2, (1, 4): sqrt(0.44), (1, 5): q,
-                (3, 6): 0.2, (3, 4): sqrt(0.44), (3, 7): q}
+    expected = {
+        (0, 4): 1.2 / sqrt(2),
+        (1, 2): 0.2,
+        (1, 4): sqrt(0.44),
+        (1, 5): q,
+        (3, 6): 0.2,
+        (3, 4): sqrt(0.44),
+        (3, 7): q,
+    }
     got = _edge_point_dict(w)
     assert set(got) == set(expected)
     for k, t in expected.items():
@@ -308,14 +323,14 @@ def _chunk_windows(topo, pos, r, **kw):
             verts = ch.vert[vm].tolist()
             assert len(verts) == len(set(verts))  # no vertex twice in a window
             assert verts.count(s) == 1
-            pts = {(a, b): t for a, b, t in zip(ch.ep_a[em].tolist(), ch.ep_b[em].tolist(),
-                                                ch.ep_t[em].tolist())}
+            pts = {(a, b): t for a, b, t in zip(ch.ep_a[em].tolist(), ch.ep_b[em].tolist(), ch.ep_t[em].tolist())}
             assert len(pts) == int(em.sum())
             he = ch.in_halfedge[im]
             ins = list(zip(topo.halfedge_source[he].tolist(), topo.indices[he].tolist()))
             assert len(ins) == len(set(ins))
-            vec = {(a, b): tuple(x) for a, b, x in zip(ch.ep_a[em].tolist(), ch.ep_b[em].tolist(),
-                                                       ch.ep_vec[em].tolist())}
+            vec = {
+                (a, b): tuple(x) for a, b, x in zip(ch.ep_a[em].tolist(), ch.ep_b[em].tolist(), ch.ep_vec[em].tolist())
+            }
             # The CSR half-edge of each edge point is the edge (a, b) itself.
             eh = ch.ep_halfedge[em]
             assert np.array_equal(topo.halfedge_source[eh], ch.ep_a[em])
@@ -428,8 +443,9 @@ def test_lighter_outputs_are_the_same_windows(random_mesh, r):
             full[int(src)] = (np.sort(ch.vert[ch.vert_src == k]), ch.ep_vec[mine].sum(axis=0), int(mine.sum()))
         assert s > 0
     seen = set()
-    for ch in iter_local_windows(topo, v, r, edge_vectors=True, members=False, edge_ends=False,
-                                 vector_sums=True, chunk_size=40):
+    for ch in iter_local_windows(
+        topo, v, r, edge_vectors=True, members=False, edge_ends=False, vector_sums=True, chunk_size=40
+    ):
         assert len(ch.vert) == len(ch.vert_src) == 0
         assert len(ch.ep_a) == len(ch.ep_b) == len(ch.ep_t) == len(ch.ep_halfedge) == 0
         assert ch.ep_vec is None

@@ -52,9 +52,7 @@ def read_off(data):
     if first.size < nv + nf:
         raise Fail(f"truncated: expected {nf} faces, found {first.size - nv}")
     if first.size > nv + nf:
-        raise Fail(
-            f"more lines than the header declares ({nv} vertices, {nf} faces)", int(lines[nv + nf])
-        )
+        raise Fail(f"more lines than the header declares ({nv} vertices, {nf} faces)", int(lines[nv + nf]))
     ntok = int(first[-1] + count[-1]) if nv + nf else 0
     try:
         values = parse_floats(body[: ends[ntok - 1]] if ntok else b"", ntok)

@@ -20,11 +20,24 @@ from .text import ascii_int, first_out_of_range, integral, number, show, strip_b
 from .writing import check_mesh, write_rows
 
 _PLY_TYPES = {
-    "char": "i1", "int8": "i1", "uchar": "u1", "uint8": "u1",
-    "short": "i2", "int16": "i2", "ushort": "u2", "uint16": "u2",
-    "int": "i4", "int32": "i4", "uint": "u4", "uint32": "u4",
-    "float": "f4", "float32": "f4", "double": "f8", "float64": "f8",
-    "int64": "i8", "uint64": "u8",
+    "char": "i1",
+    "int8": "i1",
+    "uchar": "u1",
+    "uint8": "u1",
+    "short": "i2",
+    "int16": "i2",
+    "ushort": "u2",
+    "uint16": "u2",
+    "int": "i4",
+    "int32": "i4",
+    "uint": "u4",
+    "uint32": "u4",
+    "float": "f4",
+    "float32": "f4",
+    "double": "f8",
+    "float64": "f8",
+    "int64": "i8",
+    "uint64": "u8",
 }
 _PLY_FORMATS = {"ascii": None, "binary_little_endian": "<", "binary_big_endian": ">"}
 _END_HEADER = re.compile(rb"(?:^|\n)end_header[ \t\r]*(?:\n|\Z)")
@@ -46,8 +59,7 @@ class _Element:
         if endian is None:
             return [(1, 1) if p[2] is not None else 1 for p in self.props]
         return [
-            (np.dtype(p[2]).itemsize, np.dtype(p[1]).itemsize) if p[2] is not None
-            else np.dtype(p[1]).itemsize
+            (np.dtype(p[2]).itemsize, np.dtype(p[1]).itemsize) if p[2] is not None else np.dtype(p[1]).itemsize
             for p in self.props
         ]
 
@@ -181,8 +193,7 @@ def save_ply(path, vertices, faces, colors=None, *, dtype=np.float64, encoding="
         colors = np.clip(colors, 0, 255).astype(np.uint8)
     names = _COLOUR_NAMES[: 0 if colors is None else colors.shape[1]]
     kind = "float" if dtype == np.float32 else "double"
-    header = ["ply", f"format {encoding} 1.0", "comment written by blender_addon.core.io",
-              f"element vertex {n}"]
+    header = ["ply", f"format {encoding} 1.0", "comment written by blender_addon.core.io", f"element vertex {n}"]
     header += [f"property {kind} {axis}" for axis in "xyz"]
     header += [f"property uchar {c}" for c in names]
     header += [f"element face {len(faces)}", "property list uchar int vertex_indices", "end_header", ""]

@@ -194,8 +194,7 @@ class PlyBinary:
     def counter(self, element):
         """A function (offset, instance, list number) -> list length, checked."""
         body = self.body
-        unpack = [struct.Struct(self.endian + _STRUCT_CODES[element.props[i][2]]).unpack_from
-                  for i in element.lists()]
+        unpack = [struct.Struct(self.endian + _STRUCT_CODES[element.props[i][2]]).unpack_from for i in element.lists()]
 
         def count(pos, instance, j):
             c = unpack[j](body, pos)[0]

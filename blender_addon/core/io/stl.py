@@ -156,8 +156,7 @@ def save_stl(path, vertices, faces, *, ascii=False):
         normal = np.where(np.isfinite(normal), normal, 0.0)
     if ascii:
         rows = np.concatenate([normal, corners.reshape(-1, 9)], axis=1)
-        facet = ("facet normal %r %r %r\n outer loop\n" + "  vertex %r %r %r\n" * 3
-                 + " endloop\nendfacet\n")
+        facet = "facet normal %r %r %r\n outer loop\n" + "  vertex %r %r %r\n" * 3 + " endloop\nendfacet\n"
         with open(path, "w", encoding="ascii", newline="\n") as f:
             f.write("solid mesh\n")
             write_rows(f, facet, rows)

@@ -24,7 +24,7 @@ import subprocess
 import tempfile
 import threading
 from concurrent.futures import ThreadPoolExecutor
-from typing import Optional, Tuple
+from typing import Tuple
 
 import numpy as np
 
@@ -66,8 +66,7 @@ def _build(target: str) -> None:
     fd, tmp = tempfile.mkstemp(dir=os.path.dirname(target), suffix=".tmp")
     os.close(fd)
     try:
-        run = subprocess.run([cc, *CFLAGS, "-o", tmp, platforms.SOURCE, "-lm"],
-                             capture_output=True, text=True)
+        run = subprocess.run([cc, *CFLAGS, "-o", tmp, platforms.SOURCE, "-lm"], capture_output=True, text=True)
         if run.returncode != 0:
             raise NativeUnavailable(f"building the kernel with {cc} failed: {run.stderr.strip()[:400]}")
         os.replace(tmp, target)
@@ -94,8 +93,7 @@ def _library_file() -> str:
     if path is None:
         raise NativeUnavailable("no build of the kernel exists for this platform")
     source = platforms.SOURCE
-    stale = os.path.isfile(source) and (not os.path.isfile(path)
-                                        or os.path.getmtime(path) < os.path.getmtime(source))
+    stale = os.path.isfile(source) and (not os.path.isfile(path) or os.path.getmtime(path) < os.path.getmtime(source))
     if stale and os.path.isfile(path) and _is_recorded_build(path):
         # An installed add-on ships the source beside its zig builds: the
         # record says this file is the build of this very source, whatever
@@ -129,12 +127,37 @@ def _open(path: str):
     if found != KERNEL_VERSION:
         raise NativeUnavailable(
             f"{os.path.basename(path)} is kernel version {found}, this add-on needs {KERNEL_VERSION}: "
-            "rebuild it (scripts/build_native.py) or reinstall the add-on")
+            "rebuild it (scripts/build_native.py) or reinstall the add-on"
+        )
     p = ctypes.c_void_p
     i64 = ctypes.c_int64
     lib.rk_windows.restype = ctypes.c_int32
-    lib.rk_windows.argtypes = [ctypes.c_int32, i64, p, p, p, p, p, i64, ctypes.c_double, p, i64,
-                               p, i64, p, p, p, p, p, p, p, p, p, p, i64]
+    lib.rk_windows.argtypes = [
+        ctypes.c_int32,
+        i64,
+        p,
+        p,
+        p,
+        p,
+        p,
+        i64,
+        ctypes.c_double,
+        p,
+        i64,
+        p,
+        i64,
+        p,
+        p,
+        p,
+        p,
+        p,
+        p,
+        p,
+        p,
+        p,
+        p,
+        i64,
+    ]
     lib.rk_curvature_magnitudes.restype = None
     lib.rk_curvature_magnitudes.argtypes = [i64, i64, p, p]
     lib.rk_face_normals.restype = None
@@ -297,17 +320,39 @@ class Scratch:
         self.epbuf = np.empty(3 * self.capacity, dtype=np.int32)
         # The smoothing's gangs: two 64-bit masks per vertex met.
         self.mbuf = np.empty(2 * self.capacity, dtype=np.uint64)
-        self._pointers = tuple(a.ctypes.data for a in (self.stamp, self.cstamp, self.cpos, self.generation,
-                                                       self.queue, self.qinfo, self.cand, self.cinfo,
-                                                       self.epbuf, self.mbuf)) + (self.capacity,)
+        self._pointers = tuple(
+            a.ctypes.data
+            for a in (
+                self.stamp,
+                self.cstamp,
+                self.cpos,
+                self.generation,
+                self.queue,
+                self.qinfo,
+                self.cand,
+                self.cinfo,
+                self.epbuf,
+                self.mbuf,
+            )
+        ) + (self.capacity,)
 
     def pointers(self):
         """The arguments of ``rk_windows`` from ``stamp`` on (the buffers are kept alive by self)."""
         return self._pointers
 
 
-def run_block(lib, mode: int, km: KernelMesh, positions: np.ndarray, data: np.ndarray, k: int,
-              radius: float, sources: np.ndarray, out: np.ndarray, scratch: Scratch) -> None:
+def run_block(
+    lib,
+    mode: int,
+    km: KernelMesh,
+    positions: np.ndarray,
+    data: np.ndarray,
+    k: int,
+    radius: float,
+    sources: np.ndarray,
+    out: np.ndarray,
+    scratch: Scratch,
+) -> None:
     """Rows of ``sources`` into ``out`` (N, width); arguments already checked by the caller."""
     BlockCall(lib, mode, km, positions, data, k, radius, out)(sources, scratch)
 
@@ -320,11 +365,29 @@ class BlockCall:
     the arrays alive while the calls run.
     """
 
-    def __init__(self, lib, mode: int, km: KernelMesh, positions: np.ndarray, data: np.ndarray, k: int,
-                 radius: float, out: np.ndarray):
+    def __init__(
+        self,
+        lib,
+        mode: int,
+        km: KernelMesh,
+        positions: np.ndarray,
+        data: np.ndarray,
+        k: int,
+        radius: float,
+        out: np.ndarray,
+    ):
         self.lib, self.km = lib, km
-        self.head = (km.mode_for(mode, positions, radius), km.n, positions.ctypes.data, km.indptr.ctypes.data, km.indices.ctypes.data,
-                     km.hedge.ctypes.data, data.ctypes.data, k, radius)
+        self.head = (
+            km.mode_for(mode, positions, radius),
+            km.n,
+            positions.ctypes.data,
+            km.indptr.ctypes.data,
+            km.indices.ctypes.data,
+            km.hedge.ctypes.data,
+            data.ctypes.data,
+            k,
+            radius,
+        )
         self.out = (out.ctypes.data, out.shape[1])
 
     def __call__(self, sources: np.ndarray, scratch: Scratch) -> None:
@@ -422,10 +485,10 @@ def edge_tensors(topology, positions, convention: str, reference=None, threads: 
     fa, fl, ed, efp = faces.ctypes.data, flip.ctypes.data, edges.ctypes.data, ef.ctypes.data
     nrm, bd, pp = normals.ctypes.data, bad.ctypes.data, p.ctypes.data
     mepp2 = 1 if convention == "mepp2" else 0
-    in_ranges(lambda b, e: lib.rk_face_normals(b, e, pp, ref_ptr, fa, fl, tiny, ref_tiny, nrm, bd),
-              len(faces), threads)
-    in_ranges(lambda b, e: lib.rk_edge_tensors(b, e, pp, fa, ed, efp, nrm, bd, mepp2, out.ctypes.data),
-              km.n_edges, threads)
+    in_ranges(lambda b, e: lib.rk_face_normals(b, e, pp, ref_ptr, fa, fl, tiny, ref_tiny, nrm, bd), len(faces), threads)
+    in_ranges(
+        lambda b, e: lib.rk_edge_tensors(b, e, pp, fa, ed, efp, nrm, bd, mepp2, out.ctypes.data), km.n_edges, threads
+    )
     return out
 
 
@@ -468,17 +531,36 @@ def closest_triangles(tree: CheckedTree, points, best_d2, best_slot, best_bary, 
     """Refine a first guess (``best_*``, updated in place) to the exact closest triangle slot."""
     p = checked_positions(points, len(points))
     nq = len(p)
-    if (best_d2.shape != (nq,) or best_slot.shape != (nq,) or best_bary.shape != (nq, 3)
-            or best_d2.dtype != np.float64 or best_slot.dtype != np.int64 or best_bary.dtype != np.float64
-            or not all(x.flags.c_contiguous for x in (best_d2, best_slot, best_bary))):
+    if (
+        best_d2.shape != (nq,)
+        or best_slot.shape != (nq,)
+        or best_bary.shape != (nq, 3)
+        or best_d2.dtype != np.float64
+        or best_slot.dtype != np.int64
+        or best_bary.dtype != np.float64
+        or not all(x.flags.c_contiguous for x in (best_d2, best_slot, best_bary))
+    ):
         raise ValueError("the guesses must be contiguous (Q,) float64, (Q,) int64 and (Q, 3) float64")
     if nq and (best_slot.min() < 0 or best_slot.max() >= tree.n_slots or np.isnan(best_d2).any()):
         raise ValueError("the guessed slots are out of range or their distances NaN")
     lib = load()
     a, b, c, centre = (x.ctypes.data for x in tree.corners)
-    args = (p.ctypes.data, len(tree.level_start) - 1, tree.level_start.ctypes.data, tree.lo.ctypes.data,
-            tree.hi.ctypes.data, tree.leaf_size, a, b, c, centre, tree.radius.ctypes.data,
-            best_d2.ctypes.data, best_slot.ctypes.data, best_bary.ctypes.data)
+    args = (
+        p.ctypes.data,
+        len(tree.level_start) - 1,
+        tree.level_start.ctypes.data,
+        tree.lo.ctypes.data,
+        tree.hi.ctypes.data,
+        tree.leaf_size,
+        a,
+        b,
+        c,
+        centre,
+        tree.radius.ctypes.data,
+        best_d2.ctypes.data,
+        best_slot.ctypes.data,
+        best_bary.ctypes.data,
+    )
 
     def run(begin, end):
         if lib.rk_closest(begin, end, *args) != 0:
@@ -508,12 +590,30 @@ def topology_arrays(n: int, faces: np.ndarray) -> dict:
     same_way = np.empty(3 * m, dtype=np.uint8)
     indptr = np.empty(n + 1, dtype=np.int64)
     csr = [np.empty(6 * m, dtype=np.int64) for _ in range(3)]
-    ne = int(load().rk_topology(n, m, f.ctypes.data, cnt.ctypes.data, side.ctypes.data, tmp.ctypes.data,
-                                edges.ctypes.data, edge_faces.ctypes.data, same_way.ctypes.data,
-                                indptr.ctypes.data, *(a.ctypes.data for a in csr)))
+    ne = int(
+        load().rk_topology(
+            n,
+            m,
+            f.ctypes.data,
+            cnt.ctypes.data,
+            side.ctypes.data,
+            tmp.ctypes.data,
+            edges.ctypes.data,
+            edge_faces.ctypes.data,
+            same_way.ctypes.data,
+            indptr.ctypes.data,
+            *(a.ctypes.data for a in csr),
+        )
+    )
     del side, tmp, cnt
     # Views, not copies: the pages past the used rows were never touched, so
     # they cost no memory, and a copy of fresh pages is most of the time here.
-    return dict(edges=edges[:ne], edge_faces=edge_faces[:ne], same_way=same_way[:ne].view(bool),
-                indptr=indptr, indices=csr[0][:2 * ne], halfedge_edge=csr[1][:2 * ne],
-                halfedge_source=csr[2][:2 * ne])
+    return dict(
+        edges=edges[:ne],
+        edge_faces=edge_faces[:ne],
+        same_way=same_way[:ne].view(bool),
+        indptr=indptr,
+        indices=csr[0][: 2 * ne],
+        halfedge_edge=csr[1][: 2 * ne],
+        halfedge_source=csr[2][: 2 * ne],
+    )

@@ -34,8 +34,7 @@ TARGETS = {
 def host_tag() -> Optional[str]:
     """The tag of the machine Python runs on, or None where no build exists for it."""
     machine = platform.machine().lower()
-    arch = {"amd64": "x86_64", "x86_64": "x86_64", "x64": "x86_64",
-            "arm64": "arm64", "aarch64": "arm64"}.get(machine)
+    arch = {"amd64": "x86_64", "x86_64": "x86_64", "x64": "x86_64", "arm64": "arm64", "aarch64": "arm64"}.get(machine)
     if arch is None:
         return None
     if sys.platform.startswith("linux"):
@@ -67,8 +66,9 @@ def _sha256(path: str) -> str:
     return h.hexdigest()
 
 
-def recorded_build(tag: Optional[str] = None, lib_dir: Optional[str] = None,
-                   source: Optional[str] = None) -> Optional[dict]:
+def recorded_build(
+    tag: Optional[str] = None, lib_dir: Optional[str] = None, source: Optional[str] = None
+) -> Optional[dict]:
     """The build record of ``tag``'s library (default: this machine's) when
     ``build-info.json`` says that library is exactly the file the build
     wrote, from ``source`` as it is now; None otherwise.
@@ -85,8 +85,11 @@ def recorded_build(tag: Optional[str] = None, lib_dir: Optional[str] = None,
     try:
         with open(os.path.join(lib_dir, BUILD_INFO)) as fh:
             record = json.load(fh).get(tag)
-        if (isinstance(record, dict) and record.get("library_sha256") == _sha256(path)
-                and record.get("source_sha256") == _sha256(source)):
+        if (
+            isinstance(record, dict)
+            and record.get("library_sha256") == _sha256(path)
+            and record.get("source_sha256") == _sha256(source)
+        ):
             return record
     except (OSError, ValueError):
         pass
