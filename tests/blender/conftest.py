@@ -49,3 +49,30 @@ def clean(addon, bpy_module):
     yield bpy
     if bpy.context.object is not None and bpy.context.object.mode != "OBJECT":
         bpy.ops.object.mode_set(mode="OBJECT")
+
+
+def pytest_sessionfinish(session, exitstatus):
+    session.config._roughness_exitstatus = int(exitstatus)
+
+
+def pytest_unconfigure(config):
+    """Leave the bpy module's process without its C++ exit handlers.
+
+    bpy 4.5 can deadlock at exit once a render has started its GPU threads:
+    a static destructor destroys the condition variable its "delayed close"
+    thread still waits on (seen in gdb: ``GlobalState::~GlobalState`` in
+    ``pthread_cond_destroy``), and the test run then never ends. The summary
+    is printed by now, so the process leaves with pytest's own status. The
+    real binary (``tests/blender/run.py``) exits through Blender as usual.
+    """
+    import sys
+
+    bpy = sys.modules.get("bpy")
+    status = getattr(config, "_roughness_exitstatus", None)
+    if bpy is None or status is None or getattr(bpy.app, "binary_path", ""):
+        return
+    import os
+
+    sys.stdout.flush()
+    sys.stderr.flush()
+    os._exit(status)
