@@ -80,6 +80,10 @@ def test_an_interrupt_stops_within_a_second_and_the_summary_is_true(many, tmp_pa
             jobs,
             "--iterations",
             "5",
+            # The reference backend: files of a fraction of a second, so that
+            # the signal finds some done and some not, however fast the kernel.
+            "--backend",
+            "numpy",
         ],
         cwd=ROOT,
         env=env,
@@ -294,6 +298,8 @@ def test_a_worker_that_crashes_costs_its_file_only(many, tmp_path):
             "npz",
             "--jobs",
             "2",
+            "--backend",
+            "numpy",
         ],
         cwd=ROOT,
         env=env,
@@ -301,12 +307,15 @@ def test_a_worker_that_crashes_costs_its_file_only(many, tmp_path):
         stderr=subprocess.PIPE,
         text=True,
     )
+    # Killed once the first file is done: both workers are then in the middle
+    # of a file, with files still queued, however fast the machine.
     deadline = time.monotonic() + 60
-    children = []
-    while time.monotonic() < deadline and len(children) < 2:
-        children = _children(proc.pid)
-        time.sleep(0.05)
-    time.sleep(0.5)
+    while time.monotonic() < deadline and not (
+        out.is_dir() and any(n.endswith("_roughness.npz") for n in os.listdir(out))
+    ):
+        time.sleep(0.02)
+    children = _children(proc.pid)
+    assert len(children) == 2, children
     os.kill(children[0], signal.SIGSEGV)
     stdout, stderr = proc.communicate(timeout=120)
     assert proc.returncode == 1, stdout[-2000:] + stderr[-2000:]
