@@ -311,8 +311,10 @@ def test_killed_worker_fails_its_file_and_skip_existing_resumes(hand_cluster, tm
 def test_sigint_cancels_the_rest_and_writes_a_true_summary(tmp_path):
     folder = tmp_path / "in"
     folder.mkdir()
+    # Files of seconds each (the numpy backend on the Armadillo), so that the
+    # signal after the first one finds the others running or queued.
     for k in range(6):
-        shutil.copyfile(os.path.join(MESHES, "bimba_original.off"), str(folder / ("b%d.off" % k)))
+        shutil.copyfile(os.path.join(MESHES, "armadillo.obj"), str(folder / ("b%d.obj" % k)))
     out = str(tmp_path / "out")
     batch = subprocess.Popen(
         [
@@ -327,6 +329,8 @@ def test_sigint_cancels_the_rest_and_writes_a_true_summary(tmp_path):
             "dask",
             "--jobs",
             "2",
+            "--backend",
+            "numpy",
         ],
         cwd=ROOT,
         env=_env(),
