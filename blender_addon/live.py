@@ -32,6 +32,7 @@ so Live waits until the value has stopped changing for
 once. Python sees no mouse release, so "stopped changing" stands for it.
 """
 
+import os
 import threading
 import time
 from dataclasses import dataclass, field
@@ -204,6 +205,7 @@ class Worker:
                 iterations=p.iterations,
                 progress=lambda fraction, stage: self._is_current(request),
                 cache=self.cache,
+                threads=live_threads(),
             )
         except ComputationCancelled:
             global _cancelled_in_threads
@@ -229,6 +231,19 @@ class Worker:
 
 _workers: Dict[str, Worker] = {}
 _cancelled_in_threads = 0
+
+
+def live_threads() -> int:
+    """The kernel's threads for a live map: every core but one.
+
+    While the slider moves, Blender's main thread redraws the viewport (and
+    with software OpenGL its drawing threads need a core too); a computation
+    on every core made those redraws wait for it. Compute Roughness, which
+    the user waits for anyway, keeps every core.
+    """
+    return max(1, (os.cpu_count() or 1) - 1)
+
+
 #: When the settings last changed and nothing read them yet (None: nothing to do).
 _changed_at: Optional[float] = None
 _paused = False
