@@ -52,6 +52,24 @@ def many(tmp_path_factory):
     return folder
 
 
+def _start_batch(folder, out, jobs):
+    """The batch over ``folder`` in a subprocess, on the reference backend:
+    files of a fraction of a second, so that a signal sent after the first
+    one finds some done and some not, however fast the kernel."""
+    command = [sys.executable, "-m", "blender_addon.cli", "roughness", str(folder), "-o", str(out)]
+    command += ["--formats", "npz", "--jobs", jobs, "--iterations", "5", "--backend", "numpy"]
+    env = dict(os.environ, PYTHONPATH=ROOT)
+    return subprocess.Popen(command, cwd=ROOT, env=env, stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True)
+
+
+def _wait_for_first_output(out, seconds=60):
+    deadline = time.monotonic() + seconds
+    while time.monotonic() < deadline and not (
+        out.is_dir() and any(n.endswith("_roughness.npz") for n in os.listdir(out))
+    ):
+        time.sleep(0.02)
+
+
 def _outputs_on_disk(out):
     names = os.listdir(out)
     assert not [n for n in names if n.startswith(".rtmp-")], names  # no partial file
@@ -64,39 +82,8 @@ def test_an_interrupt_stops_within_a_second_and_the_summary_is_true(many, tmp_pa
     """A signal stops the batch within a second, kills its workers, leaves no
     partial file, and the summary's ok rows are exactly the outputs on disk."""
     out = tmp_path / "out"
-    env = dict(os.environ, PYTHONPATH=ROOT)
-    proc = subprocess.Popen(
-        [
-            sys.executable,
-            "-m",
-            "blender_addon.cli",
-            "roughness",
-            str(many),
-            "-o",
-            str(out),
-            "--formats",
-            "npz",
-            "--jobs",
-            jobs,
-            "--iterations",
-            "5",
-            # The reference backend: files of a fraction of a second, so that
-            # the signal finds some done and some not, however fast the kernel.
-            "--backend",
-            "numpy",
-        ],
-        cwd=ROOT,
-        env=env,
-        stdout=subprocess.PIPE,
-        stderr=subprocess.PIPE,
-        text=True,
-    )
-    # Wait for the first file done, so that some are done and some are not.
-    deadline = time.monotonic() + 60
-    while time.monotonic() < deadline and not (
-        out.is_dir() and any(n.endswith("_roughness.npz") for n in os.listdir(out))
-    ):
-        time.sleep(0.05)
+    proc = _start_batch(many, out, jobs)
+    _wait_for_first_output(out)
     children = _children(proc.pid)
     t0 = time.monotonic()
     proc.send_signal(sig)
@@ -284,36 +271,10 @@ def test_a_worker_that_crashes_costs_its_file_only(many, tmp_path):
     """A worker killed by SIGSEGV (what a Blender crash on a .blend is): its
     file fails with the signal, a new worker does the rest, exit 1."""
     out = tmp_path / "out"
-    env = dict(os.environ, PYTHONPATH=ROOT)
-    proc = subprocess.Popen(
-        [
-            sys.executable,
-            "-m",
-            "blender_addon.cli",
-            "roughness",
-            str(many),
-            "-o",
-            str(out),
-            "--formats",
-            "npz",
-            "--jobs",
-            "2",
-            "--backend",
-            "numpy",
-        ],
-        cwd=ROOT,
-        env=env,
-        stdout=subprocess.PIPE,
-        stderr=subprocess.PIPE,
-        text=True,
-    )
+    proc = _start_batch(many, out, "2")
     # Killed once the first file is done: both workers are then in the middle
     # of a file, with files still queued, however fast the machine.
-    deadline = time.monotonic() + 60
-    while time.monotonic() < deadline and not (
-        out.is_dir() and any(n.endswith("_roughness.npz") for n in os.listdir(out))
-    ):
-        time.sleep(0.02)
+    _wait_for_first_output(out)
     children = _children(proc.pid)
     assert len(children) == 2, children
     os.kill(children[0], signal.SIGSEGV)
