@@ -21,6 +21,24 @@ def blender_binary():
     return os.environ.get("ROUGHNESS_BLENDER") or shutil.which("blender")
 
 
+def windowed_blender(script, *args):
+    """The command that runs ``script`` (with ``args`` after ``--``) in a
+    Blender with a window, on a virtual screen, with simulated events."""
+    screen = ["xvfb-run", "-a", "-s", "-screen 0 1280x800x24"]
+    return [
+        *screen,
+        blender_binary(),
+        "--factory-startup",
+        "--enable-event-simulate",
+        "--python-exit-code",
+        "1",
+        "--python",
+        script,
+        "--",
+        *args,
+    ]
+
+
 def blender_env():
     """The environment for the binary: it must find its own Python and
     numpy (Debian's blender looks for its Python on PATH, so a pyenv or venv
@@ -108,22 +126,7 @@ def test_modal_operator_in_a_window_progress_and_esc_cancel(tmp_path):
     import json
 
     result = tmp_path / "modal.json"
-    cmd = [
-        "xvfb-run",
-        "-a",
-        "-s",
-        "-screen 0 1280x800x24",
-        blender_binary(),
-        "--factory-startup",
-        "--enable-event-simulate",
-        "--python-exit-code",
-        "1",
-        "--python",
-        MODAL_SCRIPT,
-        "--",
-        "--result",
-        str(result),
-    ]
+    cmd = windowed_blender(MODAL_SCRIPT, "--result", str(result))
     code, log = run(cmd, str(tmp_path), timeout=600)
     assert result.is_file(), log[-6000:]
     out = json.loads(result.read_text())

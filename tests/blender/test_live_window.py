@@ -9,7 +9,7 @@ import os
 import shutil
 
 import pytest
-from test_blender_binary import NO_BINARY, blender_binary, run, run_pytest_in_blender
+from test_blender_binary import NO_BINARY, blender_binary, run, run_pytest_in_blender, windowed_blender
 
 HERE = os.path.dirname(os.path.abspath(__file__))
 SCRIPT = os.path.join(HERE, "live_in_window.py")
@@ -37,24 +37,7 @@ def test_the_live_tests_pass_in_the_real_binary(tmp_path):
 @pytest.mark.skipif(not os.path.isfile(ARMADILLO), reason="needs /work/shared/meshes/armadillo.obj")
 def test_live_follows_ten_values_and_writes_only_the_last_in_a_window(tmp_path):
     result = tmp_path / "live.json"
-    cmd = [
-        "xvfb-run",
-        "-a",
-        "-s",
-        "-screen 0 1280x800x24",
-        blender_binary(),
-        "--factory-startup",
-        "--enable-event-simulate",
-        "--python-exit-code",
-        "1",
-        "--python",
-        SCRIPT,
-        "--",
-        "--result",
-        str(result),
-        "--mesh",
-        os.path.abspath(ARMADILLO),
-    ]
+    cmd = windowed_blender(SCRIPT, "--result", str(result), "--mesh", os.path.abspath(ARMADILLO))
     code, log = run(cmd, str(tmp_path), timeout=600)
     assert result.is_file(), log[-6000:]
     out = json.loads(result.read_text())
