@@ -14,8 +14,14 @@ architecture, minimum OS, exported version function, and on this machine's
 own platform that ctypes loads it), then renamed into place, so that a
 failed build never leaves a half-written library where the loader looks.
 
+The kernel is every ``.c`` file of one folder (one algorithm per file,
+``roughness_kernel.h`` their boundary): ``--source`` names that folder or a
+file in it (default: the package's ``core/native``), and every ``.c`` there
+goes into the one library. The flags are ``platforms.CFLAGS``, the same as
+the loader's own ``cc`` build.
+
 Every build records in ``build-info.json`` beside the libraries the compiler,
-the flags and the sha256 of the source and of the library, so that
+the flags and the sha256 of the sources (all ``.c`` and ``.h``) and of the library, so that
 ``build_addon.py`` can tell a zig build of the current source from a stale
 one or from the host ``cc`` build that a source checkout makes for itself.
 """
@@ -40,8 +46,6 @@ ZIGLANG = "ziglang>=0.17,<0.18"
 # first planned for it is accepted too (the placeholder fixture exports it).
 VERSION_SYMBOLS = ("rk_version", "roughness_kernel_version")
 
-# -ffp-contract=off: no fused multiply-adds, so aarch64 rounds as x86 and numpy do.
-COMMON_FLAGS = ["-shared", "-O2", "-ffp-contract=off", "-std=c99"]
 SANITIZE_FLAGS = ["-fsanitize=address,undefined", "-fno-omit-frame-pointer", "-g"]
 
 
@@ -246,18 +250,20 @@ def load_and_ask_version(path, symbol):
 
 
 def compile_command(tag, compiler, source, output, sanitize=False):
+    """The command that builds ``tag``'s library of every C file of ``source``'s kernel into ``output``."""
+    flags = list(platforms.CFLAGS) + list(platforms.LINK_FLAGS)
     if compiler == "zig":
         target = platforms.TARGETS[tag][0]
         # -s: no debug information or local symbols (the Windows DLL shrinks
         # from 220 KB to 75 KB); the exported functions stay.
-        cmd = zig_command() + ["cc", "-target", target] + COMMON_FLAGS + ["-s"]
+        cmd = zig_command() + ["cc", "-target", target] + flags + ["-s"]
         if tag.startswith("linux-"):
             cmd.append("-fPIC")
     else:
-        cmd = [os.environ.get("CC", "cc")] + COMMON_FLAGS + ["-fPIC"]
+        cmd = [os.environ.get("CC", "cc")] + flags + ["-fPIC"]
     if sanitize:
         cmd += SANITIZE_FLAGS
-    cmd += ["-o", output, source]
+    cmd += ["-o", output] + platforms.sources(source)
     if tag.startswith("linux-"):
         cmd.append("-lm")  # libm is part of libSystem on macOS and of the CRT on Windows
     return cmd
@@ -303,9 +309,9 @@ def build_one(tag, compiler, source, out_dir=None, sanitize=False):
         {
             "compiler": compiler,
             "compiler_version": tool_version(version_cmd),
-            "command": _portable_command(cmd, built, source, compiler),
-            "source": os.path.basename(source),
-            "source_sha256": sha256(source),
+            "command": _portable_command(cmd, built, platforms.sources(source), compiler),
+            "sources": [os.path.basename(f) for f in platforms.sources(source)],
+            "source_sha256": platforms.sources_sha256(source),
             "library": os.path.basename(final),
             "library_sha256": sha256(final),
             "sanitized": bool(sanitize),
@@ -314,13 +320,13 @@ def build_one(tag, compiler, source, out_dir=None, sanitize=False):
     )
 
 
-def _portable_command(cmd, output, source, compiler):
+def _portable_command(cmd, output, sources, compiler):
     """The command as a user would type it (no temporary or absolute paths)."""
     if compiler == "zig":
         cmd = ["zig"] + cmd[cmd.index("cc") :]
     else:
         cmd = [os.path.basename(cmd[0])] + cmd[1:]
-    return [(os.path.basename(c) if c in (output, source) else c) for c in cmd]
+    return [(os.path.basename(c) if c == output or c in sources else c) for c in cmd]
 
 
 def read_build_info(folder):
@@ -343,11 +349,12 @@ def write_build_info(folder, records):
 
 def zig_build_problems(source=None, folder=None):
     """{tag: why} for each library in ``folder`` (default: the package's)
-    that is not a zig build of ``source`` as it is now; empty when all five are."""
+    that is not a zig build of ``source``'s kernel (every ``.c`` and ``.h`` beside it) as it is now;
+    empty when all are."""
     source = source or platforms.SOURCE
     folder = folder or platforms.LIB_DIR
     info = read_build_info(folder)
-    source_hash = sha256(source)
+    source_hash = platforms.sources_sha256(source)
     problems = {}
     for tag in platforms.TARGETS:
         name = platforms.library_name(tag)
@@ -360,7 +367,10 @@ def zig_build_problems(source=None, folder=None):
         elif record.get("library_sha256") != sha256(path):
             problems[tag] = "%s was replaced since the zig build (by a host cc build?)" % name
         elif record.get("source_sha256") != source_hash:
-            problems[tag] = "%s was built from another version of %s" % (name, os.path.basename(source))
+            problems[tag] = "%s was built from another version of the sources in %s" % (
+                name,
+                platforms.kernel_folder(source),
+            )
     return problems
 
 
@@ -392,7 +402,9 @@ def main(argv=None):
         help="these platforms: " + ", ".join(platforms.TARGETS),
     )
     parser.add_argument(
-        "--source", default=platforms.SOURCE, help="the C file (default: the package's roughness_kernel.c)"
+        "--source",
+        default=platforms.SOURCE_DIR,
+        help="the kernel's folder, or a C file in it: every .c there is compiled (default: the package's core/native)",
     )
     parser.add_argument(
         "--out", help="output folder (default: the package's lib/ folder; build/native-sanitize/ with --sanitize)"
@@ -424,7 +436,7 @@ def main(argv=None):
     if args.sanitize and compiler != "cc":
         parser.error("--sanitize builds with the system cc")
     source = os.path.abspath(args.source)
-    if not os.path.isfile(source):
+    if not os.path.exists(source) or not platforms.sources(source):
         parser.error("no C source at %s" % source)
 
     if compiler == "zig":

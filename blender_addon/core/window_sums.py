@@ -25,7 +25,7 @@ import threading
 import time
 import warnings
 from concurrent.futures import ThreadPoolExecutor
-from typing import Callable, Optional, Tuple
+from typing import Callable, Optional
 
 import numpy as np
 
@@ -286,8 +286,3 @@ def _moment_rows(chunk, points, x, y, h):
     w_edge = np.exp(-2.0)  # d = h, sigma = h / 2
     part += moments(len(src), chunk.ep_src, np.full(len(ex), w_edge), ex - cx[chunk.ep_src], ey - cy[chunk.ep_src])
     return part.T
-
-
-def split_rows(rows) -> Tuple[np.ndarray, np.ndarray]:
-    """The sums and the count column of UMBRELLA or VALUES rows."""
-    return rows[:, :-1], rows[:, -1]

@@ -452,7 +452,7 @@ def test_a_recorded_build_is_never_rebuilt_even_when_older_than_its_source(tmp_p
     record = {
         platforms.host_tag(): {
             "library_sha256": platforms._sha256(str(target)),
-            "source_sha256": platforms._sha256(platforms.SOURCE),
+            "source_sha256": platforms.sources_sha256(),
         }
     }
     (lib_dir / platforms.BUILD_INFO).write_text(json.dumps(record))

@@ -1,0 +1,168 @@
+/*
+ * The curvature tensors' pieces (curvature.py, mesh.py), in C.
+ */
+
+#include "rk_internal.h"
+
+/*
+ * C(v) / (D / 2) of tensors [begin, end) (6 upper-triangle entries each): the sum of the
+ * two largest eigenvalue magnitudes, i.e. |k1| + |k2| with the normal's
+ * eigenvalue (the one nearest zero) dropped (spec §2).
+ *
+ * Cyclic Jacobi rotations: unlike the closed form (the roots of the
+ * characteristic cubic through acos), whose error grows to sqrt(ulp) near
+ * the repeated eigenvalues of a sphere, Jacobi's eigenvalues are exact to a
+ * few ulp of the tensor's norm, as LAPACK's, and it needs no library.
+ */
+RK_EXPORT void rk_curvature_magnitudes(int64_t begin, int64_t end, const double *tensors, double *out)
+{
+    for (int64_t i = begin; i < end; i++) {
+        const double *t6 = tensors + 6 * i;
+        double a[3][3] = {{t6[0], t6[1], t6[2]}, {t6[1], t6[3], t6[4]}, {t6[2], t6[4], t6[5]}};
+        for (int sweep = 0; sweep < 64; sweep++) {
+            if (a[0][1] == 0.0 && a[0][2] == 0.0 && a[1][2] == 0.0) break;
+            for (int pq = 0; pq < 3; pq++) {
+                const int p = pq == 2 ? 1 : 0, q = pq == 0 ? 1 : 2, o = 3 - p - q;
+                const double apq = a[p][q];
+                if (apq == 0.0) continue;
+                const double app = a[p][p], aqq = a[q][q];
+                /* Below the round-off of both diagonal entries: it moves no eigenvalue. */
+                if (fabs(app) + 1e3 * fabs(apq) == fabs(app) && fabs(aqq) + 1e3 * fabs(apq) == fabs(aqq)) {
+                    a[p][q] = a[q][p] = 0.0;
+                    continue;
+                }
+                const double theta = (aqq - app) / (2.0 * apq);
+                double t;
+                if (fabs(theta) > 1e150) {
+                    t = 0.5 / theta; /* theta^2 would overflow */
+                } else {
+                    t = 1.0 / (fabs(theta) + sqrt(theta * theta + 1.0));
+                    if (theta < 0.0) t = -t;
+                }
+                const double c = 1.0 / sqrt(t * t + 1.0), s = t * c;
+                a[p][p] = app - t * apq;
+                a[q][q] = aqq + t * apq;
+                a[p][q] = a[q][p] = 0.0;
+                const double aop = a[o][p], aoq = a[o][q];
+                a[o][p] = a[p][o] = c * aop - s * aoq;
+                a[o][q] = a[q][o] = s * aop + c * aoq;
+            }
+        }
+        const double e0 = fabs(a[0][0]), e1 = fabs(a[1][1]), e2 = fabs(a[2][2]);
+        const double lo = e0 < e1 ? (e0 < e2 ? e0 : e2) : (e1 < e2 ? e1 : e2);
+        /* The two largest of three: the total less the smallest, summed without it. */
+        out[i] = lo == e0 ? e1 + e2 : (lo == e1 ? e0 + e2 : e0 + e1);
+    }
+}
+
+/*
+ * Unit normal of face f into nrm (zero where its double area is at most
+ * tiny2 or not finite, then returns 1): mesh.face_normals, operation for
+ * operation, with the flipped faces' normals negated.
+ */
+static int face_normal(const double *pos, const int64_t *faces, const uint8_t *flip, double tiny2,
+                       int64_t f, double *nrm)
+{
+    const double *p0 = pos + 3 * faces[3 * f], *p1 = pos + 3 * faces[3 * f + 1],
+                 *p2 = pos + 3 * faces[3 * f + 2];
+    const double ax = p1[0] - p0[0], ay = p1[1] - p0[1], az = p1[2] - p0[2];
+    const double bx = p2[0] - p0[0], by = p2[1] - p0[1], bz = p2[2] - p0[2];
+    double cx = ay * bz;
+    cx -= az * by;
+    double cy = az * bx;
+    cy -= ax * bz;
+    double cz = ax * by;
+    cz -= ay * bx;
+    double nn = cx * cx;
+    nn += cy * cy;
+    nn += cz * cz;
+    const double norm = sqrt(nn);
+    if (norm <= tiny2 || !isfinite(norm)) {
+        nrm[0] = nrm[1] = nrm[2] = 0.0;
+        return 1;
+    }
+    const double sign = flip[f] ? -1.0 : 1.0;
+    nrm[0] = sign * (cx / norm);
+    nrm[1] = sign * (cy / norm);
+    nrm[2] = sign * (cz / norm);
+    return 0;
+}
+
+/*
+ * Faces [f_begin, f_end): their unit normals (M, 3) and bad (M), the faces
+ * whose normal does not count: degenerate (double area at most tiny2, of
+ * the mesh's scale), or, where ref is not NULL (the reference positions,
+ * ref_tiny2 their threshold), turned by 60 degrees or more against it
+ * (mesh.FOLD_COS). Ranges are independent, for threads.
+ */
+RK_EXPORT void rk_face_normals(int64_t f_begin, int64_t f_end, const double *pos, const double *ref,
+                               const int64_t *faces, const uint8_t *flip, double tiny2, double ref_tiny2,
+                               double *normals, uint8_t *bad)
+{
+    for (int64_t f = f_begin; f < f_end; f++) {
+        double *nf = normals + 3 * f;
+        bad[f] = (uint8_t)face_normal(pos, faces, flip, tiny2, f, nf);
+        if (ref != NULL) {
+            double nr[3];
+            face_normal(ref, faces, flip, ref_tiny2, f, nr);
+            double dot = nf[0] * nr[0];
+            dot += nf[1] * nr[1];
+            dot += nf[2] * nr[2];
+            if (dot < 0.5) bad[f] = 1;
+        }
+    }
+}
+
+/*
+ * Edges [e_begin, e_end): beta(e) |e| e_hat e_hat^T as (E, 6) upper
+ * triangles (curvature.edge_tensors), beta by mesh.dihedral_angles from the
+ * normals and bad of rk_face_normals; mepp2 picks beta = asin(sin theta)
+ * over theta itself. edge_faces[e] is (-1, -1) or two faces.
+ */
+RK_EXPORT void rk_edge_tensors(int64_t e_begin, int64_t e_end, const double *pos, const int64_t *faces,
+                               const int64_t *edges, const int64_t *edge_faces, const double *normals,
+                               const uint8_t *bad, int32_t mepp2, double *out)
+{
+    for (int64_t e = e_begin; e < e_end; e++) {
+        const int64_t a = edges[2 * e], b = edges[2 * e + 1];
+        const int64_t f0 = edge_faces[2 * e], f1 = edge_faces[2 * e + 1];
+        double beta = 0.0;
+        if (f0 >= 0 && !bad[f0] && !bad[f1]) {
+            const double *n0 = normals + 3 * f0, *n1 = normals + 3 * f1;
+            double cosv = n0[0] * n1[0];
+            cosv += n0[1] * n1[1];
+            cosv += n0[2] * n1[2];
+            double cx = n0[1] * n1[2];
+            cx -= n0[2] * n1[1];
+            double cy = n0[2] * n1[0];
+            cy -= n0[0] * n1[2];
+            double cz = n0[0] * n1[1];
+            cz -= n0[1] * n1[0];
+            double ss = cx * cx;
+            ss += cy * cy;
+            ss += cz * cz;
+            const double angle = atan2(sqrt(ss), cosv);
+            const int64_t far = faces[3 * f1] + faces[3 * f1 + 1] + faces[3 * f1 + 2] - a - b;
+            double side = n0[0] * (pos[3 * far] - pos[3 * a]);
+            side += n0[1] * (pos[3 * far + 1] - pos[3 * a + 1]);
+            side += n0[2] * (pos[3 * far + 2] - pos[3 * a + 2]);
+            beta = side > 0 ? -angle : angle; /* convex: the far vertex below the first face */
+            if (mepp2) beta = asin(sin(beta));
+        }
+        const double vx = pos[3 * b] - pos[3 * a], vy = pos[3 * b + 1] - pos[3 * a + 1],
+                     vz = pos[3 * b + 2] - pos[3 * a + 2];
+        double ll = vx * vx;
+        ll += vy * vy;
+        ll += vz * vz;
+        const double length = sqrt(ll);
+        const double scale = length > 0 ? beta / length : 0.0;
+        double *o = out + 6 * e;
+        o[0] = scale * vx * vx;
+        o[1] = scale * vx * vy;
+        o[2] = scale * vx * vz;
+        o[3] = scale * vy * vy;
+        o[4] = scale * vy * vz;
+        o[5] = scale * vz * vz;
+    }
+}
+

@@ -1,0 +1,131 @@
+/*
+ * The roughness kernel's exported functions: the whole native boundary.
+ *
+ * C99, no dependencies, no Python headers: the library is loaded with
+ * ctypes, so one build serves every Python that Blender ships. Each
+ * declaration here has its ctypes signature in native/loader.py, and
+ * tests/core/test_native_header.py checks the two against each other.
+ *
+ * Every function trusts its inputs: the Python wrappers (the modules of native/) check
+ * dtypes, contiguity, shapes, index ranges and finite coordinates first.
+ * Arrays are C-contiguous; (n, 3) means n rows of 3 doubles. Functions that
+ * take a range [begin, end) write only the rows of that range, so that
+ * threads can split a call without changing any result.
+ *
+ * The library is every .c file of this folder compiled together (one
+ * algorithm per file); rk_internal.h holds the helpers they share.
+ */
+
+#ifndef ROUGHNESS_KERNEL_H
+#define ROUGHNESS_KERNEL_H
+
+#include <stdint.h>
+
+#if defined(_WIN32)
+#define RK_EXPORT __declspec(dllexport)
+#else
+#define RK_EXPORT __attribute__((visibility("default")))
+#endif
+
+/* Must equal KERNEL_VERSION in native/loader.py: the loader refuses any other. */
+#define RK_VERSION 5
+
+/* The modes of the window sums: what each source's row holds. */
+enum {
+    RK_UMBRELLA = 0, /* sum of the edge-point vectors e - p_v (3), their count */
+    RK_VALUES = 1,   /* sums of k per-vertex values over the members and edge points (k <= 7), the count */
+    RK_TENSORS = 2,  /* sum of the edge tensors clipped at the ball (6) */
+    RK_MOMENTS = 3   /* MSDM2's Gaussian-weighted moments W, Sx, Sy, Sxx, Syy, Sxy */
+};
+
+/* What the functions that can fail return. */
+enum { RK_OK = 0, RK_QUEUE_FULL = 1, RK_BAD_MODE = 2 };
+
+/*
+ * One thread's working memory for the window searches, owned by the caller
+ * (native/window_calls.py's Scratch) and kept between calls: the marks are
+ * never cleared between sources, a new generation number marks each search,
+ * and the counters survive in the struct. n is the mesh's vertex count.
+ */
+typedef struct rk_scratch {
+    int64_t capacity;   /* entries of queue and of each third of epbuf; the searches ask for more with RK_QUEUE_FULL */
+    int64_t generation; /* the last mark written in stamp */
+    int64_t level;      /* the last mark written in cstamp */
+    int32_t *stamp;     /* n: the window (or gang) of the current search, zero at first */
+    int32_t *cstamp;    /* n: the candidates of one BFS level (the umbrella's order), zero at first */
+    int32_t *cpos;      /* n: a candidate's slot in cand; the gangs' local index of a vertex */
+    int32_t *queue;     /* capacity: the window's vertices in the order found */
+    double *qinfo;      /* 4 capacity: their offset from the source and squared distance */
+    int32_t *cand;      /* capacity + 1: the candidates of a level */
+    double *cinfo;      /* 4 capacity: their offset and squared distance */
+    int32_t *epbuf;     /* 3 capacity: edge points (queue slot, half-edge), inside half-edges; the gangs' queue and sort */
+    uint64_t *mbuf;     /* 2 capacity: the gangs' two 64-bit masks per vertex met */
+} rk_scratch;
+
+/* RK_VERSION: the loader calls nothing else before it matches. */
+RK_EXPORT int32_t rk_version(void);
+
+/*
+ * The rows of sources[0 .. n_sources) for one mode, one source at a time,
+ * written at out[source * width]. pos (n, 3); indptr (n + 1) int64; indices
+ * and hedge (the undirected edge of each CSR slot) int32 of length
+ * indptr[n]; data per mode: unused (UMBRELLA), (n, k) values (VALUES),
+ * (E, 6) edge tensors (TENSORS), (n, 2) curvatures X and Y (MOMENTS).
+ * RK_QUEUE_FULL: a window outgrew the scratch; the caller grows it and calls
+ * again (rows already written are written again, the same).
+ */
+RK_EXPORT int32_t rk_windows(int32_t mode, int64_t n, const double *pos, const int64_t *indptr,
+                             const int32_t *indices, const int32_t *hedge, const double *data, int64_t k,
+                             double radius, const int64_t *sources, int64_t n_sources, double *out,
+                             int64_t width, rk_scratch *scratch);
+
+/*
+ * rk_windows for UMBRELLA or VALUES, 64 sources at a time (a gang: give
+ * them in Z-order, so that their windows overlap): each vertex met is tested
+ * against the 64 balls at once. Equal to rk_windows to round-off (the order
+ * of the additions differs).
+ */
+RK_EXPORT int32_t rk_gang_windows(int32_t mode, int64_t n, const double *pos, const int64_t *indptr,
+                                  const int32_t *indices, const int32_t *hedge, const double *data, int64_t k,
+                                  double radius, const int64_t *sources, int64_t n_sources, double *out,
+                                  int64_t width, rk_scratch *scratch);
+
+/* |k1| + |k2| of the (N, 6) upper-triangle tensors [begin, end) into out (spec §2). */
+RK_EXPORT void rk_curvature_magnitudes(int64_t begin, int64_t end, const double *tensors, double *out);
+
+/*
+ * Faces [f_begin, f_end): unit normals (M, 3) and bad (M), the degenerate
+ * faces (double area <= tiny2) and, where ref is not NULL, the faces turned
+ * by 60 degrees or more against the reference positions (the fold guard).
+ */
+RK_EXPORT void rk_face_normals(int64_t f_begin, int64_t f_end, const double *pos, const double *ref,
+                               const int64_t *faces, const uint8_t *flip, double tiny2, double ref_tiny2,
+                               double *normals, uint8_t *bad);
+
+/* Edges [e_begin, e_end): beta(e) |e| e_hat e_hat^T as (E, 6) upper triangles; mepp2 picks asin(sin theta). */
+RK_EXPORT void rk_edge_tensors(int64_t e_begin, int64_t e_end, const double *pos, const int64_t *faces,
+                               const int64_t *edges, const int64_t *edge_faces, const double *normals,
+                               const uint8_t *bad, int32_t mepp2, double *out);
+
+/*
+ * Queries [q_begin, q_end) of points p (Q, 3): the exact closest triangle
+ * slot of distance.TriangleBVH's tree, refining the guess in best_*.
+ * RK_BAD_MODE when the tree has no level or more than 62.
+ */
+RK_EXPORT int32_t rk_closest(int64_t q_begin, int64_t q_end, const double *p, int64_t n_levels,
+                             const int64_t *level_start, const double *lo, const double *hi, int64_t leaf_size,
+                             const double *a, const double *b, const double *c, const double *centre,
+                             const double *radius, double *best_d2, int64_t *best_slot, double *best_bary);
+
+/*
+ * mesh.MeshTopology.build of m faces on n vertices, its integers identical
+ * to numpy's: returns the number of edges E; edges, edge_faces and
+ * same_way hold up to 3m rows, the CSR arrays 6m entries; cnt (n + 1), side
+ * and tmp (3m) are scratch.
+ */
+RK_EXPORT int64_t rk_topology(int64_t n, int64_t m, const int64_t *faces, int64_t *cnt, int64_t *side,
+                              int64_t *tmp, int64_t *edges, int64_t *edge_faces, uint8_t *same_way,
+                              int64_t *indptr, int64_t *indices, int64_t *halfedge_edge,
+                              int64_t *halfedge_source);
+
+#endif
