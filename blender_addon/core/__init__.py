@@ -14,11 +14,16 @@ from .io import MeshFormatError, load_mesh, save_obj, save_off, save_ply
 from .masking import classify_rough, equal_count_masks, masking_noise, two_means_1d
 from .mesh import MeshError, MeshTopology, dihedral_angles, maxdim, validate_mesh
 from .msdm2 import MSDM2Result, msdm2
-from .roughness import ComputationCancelled, RoughnessError, RoughnessResult, compute_roughness
+from .params import ALGORITHM_VERSION, ParameterError, RoughnessParams
+from .roughness import ComputationCancelled, RoughnessError, RoughnessResult, cancels, compute_roughness
 from .smoothing import adaptive_smoothing, laplacian_smoothing
 from .windows import iter_local_windows, local_window
 
 __all__ = [
+    "ALGORITHM_VERSION",
+    "ParameterError",
+    "RoughnessParams",
+    "cancels",
     "MSDM2Result",
     "SurfaceDistance",
     "classify_rough",

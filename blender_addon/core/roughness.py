@@ -21,16 +21,23 @@ import numpy as np
 from .averaging import average_curvature
 from .cache import GeometryCache
 from .curvature import normal_cycle_curvature
-from .mesh import DIHEDRAL_CONVENTIONS, MeshError, MeshTopology, mean_edge_length, referenced_vertices, validate_mesh
+from .mesh import MeshError, MeshTopology, mean_edge_length, referenced_vertices, validate_mesh
 from .mesh import maxdim as bbox_maxdim
 from .native import NativeUnavailable
+from .params import (
+    CURVATURE_RADIUS,
+    DEFAULT_DIHEDRAL,
+    DEFAULT_FOLD_GUARD,
+    EPSILON,
+    ITERATIONS,
+    ParameterError,
+    check_dihedral,
+    check_iterations,
+    check_radius,
+)
 from .smoothing import TAUBIN_LAMBDA, TAUBIN_MU, adaptive_smoothing
 from .window_sums import release_scratches, resolve_backend, resolve_threads, window_seconds
 from .zorder import morton_order
-
-# Relative radii beyond this are not a local measure any more.
-MAX_RELATIVE_RADIUS = 0.5
-MAX_ITERATIONS = 100
 
 
 class RoughnessError(MeshError):
@@ -71,42 +78,39 @@ class RoughnessResult:
     threads: int = 1
 
     @property
-    def epsilon_abs(self) -> float:
-        return self.epsilon
-
-    @property
     def coarse(self) -> bool:
         """True where the mean edge is longer than epsilon (spec, Coarse meshes)."""
         return self.mean_edge_length * self.maxdim > self.epsilon
 
 
-def _check_radius(name: str, value: float, d: float, absolute: bool) -> float:
+def _check_radius(name: str, value, d: float, absolute: bool, limits) -> float:
+    """The radius in model units; the limits are on its fraction of ``d``."""
     try:
+        if not absolute:
+            return check_radius(name, value, limits) * d
+        if isinstance(value, (bool, str, bytes)) or not isinstance(value, numbers.Real):
+            raise ParameterError(f"{name} must be a number, got {value!r}")
         value = float(value)
-    except (TypeError, ValueError):
-        raise RoughnessError(f"{name} must be a number, got {value!r}") from None
-    if not np.isfinite(value) or value <= 0:
-        raise RoughnessError(f"{name} must be positive, got {value}")
-    relative = value / d if absolute else value
-    if relative > MAX_RELATIVE_RADIUS:
-        unit = f"{value:g} scene units = {relative:.3g}" if absolute else f"{value:g}"
-        raise RoughnessError(
-            f"{name} = {unit} of the bounding-box side is out of range: it must be at most "
-            f"{MAX_RELATIVE_RADIUS:g} (the roughness is a local measure; the paper uses 0.01)"
-        )
-    return value if absolute else value * d
+        if not np.isfinite(value) or value <= 0:
+            raise ParameterError(f"{name} must be positive, got {value}")
+        check_radius(name, value / d, limits, given=f"{value:g} scene units = {value / d:.3g}")
+        return value
+    except ParameterError as exc:
+        raise RoughnessError(str(exc)) from None
 
 
-def _check_iterations(iterations) -> int:
-    # A bool is an int to Python, and int(2.7) is 2: both would be silently wrong.
-    if isinstance(iterations, (bool, np.bool_)) or not isinstance(iterations, numbers.Real):
-        raise RoughnessError(f"iterations must be a whole number, got {iterations!r}")
-    if not np.isfinite(iterations) or iterations != int(iterations):
-        raise RoughnessError(f"iterations must be a whole number, got {iterations!r}")
-    iterations = int(iterations)
-    if not 0 <= iterations <= MAX_ITERATIONS:
-        raise RoughnessError(f"iterations must be between 0 and {MAX_ITERATIONS}, got {iterations}")
-    return iterations
+def _checked(check, value):
+    try:
+        return check(value)
+    except ParameterError as exc:
+        raise RoughnessError(str(exc)) from None
+
+
+def cancels(answer) -> bool:
+    """Whether a progress callback's ``answer`` asks to stop: any falsy value
+    but ``None`` (``False``, ``0``, ``np.False_``); ``None``, what a callback
+    that returns nothing gives, and any truthy value go on."""
+    return answer is not None and not answer
 
 
 # The computation runs where the mesh's box has a side of order 1 and its
@@ -189,17 +193,67 @@ def _unpermute(values, order):
     return out
 
 
+class _Stages:
+    """One smooth progress over the stages, their timings, and the cancel."""
+
+    def __init__(self, progress):
+        self.progress = progress
+        self.timings: Dict[str, float] = {}
+        self.offsets = {}
+        acc = 0.0
+        for name, w in _STAGE_WEIGHTS:
+            self.offsets[name] = acc
+            acc += w
+
+    def _reporter(self, name):
+        if self.progress is None:
+            return None
+        offset, weight = self.offsets[name], dict(_STAGE_WEIGHTS)[name]
+
+        def report(fraction):
+            if cancels(self.progress(offset + weight * fraction, name)):
+                raise ComputationCancelled(f"cancelled during {name}")
+
+        report(0.0)
+        return report
+
+    def timed(self, name, fn):
+        t0 = time.perf_counter()
+        out = fn(self._reporter(name))
+        self.timings[name] = time.perf_counter() - t0
+        return out
+
+    def done(self):
+        if self.progress is not None and cancels(self.progress(1.0, "done")):
+            raise ComputationCancelled("cancelled at the end")
+
+
+@dataclass(frozen=True)
+class _Run:
+    """The arguments of :func:`compute_roughness` that the pipeline reads as given."""
+
+    epsilon: object
+    curvature_radius: object
+    iterations: int
+    absolute: bool
+    progress: Optional[Callable[[float, str], object]]
+    dihedral: str
+    fold_guard: bool
+    backend: str
+    threads: Optional[int]
+
+
 def compute_roughness(
     vertices,
     faces,
-    epsilon: float = 0.01,
-    curvature_radius: float = 0.005,
-    iterations: int = 5,
+    epsilon: float = EPSILON.default,
+    curvature_radius: float = CURVATURE_RADIUS.default,
+    iterations: int = ITERATIONS.default,
     absolute: bool = False,
-    progress: Optional[Callable[[float, str], Optional[bool]]] = None,
+    progress: Optional[Callable[[float, str], object]] = None,
     topology: Optional[MeshTopology] = None,
-    dihedral: str = "mepp2",
-    fold_guard: bool = True,
+    dihedral: str = DEFAULT_DIHEDRAL,
+    fold_guard: bool = DEFAULT_FOLD_GUARD,
     backend: str = "auto",
     threads: Optional[int] = None,
     cache: Optional[GeometryCache] = None,
@@ -209,10 +263,14 @@ def compute_roughness(
     ``epsilon`` and ``curvature_radius`` are fractions of ``maxdim`` (the
     largest side of the axis-aligned bounding box), or scene units with
     ``absolute=True``; then ``C`` and ``R`` are per scene unit rather than
-    per ``maxdim``, so that every rigid motion leaves them unchanged.
-    ``progress(fraction, stage)`` is called often; when it returns
-    ``False`` the computation stops with
-    :class:`ComputationCancelled`. ``dihedral`` is the convention of the
+    per ``maxdim``, so that every rigid motion leaves them unchanged.  Their
+    limits and the defaults are those of :mod:`.params`
+    (``compute_roughness(v, f, **params.as_kwargs())`` takes a
+    :class:`~.params.RoughnessParams`).
+    ``progress(fraction, stage)`` is called often; when it returns a falsy
+    value other than ``None`` (``False``, ``0``, ``np.False_``: see
+    :func:`cancels`) the computation stops with :class:`ComputationCancelled`.
+    ``dihedral`` is the convention of the
     dihedral angles (default ``"mepp2"``, ``asin(sin theta)`` as Lavoué's
     MEPP2; ``"angle"``, the angle itself, is the old rule); ``fold_guard``
     zeroes the dihedral angles of the smoothed mesh's folded faces (spec §2;
@@ -226,28 +284,36 @@ def compute_roughness(
     the next call on the same geometry (live updates of epsilon); the
     result is the same, bit for bit. It cannot be combined with ``topology``.
     """
-    arguments = dict(locals())
     try:
         v, f = validate_mesh(vertices, faces)
     except MeshError as exc:
         raise RoughnessError(str(exc)) from None
-    iterations = _check_iterations(iterations)
-    local, frame = _normalise(v, f)
-    if frame is not None:
-        if absolute:
-            for name in ("epsilon", "curvature_radius"):
-                if isinstance(arguments[name], numbers.Real):
-                    arguments[name] = float(np.ldexp(float(arguments[name]), -frame.exponent))
-        arguments.update(vertices=local, faces=f, iterations=iterations)
-        return _in_caller_frame(compute_roughness(**arguments), frame, absolute)
-    if dihedral not in DIHEDRAL_CONVENTIONS:
-        raise RoughnessError(f"dihedral convention must be one of {DIHEDRAL_CONVENTIONS}, got {dihedral!r}")
+    iterations = _checked(check_iterations, iterations)
+    dihedral = _checked(check_dihedral, dihedral)
     if cache is not None and topology is not None:
         raise RoughnessError("give a topology or a cache, not both: the cache renumbers the vertices")
+    local, frame = _normalise(v, f)
+    if frame is not None and absolute:
+        # Scene units shrink with the frame; a value that is no number goes
+        # through as it is, to be refused with its own message.
+        epsilon, curvature_radius = (
+            float(np.ldexp(float(r), -frame.exponent)) if _is_number(r) else r for r in (epsilon, curvature_radius)
+        )
+    run = _Run(epsilon, curvature_radius, iterations, absolute, progress, dihedral, fold_guard, backend, threads)
+    result = _pipeline(local, f, run, topology, cache)
+    return result if frame is None else _in_caller_frame(result, frame, absolute)
+
+
+def _is_number(value):
+    return isinstance(value, numbers.Real) and not isinstance(value, (bool, np.bool_))
+
+
+def _pipeline(v, f, run: _Run, topology, cache) -> RoughnessResult:
+    """The measure on a mesh in the computation's frame (positions of order 1)."""
     order = None
     geometry = None
     if cache is not None:
-        geometry, order, topology = cache.geometry(v, f, backend)
+        geometry, order, topology = cache.geometry(v, f, run.backend)
         v = v[order]
     elif topology is None:
         # Vertices renumbered along a Z-order curve: neighbours in space get
@@ -258,83 +324,59 @@ def compute_roughness(
         inverse = np.empty_like(order)
         inverse[order] = np.arange(len(order))
         v, f = v[order], inverse[f]
-    topo = topology or MeshTopology.build(len(v), f, backend=backend)
+    topo = topology or MeshTopology.build(len(v), f, backend=run.backend)
     d = bbox_maxdim(v, topo.referenced)
     if d <= 0:
         raise RoughnessError("the mesh is flat to a point: its bounding box has no extent")
-    eps = _check_radius("epsilon", epsilon, d, absolute)
-    rho = _check_radius("curvature_radius", curvature_radius, d, absolute)
-
-    weights = dict(_STAGE_WEIGHTS)
-    offsets = {}
-    acc = 0.0
-    for name, w in _STAGE_WEIGHTS:
-        offsets[name] = acc
-        acc += w
-    timings: Dict[str, float] = {}
-
-    def stage_progress(name):
-        if progress is None:
-            return None
-
-        def report(fraction):
-            if progress(offsets[name] + weights[name] * fraction, name) is False:
-                raise ComputationCancelled(f"cancelled during {name}")
-
-        report(0.0)
-        return report
-
-    def timed(name, fn):
-        t0 = time.perf_counter()
-        out = fn(stage_progress(name))
-        timings[name] = time.perf_counter() - t0
-        return out
-
+    eps = _check_radius("epsilon", run.epsilon, d, run.absolute, EPSILON)
+    rho = _check_radius("curvature_radius", run.curvature_radius, d, run.absolute, CURVATURE_RADIUS)
     try:
-        which = resolve_backend(backend)
-        n_threads = resolve_threads(threads) if which == "native" else 1
+        which = resolve_backend(run.backend)
+        n_threads = resolve_threads(run.threads) if which == "native" else 1
     except (ValueError, NativeUnavailable) as exc:
         raise RoughnessError(str(exc)) from None
+    stages = _Stages(run.progress)
     # Our own renumbering is along a Z-order curve: the sources go in index order.
-    run = dict(backend=which, threads=n_threads, zordered=order is not None)
+    kernel = dict(backend=which, threads=n_threads, zordered=order is not None)
+    # C is made dimensionless with D; with absolute radii D would make it
+    # depend on the orientation (the axis-aligned box turns), so it is then
+    # measured against one scene unit instead and every rigid motion keeps it.
+    scale = 1.0 if run.absolute else d
+    dihedral = run.dihedral
     searched = window_seconds()
     try:
-        smooth = timed(
-            "smoothing", lambda p: adaptive_smoothing(topo, v, eps, iterations, TAUBIN_LAMBDA, TAUBIN_MU, p, **run)
+        smooth = stages.timed(
+            "smoothing",
+            lambda p: adaptive_smoothing(topo, v, eps, run.iterations, TAUBIN_LAMBDA, TAUBIN_MU, p, **kernel),
         )
-        # C is made dimensionless with D; with absolute radii D would make it
-        # depend on the orientation (the axis-aligned box turns), so it is then
-        # measured against one scene unit instead and every rigid motion keeps it.
-        scale = 1.0 if absolute else d
 
         def original_curvature(p):
-            return normal_cycle_curvature(topo, v, rho, scale, p, dihedral, **run)
+            return normal_cycle_curvature(topo, v, rho, scale, p, dihedral, **kernel)
 
         if cache is None:
-            curv = timed("curvature", original_curvature)
+            curv = stages.timed("curvature", original_curvature)
         else:
             # C of the original mesh does not depend on epsilon nor on the iterations.
-            curv = timed(
+            curv = stages.timed(
                 "curvature",
                 lambda p: cache.curvature(geometry, (rho, scale, dihedral, which), lambda: original_curvature(p)),
             )
-        curv_s = timed(
+        curv_s = stages.timed(
             "curvature_smoothed",
             lambda p: normal_cycle_curvature(
-                topo, smooth, rho, scale, p, dihedral, reference=v, fold_guard=fold_guard, **run
+                topo, smooth, rho, scale, p, dihedral, reference=v, fold_guard=run.fold_guard, **kernel
             ),
         )
-        ac = timed("average", lambda p: average_curvature(topo, v, curv, 2 * eps, p, **run))
-        ac_s = timed("average_smoothed", lambda p: average_curvature(topo, smooth, curv_s, 2 * eps, p, **run))
+        ac = stages.timed("average", lambda p: average_curvature(topo, v, curv, 2 * eps, p, **kernel))
+        ac_s = stages.timed("average_smoothed", lambda p: average_curvature(topo, smooth, curv_s, 2 * eps, p, **kernel))
     finally:
         # The scratches served the 14 searches; a host like Blender keeps running after.
         release_scratches()
 
-    timings["windows"] = window_seconds() - searched
+    stages.timings["windows"] = window_seconds() - searched
     rough = np.maximum(ac - ac_s, 0.0)
     rough[~topo.referenced] = 0.0
-    if progress is not None and progress(1.0, "done") is False:
-        raise ComputationCancelled("cancelled at the end")
+    stages.done()
     if order is not None:
         rough, curv, curv_s, ac, ac_s, smooth = (_unpermute(a, order) for a in (rough, curv, curv_s, ac, ac_s, smooth))
     return RoughnessResult(
@@ -348,9 +390,9 @@ def compute_roughness(
         curvature_scale=scale,
         epsilon=eps,
         curvature_radius=rho,
-        iterations=iterations,
+        iterations=run.iterations,
         mean_edge_length=mean_edge_length(topo, v) / d,
-        timings=timings,
+        timings=stages.timings,
         backend=which,
         threads=n_threads,
     )
