@@ -27,6 +27,7 @@ import tracemalloc
 from pathlib import Path
 
 import numpy as np
+import pytest
 
 from blender_addon.core import shapes
 from blender_addon.core.io import (
@@ -379,3 +380,114 @@ def test_the_seeds_themselves_load():
             assert _outcome(path, len(data))[0] == "loaded", (name, ext)
         finally:
             path.unlink()
+
+
+# ------------------------------------------- cases found by hand (issue 20)
+
+
+def _binary_stl_with_a_solid_header():
+    import tempfile
+
+    with tempfile.TemporaryDirectory() as folder:
+        path = os.path.join(folder, "s.stl")
+        save_stl(path, *shapes.icosphere(1))
+        data = Path(path).read_bytes()
+    return b"solid exported by a CAD program".ljust(80, b" ") + data[80:]
+
+
+def _refusal(tmp_path, data, ext):
+    path = tmp_path / f"case{ext}"
+    path.write_bytes(data)
+    result, _ = _outcome(path, len(data))
+    assert result == "refused", result
+    try:
+        load_mesh(path)
+    except MeshFormatError as e:
+        return e.reason
+
+
+def test_the_binary_stl_with_a_solid_header_is_a_seed_that_loads(tmp_path):
+    path = tmp_path / "s.stl"
+    path.write_bytes(_binary_stl_with_a_solid_header())
+    vertices, faces = load_mesh(path)
+    assert faces.shape == (80, 3) and vertices.shape == (42, 3)
+
+
+@pytest.mark.parametrize("change", ["one byte short", "a triangle short", "one byte more", "header only", "cut"])
+def test_a_binary_stl_whose_header_says_solid_and_whose_size_disagrees_is_refused(tmp_path, change):
+    """Not an empty mesh (ascii STL has no NUL bytes and this has): the size is named."""
+    data = _binary_stl_with_a_solid_header()
+    data = {
+        "one byte short": data[:-1],
+        "a triangle short": data[:-50],
+        "one byte more": data + b"\0",
+        "header only": data[:84],
+        "cut": data[:200],
+    }[change]
+    reason = _refusal(tmp_path, data, ".stl")
+    assert "binary STL" in reason and f"{len(data)} bytes" in reason and "84 + 50 * 80 = 4084" in reason
+
+
+def test_mutations_of_the_solid_header_stl_never_load_as_an_empty_mesh(tmp_path):
+    data = _binary_stl_with_a_solid_header()
+    for i in range(300):
+        rng = np.random.default_rng([20, i])
+        mutated = _wrong_size(rng, data) if i % 2 else _truncate(rng, data)
+        path = tmp_path / "m.stl"
+        path.write_bytes(mutated)
+        result, _ = _outcome(path, len(mutated))
+        if result == "loaded":  # cut inside the header: a text line 'solid ...', ascii STL with no facet
+            assert len(load_mesh(path)[1]) > 0 or b"\0" not in mutated, i
+        else:
+            assert result == "refused", (i, result)
+
+
+_PLY_HEAD = b"ply\nformat ascii 1.0\nelement vertex 3\n"
+
+
+@pytest.mark.parametrize(
+    "header, needle",
+    [
+        (
+            b"property float x\nproperty float y\nproperty float z\nproperty float x\n"
+            b"element face 1\nproperty list uchar int vertex_indices\n",
+            "'x'",
+        ),
+        (
+            b"property float x\nproperty float y\nproperty float z\n"
+            b"element face 1\nproperty list uchar int vertex_indices\nproperty list uchar int vertex_indices\n",
+            "'vertex_indices'",
+        ),
+        (
+            b"property float x\nproperty float y\nproperty float z\nproperty uchar red\nproperty uchar red\n"
+            b"element face 1\nproperty list uchar int vertex_indices\n",
+            "'red'",
+        ),
+        (
+            b"property float x\nproperty float y\nproperty float z\nproperty list uchar int x\n"
+            b"element face 1\nproperty list uchar int vertex_indices\n",
+            "'x'",
+        ),
+        (
+            b"property float x\nproperty float y\nproperty float z\n"
+            b"element face 1\nproperty uchar flags\nproperty list uchar int vertex_indices\nproperty float flags\n",
+            "'flags'",
+        ),
+    ],
+    ids=["scalar x", "face list", "colour", "scalar and list", "face scalar"],
+)
+def test_a_repeated_property_name_in_a_ply_element_is_refused(tmp_path, header, needle):
+    """The last one would win (a reversed winding, a wrong axis) or another
+    error would escape: the name is refused, with the element and the line."""
+    rows = {
+        "'x'": b"0 0 0 5\n1 0 0 5\n0 1 0 5\n",
+        "'red'": b"0 0 0 1 2\n1 0 0 1 2\n0 1 0 1 2\n",
+    }
+    body = rows.get(needle, b"0 0 0\n1 0 0\n0 1 0\n")
+    if b"list uchar int x" in header:
+        body = b"0 0 0 1 7\n1 0 0 1 7\n0 1 0 1 7\n"
+    face = b"3 0 1 2 3 2 1 0\n" if needle == "'vertex_indices'" else b"3 0 1 2\n"
+    if needle == "'flags'":
+        face = b"1 3 0 1 2 0.5\n"
+    reason = _refusal(tmp_path, _PLY_HEAD + header + b"end_header\n" + body + face, ".ply")
+    assert "two properties named" in reason and needle in reason, reason

@@ -2,7 +2,8 @@
 
 The mesh is the first ``vertex`` element (scalar ``x``, ``y``, ``z``) and the
 first ``face`` element (list ``vertex_indices`` or ``vertex_index``); every
-other element and property is skipped. The body must be exactly as long as
+other element and property is skipped. Two properties of one element with
+the same name are refused (which is the mesh's would be a guess). The body must be exactly as long as
 the header says: a binary body with bytes left over, or an ascii one with
 numbers left over, was written with other types or counts than declared,
 and is refused rather than read as something else.
@@ -145,6 +146,11 @@ def _ply_header(data):
         elif key == "property" and not elements:
             raise Fail("property line before any element line", number_)
         elif key == "property":
+            name = words[-1] if len(words) in (3, 5) else None
+            if name is not None and any(p[0] == name for p in elements[-1].props):
+                # Which one is the mesh's would be a guess (the last one won: a
+                # reversed winding, another axis): refused.
+                raise Fail(f"element '{elements[-1].name}' has two properties named {show(name)}", number_)
             if len(words) == 5 and words[1] == "list":
                 ctype, itype = _PLY_TYPES.get(words[2]), _PLY_TYPES.get(words[3])
                 if ctype is None or itype is None or ctype[0] == "f":

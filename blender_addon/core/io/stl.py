@@ -9,7 +9,9 @@ an STL follow that merged order, not the 3·M corners of the file.
 
 Binary or ascii is decided by size, not by the word ``solid`` (binary
 headers often start with it): a file of exactly 84 + 50·n bytes, where n is
-the triangle count at offset 80, is binary. Binary STL stores float32.
+the triangle count at offset 80, is binary. A file of another size that
+starts with ``solid`` but holds a NUL byte (which ascii STL never does) is a
+binary STL of the wrong size, and refused as such. Binary STL stores float32.
 """
 
 from __future__ import annotations
@@ -43,11 +45,18 @@ def read_stl(data):
             with np.errstate(invalid="ignore"):  # a signalling NaN: refused as non-finite later
                 return merge_corners(corners.astype(np.float64))
     text = strip_bom(data)
+    size = f"84 + 50 * {n} = {84 + 50 * n}" if len(data) >= 84 else "at least 84"
     if not text.lstrip().startswith(b"solid"):
-        size = f"84 + 50 * {n} = {84 + 50 * n}" if len(data) >= 84 else "at least 84"
         raise Fail(
             f"neither ascii STL (no 'solid' at the start) nor binary STL "
             f"({len(data)} bytes where the triangle count says {size})"
+        )
+    if len(data) >= 84 and b"\0" in data:
+        # Ascii STL never holds a NUL; a binary header that starts with
+        # 'solid' would otherwise read as one ascii line, an empty mesh.
+        raise Fail(
+            f"binary STL (its header starts with 'solid' but it holds NUL bytes) of the wrong size: "
+            f"{len(data)} bytes where the triangle count at byte 80 says {size}"
         )
     return merge_corners(_read_ascii(unify_newlines(text)))
 
