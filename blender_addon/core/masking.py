@@ -72,26 +72,34 @@ def two_means_1d(values, valid=None) -> TwoMeans:
     Values that are NaN or infinite, or where ``valid`` is False (vertices
     referenced by no triangle), take no part and are never in the high
     cluster.
+
+    Guaranteed for every finite input: the scan works on the values shifted
+    by the smallest and divided by a power of two, so a common offset (1e15
+    + U[0,1)) splits as the offset-free values do, values up to the float64
+    limit split as the same values scaled down by a power of two, and the
+    means are finite. ``within_ss`` is ``inf`` when the sum of squares itself
+    exceeds float64 (values spread over more than about 1e154).
     """
     x, member = _members(values, valid)
     idx = np.flatnonzero(member)
     high = np.zeros(x.shape, dtype=bool)
     vals = np.sort(x[idx])
     n = len(vals)
-    nothing = TwoMeans(
-        high,
-        member,
-        float("nan"),
-        float(vals.mean()) if n else float("nan"),
-        float("nan"),
-        float(((vals - vals.mean()) ** 2).sum()) if n else 0.0,
-        False,
-    )
+    if n == 0:
+        return TwoMeans(high, member, float("nan"), float("nan"), float("nan"), 0.0, False)
+    # The scan runs on d = (vals - vals[0]) / scale, scale a power of two
+    # above every |value|: dividing by it is exact, the difference is exact
+    # for values within a factor of two of each other (1e15 + U[0,1)), and
+    # d lies in [0, 2], so neither the mean (whose error on the raw values
+    # can exceed their spread) nor the squared prefix sums (which overflow
+    # near 1e308) lose the split.
+    exponent = int(np.frexp(max(abs(vals[0]), abs(vals[-1])))[1])
+    base = np.ldexp(vals[0], -exponent)
+    d = np.ldexp(vals, -exponent) - base
     if n < 2 or vals[0] == vals[-1]:
-        return nothing
-    # Centring keeps the prefix sums small, so the scan loses no precision
-    # to a large common offset.
-    centred = vals - vals.mean()
+        return TwoMeans(high, member, float("nan"), float(vals[0]), float("nan"), 0.0, False)
+    centred = d - d.mean()
+    centred -= centred.mean()  # a second pass takes the first mean's rounding out
     prefix = np.cumsum(centred)[:-1]
     k = np.arange(1, n, dtype=np.float64)
     between = prefix * prefix * (n / (k * (n - k)))
@@ -99,9 +107,20 @@ def two_means_1d(values, valid=None) -> TwoMeans:
     best = int(np.argmax(between))  # the first maximum: the lowest threshold
     threshold = float(vals[best])
     high[idx] = x[idx] > threshold
-    low_vals, high_vals = vals[: best + 1], vals[best + 1 :]
-    within = float(((low_vals - low_vals.mean()) ** 2).sum() + ((high_vals - high_vals.mean()) ** 2).sum())
-    return TwoMeans(high, member, threshold, float(low_vals.mean()), float(high_vals.mean()), within, True)
+    low, upper = d[: best + 1], d[best + 1 :]
+    low_mean, high_mean = low.mean(), upper.mean()
+    within = float(((low - low_mean) ** 2).sum() + ((upper - high_mean) ** 2).sum())
+    with np.errstate(over="ignore"):  # a sum of squares beyond float64 is inf, as it is
+        within = float(np.ldexp(within, 2 * exponent))
+    return TwoMeans(
+        high,
+        member,
+        threshold,
+        float(np.ldexp(base + low_mean, exponent)),
+        float(np.ldexp(base + high_mean, exponent)),
+        within,
+        True,
+    )
 
 
 def classify_rough(roughness, valid=None) -> np.ndarray:
@@ -152,6 +171,11 @@ def masking_noise(
         raise MeshError(
             f"{int(bad.sum())} vertices have NaN or infinite coordinates "
             f"(the first is vertex {first}: {v[first].tolist()}): the noise needs a finite box"
+        )
+    if maxdim is not None and not (np.isfinite(float(maxdim)) and float(maxdim) >= 0):
+        raise ValueError(
+            f"maxdim = {maxdim!r} is not a finite length >= 0: it stands for the bounding box's "
+            f"largest side (the noise is amplitude x maxdim)"
         )
     a = amp if absolute else amp * (bbox_maxdim(v) if maxdim is None else float(maxdim))
     if not np.isfinite(a):

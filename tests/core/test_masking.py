@@ -243,3 +243,54 @@ def test_equal_count_masks():
 def test_equal_count_masks_with_an_empty_cluster():
     r, s = equal_count_masks(np.zeros(20, bool))
     assert r.sum() == s.sum() == 0
+
+
+# --- issue 20: large offsets and values near the float64 limit ---------------
+
+
+def test_a_large_common_offset_gives_the_split_of_the_values_themselves():
+    """1e15 + U[0,1): the values are the quantised U plus an exact offset, so
+    the optimal split is the one of ``x - 1e15``, and so is its error."""
+    u = np.random.default_rng(0).random(2000)
+    x = 1e15 + u
+    shifted = x - 1e15  # exact: both are within a factor of two
+    best, best_mask = brute_threshold(shifted)
+    got = two_means_1d(x)
+    np.testing.assert_array_equal(got.high, best_mask)
+    assert sse(shifted, got.high) == pytest.approx(best, rel=1e-12)
+    assert got.threshold - 1e15 == float(np.max(shifted[~best_mask]))
+
+
+@pytest.mark.parametrize("sign", [1.0, -1.0])
+def test_values_near_the_float64_limit_split_as_the_same_values_scaled_down(sign):
+    """A power of two scales exactly: values up to 1.7e308 split exactly as the
+    same values over 2**1023 do, with finite means and no warning."""
+    import warnings
+
+    small = np.random.default_rng(1).random(500) * 1.9 * sign
+    small[:40] *= -0.5  # both signs: the span is wider than the largest value
+    big = small * 2.0**1023
+    assert np.isfinite(big).all() and np.abs(big).max() > 1e308
+    with warnings.catch_warnings():
+        warnings.simplefilter("error")
+        a, b = two_means_1d(small), two_means_1d(big)
+    np.testing.assert_array_equal(a.high, b.high)
+    assert b.threshold == a.threshold * 2.0**1023
+    assert b.low_mean == pytest.approx(a.low_mean * 2.0**1023, rel=1e-12)
+    assert b.high_mean == pytest.approx(a.high_mean * 2.0**1023, rel=1e-12)
+    assert b.split and np.isfinite([b.low_mean, b.high_mean]).all()
+
+
+def test_constant_values_near_the_limit_have_a_finite_mean():
+    import warnings
+
+    with warnings.catch_warnings():
+        warnings.simplefilter("error")
+        got = two_means_1d(np.full(10, 1.5e308))
+    assert not got.split and got.low_mean == 1.5e308 and got.within_ss == 0.0
+
+
+@pytest.mark.parametrize("maxdim_value", [-1.0, float("nan"), float("inf")])
+def test_noise_with_a_bad_maxdim_says_so_in_the_users_terms(maxdim_value):
+    with pytest.raises(ValueError, match=r"maxdim = .* is not a finite length >= 0"):
+        masking_noise(_cloud(10), None, maxdim=maxdim_value)
