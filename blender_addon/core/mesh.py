@@ -27,8 +27,8 @@ def validate_mesh(vertices, faces):
     try:
         v = np.ascontiguousarray(vertices, dtype=np.float64)
         raw = np.asarray(faces)
-        if raw.size and raw.dtype.kind == "f" and not np.array_equal(raw, np.round(raw)):
-            raise MeshError("face indices must be integers, got fractional values")
+        if raw.size and raw.dtype.kind == "f":
+            _check_float_indices(raw, len(v))
         f = np.ascontiguousarray(raw, dtype=np.int64)
     except (TypeError, ValueError) as exc:
         if isinstance(exc, MeshError):
@@ -58,6 +58,35 @@ def validate_mesh(vertices, faces):
         row = int(np.flatnonzero(out.any(axis=1))[0])
         raise MeshError(f"face {row} has vertex indices {f[row].tolist()} out of range for {len(v)} vertices")
     return v, f
+
+
+def _shown(values):
+    """Float indices as a user wrote them: 2, not 2.0; inf and 1e+30 as they are."""
+    return (
+        "["
+        + ", ".join(str(int(x)) if np.isfinite(x) and abs(x) < 2**53 and x == int(x) else repr(x) for x in values)
+        + "]"
+    )
+
+
+def _check_float_indices(raw, n_vertices):
+    """Float face indices: whole and finite, and within int64 before the cast,
+    which would turn inf and 1e30 into -9223372036854775808."""
+    if not np.isfinite(raw).all():
+        flat = raw.reshape(len(raw), -1) if raw.ndim else raw.reshape(1, 1)
+        row = int(np.flatnonzero(~np.isfinite(flat).all(axis=1))[0])
+        raise MeshError(
+            f"face {row} has vertex indices {_shown(flat[row].tolist())}: face indices must be finite whole numbers"
+        )
+    if not np.array_equal(raw, np.round(raw)):
+        raise MeshError("face indices must be integers, got fractional values")
+    if raw.ndim == 2:
+        out = (raw < 0) | (raw >= n_vertices)
+        if out.any():
+            row = int(np.flatnonzero(out.any(axis=1))[0])
+            raise MeshError(
+                f"face {row} has vertex indices {_shown(raw[row].tolist())} out of range for {n_vertices} vertices"
+            )
 
 
 def referenced_vertices(n_vertices: int, faces) -> np.ndarray:

@@ -2,6 +2,7 @@
 MeshFormatError naming the file, in memory bounded by the file's size."""
 
 import os
+import re
 import struct
 import threading
 import tracemalloc
@@ -293,3 +294,17 @@ def test_polygons_of_a_bom_obj(tmp_path):
 def test_a_nul_in_the_name_is_a_format_error(tmp_path):
     with pytest.raises(MeshFormatError, match=r"bad file name"):
         load_mesh(str(tmp_path / "a\0b.obj"))
+
+
+@pytest.mark.parametrize(
+    "bad, shown",
+    [(np.inf, "inf"), (-np.inf, "-inf"), (np.nan, "nan"), (1e30, "1e+30"), (2.0**63, "9.223372036854776e+18")],
+)
+def test_float_face_indices_are_shown_as_given_not_as_int64_minimum(bad, shown):
+    """Issue 20: an infinite index printed as -9223372036854775808 (the cast's value)."""
+    from blender_addon.core.mesh import MeshError, validate_mesh
+
+    faces = np.array([[0, 1, 2], [0, 1, bad]])
+    with pytest.raises(MeshError, match=r"face 1 has vertex indices \[0, 1, %s\]" % re.escape(shown)) as info:
+        validate_mesh(np.eye(3), faces)
+    assert "-9223372036854775808" not in str(info.value)
