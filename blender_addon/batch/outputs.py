@@ -1,9 +1,10 @@
 """Output paths, atomic writing, and the record of which input an output
 folder's files came from.
 
-Every output is written under a short temporary name (``.rtmp-PID-N.EXT``:
-never longer than a final name, whatever the stem) and renamed with
-:func:`os.replace` once complete.  Each rename is reported to a journal, so
+Every output is written under a short temporary name in a private folder
+of its own (``.rtmp-PID-RANDOM/t.EXT``: created exclusively, never longer
+than a final name, whatever the stem) and renamed with :func:`os.replace`
+once complete.  Each rename is reported to a journal, so
 that an interrupted file's finished outputs can be taken back too.  The
 last file written for an input is its record (``.BASE.source.json``): its
 path, size and modification time, and its outputs; ``--skip-existing``
@@ -12,17 +13,18 @@ credits outputs to an input only through a record that matches it.
 
 from __future__ import annotations
 
-import itertools
 import json
 import os
 import re
+import shutil
+import stat
+import tempfile
 from contextlib import contextmanager
 from typing import Callable, Dict, Iterable, List, Optional
 
 from .options import FILE_FORMATS, MESH_FORMATS, OUTPUT_SUFFIX, Options
 
 TEMP_PREFIX = ".rtmp-"
-_counter = itertools.count()
 
 
 def safe_name(name):
@@ -52,6 +54,36 @@ def file_outputs(opts: Options, base: str) -> Dict[str, str]:
     }
 
 
+def name_max(folder) -> int:
+    """The longest file name the output folder's file system takes, in bytes."""
+    try:
+        return int(os.pathconf(folder, "PC_NAME_MAX"))
+    except (OSError, ValueError, AttributeError):
+        return 255
+
+
+def too_long_name(opts: Options, paths: Iterable[str]) -> Optional[str]:
+    """The row's message when an output's name cannot exist in the output
+    folder (known before anything is computed or written), else ``None``."""
+    limit = name_max(opts.output_dir)
+    for path in paths:
+        name = os.path.basename(path)
+        size = len(os.fsencode(name))
+        if size > limit:
+            return (
+                "the output name %s is %d bytes, longer than the output folder's file system allows (%d): "
+                "shorten the input's name" % (show_name(name), size, limit)
+            )
+    return None
+
+
+def show_name(name, keep=40):
+    from .options import show_path
+
+    name = show_path(name)
+    return name if len(name) <= keep else name[: keep // 2] + "..." + name[-keep // 2 :]
+
+
 def record_path(opts: Options, base: str) -> str:
     d, name = os.path.split(base)
     return os.path.abspath(os.path.join(opts.output_dir, d, "." + name + ".source.json"))
@@ -69,10 +101,11 @@ class Journal:
         if self.notify is not None:
             self.notify(path)
 
-    def take_back(self):
-        """Remove what was written (an interrupted file leaves nothing)."""
-        remove_all(self.paths)
-        self.paths = []
+    def take_back(self, since=0):
+        """Remove what was written (an interrupted or failed file leaves
+        nothing), or what was written after the first ``since`` paths."""
+        remove_all(self.paths[since:])
+        del self.paths[since:]
 
 
 def remove_all(paths: Iterable[str]):
@@ -83,37 +116,63 @@ def remove_all(paths: Iterable[str]):
             pass
 
 
+def _private_folder(d):
+    """A fresh folder beside the outputs, ``.rtmp-PID-RANDOM``: made by
+    ``mkdir`` (exclusive, never through a link) with mode 0700, so that no
+    one else can plant a name inside it, whatever the output folder's
+    permissions.  The PID lets a later run remove what a killed one left."""
+    return tempfile.mkdtemp(prefix="%s%d-" % (TEMP_PREFIX, os.getpid()), dir=d)
+
+
 @contextmanager
 def atomic_output(final, journal: Optional[Journal] = None):
-    """Yield a temporary path beside ``final``; rename it to ``final`` when
-    the block ends without error, remove it otherwise."""
+    """Yield a temporary path for ``final`` and rename it to ``final`` when
+    the block ends without error; remove it otherwise.
+
+    The temporary is a new file (``O_CREAT | O_EXCL | O_NOFOLLOW``) in a
+    private folder of its own (:func:`_private_folder`), so a link planted
+    in the output folder is never written through; the rename
+    (:func:`os.replace`) replaces a link at ``final`` itself, never its
+    target.  The writer may replace the temporary (Blender saves through a
+    file of its own beside it): what is renamed must be a regular file."""
     d = os.path.dirname(final) or "."
     os.makedirs(d, exist_ok=True)
-    tmp = os.path.join(d, "%s%d-%d%s" % (TEMP_PREFIX, os.getpid(), next(_counter), os.path.splitext(final)[1]))
+    folder = _private_folder(d)
+    tmp = os.path.join(folder, "t" + os.path.splitext(final)[1])
     try:
+        os.close(os.open(tmp, os.O_WRONLY | os.O_CREAT | os.O_EXCL | _NOFOLLOW, 0o666))
         yield tmp
-        if not os.path.exists(tmp):
+        try:
+            st = os.lstat(tmp)
+        except FileNotFoundError:
+            raise OSError("the writer produced no file for %s" % os.path.basename(final)) from None
+        if not stat.S_ISREG(st.st_mode) or st.st_size == 0:  # no output of ours is empty
             raise OSError("the writer produced no file for %s" % os.path.basename(final))
         os.replace(tmp, final)
         if journal is not None:
             journal.wrote(final)
     finally:
-        if os.path.exists(tmp):
-            try:
-                os.remove(tmp)
-            except OSError:
-                pass
+        _remove_tree(folder)
+
+
+_NOFOLLOW = getattr(os, "O_NOFOLLOW", 0)
+
+
+def _remove_tree(folder):
+    """A private temporary folder and what is in it (no link is followed)."""
+    shutil.rmtree(folder, ignore_errors=True)
 
 
 def remove_temporaries(output_dir, pids=None):
-    """Remove the temporary files of the processes ``pids`` (a worker that
-    was killed), or of every process that no longer runs (``None``: an
-    earlier run that was killed)."""
+    """Remove the temporaries of the processes ``pids`` (a worker that was
+    killed), or of every process that no longer runs (``None``: an earlier
+    run that was killed): the private folders, and the plain files that
+    earlier versions wrote (``.rtmp-PID-N.EXT``)."""
     if not os.path.isdir(output_dir):
         return
-    pattern = re.compile(re.escape(TEMP_PREFIX) + r"(\d+)-\d+")
-    for dirpath, _, filenames in os.walk(output_dir):
-        for name in filenames:
+    pattern = re.compile(re.escape(TEMP_PREFIX) + r"(\d+)-\w+")
+    for dirpath, dirnames, filenames in os.walk(output_dir):
+        for name in list(dirnames) + filenames:
             m = pattern.match(name)
             if not m:
                 continue
@@ -122,7 +181,12 @@ def remove_temporaries(output_dir, pids=None):
                 continue
             if pids is None and _alive(pid):
                 continue
-            remove_all([os.path.join(dirpath, name)])
+            path = os.path.join(dirpath, name)
+            if name in dirnames and not os.path.islink(path):
+                dirnames.remove(name)
+                _remove_tree(path)
+            else:
+                remove_all([path])
 
 
 def _alive(pid):

@@ -16,7 +16,15 @@ import numpy as np
 
 from .inputs import FileJob, is_blend
 from .options import InputError, Interrupted, Options
-from .outputs import Journal, file_outputs, mesh_outputs, read_record, write_record
+from .outputs import (
+    Journal,
+    file_outputs,
+    mesh_outputs,
+    read_record,
+    record_path,
+    too_long_name,
+    write_record,
+)
 from .reading import MeshItem, bpy_module, read_blend_file, read_mesh_file
 
 
@@ -26,6 +34,17 @@ def _failed_row(display, message, obj=""):
 
 def _join(*parts):
     return "; ".join(p for p in parts if p)
+
+
+def write_failure(exc):
+    """A writer's exception in the user's terms: a full disk, a name the file
+    system refuses, a folder that cannot be written are OSErrors that name
+    the file; anything else is shown as it is."""
+    if isinstance(exc, OSError) and exc.strerror:
+        name = exc.filename if isinstance(exc.filename, str) else ""
+        what = "writing %s" % os.path.basename(name) if name else "writing the outputs"
+        return "%s failed: %s" % (what, exc.strerror)
+    return "%s: %s" % (type(exc).__name__, exc)
 
 
 def _stats(values, valid):
@@ -135,6 +154,11 @@ def process_file(job: FileJob, opts: Options, journal: Optional[Journal] = None)
         skipped = skip_whole_file(job, opts)
         if skipped is not None:
             return skipped
+        too_long = too_long_name(opts, [record_path(opts, job.base), *file_outputs(opts, job.base).values()])
+        if too_long is None and not is_blend(job.path):
+            too_long = too_long_name(opts, mesh_outputs(opts, job.base).values())
+        if too_long:
+            raise InputError(too_long)
         bpy = bpy_module() if opts.use_blender else None
         entries = _read(job, opts, bpy)
         items = [e for e in entries if isinstance(e, MeshItem)]
@@ -161,13 +185,19 @@ def process_file(job: FileJob, opts: Options, journal: Optional[Journal] = None)
             if obj in record_rows and all(os.path.isfile(p) for p in mesh_outputs(opts, entry.base).values()):
                 rows.append(skipped_row(job, record_rows[obj], obj))
                 continue
+            too_long = too_long_name(opts, mesh_outputs(opts, entry.base).values())
+            if too_long:
+                rows.append(_failed_row(job.display, too_long, obj))
+                continue
             t_item = time.perf_counter()
+            mark = len(journal.paths)
             try:
                 row, computed = compute_item(job, entry, opts, journal)
             except (Interrupted, KeyboardInterrupt):
                 raise
-            except Exception as exc:  # a writer's failure is this mesh's
-                row = _failed_row(job.display, "%s: %s" % (type(exc).__name__, exc), obj)
+            except Exception as exc:  # a writer's failure is this mesh's: none of its outputs stay
+                journal.take_back(mark)
+                row = _failed_row(job.display, _join(write_failure(exc), "its outputs were removed"), obj)
                 row.update(vertices=len(entry.vertices), faces=len(entry.faces), reader=entry.reader)
                 computed = None
             row["read_seconds"] = read_s
@@ -181,11 +211,12 @@ def process_file(job: FileJob, opts: Options, journal: Optional[Journal] = None)
             t_w = time.perf_counter()
             try:
                 write_file_outputs(bpy, job, [(i, r, v) for i, r, v, _ in done], opts, journal, blend_input)
-            except Exception as exc:
+            except Exception as exc:  # the file's outputs go together: none stays
+                journal.take_back()
                 for *_, row in done:
                     row["status"] = "failed"
                     row["message"] = _join(
-                        row.get("message", ""), "blend/png output: %s: %s" % (type(exc).__name__, exc)
+                        row.get("message", ""), "blend/png output: %s" % write_failure(exc), "its outputs were removed"
                     )
             extra = (time.perf_counter() - t_w) / len(done)
             for *_, row in done:
@@ -193,15 +224,25 @@ def process_file(job: FileJob, opts: Options, journal: Optional[Journal] = None)
                 row["seconds"] += extra
         good = [r for r in rows if r.get("status") in ("ok", "skipped")]
         if good and all(r.get("status") != "failed" for r in rows):
-            write_record(opts, job, list(journal.paths) + _kept_outputs(opts, rows, items), rows, journal)
+            try:
+                write_record(opts, job, list(journal.paths) + _kept_outputs(opts, rows, items), rows, journal)
+            except OSError as exc:  # outputs without their record would never be trusted: none stays
+                journal.take_back()
+                for row in rows:
+                    if row.get("status") == "ok":
+                        row["status"] = "failed"
+                        row["message"] = _join(row.get("message", ""), write_failure(exc), "its outputs were removed")
     except (Interrupted, KeyboardInterrupt):
         journal.take_back()
         raise
     except InputError as exc:
+        journal.take_back()
         rows.append(_failed_row(job.display, str(exc)))
     except MemoryError:
-        rows.append(_failed_row(job.display, "out of memory"))
+        journal.take_back()
+        rows.append(_failed_row(job.display, "out of memory; its outputs were removed"))
     except Exception as exc:  # the batch goes on
+        journal.take_back()
         traceback.print_exc(file=sys.stderr)
         rows.append(_failed_row(job.display, "unexpected %s: %s" % (type(exc).__name__, exc)))
     for row in rows:

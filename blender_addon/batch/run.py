@@ -30,6 +30,7 @@ from .options import (
     check_environment,
     check_output_dir,
     check_values,
+    show_path,
 )
 from .outputs import remove_temporaries
 from .pipeline import skip_whole_file
@@ -209,16 +210,39 @@ def _run(opts, file_jobs, problems, jobs, quiet, argv, stream, t0, started, clus
         }
         # A second signal while the summary is written must not lose it.
         signal_names = {signal.SIGINT: EXIT_SIGINT, signal.SIGTERM: EXIT_SIGTERM}
-        json_path, csv_path = _write_summary_shielded(opts, rows, info)
+        try:
+            written = _write_summary_shielded(opts, rows, info)
+            why = None
+        except OSError as exc:  # a full disk: the table below is then all the user gets
+            written = None
+            why = summary_failure(exc, opts)
         stream.write("\n" + format_table(rows, opts.masking) + "\n\n")
         stream.write(
-            "%d ok, %d skipped, %d failed, %d not run in %s; summary: %s, %s\n"
-            % (n_ok, n_skip, n_fail, n_not_run, _fmt_seconds(wall), json_path, csv_path)
+            "%d ok, %d skipped, %d failed, %d not run in %s; %s\n"
+            % (
+                n_ok,
+                n_skip,
+                n_fail,
+                n_not_run,
+                _fmt_seconds(wall),
+                "summary: %s, %s" % written if written else "no summary file: see below",
+            )
         )
+        if why:
+            stream.write(why + "\n")
         stream.flush()
     if interrupted is not None:
         return signal_names.get(interrupted, EXIT_SIGINT)
-    return EXIT_OK if n_fail == 0 else EXIT_FAILED
+    return EXIT_OK if n_fail == 0 and written else EXIT_FAILED
+
+
+def summary_failure(exc, opts):
+    """One line: which summary file could not be written, and why."""
+    name = exc.filename if isinstance(exc.filename, str) else os.path.join(opts.output_dir, "summary.json")
+    return "the summary could not be written to %s (%s): the table above is the only record of this run" % (
+        show_path(name),
+        exc.strerror or exc,
+    )
 
 
 def _write_summary_shielded(opts, rows, info):

@@ -14,7 +14,7 @@ import time
 import numpy as np
 
 from .options import SUMMARY_NAME
-from .outputs import atomic_output
+from .outputs import atomic_output, remove_all
 from .reading import in_blender_binary
 
 #: Columns of summary.csv, in order (the masking ones only with --masking).
@@ -180,15 +180,24 @@ def write_summary(opts, rows, info):
     clean_rows = [{c: row.get(c) for c in columns} for row in rows]
     doc = dict(info)
     doc["rows"] = clean_rows
-    with atomic_output(json_path) as tmp:
-        with open(tmp, "w", encoding="utf-8", errors="backslashreplace") as f:
-            json.dump(doc, f, indent=2, allow_nan=False, default=_json_default)
-    with atomic_output(csv_path) as tmp:
-        with open(tmp, "w", newline="", encoding="utf-8", errors="backslashreplace") as f:
-            w = csv.writer(f)
-            w.writerow(columns)
-            for row in rows:
-                w.writerow(_row_values(row, columns))
+    current = json_path
+    try:
+        with atomic_output(json_path) as tmp:
+            with open(tmp, "w", encoding="utf-8", errors="backslashreplace") as f:
+                json.dump(doc, f, indent=2, allow_nan=False, default=_json_default)
+        current = csv_path
+        with atomic_output(csv_path) as tmp:
+            with open(tmp, "w", newline="", encoding="utf-8", errors="backslashreplace") as f:
+                w = csv.writer(f)
+                w.writerow(columns)
+                for row in rows:
+                    w.writerow(_row_values(row, columns))
+    except OSError as exc:
+        # Neither file may describe another run than this one: an earlier
+        # run's summary.csv beside this run's summary.json would.
+        remove_all([json_path, csv_path])
+        exc.filename = current  # the temporary's name would say nothing
+        raise
     return json_path, csv_path
 
 

@@ -2,6 +2,8 @@
 process, names that collide, options that cannot work, odd file names.
 Each test states the property it checks; all run in plain Python."""
 
+import errno
+import io
 import json
 import os
 import signal
@@ -287,3 +289,160 @@ def test_a_worker_that_crashes_costs_its_file_only(many, tmp_path):
     name = os.path.splitext(os.path.basename(failed[0]["file"]))[0]
     assert name not in _outputs_on_disk(str(out))
     assert len(_outputs_on_disk(str(out))) == 7
+
+
+# --------------------------------------------------------------- issue 20
+
+
+def _run_in_process(inputs, out, **options):
+    """The batch in this process (serial): its exit code and what it printed."""
+    stream = io.StringIO()
+    opts = batch.Options(output_dir=str(out), **options)
+    code = batch.run_batch([str(p) for p in inputs], opts, quiet=True, stream=stream)
+    return code, stream.getvalue()
+
+
+def _enospc(path=None):
+    return OSError(errno.ENOSPC, os.strerror(errno.ENOSPC), path)
+
+
+def test_links_planted_in_the_output_folder_are_never_written_through(tmp_path):
+    """Item 2: links at every name the old `.rtmp-PID-N.EXT` scheme would use,
+    and at a final name: the victim is untouched, every output is a regular
+    file of ours."""
+    src = tmp_path / "a.off"
+    small_mesh(src, 1)
+    out = tmp_path / "out"
+    out.mkdir()
+    victim = tmp_path / "victim"
+    victim.write_bytes(b"keep")
+    for n in range(3000):
+        for ext in ("ply", "npz", "json", "csv"):
+            os.symlink(victim, out / (".rtmp-%d-%d.%s" % (os.getpid(), n, ext)))
+    os.symlink(victim, out / "a_roughness.npz")
+    code, printed = _run_in_process([src], out, formats=("ply", "npz"))
+    assert code == 0, printed
+    assert victim.read_bytes() == b"keep"
+    for name in ("a_roughness.ply", "a_roughness.npz", ".a.source.json", "summary.json", "summary.csv"):
+        path = out / name
+        assert path.is_file() and not path.is_symlink(), name
+    with np.load(out / "a_roughness.npz") as d:
+        assert len(d["roughness"]) == 42
+    # Our temporaries are gone; the planted links are not ours to follow or keep count of.
+    assert not [n for n in os.listdir(out) if n.startswith(".rtmp-") and not os.path.islink(out / n)]
+
+
+def test_the_temporary_is_a_new_file_in_a_private_folder(tmp_path):
+    from blender_addon.batch.outputs import atomic_output
+
+    final = tmp_path / "x_roughness.npz"
+    with atomic_output(str(final)) as tmp:
+        folder = os.path.dirname(tmp)
+        assert os.path.dirname(folder) == str(tmp_path) and os.path.basename(folder).startswith(".rtmp-")
+        assert os.stat(folder).st_mode & 0o777 == 0o700
+        assert os.path.isfile(tmp) and not os.path.islink(tmp)
+        assert len(os.path.basename(tmp)) < len(final.name)
+        with open(tmp, "wb") as f:
+            f.write(b"data")
+    assert final.read_bytes() == b"data" and os.listdir(tmp_path) == [final.name]
+
+
+def test_a_full_disk_takes_back_the_failed_files_outputs(tmp_path, monkeypatch):
+    """Item 7: the npz cannot be written (ENOSPC) after the ply was: the file
+    fails saying so, and neither output stays; the other file is done."""
+    from blender_addon.batch import writers
+
+    good, bad = tmp_path / "good.off", tmp_path / "bad.off"
+    small_mesh(good, 1)
+    small_mesh(bad, 2)
+    real = writers.WRITERS["npz"]
+
+    def full_disk(path, item, *a):
+        if item.name == "bad":
+            with open(path, "wb") as f:
+                f.write(b"PK half")
+            raise _enospc(path)
+        return real(path, item, *a)
+
+    monkeypatch.setitem(writers.WRITERS, "npz", full_disk)
+    out = tmp_path / "out"
+    code, printed = _run_in_process([good, bad], out, formats=("ply", "npz"))
+    assert code == 1, printed
+    rows = {os.path.basename(r["file"]): r for r in summary(out)["rows"]}
+    assert rows["good.off"]["status"] == "ok"
+    assert rows["bad.off"]["status"] == "failed"
+    assert "No space left on device" in rows["bad.off"]["message"], rows["bad.off"]
+    assert "removed" in rows["bad.off"]["message"]
+    names = sorted(os.listdir(out))
+    assert names == [".good.source.json", "good_roughness.npz", "good_roughness.ply", "summary.csv", "summary.json"]
+
+
+def test_a_summary_that_cannot_be_written_prints_the_table_and_why(tmp_path, monkeypatch, capsys):
+    """Item 7: writing summary.json raises ENOSPC: no traceback; the table is
+    printed with one line saying why, exit 1, and no summary of an earlier
+    run is left to pass for this one's."""
+    import types
+
+    from blender_addon.batch import summary as summary_module
+
+    src = tmp_path / "a.off"
+    small_mesh(src, 1)
+    out = tmp_path / "out"
+    out.mkdir()
+    (out / "summary.csv").write_text("file,status\nold.off,ok\n")
+
+    def dump(*a, **k):
+        raise _enospc()
+
+    monkeypatch.setattr(summary_module, "json", types.SimpleNamespace(dump=dump))
+    stream = io.StringIO()
+    code = batch.run_batch([str(src)], batch.Options(output_dir=str(out), formats=("npz",)), stream=stream)
+    printed = stream.getvalue()
+    assert code == 1
+    assert "a.off" in printed and "ok" in printed.split("a.off")[-1]  # the table's row
+    why = [line for line in printed.splitlines() if "summary could not be written" in line]
+    assert len(why) == 1 and "summary.json" in why[0] and "No space left on device" in why[0], printed
+    assert not (out / "summary.json").exists() and not (out / "summary.csv").exists()
+    assert (out / "a_roughness.npz").is_file()
+    assert not [n for n in os.listdir(out) if n.startswith(".rtmp-")]
+    assert "Traceback" not in capsys.readouterr().err
+
+
+def test_a_name_too_long_for_an_output_fails_the_file_before_anything_is_written(tmp_path):
+    """Item 8: a 239-character stem with --masking: `_noise_smooth.ply` makes
+    256 bytes. The file fails naming the limit, and leaves no output."""
+    stem = "s" * 239
+    src = tmp_path / (stem + ".off")
+    small_mesh(src, 1)
+    out = tmp_path / "out"
+    code, printed = _run_in_process([src], out, formats=("ply", "npz"), masking=True)
+    assert code == 1, printed
+    (row,) = summary(out)["rows"]
+    assert row["status"] == "failed"
+    assert "longer than the output folder's file system allows (255)" in row["message"], row["message"]
+    assert "_noise_smooth.ply" in row["message"]
+    assert sorted(os.listdir(out)) == ["summary.csv", "summary.json"]
+
+
+def test_a_name_the_file_system_refuses_at_rename_takes_back_the_outputs(tmp_path, monkeypatch):
+    """Item 8, the same rule when the refusal comes only at the rename (a
+    file system with a shorter limit than it says): nothing of the file stays."""
+    from blender_addon.batch import outputs
+
+    src = tmp_path / "m.off"
+    small_mesh(src, 1)
+    real = os.replace
+
+    def refuse(a, b):
+        if b.endswith("_noise_smooth.ply"):
+            raise OSError(errno.ENAMETOOLONG, os.strerror(errno.ENAMETOOLONG), b)
+        return real(a, b)
+
+    monkeypatch.setattr(outputs.os, "replace", refuse)
+    out = tmp_path / "out"
+    code, printed = _run_in_process([src], out, formats=("ply", "npz"), masking=True)
+    monkeypatch.undo()
+    assert code == 1, printed
+    (row,) = summary(out)["rows"]
+    assert row["status"] == "failed" and "File name too long" in row["message"], row
+    assert sorted(os.listdir(out)) == ["summary.csv", "summary.json"]
