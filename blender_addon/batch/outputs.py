@@ -7,8 +7,9 @@ than a final name, whatever the stem) and renamed with :func:`os.replace`
 once complete.  Each rename is reported to a journal, so
 that an interrupted file's finished outputs can be taken back too.  The
 last file written for an input is its record (``.BASE.source.json``): its
-path, size and modification time, and its outputs; ``--skip-existing``
-credits outputs to an input only through a record that matches it.
+path, size and modification time, its outputs and the settings they were
+made with (:func:`output_settings`); ``--skip-existing`` credits outputs to
+an input only through a record that matches both.
 """
 
 from __future__ import annotations
@@ -206,6 +207,54 @@ def identity(path):
     return {"source": os.path.realpath(path), "size": st.st_size, "mtime_ns": st.st_mtime_ns}
 
 
+#: The version of the measure, until the core's parameters carry it: a
+#: record made by another version never passes for one of this.
+ALGORITHM_VERSION = 2
+
+
+def measure_settings(opts: Options) -> dict:
+    """The measure's parameters as the record holds them: every one that
+    changes the map, with the algorithm's version."""
+    return {
+        "epsilon": float(opts.epsilon),
+        "curvature_radius": float(opts.curvature_radius),
+        "iterations": int(opts.iterations),
+        "dihedral": "mepp2",
+        "fold_guard": True,
+        "algorithm_version": ALGORITHM_VERSION,
+    }
+
+
+#: Settings that only some outputs depend on: ``None`` when this run writes none of those.
+_OPTIONAL_SETTINGS = ("masking", "file_outputs")
+
+
+def output_settings(opts: Options) -> dict:
+    """Every setting besides the input that changes an output's content
+    (the formats are checked apart: those asked must have been written).
+    ``--skip-existing`` skips an input only when its record holds the same."""
+    return {
+        "measure": measure_settings(opts),
+        "color_range": [float(c) for c in opts.color_range] if opts.color_range else None,
+        "masking": {"amplitude": float(opts.masking_amplitude), "seed": int(opts.seed)} if opts.masking else None,
+        "file_outputs": (
+            {"up": opts.up, "png_size": [int(x) for x in opts.png_size]}
+            if any(f in FILE_FORMATS for f in opts.formats)
+            else None
+        ),
+    }
+
+
+def settings_match(recorded, current) -> bool:
+    if not isinstance(recorded, dict):
+        return False  # a record of an earlier version, without its settings
+    return all(
+        recorded.get(key) == value
+        for key, value in current.items()
+        if value is not None or key not in _OPTIONAL_SETTINGS
+    )
+
+
 def write_record(opts: Options, job, outputs: List[str], rows, journal: Optional[Journal]):
     """The input's record, written last (it vouches for the outputs)."""
     doc = dict(
@@ -213,6 +262,7 @@ def write_record(opts: Options, job, outputs: List[str], rows, journal: Optional
         outputs=[os.path.relpath(p, opts.output_dir) for p in outputs],
         formats=list(opts.formats),
         masking=opts.masking,
+        settings=output_settings(opts),
         rows=[{k: v for k, v in r.items() if k != "seconds"} for r in rows],
     )
     path = record_path(opts, job.base)
@@ -234,6 +284,8 @@ def read_record(opts: Options, job, complete=True):
     if any(doc.get(k) != v for k, v in here.items()):
         return None
     if not set(opts.formats) <= set(doc.get("formats", ())) or (opts.masking and not doc.get("masking")):
+        return None
+    if not settings_match(doc.get("settings"), output_settings(opts)):
         return None
     paths = [os.path.join(opts.output_dir, p) for p in doc.get("outputs", ())]
     if complete and not (paths and all(os.path.isfile(p) for p in paths)):

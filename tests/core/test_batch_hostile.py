@@ -446,3 +446,59 @@ def test_a_name_the_file_system_refuses_at_rename_takes_back_the_outputs(tmp_pat
     (row,) = summary(out)["rows"]
     assert row["status"] == "failed" and "File name too long" in row["message"], row
     assert sorted(os.listdir(out)) == ["summary.csv", "summary.json"]
+
+
+def _statuses(out):
+    return [r["status"] for r in summary(out)["rows"]]
+
+
+def test_skip_existing_skips_only_when_every_setting_matches(tmp_path):
+    """Item 3: `--epsilon 3 --iterations 10 --skip-existing` after a default
+    run recomputes (it kept the 1% / 5-iteration maps while the summary said
+    3% and 10); the same settings again skip; each setting that changes an
+    output redoes the file, one that changes none of this run's outputs does not."""
+    src = tmp_path / "a.off"
+    small_mesh(src, 1)
+    out = tmp_path / "out"
+    base = dict(formats=("ply", "npz"), skip_existing=True)
+    assert _run_in_process([src], out, **base)[0] == 0
+    assert _statuses(out) == ["ok"]
+    assert _run_in_process([src], out, **base)[0] == 0
+    assert _statuses(out) == ["skipped"]
+
+    assert _run_in_process([src], out, epsilon=0.03, iterations=10, **base)[0] == 0
+    assert _statuses(out) == ["ok"]
+    with np.load(out / "a_roughness.npz") as d:
+        assert float(d["epsilon"]) == 0.03 and int(d["iterations"]) == 10
+    assert _run_in_process([src], out, epsilon=0.03, iterations=10, **base)[0] == 0
+    assert _statuses(out) == ["skipped"]
+
+    changes = [
+        dict(curvature_radius=0.01),
+        dict(color_range=(0.0, 1.0)),
+        dict(masking=True, seed=1),
+        dict(masking=True, seed=2),
+        dict(masking=True, seed=2, masking_amplitude=0.003),
+    ]
+    for change in changes:
+        settings = dict(dict(epsilon=0.03, iterations=10, **base), **change)
+        assert _run_in_process([src], out, **settings)[0] == 0, change
+        assert _statuses(out) == ["ok"], change
+        assert _run_in_process([src], out, **settings)[0] == 0, change
+        assert _statuses(out) == ["skipped"], change
+    # The png's size and up axis change no ply or npz: skipped.
+    settings = dict(epsilon=0.03, iterations=10, masking=True, seed=2, masking_amplitude=0.003, **base)
+    assert _run_in_process([src], out, png_size=(100, 100), up="z", **settings)[0] == 0
+    assert _statuses(out) == ["skipped"]
+
+
+def test_a_record_of_another_algorithm_version_is_not_trusted(tmp_path, monkeypatch):
+    from blender_addon.batch import outputs
+
+    src = tmp_path / "a.off"
+    small_mesh(src, 1)
+    out = tmp_path / "out"
+    assert _run_in_process([src], out, formats=("npz",), skip_existing=True)[0] == 0
+    monkeypatch.setattr(outputs, "ALGORITHM_VERSION", outputs.ALGORITHM_VERSION + 1)
+    assert _run_in_process([src], out, formats=("npz",), skip_existing=True)[0] == 0
+    assert _statuses(out) == ["ok"]
