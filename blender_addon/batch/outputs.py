@@ -149,6 +149,8 @@ def atomic_output(final, journal: Optional[Journal] = None):
             raise OSError("the writer produced no file for %s" % os.path.basename(final)) from None
         if not stat.S_ISREG(st.st_mode) or st.st_size == 0:  # no output of ours is empty
             raise OSError("the writer produced no file for %s" % os.path.basename(final))
+        if _rename_guard is not None:
+            _rename_guard()
         os.replace(tmp, final)
         if journal is not None:
             journal.wrote(final)
@@ -157,6 +159,14 @@ def atomic_output(final, journal: Optional[Journal] = None):
 
 
 _NOFOLLOW = getattr(os, "O_NOFOLLOW", 0)
+_rename_guard: Optional[Callable[[], object]] = None
+
+
+def set_rename_guard(guard: Optional[Callable[[], object]]):
+    """``guard()`` runs before each rename of an output: a worker's way to
+    stop (it never returns) when the batch that would record the output is gone."""
+    global _rename_guard
+    _rename_guard = guard
 
 
 def _remove_tree(folder):

@@ -11,7 +11,8 @@ with the signal, and a new worker takes the rest.
 
 Protocol: the first line of a worker's stdin is the options (JSON), each
 further line a file (JSON); the worker answers on stdout with one marked
-line per output renamed and one per file done.  stdin's end ends it.
+line per output renamed and one per file done.  stdin's end ends it, and
+so does the death of the batch (:func:`stop_with_parent`), even by SIGKILL.
 """
 
 from __future__ import annotations
@@ -30,7 +31,7 @@ from typing import Callable, List
 
 from .inputs import FileJob, is_blend
 from .options import Interrupted, Options
-from .outputs import Journal, remove_all, remove_temporaries
+from .outputs import Journal, remove_all, remove_temporaries, set_rename_guard
 from .pipeline import process_file
 from .reading import bpy_module, in_blender_binary
 
@@ -142,7 +143,7 @@ def run_workers(jobs: List[FileJob], opts: Options, n: int, on_done: Callable):
     events: "queue.Queue" = queue.Queue()
     opts_line = json.dumps(dict(opts.to_dict(), isolate_blend=False))
     # The files already run in parallel: one thread each (and no forked pool).
-    env = dict(os.environ, ROUGHNESS_THREADS="1")
+    env = dict(os.environ, ROUGHNESS_THREADS="1", **{PARENT_ENV: str(os.getpid())})
     pending = collections.deque(sorted(jobs, key=lambda j: -j.size))
     workers: List[_Worker] = []
 
@@ -208,10 +209,52 @@ def run_workers(jobs: List[FileJob], opts: Options, n: int, on_done: Callable):
             remove_all(w.written)
 
 
+PARENT_ENV = "ROUGHNESS_BATCH_PARENT"
+PR_SET_PDEATHSIG = 1  # <linux/prctl.h>
+
+
+def _parent_gone(parent):
+    return os.getppid() != parent
+
+
+def stop_with_parent(environ=None):
+    """Make this worker die with the batch that started it.
+
+    A batch killed by SIGKILL runs no handler and kills no worker: on Linux
+    the kernel sends this process SIGKILL when its parent dies
+    (``prctl(PR_SET_PDEATHSIG)``); elsewhere, and for a parent that died
+    before that call, a thread watches the parent's PID, and no output is
+    renamed once it is gone.  Returns whether a parent is watched."""
+    environ = os.environ if environ is None else environ
+    try:
+        parent = int(environ.get(PARENT_ENV, ""))
+    except ValueError:
+        return False  # run by hand, not by a batch
+    if sys.platform.startswith("linux"):
+        try:
+            import ctypes
+
+            ctypes.CDLL(None, use_errno=True).prctl(PR_SET_PDEATHSIG, signal.SIGKILL, 0, 0, 0)
+        except (OSError, AttributeError):
+            pass  # the watcher below still stops it
+    if _parent_gone(parent):
+        os._exit(1)
+
+    def watch():
+        while not _parent_gone(parent):
+            time.sleep(0.2)
+        os._exit(1)
+
+    threading.Thread(target=watch, name="parent-watch", daemon=True).start()
+    set_rename_guard(lambda: _parent_gone(parent) and os._exit(1))
+    return True
+
+
 def worker_main(stdin=None, stdout=None):
     """The worker's side of :func:`run_workers`."""
     stdin = stdin or sys.stdin
     stdout = stdout or sys.stdout
+    stop_with_parent()
     first = stdin.readline()
     if not first:
         return 0

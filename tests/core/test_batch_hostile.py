@@ -54,12 +54,12 @@ def many(tmp_path_factory):
     return folder
 
 
-def _start_batch(folder, out, jobs):
+def _start_batch(folder, out, jobs, *extra):
     """The batch over ``folder`` in a subprocess, on the reference backend:
     files of a fraction of a second, so that a signal sent after the first
     one finds some done and some not, however fast the kernel."""
     command = [sys.executable, "-m", "blender_addon.cli", "roughness", str(folder), "-o", str(out)]
-    command += ["--formats", "npz", "--jobs", jobs, "--iterations", "5", "--backend", "numpy"]
+    command += ["--formats", "npz", "--jobs", jobs, "--iterations", "5", "--backend", "numpy", *extra]
     env = dict(os.environ, PYTHONPATH=ROOT)
     return subprocess.Popen(command, cwd=ROOT, env=env, stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True)
 
@@ -502,3 +502,40 @@ def test_a_record_of_another_algorithm_version_is_not_trusted(tmp_path, monkeypa
     monkeypatch.setattr(outputs, "ALGORITHM_VERSION", outputs.ALGORITHM_VERSION + 1)
     assert _run_in_process([src], out, formats=("npz",), skip_existing=True)[0] == 0
     assert _statuses(out) == ["ok"]
+
+
+def test_workers_stop_when_the_main_process_is_killed(many, tmp_path):
+    """Item 9: SIGKILL of the batch (no handler runs): its workers notice that
+    their parent is gone and stop at once, renaming nothing more; they went
+    on for 5-15 s, writing outputs that no record vouches for."""
+    out = tmp_path / "out"
+    # Files of some 2.5 s each (epsilon 5%, numpy): a worker is mid-file when the kill comes.
+    proc = _start_batch(many, out, "2", "--epsilon", "5")
+    _wait_for_first_output(out)
+    children = _children(proc.pid)
+    assert len(children) == 2, children
+    try:
+        proc.kill()
+        proc.communicate(timeout=30)
+        finals = sorted(n for n in os.listdir(out) if not n.startswith(".rtmp-"))
+        deadline = time.monotonic() + 1.0
+        while time.monotonic() < deadline and any(_running(pid) for pid in children):
+            time.sleep(0.02)
+        assert not [pid for pid in children if _running(pid)], "the workers outlived their parent"
+        time.sleep(0.5)
+        assert sorted(n for n in os.listdir(out) if not n.startswith(".rtmp-")) == finals
+    finally:
+        for pid in children:
+            if _running(pid):
+                os.kill(pid, signal.SIGKILL)
+
+
+def test_a_worker_whose_parent_is_already_gone_stops_before_reading_a_file():
+    """Item 9, the race: the batch died before the worker could ask to die with it."""
+    code = "from blender_addon.batch.schedulers import stop_with_parent\nstop_with_parent()\nprint('went on')"
+    env = dict(os.environ, PYTHONPATH=ROOT, ROUGHNESS_BATCH_PARENT=str(2**22 + 1))  # not our parent
+    proc = subprocess.run([sys.executable, "-c", code], env=env, capture_output=True, text=True, timeout=60)
+    assert proc.returncode == 1 and "went on" not in proc.stdout
+    env["ROUGHNESS_BATCH_PARENT"] = str(os.getpid())
+    proc = subprocess.run([sys.executable, "-c", code], env=env, capture_output=True, text=True, timeout=60)
+    assert proc.returncode == 0 and "went on" in proc.stdout, proc.stderr
