@@ -63,13 +63,18 @@ def pytest_unconfigure(config):
     thread still waits on (seen in gdb: ``GlobalState::~GlobalState`` in
     ``pthread_cond_destroy``), and the test run then never ends. The summary
     is printed by now, so the process leaves with pytest's own status. The
-    real binary (``tests/blender/run.py``) exits through Blender as usual.
+    real binary (``tests/blender/run.py``) exits through Blender as usual,
+    and so do the bpy 5.1+ modules (5.2 LTS and 5.3 were seen to exit
+    cleanly after the whole of ``tests/blender``): the workaround stays on
+    the versions that need it.
     """
     import sys
 
     bpy = sys.modules.get("bpy")
     status = getattr(config, "_roughness_exitstatus", None)
     if bpy is None or status is None or getattr(bpy.app, "binary_path", ""):
+        return
+    if tuple(bpy.app.version[:2]) >= (5, 1):
         return
     import os
 
