@@ -45,7 +45,7 @@ def shared_dir():
     """The shared folder next to the repository (meshes, papers, reference
     data); the test is skipped when it is absent."""
     if not os.path.isdir(SHARED_DIR):
-        pytest.skip("shared data folder %s is absent" % SHARED_DIR)
+        pytest.skip("../shared is absent (the data folder beside the checkout: meshes, reference values)")
     return SHARED_DIR
 
 

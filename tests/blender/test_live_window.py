@@ -34,7 +34,10 @@ def test_the_live_tests_pass_in_the_real_binary(tmp_path):
     blender_binary() is None or shutil.which("xvfb-run") is None,
     reason="needs a blender binary and xvfb-run (apt-get install xvfb)",
 )
-@pytest.mark.skipif(not os.path.isfile(ARMADILLO), reason="needs /work/shared/meshes/armadillo.obj")
+@pytest.mark.skipif(
+    not os.path.isfile(ARMADILLO),
+    reason="../shared/meshes/armadillo.obj is absent (the sample meshes beside the checkout)",
+)
 def test_live_follows_ten_values_and_writes_only_the_last_in_a_window(tmp_path):
     result = tmp_path / "live.json"
     cmd = windowed_blender(SCRIPT, "--result", str(result), "--mesh", os.path.abspath(ARMADILLO))

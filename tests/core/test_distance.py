@@ -399,7 +399,7 @@ REFERENCE = {
 def bimba():
     path = SHARED / "meshes" / "bimba_original.off"
     if not path.is_file():
-        pytest.skip(f"the shared data folder is absent ({path} not found)")
+        pytest.skip(f"../shared/meshes/{path.name} is absent (the sample meshes beside the checkout)")
     from blender_addon.core.io import load_mesh
 
     return load_mesh(path)

@@ -43,7 +43,7 @@ def check(path, vertices, faces):
 def real_mesh(name):
     path = SHARED / name
     if not path.is_file():
-        pytest.skip(f"../shared/meshes is absent (fresh clone): {path} not found")
+        pytest.skip(f"../shared/meshes/{path.name} is absent (the sample meshes beside the checkout)")
     return path
 
 

@@ -50,7 +50,7 @@ def test_one_percent_of_the_faces_flipped_gives_the_same_map(noisy_sphere):
 def test_bimba_with_one_percent_of_its_faces_flipped():
     path = MESHES / "bimba_original.off"
     if not path.exists():
-        pytest.skip(f"{path} is absent: the real meshes live in ../shared/meshes")
+        pytest.skip(f"../shared/meshes/{path.name} is absent (the sample meshes beside the checkout)")
     v, f = load_mesh(path)
     clean = compute_roughness(v, f)
     flipped = compute_roughness(v, random_flip(f, 0.01, seed=1))

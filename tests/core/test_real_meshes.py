@@ -20,7 +20,7 @@ MESHES = Path(__file__).resolve().parents[2].parent / "shared" / "meshes"
 def shared_mesh(name):
     path = MESHES / name
     if not path.exists():
-        pytest.skip(f"{path} is absent: the real meshes live in ../shared/meshes, beside the project")
+        pytest.skip(f"../shared/meshes/{path.name} is absent (the sample meshes beside the checkout)")
     return load_mesh(path)
 
 
