@@ -17,10 +17,15 @@ Two zips come out:
   folder ``mesh_roughness/`` at the root of the zip.
 
 Both carry the native kernel for every platform (one zip for all: see the
-README's "In Blender" section): the five zig-built libraries in
+README's "In Blender" section): the zig-built libraries in
 ``core/native/lib/``, their C source beside them in ``core/native/``, and
 ``LICENSE``.  Libraries that are missing, stale or not zig builds are built
-first with ``scripts/build_native.py``; if that fails, no zip is made.
+first with ``scripts/build_native.py``; if that fails, no zip is made (and
+no empty ``dist/`` is left).  ``--legacy-only`` where zig cannot be had (no
+``ziglang`` and no ``.venv`` to install it into, as on a fresh clone) makes
+a zip without prebuilt libraries and says so: an installed copy then builds
+its own machine's library with ``cc`` from the source it carries, or runs on
+numpy.
 
 Only the standard library is used here; ``bpy`` is never imported.
 """
@@ -93,10 +98,23 @@ def _excluded(name, patterns):
     return any(fnmatch.fnmatch(name, p) for p in patterns)
 
 
-def native_files(build=True):
-    """(absolute path, path relative to the package) of the five zig-built
-    libraries and their build record, built first where missing or stale.
-    Empty, with a note, while the package has no kernel source at all."""
+def zig_obtainable():
+    """True when zig runs here or ``build_native.py`` can pip-install it (into .venv)."""
+    return build_native.find_zig() is not None or build_native._venv_python() is not None
+
+
+def native_files(build=True, host_only_fallback=False):
+    """(absolute path, path relative to the package) of the zig-built
+    libraries of every platform and their build record, built first where
+    missing or stale.  Empty, with a note, while the package has no kernel
+    source at all.
+
+    ``host_only_fallback`` (the legacy zip): where zig cannot be had, no
+    library at all, said plainly.  The zip carries the C source, so an
+    installed copy builds its own machine's library with ``cc`` when it first
+    loads the kernel (as a source checkout does), and runs on numpy where
+    there is no ``cc``.  (A ``cc`` build here would be no help elsewhere: it
+    needs this machine's glibc, which ``build_native.py`` refuses to ship.)"""
     if not os.path.isfile(platforms.SOURCE):
         print(
             "note: %s does not exist yet: the zips carry no native kernel" % os.path.relpath(platforms.SOURCE, ROOT),
@@ -104,6 +122,15 @@ def native_files(build=True):
         )
         return []
     problems = build_native.zig_build_problems()
+    if problems and host_only_fallback and not zig_obtainable():
+        print(
+            "note: no zig here, so the legacy zip carries NO prebuilt native library: an installed copy "
+            "builds its own with cc the first time it computes (from the C source it carries), or runs "
+            "on numpy (the same maps, several times slower) where there is no cc. For every platform's "
+            "library: pip install ziglang, then run this again.",
+            flush=True,
+        )
+        return []
     if problems and build:
         print("building the native libraries with zig first: " + "; ".join(problems.values()), flush=True)
         cmd = [
@@ -120,9 +147,11 @@ def native_files(build=True):
         problems = build_native.zig_build_problems()
     if problems:
         raise SystemExit(
-            "no zip made: it must carry the zig builds of %s for all five platforms, and %s. "
-            "Build them with `python scripts/build_native.py --all` (needs the ziglang package)."
-            % (os.path.relpath(platforms.SOURCE, ROOT), "; ".join(problems.values()))
+            "no zip made: it must carry the zig builds of %s for all %d platforms, and %s. "
+            "Build them with `python scripts/build_native.py --all` (needs the ziglang package: "
+            "pip install ziglang), or build the legacy zip alone with --legacy-only, which "
+            "without zig carries no prebuilt library."
+            % (os.path.relpath(platforms.SOURCE, ROOT), len(platforms.TARGETS), "; ".join(problems.values()))
         )
     names = [platforms.library_name(tag) for tag in platforms.TARGETS]
     return [
@@ -160,6 +189,7 @@ def build_legacy(dist, manifest, files=None):
     module = manifest["id"]
     path = os.path.join(dist, "%s-%s-legacy.zip" % (module, manifest["version"]))
     files = shipped_files(LEGACY_EXCLUDE) if files is None else files
+    os.makedirs(dist, exist_ok=True)
     tmp = path + ".tmp"
     with zipfile.ZipFile(tmp, "w", zipfile.ZIP_DEFLATED) as zf:
         for src, rel in files:
@@ -171,6 +201,7 @@ def build_legacy(dist, manifest, files=None):
 def build_extension(dist, manifest, blender_ext, files=None):
     path = os.path.join(dist, "%s-%s.zip" % (manifest["id"], manifest["version"]))
     files = shipped_files() if files is None else files
+    os.makedirs(dist, exist_ok=True)
     # blender_ext.py zips a folder: give it one that holds exactly what
     # ships (the repo's lib/ folder may also hold a host cc build).
     with tempfile.TemporaryDirectory(prefix="build_addon-") as stage:
@@ -197,8 +228,8 @@ def main(argv=None):
     args = parser.parse_args(argv)
 
     manifest = read_manifest()
+    # dist/ is made only when a zip is written into it: a failed build leaves no empty folder.
     dist = os.path.abspath(args.dist)
-    os.makedirs(dist, exist_ok=True)
     blender_ext = None
     if not args.legacy_only:
         blender_ext = find_blender_ext(args.blender_ext)
@@ -207,7 +238,7 @@ def main(argv=None):
                 "blender_ext.py not found: run this with a Python that has the bpy "
                 "wheel installed, pass --blender-ext PATH, or use --legacy-only"
             )
-    native = native_files()
+    native = native_files(host_only_fallback=args.legacy_only)
     built = [build_legacy(dist, manifest, shipped_files(LEGACY_EXCLUDE, native))]
     if blender_ext:
         built.append(build_extension(dist, manifest, blender_ext, shipped_files((), native)))
