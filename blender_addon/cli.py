@@ -310,12 +310,44 @@ def add_roughness_arguments(p):
 
 
 def _prog():
+    """The command that was run, as the user would type it again (``--help``'s
+    usage line and the errors name it)."""
     bpy = sys.modules.get("bpy")
     if bpy is not None and getattr(bpy.app, "binary_path", ""):
         if _running_as_command():
             return "blender --command"
-        return "blender --background --python blender_addon/cli.py --"
+        argv = sys.argv
+        script = argv[argv.index("--python") + 1] if "--python" in argv[:-1] else "blender_addon/cli.py"
+        return "blender --background --python %s --" % script
+    main_spec = getattr(sys.modules.get("__main__"), "__spec__", None)
+    if main_spec is not None and main_spec.name.endswith("cli"):
+        return "python -m " + main_spec.name  # python -m blender_addon.cli
+    argv0 = sys.argv[0] if sys.argv and sys.argv[0] else ""
+    name = os.path.basename(argv0)
+    if name.startswith("mesh-roughness"):  # pip's console script (mesh-roughness.exe on Windows)
+        return "mesh-roughness"
+    if name.endswith(".py") and os.path.abspath(argv0) == os.path.abspath(__file__):
+        return "python " + argv0
     return "python -m blender_addon.cli"
+
+
+def needs_blender_message():
+    """What to run when a format needs Blender and this Python has no bpy:
+    a command that works from wherever the user is (this file's own path,
+    which after ``pip install`` is in site-packages, not a repository path)."""
+    return (
+        "needs Blender: run `blender --background --python-exit-code 1 --python %s -- roughness ...` "
+        "(Blender 4.2+ with the extension installed: `blender --command roughness ...`), "
+        "or use a Python with the bpy module (pip install bpy)" % _quote(os.path.abspath(__file__))
+    )
+
+
+def _quote(path):
+    if sys.platform == "win32":
+        return '"%s"' % path if " " in path else path
+    import shlex
+
+    return shlex.quote(path)
 
 
 def _running_as_command():

@@ -37,11 +37,6 @@ from .reading import have_bpy
 from .schedulers import clean_for_json, run_serial, run_workers, signals_raise
 from .summary import Progress, _fmt_seconds, environment_info, format_table, write_summary
 
-NEEDS_BLENDER = (
-    "needs Blender: run under `blender --background --python "
-    "blender_addon/cli.py -- roughness ...` or in a Python with the bpy module"
-)
-
 
 def prepare(inputs, opts: Options, recursive=False):
     """The checks, then the files: ``(opts, jobs, problem rows)``; raises
@@ -51,7 +46,9 @@ def prepare(inputs, opts: Options, recursive=False):
     blender_formats = [f for f in opts.formats if f in BLENDER_FORMATS]
     bpy_here = have_bpy()
     if blender_formats and not bpy_here:
-        raise BatchUsageError("--formats %s %s" % (",".join(blender_formats), NEEDS_BLENDER))
+        from ..cli import needs_blender_message  # the command line's own path names the command
+
+        raise BatchUsageError("--formats %s %s" % (",".join(blender_formats), needs_blender_message()))
     check_output_dir(opts.output_dir)
     jobs, problems = discover(inputs, recursive, opts.output_dir)
     use_blender = bpy_here and bool(blender_formats or any(is_blend(j.path) for j in jobs))
