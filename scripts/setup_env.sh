@@ -1,7 +1,7 @@
 #!/usr/bin/env bash
 # Creates (once) the Python environments the project runs in, beside the sources,
 # and says what it installs and why while it does:
-#   .venv        Python 3.11 + bpy 5.0.1 (Blender as a module) + numpy<2 + pytest + hypothesis + dask + ruff
+#   .venv        Python 3.11 + bpy 5.0.1 (Blender as a module) + numpy<2 + pytest + hypothesis + dask + ruff + ziglang
 #   .venv-core   Python + the newest numpy + pytest + hypothesis + dask + ruff, no Blender: the core on numpy 2
 #   .venv-bpy42  Python 3.11 + bpy 4.2 LTS + numpy<2 + pytest + hypothesis
 #   .venv-bpy45  Python 3.11 + bpy 4.5 LTS + numpy<2 + pytest + hypothesis
@@ -28,6 +28,12 @@ export PIP_CACHE_DIR=${PIP_CACHE_DIR:-$HOME/.cache/pip}
 TEST_TOOLS=(pytest hypothesis)
 # The batch's cluster executor (--executor dask) and the linter, in the two main runs.
 EXTRA_TOOLS=("dask[distributed]" ruff)
+# zig (PyPI's ziglang) builds the native kernel for every platform. It goes into
+# .venv before any test runs, so that the first pass (.venv-core, which borrows
+# .venv's zig) runs the zig build tests instead of skipping them until
+# build_native.py has installed it. The version range is build_native.py's.
+ZIGLANG=$(sed -n 's/^ZIGLANG = "\(.*\)"$/\1/p' scripts/build_native.py)
+ZIGLANG=${ZIGLANG:-ziglang}
 
 find_python313() {  # prints the first Python 3.13 that runs, or nothing (exit 1)
     local c candidates=()
@@ -74,7 +80,7 @@ venv() {  # venv DIR WHY PACKAGES...   ($VENV_PYTHON: the Python that creates it
 for w in $want; do
     case $w in
         bpy)   venv .venv "the add-on in Blender 5.0 as a Python module (the main test run, the demo)" \
-                   "bpy==5.0.1" "numpy>=1.26,<2" "${TEST_TOOLS[@]}" "${EXTRA_TOOLS[@]}" ;;
+                   "bpy==5.0.1" "numpy>=1.26,<2" "${TEST_TOOLS[@]}" "${EXTRA_TOOLS[@]}" "$ZIGLANG" ;;
         bpy42) venv .venv-bpy42 "the add-on in Blender 4.2 LTS" \
                    "bpy==4.2.0" "numpy>=1.26,<2" "${TEST_TOOLS[@]}" ;;
         bpy45) venv .venv-bpy45 "the add-on in Blender 4.5 LTS" \
