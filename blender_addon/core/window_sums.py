@@ -19,6 +19,7 @@ window, so the rows do not depend on the block size or the thread count.
 
 from __future__ import annotations
 
+import numbers
 import os
 import queue
 import threading
@@ -48,29 +49,45 @@ def window_seconds() -> float:
     return _window_seconds[0]
 
 
+def available_cores() -> int:
+    """The processors this process may run on (its affinity where the OS says, else the machine's count)."""
+    try:
+        return max(1, len(os.sched_getaffinity(0)))
+    except (AttributeError, OSError):
+        return max(1, os.cpu_count() or 1)
+
+
+def _thread_count(value, what: str) -> int:
+    # As roughness._check_iterations: a bool is an int to Python, int(2.5) is 2
+    # and int("2") is 2, and each would be silently taken for something else.
+    if isinstance(value, (bool, np.bool_)) or not isinstance(value, numbers.Real):
+        raise ValueError(f"{what} must be a whole number, got {value!r}")
+    if not np.isfinite(value) or value != int(value):
+        raise ValueError(f"{what} must be a whole number, got {value!r}")
+    if value < 1:
+        raise ValueError(f"{what} must be at least 1, got {int(value)}")
+    return int(value)
+
+
 def default_threads() -> int:
+    """``ROUGHNESS_THREADS``, else every available core; at most the available cores."""
     env = os.environ.get("ROUGHNESS_THREADS", "").strip()
     if env:
         try:
             value = int(env)
         except ValueError:
             raise ValueError(f"ROUGHNESS_THREADS must be an integer, got {env!r}") from None
-        if value < 1:
-            raise ValueError(f"ROUGHNESS_THREADS must be at least 1, got {value}")
-        return value
-    return max(1, os.cpu_count() or 1)
+        return min(_thread_count(value, "ROUGHNESS_THREADS"), available_cores())
+    return available_cores()
 
 
-def resolve_threads(threads: Optional[int]) -> int:
+def resolve_threads(threads) -> int:
+    """The threads a computation runs on: ``threads`` (None: :func:`default_threads`), capped at
+    :func:`available_cores`: more threads than cores only add scratches (12 bytes a vertex each)
+    and switches. A bool, a fraction or a string is refused."""
     if threads is None:
         return default_threads()
-    try:
-        value = int(threads)
-    except (TypeError, ValueError):
-        raise ValueError(f"threads must be an integer, got {threads!r}") from None
-    if value < 1:
-        raise ValueError(f"threads must be at least 1, got {value}")
-    return value
+    return min(_thread_count(threads, "threads"), available_cores())
 
 
 def resolve_backend(backend: str, warn: bool = True) -> str:

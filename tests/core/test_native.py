@@ -305,7 +305,8 @@ def test_topology_in_c_is_numpys_exactly(name):
 def _roughness_both(v, f, **kw):
     nat = compute_roughness(v, f, backend="native", threads=2, **kw)
     ref = compute_roughness(v, f, backend="numpy", **kw)
-    assert (nat.backend, nat.threads, ref.backend, ref.threads) == ("native", 2, "numpy", 1)
+    two = min(2, window_sums.available_cores())  # capped at the cores there are
+    assert (nat.backend, nat.threads, ref.backend, ref.threads) == ("native", two, "numpy", 1)
     for name in ARRAYS:
         assert_close(getattr(nat, name), getattr(ref, name))
     return nat, ref
