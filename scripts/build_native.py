@@ -1,7 +1,7 @@
 #!/usr/bin/env python3
 """Build the native kernel's shared library for each platform the add-on ships.
 
-    python scripts/build_native.py              # all five platforms, with zig
+    python scripts/build_native.py              # all six platforms, with zig
     python scripts/build_native.py --host --cc cc
     python scripts/build_native.py --target macos-arm64 windows-x86_64
     python scripts/build_native.py --sanitize   # host, ASan + UBSan, to build/native-sanitize/
@@ -189,6 +189,7 @@ EXPECTED = {
     "macos-x86_64": ("mach-o", "x86_64", (10, 13)),
     "macos-arm64": ("mach-o", "arm64", (11, 0)),
     "windows-x86_64": ("pe", "x86_64", None),
+    "windows-arm64": ("pe", "arm64", None),
 }
 # A shared library of ours may need the C library and libm and nothing else.
 ELF_ALLOWED_NEEDED = {"libc.so.6", "libm.so.6"}

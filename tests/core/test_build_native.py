@@ -1,4 +1,4 @@
-"""scripts/build_native.py: zig's five libraries come out as the platforms
+"""scripts/build_native.py: zig's six libraries come out as the platforms
 they are for, land atomically where the loader looks, are recorded so that
 the zips ship only zig builds of the current source; and a kernel built
 with AddressSanitizer and UndefinedBehaviorSanitizer runs under Python
@@ -54,11 +54,12 @@ def zig_libs(tmp_path_factory):
 
 
 @needs_zig
-def test_zig_builds_the_five_libraries_and_nothing_else(zig_libs):
+def test_zig_builds_the_six_libraries_and_nothing_else(zig_libs):
     out, log = zig_libs
     names = sorted(os.listdir(out))
+    assert len(platforms.TARGETS) == 6 and "windows-arm64" in platforms.TARGETS
     assert names == sorted([platforms.library_name(t) for t in platforms.TARGETS] + [build_native.BUILD_INFO])
-    assert log.count(" -> ") == 5
+    assert log.count(" -> ") == 6
 
 
 @needs_zig
@@ -81,6 +82,14 @@ def test_each_library_is_the_platform_it_is_for(zig_libs, tag):
 @needs_zig
 def test_a_library_checked_as_another_platform_is_refused(zig_libs):
     out, _ = zig_libs
+    # The two Windows builds differ by their PE machine type only (0x8664, 0xAA64).
+    arm = os.path.join(out, platforms.library_name("windows-arm64"))
+    assert build_native.library_headers.inspect(arm)["arch"] == "arm64"
+    with pytest.raises(build_native.BuildError, match="not a pe x86_64"):
+        build_native.check_library(arm, "windows-x86_64")
+    x64 = os.path.join(out, platforms.library_name("windows-x86_64"))
+    with pytest.raises(build_native.BuildError, match="not a pe arm64"):
+        build_native.check_library(x64, "windows-arm64")
     aarch64 = os.path.join(out, platforms.library_name("linux-aarch64"))
     with pytest.raises(build_native.BuildError, match="not a elf x86_64"):
         build_native.check_library(aarch64, "linux-x86_64")
@@ -280,7 +289,7 @@ def test_window_and_degenerate_tests_run_clean_on_the_sanitized_kernel(tmp_path)
 # -- what the zips take ------------------------------------------------------------------------
 
 
-def test_no_zip_without_the_five_zig_builds(tmp_path, monkeypatch, capsys):
+def test_no_zip_without_the_six_zig_builds(tmp_path, monkeypatch, capsys):
     """When the libraries are missing and zig cannot build them, build_addon
     stops with a message naming them, before writing any zip."""
     sys.path.insert(0, os.path.join(ROOT, "scripts"))
@@ -295,3 +304,37 @@ def test_no_zip_without_the_five_zig_builds(tmp_path, monkeypatch, capsys):
     with pytest.raises(SystemExit, match=r"no zip made.*missing"):
         build_addon.native_files()
     assert "building the native libraries with zig first" in capsys.readouterr().out
+
+
+@pytest.mark.skipif(not HAS_KERNEL, reason="the kernel's source is not in the package")
+def test_the_zips_carry_every_source_the_installed_add_on_rebuilds_from():
+    """An installed add-on may rebuild its library with cc (loader.compile_command) and checks
+    its record against the hash of every .c and .h: the zips must carry them all."""
+    sys.path.insert(0, os.path.join(ROOT, "scripts"))
+    try:
+        import build_addon
+    finally:
+        sys.path.pop(0)
+    shipped = {rel for _, rel in build_addon.package_files()}
+    kernel = sorted(f for f in os.listdir(platforms.SOURCE_DIR) if f.endswith((".c", ".h")))
+    assert "roughness_kernel.h" in kernel and len(kernel) >= 3
+    assert {os.path.join("core", "native", f) for f in kernel} <= shipped
+    from blender_addon.core.native import loader
+
+    cmd = loader.compile_command("cc", "out.so")
+    assert [c for c in cmd if c.endswith(".c")] == platforms.sources()
+    assert all(flag in cmd for flag in platforms.CFLAGS)
+    zig = build_native.compile_command("windows-arm64", "cc", platforms.SOURCE_DIR, "out.dll")
+    assert [c for c in zig if c.endswith(".c")] == platforms.sources()
+
+
+def test_the_source_hash_covers_every_c_and_h_file(tmp_path):
+    for name, text in (("a.c", "int a;"), ("b.c", "int b;"), ("k.h", "#define K 1")):
+        (tmp_path / name).write_text(text)
+    first = platforms.sources_sha256(str(tmp_path))
+    assert platforms.sources_sha256(str(tmp_path / "a.c")) == first  # a file names its folder
+    assert platforms.sources(str(tmp_path)) == [str(tmp_path / "a.c"), str(tmp_path / "b.c")]
+    (tmp_path / "k.h").write_text("#define K 2")
+    second = platforms.sources_sha256(str(tmp_path))
+    (tmp_path / "c.c").write_text("int c;")
+    assert len({first, second, platforms.sources_sha256(str(tmp_path))}) == 3

@@ -40,6 +40,7 @@ TARGETS = {
     "macos-x86_64": ("x86_64-macos.10.13", ".dylib", "macos-x64"),
     "macos-arm64": ("aarch64-macos.11.0", ".dylib", "macos-arm64"),
     "windows-x86_64": ("x86_64-windows-gnu", ".dll", "windows-x64"),
+    "windows-arm64": ("aarch64-windows-gnu", ".dll", "windows-arm64"),
 }
 
 
