@@ -38,6 +38,7 @@ GENERATED = {
     "sphere-160K": 163,
     "sphere-400K": 258,
     "sphere-1M": 408,
+    "sphere-2.5M": 645,
     "sphere-5M": 913,
 }
 # The real meshes and their vertex counts (to choose the numpy runs before loading them).
@@ -88,6 +89,19 @@ def run_one(name, epsilon, radius, backend, threads):
     )
 
 
+def timed_library():
+    """The library the native runs load, and how it was built (issue 18.5: users get the zig build)."""
+    from blender_addon.core.native import loader, platforms
+
+    try:
+        path = loader._library_file()
+    except loader.NativeUnavailable as exc:
+        return f"no library ({exc})"
+    record = platforms.recorded_build(lib_dir=os.path.dirname(path))
+    how = f"{record['compiler']} {record.get('compiler_version', '')}, as recorded" if record else "the host cc build"
+    return f"{path} ({how})"
+
+
 def _vertices(name):
     return 6 * GENERATED[name] ** 2 + 2 if name in GENERATED else REAL.get(name)
 
@@ -136,6 +150,7 @@ def main(argv=None):
         "peak MB",
     )
     print(f"# {time.strftime('%Y-%m-%d %H:%M')}, load average {os.getloadavg()[0]:.1f} on {os.cpu_count()} cores")
+    print(f"# the native runs time {timed_library()}")
     print("| " + " | ".join(cols) + " |")
     print("|" + "---|" * len(cols))
     for name in names:
