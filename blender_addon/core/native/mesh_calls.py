@@ -66,14 +66,14 @@ def _face_arrays(km: KernelMesh):
         # The kernel reads edge_faces[:, 1] wherever edge_faces[:, 0] is a face.
         if np.any((ef[:, 0] >= 0) & (ef[:, 1] < 0)):
             raise ValueError("the topology's edge faces name a first face without a second")
-        # rk_edge_tensors takes the far corner of the second face as its sum less the
-        # edge's two ends: faces that do not hold their edge would send it out of the mesh.
-        inner = ef[:, 0] >= 0
-        for side in (0, 1):
-            corners = faces[ef[inner, side]]
-            for end in (0, 1):
-                if not (corners == edges[inner, end, None]).any(axis=1).all():
-                    raise ValueError("the topology's edge faces do not hold their edges: faces and edges disagree")
+        # rk_edge_tensors reads the far corner of an edge's second face as the face's
+        # sum less the edge's two ends: where faces and edges disagree, that index
+        # leaves the mesh (numpy raises IndexError there).
+        inner = np.flatnonzero(ef[:, 0] >= 0)
+        if len(inner):
+            far = faces[ef[inner, 1]].sum(axis=1) - edges[inner].sum(axis=1)
+            if far.min() < 0 or far.max() >= km.n:
+                raise ValueError("the topology's edge faces do not hold their edges: faces and edges disagree")
         if flip.shape != (m,):
             raise ValueError("the topology's face flips do not match its faces")
         arrays = km._faces = (faces, flip, edges, ef)
