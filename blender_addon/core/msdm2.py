@@ -9,19 +9,22 @@ the scales.
 
 from __future__ import annotations
 
+import warnings
 from dataclasses import dataclass
 from typing import Callable, Optional
 
 import numpy as np
 
-from .curvature import edge_tensors, normal_cycle_curvature
-from .distance import TriangleBVH, radius_chunks, referenced
+from . import mepp2_window, native
+from .curvature import edge_tensors, normal_cycle_curvature, principal_curvatures
+from .distance import TriangleBVH, closest_point_on_triangles, radius_chunks, referenced
 from .mesh import MeshTopology, validate_mesh
 from .mesh import maxdim as bbox_maxdim
 from .native import MOMENTS
-from .window_sums import release_scratches, resolve_backend, window_rows
+from .native import mepp2 as native_mepp2
+from .window_sums import release_scratches, resolve_backend, resolve_threads, window_rows
 
-__all__ = ["MSDM2Result", "MSDM2_RADII", "NEIGHBOURHOODS", "msdm2", "msdm2_directed"]
+__all__ = ["MSDM2Result", "MSDM2_RADII", "NEIGHBOURHOODS", "WINDOWS", "msdm2", "msdm2_directed"]
 
 #: Curvature radii of the three MSDM2 scales, as fractions of D (spec §6).
 MSDM2_RADII = (0.002, 0.003, 0.004)
@@ -29,6 +32,11 @@ MSDM2_RADII = (0.002, 0.003, 0.004)
 MSDM2_WINDOW = 5.0
 #: Neighbourhoods the MSDM2 statistics can be taken over (see :func:`msdm2`).
 NEIGHBOURHOODS = ("window", "ball")
+#: The window rules (see :func:`msdm2`): MEPP2's walk (the default), or the full windows of spec §1.
+WINDOWS = ("mepp2", "full")
+#: ``maxdim`` may differ from the sampled mesh's own box side by this factor either way; beyond,
+#: the windows hold every vertex or none, and the squared radii leave the floating-point range.
+MAXDIM_RANGE = 1e6
 
 
 @dataclass(frozen=True)
@@ -40,7 +48,9 @@ class MSDM2Result:
     ``ref_to_dist``. ``local_dist`` (N_dist,) and ``local_ref`` (N_ref,) are
     the per-vertex local scores (mean over the scales) of the two
     directions; vertices referenced by no triangle take no part and get 0.
-    ``maxdim`` is the ``D`` every radius was scaled by.
+    ``maxdim`` is the ``D`` the radii of ``dist_to_ref`` were scaled by (with
+    ``window="full"``, of both directions; with ``"mepp2"``, ``ref_to_dist``
+    takes the reference's own unless the caller fixed ``maxdim``).
     """
 
     value: float
@@ -134,7 +144,18 @@ class _Mesh:
         self.v, self.f = v, f
         self.topology = MeshTopology.build(len(v), f, backend=backend)
         self.used = self.topology.referenced
+        self.edge_t = None
+        self.maxdim = bbox_maxdim(v, self.used)
         self._bvh = None
+        self._vertex_faces = None
+
+    def vertex_faces(self):
+        """CSR of the faces around each vertex: ``(starts, faces)``, the faces ascending."""
+        if self._vertex_faces is None:
+            corners = self.f.reshape(-1)
+            order = np.argsort(corners, kind="stable")
+            self._vertex_faces = (np.searchsorted(corners[order], np.arange(len(self.v) + 1)), order // 3)
+        return self._vertex_faces
 
     @property
     def bvh(self):
@@ -158,6 +179,138 @@ def _scale_curvatures(mesh, d, curvature_fn, backend, threads):
     )
 
 
+def _walk_backend(backend):
+    """The backend of MEPP2's walk: the kernel's where its library has the walk, else numpy, with a warning."""
+    if backend != "native":
+        return "numpy"
+    ok, reason = native_mepp2.available()
+    if ok:
+        return "native"
+    warnings.warn(
+        f"roughness: MSDM2's MEPP2 windows use the slower numpy backend, because {reason}", RuntimeWarning, stacklevel=3
+    )
+    return "numpy"
+
+
+class _Mepp2Curvatures:
+    """MEPP2's curvature (spec §6) of both meshes at the three scales, per ``D`` (a direction's), computed once."""
+
+    def __init__(self, curvature_fn, backend, walk, threads):
+        self.curvature_fn, self.backend, self.walk, self.threads = curvature_fn, backend, walk, threads
+        self._cache = {}
+
+    def __call__(self, mesh, d):
+        key = (id(mesh), d)
+        if key not in self._cache:
+            self._cache[key] = self._compute(mesh, d)
+        return self._cache[key]
+
+    def _compute(self, mesh, d):
+        if self.curvature_fn is not None:
+            return _scale_curvatures(mesh, d, self.curvature_fn, self.backend, self.threads)
+        if mesh.edge_t is None:
+            # beta / |e| * e e^T per edge (no fold guard: MSDM2 compares the meshes as given).
+            mesh.edge_t = edge_tensors(mesh.topology, mesh.v, backend=self.backend, threads=self.threads)
+        rhos = [r * d for r in MSDM2_RADII]
+        if self.walk == "native":
+            tensors = native_mepp2.curvature_tensors(
+                mesh.topology, mesh.v, rhos, mesh.edge_t, resolve_threads(self.threads)
+            )
+        else:
+            tensors = [mepp2_window.curvature_tensors(mesh.topology, mesh.v, rho, mesh.edge_t) for rho in rhos]
+        out = np.empty((len(MSDM2_RADII), len(mesh.v)))
+        for s, rho in enumerate(rhos):
+            t = tensors[s] / (np.pi * rho * rho)
+            if self.backend == "native":
+                mag = native.curvature_magnitudes(t, resolve_threads(self.threads))
+            else:
+                k1, k2 = principal_curvatures(t)
+                mag = np.abs(k1) + np.abs(k2)
+            out[s] = mag * (0.5 * d)
+        return out
+
+
+#: A closest point this close (in barycentric coordinates) to a side of its triangle may be as close to a
+#: neighbouring triangle: those are compared again (see :func:`_closest_faces`).
+TIE_BARY = 1e-4
+#: Triangles whose distances differ by less than this fraction of the target's box side are tied.
+TIE_DISTANCE = 1e-12
+
+
+def _closest_faces(tgt, points, backend, threads):
+    """The closest triangle of ``tgt`` and the closest point on it, for every point; ties to the lowest face index.
+
+    With MEPP2's Heron weights the matched curvature jumps from one
+    triangle to its neighbour where a point is equally close to both (its
+    closest point on their shared side or corner), and which one a search
+    finds first is the search's own affair (MEPP2: CGAL's AABB tree; the
+    numpy and C trees here differ on some 0.4% of Bimba's vertices, at
+    rounding-level distances). The lowest-index triangle among those tied
+    makes the choice depend on the mesh alone.
+    """
+    cp = tgt.bvh.closest(points, backend=backend, threads=threads)
+    face, closest = cp.face.copy(), cp.points.copy()
+    big = cp.bary > TIE_BARY
+    near = np.flatnonzero(~big.all(axis=1))
+    if not len(near):
+        return face, closest
+    v, f = tgt.bvh.vertices, tgt.bvh.faces
+    starts, corner_face = tgt.vertex_faces()
+    found = f[face[near]]
+    # A tied triangle holds the shared closest point, so the corners the point is not near to:
+    # gather the triangles around the nearest corner, keep those holding every such corner.
+    anchor = found[np.arange(len(near)), np.argmax(cp.bary[near], axis=1)]
+    deg = starts[anchor + 1] - starts[anchor]
+    slots = np.repeat(starts[anchor] - (np.cumsum(deg) - deg), deg) + np.arange(int(deg.sum()))
+    q = np.repeat(np.arange(len(near)), deg)
+    cand = corner_face[slots]  # ascending face index within each query
+    keep = np.ones(len(cand), dtype=bool)
+    for c in range(3):
+        need = np.repeat(np.where(big[near, c], found[:, c], -1), deg)
+        keep &= (need < 0) | (f[cand] == need[:, None]).any(axis=1)
+    q, cand = q[keep], cand[keep]
+    tri = v[f[cand]]
+    bary, d2 = closest_point_on_triangles(points[near[q]], tri[:, 0], tri[:, 1], tri[:, 2])
+    dist = np.sqrt(d2)
+    best = np.full(len(near), np.inf)
+    np.minimum.at(best, q, dist)
+    pick = np.flatnonzero(dist <= best[q] + TIE_DISTANCE * tgt.maxdim)
+    pick = pick[np.r_[True, q[pick][1:] != q[pick][:-1]]]  # the lowest face index of each query
+    face[near[q[pick]]] = cand[pick]
+    closest[near[q[pick]]] = np.einsum("qk,qkj->qj", bary[pick], tri[pick])
+    return face, closest
+
+
+def _directed_mepp2(samp, tgt, d, curvatures, neighbourhood, backend, walk, threads):
+    """One direction by MEPP2's rules: every vertex of ``samp`` against the surface of ``tgt``, ``D = d``."""
+    used = samp.used
+    idx = np.flatnonzero(used)
+    x = curvatures(samp, d)
+    face, closest = _closest_faces(tgt, samp.v[used], backend, threads)
+    y = np.zeros_like(x)
+    y[:, used] = mepp2_window.heron_match(tgt.bvh.vertices, tgt.bvh.faces, face, samp.v[used], curvatures(tgt, d))
+    local = np.zeros(len(samp.v))
+    if neighbourhood == "ball":
+        windows = [MSDM2_WINDOW * r * d for r in MSDM2_RADII]
+        sums = _ball_moments(samp.v[used], x[:, used], y[:, used], windows)
+        local[used] = _local_scores(sums, x[:, used], y[:, used])
+        return _pool(local[used]), local
+    matched = samp.v.copy()
+    matched[used] = closest
+    windows = [r * MSDM2_WINDOW * d for r in MSDM2_RADII]
+    if walk == "native":
+        scores = native_mepp2.local_scores(samp.topology, samp.v, matched, x, y, windows, idx, resolve_threads(threads))
+    else:
+        scores = [
+            mepp2_window.local_scores(samp.topology, samp.v, matched, x[s], y[s], h, idx) for s, h in enumerate(windows)
+        ]
+    total = np.zeros(len(idx))
+    for s in range(len(windows)):
+        total += scores[s]  # MEPP2 adds the scales one by one, then divides
+    local[used] = total / len(MSDM2_RADII)
+    return _pool(local[used]), local
+
+
 def _directed(samp, samp_curv, tgt, tgt_curv, d, neighbourhood, backend, threads):
     """One direction: every vertex of the sampled mesh against the target surface."""
     used = samp.used
@@ -177,9 +330,24 @@ def _directed(samp, samp_curv, tgt, tgt_curv, d, neighbourhood, backend, threads
 
 
 def _resolve_maxdim(dist_v, dist_f, maxdim):
-    d = bbox_maxdim(dist_v, referenced(len(dist_v), dist_f)) if maxdim is None else float(maxdim)
+    own = bbox_maxdim(dist_v, referenced(len(dist_v), dist_f))
+    if maxdim is None:
+        d = own
+        if not (np.isfinite(d) and d > 0):
+            raise ValueError(f"maxdim must be positive and finite, got {d}")
+        return d
+    try:
+        d = float(maxdim)
+    except (TypeError, ValueError):
+        raise ValueError(f"maxdim must be a number, got {maxdim!r}") from None
     if not (np.isfinite(d) and d > 0):
         raise ValueError(f"maxdim must be positive and finite, got {d}")
+    if own > 0 and not (own / MAXDIM_RANGE <= d <= own * MAXDIM_RANGE):
+        raise ValueError(
+            f"maxdim = {d:g} is out of range for this mesh: its bounding box's largest side is {own:g}, and "
+            f"maxdim must lie within a factor of {MAXDIM_RANGE:g} of it ({own / MAXDIM_RANGE:g} to "
+            f"{own * MAXDIM_RANGE:g}); MSDM2's radii are 0.002 to 0.02 maxdim"
+        )
     return d
 
 
@@ -203,9 +371,29 @@ def _in_frame(ref_v, dist_v, dist_f, maxdim):
     return ref_local, local, maxdim
 
 
-def _check_neighbourhood(neighbourhood):
+def _check_options(neighbourhood, window):
     if neighbourhood not in NEIGHBOURHOODS:
         raise ValueError(f"neighbourhood must be one of {NEIGHBOURHOODS}, got {neighbourhood!r}")
+    if window not in WINDOWS:
+        raise ValueError(f"window must be one of {WINDOWS}, got {window!r}")
+
+
+def _prepare(ref_v, ref_f, dist_v, dist_f, maxdim, neighbourhood, window, backend):
+    _check_options(neighbourhood, window)
+    ref_v, ref_f = validate_mesh(ref_v, ref_f)
+    dist_v, dist_f = validate_mesh(dist_v, dist_f)
+    _resolve_maxdim(dist_v, dist_f, maxdim)  # the caller's value checked in the caller's units
+    if window == "mepp2" and maxdim is not None:
+        _resolve_maxdim(ref_v, ref_f, maxdim)  # it serves the reverse direction too
+    ref_v, dist_v, maxdim = _in_frame(ref_v, dist_v, dist_f, maxdim)
+    backend = resolve_backend(backend)
+    ref, dist = _Mesh(ref_v, ref_f, backend), _Mesh(dist_v, dist_f, backend)
+    return ref, dist, maxdim, backend
+
+
+def _own_maxdim(mesh, maxdim):
+    """``D`` of a direction by MEPP2's rule: the sampled mesh's own box side, unless the caller fixed it."""
+    return _resolve_maxdim(mesh.v, mesh.f, maxdim)
 
 
 def msdm2_directed(
@@ -215,6 +403,7 @@ def msdm2_directed(
     dist_f,
     *,
     maxdim: Optional[float] = None,
+    window: str = "mepp2",
     neighbourhood: str = "window",
     curvature_fn: Optional[Callable] = None,
     backend: str = "auto",
@@ -225,24 +414,25 @@ def msdm2_directed(
     Returns ``(global, local)``, the global score and the (N_dist,) local
     map; see :func:`msdm2` for the definition and the parameters.
     """
-    _check_neighbourhood(neighbourhood)
-    ref_v, ref_f = validate_mesh(ref_v, ref_f)
-    dist_v, dist_f = validate_mesh(dist_v, dist_f)
-    _resolve_maxdim(dist_v, dist_f, maxdim)  # the caller's value checked in the caller's units
-    ref_v, dist_v, maxdim = _in_frame(ref_v, dist_v, dist_f, maxdim)
-    d = _resolve_maxdim(dist_v, dist_f, maxdim)
-    backend = resolve_backend(backend)
-    ref, dist = _Mesh(ref_v, ref_f, backend), _Mesh(dist_v, dist_f, backend)
-    return _directed(
-        dist,
-        _scale_curvatures(dist, d, curvature_fn, backend, threads),
-        ref,
-        _scale_curvatures(ref, d, curvature_fn, backend, threads),
-        d,
-        neighbourhood,
-        backend,
-        threads,
-    )
+    ref, dist, maxdim, backend = _prepare(ref_v, ref_f, dist_v, dist_f, maxdim, neighbourhood, window, backend)
+    d = _own_maxdim(dist, maxdim)
+    try:
+        if window == "mepp2":
+            walk = _walk_backend(backend)
+            curvatures = _Mepp2Curvatures(curvature_fn, backend, walk, threads)
+            return _directed_mepp2(dist, ref, d, curvatures, neighbourhood, backend, walk, threads)
+        return _directed(
+            dist,
+            _scale_curvatures(dist, d, curvature_fn, backend, threads),
+            ref,
+            _scale_curvatures(ref, d, curvature_fn, backend, threads),
+            d,
+            neighbourhood,
+            backend,
+            threads,
+        )
+    finally:
+        release_scratches()
 
 
 def msdm2(
@@ -253,17 +443,18 @@ def msdm2(
     return_local: bool = False,
     *,
     maxdim: Optional[float] = None,
+    window: str = "mepp2",
     neighbourhood: str = "window",
     curvature_fn: Optional[Callable] = None,
     backend: str = "auto",
     threads: Optional[int] = None,
 ):
-    """Symmetric MSDM2 (Lavoué, SGP 2011) as spec §6 fixes it; 0 for identical meshes.
+    """Symmetric MSDM2 (Lavoué, SGP 2011), by default as Lavoué's MEPP2 computes it (spec §6); 0 for identical meshes.
 
-    At each scale ``i = 0, 1, 2``: the curvature ``C`` of spec §2 with
-    radius ``rho_i = (0.002 + 0.001 i) D`` on both meshes; every vertex
-    ``x`` of one mesh is matched to its closest point on the other surface,
-    where the curvature is interpolated barycentrically; around ``x``, within
+    At each scale ``i = 0, 1, 2``: the curvature ``C`` with radius
+    ``rho_i = (0.002 + 0.001 i) D`` on both meshes; every vertex ``x`` of one
+    mesh is matched to its closest point on the other surface, where the
+    other mesh's curvature is interpolated; around ``x``, within
     ``h_i = 5 rho_i``, weights ``exp(-d^2 / (2 sigma^2))``, ``sigma = h_i / 2``,
     give the means, deviations and covariance of the two curvatures, and
 
@@ -276,26 +467,36 @@ def msdm2(
     score of a direction ``(mean local^3)^(1/3)``, and the result the mean of
     the two directions.
 
-    ``neighbourhood`` says what "within h" holds:
+    ``window`` says which rules fill in those steps:
 
-    - ``"window"`` (default): the local window ``W(x, h)`` of spec §1, the
-      connected vertices of the ball and the edge points on its sphere with
-      interpolated curvatures, as in Lavoué's MSDM2 and MEPP2. Where edges
-      are about as long as ``h`` (Bimba: 0.018 D against h = 0.010 D to
-      0.020 D) most vertices have no other vertex in the ball, and the
-      edge points are what carries the deviations and covariance.
-    - ``"ball"``: spec §6 read literally, the vertices within Euclidean
-      distance ``h`` (a grid hash). It reads about 15% lower than MEPP2 on
-      Bimba, because of the above.
+    - ``"mepp2"`` (default): MEPP2's, so that the scores compare with the
+      published ones (spec §6, "MEPP2 window", and :mod:`.mepp2_window`).
+      Both the curvature and the statistics walk from the centre over the
+      edges that point away from it; the matched curvature weighs the closest
+      triangle's corners by the Heron areas they make with ``x`` itself; the
+      matched side of the statistics weighs by the distances between matched
+      points, and the covariance divides by the sampled side's weights. ``D``
+      is ``maxdim`` of the mesh whose vertices are sampled, in each direction
+      (MEPP2 takes the box of its "degraded" mesh).
+    - ``"full"``: the rules before MEPP2's were followed: the full windows
+      of spec §1 (every edge with an end in the window, for the curvature of
+      spec §2 and the statistics), barycentric interpolation at the closest
+      point, one weight set; ``D`` is ``maxdim`` of the distorted mesh for
+      both directions. It reads up to about 18% below MEPP2 on dense meshes,
+      where the full windows count the edges that MEPP2 skips.
 
-    ``D`` is ``maxdim`` of the *distorted* mesh (``dist_v``), as MEPP2 takes
-    it, and the same ``D`` serves both directions and both meshes, so that
-    the curvatures are computed once per mesh and scale. Pass ``maxdim`` to
-    fix it (e.g. for exact invariance under a general rotation, which
-    changes the bounding box). Vertices referenced by no triangle take no
-    part. ``curvature_fn(v, f, radius, maxdim=)`` replaces the spec §2
-    curvature (default :func:`.curvature.normal_cycle_curvature` on each
-    mesh's topology). ``backend`` and ``threads`` are those of
+    ``neighbourhood="ball"`` (a study variant) takes the statistics over the
+    vertices within Euclidean distance ``h`` instead (a grid hash, one weight
+    set), with the curvature of ``window``; on meshes whose edges are about
+    as long as ``h`` (Bimba) it holds little more than the centre and reads
+    some 15% lower.
+
+    Pass ``maxdim`` to fix ``D`` for every direction and mesh (e.g. for exact
+    invariance under a general rotation, which changes the bounding box); it
+    must lie within a factor :data:`MAXDIM_RANGE` of each sampled mesh's own
+    box side. Vertices referenced by no triangle take no part.
+    ``curvature_fn(v, f, radius, maxdim=)`` replaces the curvature (default:
+    ``window``'s). ``backend`` and ``threads`` are those of
     :func:`~.roughness.compute_roughness`. Meshes far from a box of side
     about 1 at the origin are computed in a translated and rescaled frame
     (exact powers of two), as :func:`~.roughness.compute_roughness` does;
@@ -304,19 +505,22 @@ def msdm2(
     Returns the global score, or with ``return_local`` an
     :class:`MSDM2Result` holding both directions and their local maps.
     """
-    _check_neighbourhood(neighbourhood)
-    ref_v, ref_f = validate_mesh(ref_v, ref_f)
-    dist_v, dist_f = validate_mesh(dist_v, dist_f)
-    _resolve_maxdim(dist_v, dist_f, maxdim)  # the caller's value checked in the caller's units
-    ref_v, dist_v, maxdim = _in_frame(ref_v, dist_v, dist_f, maxdim)
-    d = _resolve_maxdim(dist_v, dist_f, maxdim)
-    backend = resolve_backend(backend)
-    ref, dist = _Mesh(ref_v, ref_f, backend), _Mesh(dist_v, dist_f, backend)
-    c_ref = _scale_curvatures(ref, d, curvature_fn, backend, threads)
-    c_dist = _scale_curvatures(dist, d, curvature_fn, backend, threads)
+    ref, dist, maxdim, backend = _prepare(ref_v, ref_f, dist_v, dist_f, maxdim, neighbourhood, window, backend)
     try:
-        g_dr, l_dr = _directed(dist, c_dist, ref, c_ref, d, neighbourhood, backend, threads)
-        g_rd, l_rd = _directed(ref, c_ref, dist, c_dist, d, neighbourhood, backend, threads)
+        if window == "mepp2":
+            walk = _walk_backend(backend)
+            curvatures = _Mepp2Curvatures(curvature_fn, backend, walk, threads)
+            d = _own_maxdim(dist, maxdim)
+            g_dr, l_dr = _directed_mepp2(dist, ref, d, curvatures, neighbourhood, backend, walk, threads)
+            g_rd, l_rd = _directed_mepp2(
+                ref, dist, _own_maxdim(ref, maxdim), curvatures, neighbourhood, backend, walk, threads
+            )
+        else:
+            d = _own_maxdim(dist, maxdim)
+            c_ref = _scale_curvatures(ref, d, curvature_fn, backend, threads)
+            c_dist = _scale_curvatures(dist, d, curvature_fn, backend, threads)
+            g_dr, l_dr = _directed(dist, c_dist, ref, c_ref, d, neighbourhood, backend, threads)
+            g_rd, l_rd = _directed(ref, c_ref, dist, c_dist, d, neighbourhood, backend, threads)
     finally:
         release_scratches()
     value = 0.5 * (g_dr + g_rd)
