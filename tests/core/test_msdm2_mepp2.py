@@ -383,3 +383,24 @@ def test_unknown_options_are_refused(pair):
         msdm2(v, f, w, f, maxdim="large")
     with pytest.raises(ValueError, match="maxdim must be positive"):
         msdm2(v, f, w, f, maxdim=-1.0)
+
+
+def test_the_member_buffer_grows_for_wide_windows(walk_lib, monkeypatch):
+    v, f = bumpy(3)
+    topo, x, y, matched = walk_inputs(v, f, seed=4)
+    radii = [0.3, 0.6, 1.2]  # the last window holds most of the sphere's 642 vertices and their edges
+    sources = np.arange(0, len(v), 7)
+    want = native_mepp2.local_scores(topo, v, matched, x, y, radii, sources, threads=1)
+    monkeypatch.setattr(native_mepp2, "MEMBERS", 4)
+    got = native_mepp2.local_scores(topo, v, matched, x, y, radii, sources, threads=2)
+    assert np.array_equal(got, want)
+    np.testing.assert_allclose(want[2], mw.local_scores(topo, v, matched, x[2], y[2], radii[2], sources), rtol=1e-12)
+
+
+def test_the_c_walk_refuses_radii_it_cannot_share(walk_lib, pair):
+    v, f, _ = pair
+    topo, x, y, matched = walk_inputs(v, f)
+    with pytest.raises(ValueError, match="ascending"):
+        native_mepp2.local_scores(topo, v, matched, x, y, [0.2, 0.1, 0.3], np.arange(5))
+    with pytest.raises(ValueError, match="1 to 4"):
+        native_mepp2.local_scores(topo, v, matched, x, y, np.full(5, 0.1), np.arange(5))
