@@ -3,15 +3,17 @@
     python3 benchmarks/bench_distance.py                  # generated pairs, and the real meshes
     python3 benchmarks/bench_distance.py --only armadillo
     python3 benchmarks/bench_distance.py --neighbourhood ball
+    python3 benchmarks/bench_distance.py --only armadillo --window full   # the rules before MEPP2's
     python3 benchmarks/bench_distance.py --only armadillo --backend native numpy
 
 Each pair runs in a fresh subprocess so that its peak resident memory
 (ru_maxrss) is its own. The distorted mesh is the reference with the
 masking noise of spec §5 on every vertex (a = 0.0015 D, seed 0), except
 the "remeshed" pair, which compares two tessellations of one sphere.
-MSDM2's time includes its six curvature maps (three scales, two meshes);
-the columns after it split it into curvature, closest points and the
-local statistics.
+MSDM2's time includes its curvature maps (three scales, two meshes; by
+MEPP2's rules, the default, each direction takes D from its sampled mesh,
+so twice that where the two boxes differ); the columns after it split it
+into curvature, closest points and the local statistics.
 """
 
 from __future__ import annotations
@@ -74,12 +76,14 @@ class _Clock:
         return timed
 
 
-def run_one(name, neighbourhood, backend):
+def run_one(name, neighbourhood, backend, window):
     from blender_addon.core import distance
     from blender_addon.core.masking import masking_noise
 
     # The module, not the function of the same name that blender_addon.core exports.
     msdm2 = importlib.import_module("blender_addon.core.msdm2")
+    from blender_addon.core import mepp2_window
+    from blender_addon.core.native import mepp2 as native_mepp2
 
     ref_spec, dist_spec = {**GENERATED, **REAL}[name]
     v, f = load(ref_spec)
@@ -91,6 +95,8 @@ def run_one(name, neighbourhood, backend):
     h = distance.surface_distance(v, f, w, g, backend=backend)
     t_h = time.perf_counter() - t0
     clock = _Clock(msdm2, ["_scale_curvatures", "_window_moments", "_ball_moments"])
+    walk_curvature = _Clock(msdm2._Mepp2Curvatures, ["__call__"])
+    walk_stats = [_Clock(native_mepp2, ["local_scores"]), _Clock(mepp2_window, ["local_scores"])]
     closest = distance.TriangleBVH.closest
     spent = [0.0]
 
@@ -103,7 +109,7 @@ def run_one(name, neighbourhood, backend):
 
     distance.TriangleBVH.closest = timed_closest
     t0, c0 = time.perf_counter(), time.process_time()
-    m = msdm2.msdm2(v, f, w, g, neighbourhood=neighbourhood, backend=backend)
+    m = msdm2.msdm2(v, f, w, g, neighbourhood=neighbourhood, window=window, backend=backend)
     t_m, cpu_m = time.perf_counter() - t0, time.process_time() - c0
     c = clock.total
     print(
@@ -111,14 +117,15 @@ def run_one(name, neighbourhood, backend):
             {
                 "pair": name,
                 "backend": backend,
+                "window": window,
                 "ref": len(v),
                 "dist": len(w),
                 "hausdorff_s": t_h,
                 "msdm2_s": t_m,
                 "msdm2_cpu_s": cpu_m,
-                "curvature_s": c["_scale_curvatures"],
+                "curvature_s": c["_scale_curvatures"] + walk_curvature.total["__call__"],
                 "closest_s": spent[0],
-                "stats_s": c["_window_moments"] + c["_ball_moments"],
+                "stats_s": c["_window_moments"] + c["_ball_moments"] + sum(k.total["local_scores"] for k in walk_stats),
                 "hausdorff_rel": h.mean_relative,
                 "msdm2": m,
                 "peak_mb": resource.getrusage(resource.RUSAGE_SELF).ru_maxrss / 1024.0,
@@ -131,6 +138,7 @@ def main():
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     ap.add_argument("--only", nargs="*", help="pair names (default: all)")
     ap.add_argument("--neighbourhood", default="window", choices=("window", "ball"))
+    ap.add_argument("--window", default="mepp2", choices=("mepp2", "full"), help="MSDM2's rules (default: MEPP2's)")
     ap.add_argument(
         "--backend",
         nargs="*",
@@ -141,7 +149,7 @@ def main():
     ap.add_argument("--one", help=argparse.SUPPRESS)
     args = ap.parse_args()
     if args.one:
-        run_one(args.one, args.neighbourhood, args.backend[0])
+        run_one(args.one, args.neighbourhood, args.backend[0], args.window)
         return
     names = list(GENERATED)
     if SHARED.is_dir():
@@ -167,14 +175,25 @@ def main():
     )
     print(
         f"# {time.strftime('%Y-%m-%d %H:%M')}, load average {os.getloadavg()[0]:.1f}; "
-        f"MSDM2 neighbourhood: {args.neighbourhood}; times in seconds"
+        f"MSDM2 rules: {args.window}, neighbourhood: {args.neighbourhood}; times in seconds"
     )
     print("| " + " | ".join(head) + " |")
     print("|" + "---|" * len(head))
     for name in names:
         for backend in args.backend:
             out = subprocess.run(
-                [sys.executable, __file__, "--one", name, "--neighbourhood", args.neighbourhood, "--backend", backend],
+                [
+                    sys.executable,
+                    __file__,
+                    "--one",
+                    name,
+                    "--neighbourhood",
+                    args.neighbourhood,
+                    "--window",
+                    args.window,
+                    "--backend",
+                    backend,
+                ],
                 capture_output=True,
                 text=True,
             )
