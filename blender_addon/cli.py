@@ -156,6 +156,13 @@ def _float(text):
     return value
 
 
+def _seconds(text):
+    value = _parse(text, float, "a number of seconds")
+    if not (0 < value < math.inf):
+        raise argparse.ArgumentTypeError("%r: the timeout must be a number of seconds > 0" % text)
+    return value
+
+
 def _seed(text):
     value = _parse(text, int, "an integer")
     if value < 0:
@@ -296,6 +303,13 @@ def add_roughness_arguments(p):
         action="store_true",
         help="skip the files whose outputs all exist, to resume an interrupted batch",
     )
+    g.add_argument(
+        "--timeout",
+        type=_seconds,
+        metavar="SECONDS",
+        help="time budget per file: a file that takes longer fails with that reason (its outputs "
+        "removed) and the batch goes on (default: none)",
+    )
     g.add_argument("-q", "--quiet", action="store_true", help="no per-file progress lines")
     g.add_argument(
         "--backend",
@@ -340,6 +354,7 @@ def options_from_args(args):
         backend=args.backend,
         color_range=tuple(args.color_range) if args.color_range else None,
         png_size=tuple(args.png_size),
+        timeout=args.timeout,
     )
 
 

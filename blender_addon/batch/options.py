@@ -6,6 +6,7 @@ from __future__ import annotations
 import math
 import os
 import tempfile
+import time
 from dataclasses import asdict, dataclass
 from typing import Optional, Tuple
 
@@ -39,6 +40,29 @@ class InputError(Exception):
     """A file that cannot be processed, with the reason for its row."""
 
 
+class TimedOut(InputError):
+    """A file that took longer than ``--timeout``: it fails, the batch goes on."""
+
+
+def timeout_message(seconds, where=""):
+    return "took longer than --timeout %g s%s" % (seconds, " (%s)" % where if where else "")
+
+
+class Deadline:
+    """The end of a file's time (``--timeout``), measured from its start."""
+
+    def __init__(self, seconds: Optional[float]):
+        self.seconds = seconds
+        self.end = None if seconds is None else time.monotonic() + float(seconds)
+
+    def passed(self) -> bool:
+        return self.end is not None and time.monotonic() > self.end
+
+    def check(self, where=""):
+        if self.passed():
+            raise TimedOut(timeout_message(self.seconds, where))
+
+
 class Interrupted(BaseException):
     """SIGINT or SIGTERM: a BaseException, so that no ``except Exception``
     of a file's pipeline takes it for that file's failure."""
@@ -67,6 +91,7 @@ class Options:
     up: str = "auto"  # auto | y | z: the up axis of the png and blend outputs
     backend: str = "auto"
     threads: Optional[int] = None  # per file; 1 when files run in parallel
+    timeout: Optional[float] = None  # seconds per file: past it the file fails and the batch goes on
     use_blender: bool = False  # decided by run_batch: blend/png outputs or .blend inputs
     isolate_blend: bool = True  # open each .blend in a child process (False in that child)
 
@@ -92,6 +117,10 @@ def check_values(opts: Options):
             raise BatchUsageError("--color-range: MIN must be below MAX")
     if not isinstance(opts.seed, int) or not 0 <= opts.seed < 2**63:
         raise BatchUsageError("--seed must be an integer >= 0, got %r" % (opts.seed,))
+    if opts.timeout is not None and not (
+        isinstance(opts.timeout, (int, float)) and not isinstance(opts.timeout, bool) and 0 < opts.timeout < math.inf
+    ):
+        raise BatchUsageError("--timeout must be a number of seconds > 0, got %r" % (opts.timeout,))
     if opts.up not in UP_AXES:
         raise BatchUsageError("--up must be one of %s" % "|".join(UP_AXES))
     bad = [f for f in opts.formats if f not in FORMATS]

@@ -96,11 +96,14 @@ class Journal:
     def __init__(self, notify: Optional[Callable[[str], None]] = None):
         self.paths: List[str] = []
         self.notify = notify
+        self.deadline = None  # the file's --timeout: checked at each output
 
     def wrote(self, path):
         self.paths.append(path)
         if self.notify is not None:
             self.notify(path)
+        if self.deadline is not None:
+            self.deadline.check("stopped while writing the outputs")
 
     def take_back(self, since=0):
         """Remove what was written (an interrupted or failed file leaves

@@ -15,7 +15,7 @@ from typing import List, Optional
 import numpy as np
 
 from .inputs import FileJob, is_blend
-from .options import InputError, Interrupted, Options
+from .options import Deadline, InputError, Interrupted, Options, TimedOut, timeout_message
 from .outputs import (
     Journal,
     file_outputs,
@@ -54,13 +54,16 @@ def _stats(values, valid):
     return {"min": float(vals.min()), "median": float(np.median(vals)), "max": float(vals.max())}
 
 
-def compute_item(job: FileJob, item: MeshItem, opts: Options, journal: Journal):
+def compute_item(job: FileJob, item: MeshItem, opts: Options, journal: Journal, deadline: Optional[Deadline] = None):
     """Compute one mesh and write its per-mesh outputs; return its row and
-    ``(result, valid)``, or ``None`` when the core refuses the mesh."""
+    ``(result, valid)``, or ``None`` when the core refuses the mesh.  Past
+    ``deadline`` it raises :class:`TimedOut` (the computation is cancelled
+    within a block of sources)."""
     from ..core import RoughnessError, compute_roughness
-    from ..core.coarse import coarse_message
+    from ..core.coarse import bulk_side, coarse_message, sparse_box_message
     from ..core.masking import classify_rough
     from ..core.mesh import referenced_vertices
+    from ..core.roughness import ComputationCancelled
     from .writers import write_mesh_outputs
 
     row = {
@@ -71,6 +74,13 @@ def compute_item(job: FileJob, item: MeshItem, opts: Options, journal: Journal):
         "reader": item.reader,
         "message": "",
     }
+    sparse = sparse_box_message(bulk_side(item.vertices), opts.epsilon)
+    stage = {"name": ""}
+
+    def in_time(fraction, name):
+        stage["name"] = name
+        return not deadline.passed()
+
     t0 = time.perf_counter()
     try:
         result = compute_roughness(
@@ -81,10 +91,16 @@ def compute_item(job: FileJob, item: MeshItem, opts: Options, journal: Journal):
             iterations=opts.iterations,
             backend=opts.backend,
             threads=opts.threads,
+            progress=in_time if deadline is not None and deadline.end is not None else None,
         )
+    except ComputationCancelled:
+        where = "stopped during %s" % stage["name"].replace("_", " ") if stage["name"] else ""
+        raise TimedOut(_join(timeout_message(opts.timeout, where), sparse)) from None
     except RoughnessError as exc:
         row.update(status="failed", message=str(exc), roughness_seconds=time.perf_counter() - t0)
         return row, None
+    if deadline is not None:
+        deadline.check("stopped after the roughness, before the outputs")
     valid = referenced_vertices(len(item.vertices), item.faces)
     rough = np.asarray(classify_rough(result.roughness, valid=valid), dtype=bool)
     t1 = time.perf_counter()
@@ -95,6 +111,7 @@ def compute_item(job: FileJob, item: MeshItem, opts: Options, journal: Journal):
     row["rough_share"] = float(rough[valid].mean()) if valid.any() else None
     if result.coarse:
         row["message"] = coarse_message(result.mean_edge_length, opts.epsilon)
+    row["message"] = _join(row["message"], sparse)
     _, figures = write_mesh_outputs(item, result, rough, valid, opts, journal)
     if figures:
         row.update(figures)
@@ -148,6 +165,8 @@ def process_file(job: FileJob, opts: Options, journal: Optional[Journal] = None)
     if isinstance(opts, dict):
         opts = Options.from_dict(opts)
     journal = journal if journal is not None else Journal()
+    deadline = Deadline(opts.timeout)
+    journal.deadline = deadline
     t_start = time.perf_counter()
     rows: List[dict] = []
     try:
@@ -192,8 +211,9 @@ def process_file(job: FileJob, opts: Options, journal: Optional[Journal] = None)
             t_item = time.perf_counter()
             mark = len(journal.paths)
             try:
-                row, computed = compute_item(job, entry, opts, journal)
-            except (Interrupted, KeyboardInterrupt):
+                deadline.check()
+                row, computed = compute_item(job, entry, opts, journal, deadline)
+            except (Interrupted, KeyboardInterrupt, TimedOut):
                 raise
             except Exception as exc:  # a writer's failure is this mesh's: none of its outputs stay
                 journal.take_back(mark)
@@ -211,6 +231,8 @@ def process_file(job: FileJob, opts: Options, journal: Optional[Journal] = None)
             t_w = time.perf_counter()
             try:
                 write_file_outputs(bpy, job, [(i, r, v) for i, r, v, _ in done], opts, journal, blend_input)
+            except TimedOut:
+                raise
             except Exception as exc:  # the file's outputs go together: none stays
                 journal.take_back()
                 for *_, row in done:
@@ -235,6 +257,10 @@ def process_file(job: FileJob, opts: Options, journal: Optional[Journal] = None)
     except (Interrupted, KeyboardInterrupt):
         journal.take_back()
         raise
+    except TimedOut as exc:
+        journal.take_back()
+        rows = [r for r in rows if r.get("status") != "ok"]  # theirs were taken back with the rest
+        rows.append(_failed_row(job.display, _join(str(exc), "its outputs were removed")))
     except InputError as exc:
         journal.take_back()
         rows.append(_failed_row(job.display, str(exc)))

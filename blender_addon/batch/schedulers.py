@@ -11,8 +11,9 @@ with the signal, and a new worker takes the rest.
 
 Protocol: the first line of a worker's stdin is the options (JSON), each
 further line a file (JSON); the worker answers on stdout with one marked
-line per output renamed and one per file done.  stdin's end ends it, and
-so does the death of the batch (:func:`stop_with_parent`), even by SIGKILL.
+line when it begins a file, one per output renamed and one per file done.
+stdin's end ends it, and so does the death of the batch
+(:func:`stop_with_parent`), even by SIGKILL.
 """
 
 from __future__ import annotations
@@ -30,13 +31,17 @@ from dataclasses import asdict
 from typing import Callable, List
 
 from .inputs import FileJob, is_blend
-from .options import Interrupted, Options
+from .options import Interrupted, Options, timeout_message
 from .outputs import Journal, remove_all, remove_temporaries, set_rename_guard
 from .pipeline import process_file
 from .reading import bpy_module, in_blender_binary
 
 ROW_MARKER = "@@ROUGHNESS-ROW "
 WROTE_MARKER = "@@ROUGHNESS-WROTE "
+START_MARKER = "@@ROUGHNESS-START "
+#: How long a worker may take to start (Blender's binary takes seconds)
+#: before the --timeout of its first file counts against it.
+STARTUP_SECONDS = 60.0
 
 
 def _failed_row(display, message):
@@ -85,6 +90,7 @@ class _Worker:
         )
         self.job = None
         self.sent_at = 0.0
+        self.timed_out = False
         self.written: List[str] = []
         self.tail = collections.deque(maxlen=20)
         self.proc.stdin.write(opts_line + "\n")
@@ -94,7 +100,7 @@ class _Worker:
 
     def _read(self, events):
         for line in self.proc.stdout:
-            for marker, kind in ((ROW_MARKER, "rows"), (WROTE_MARKER, "wrote")):
+            for marker, kind in ((ROW_MARKER, "rows"), (WROTE_MARKER, "wrote"), (START_MARKER, "start")):
                 at = line.find(marker)
                 if at >= 0:
                     events.put((self, kind, json.loads(line[at + len(marker) :])))
@@ -108,6 +114,7 @@ class _Worker:
         self.job = job
         self.written = []
         self.sent_at = time.monotonic()
+        self.started_at = None  # when the worker said it began the file
         self.proc.stdin.write(json.dumps(asdict(job)) + "\n")
         self.proc.stdin.flush()
 
@@ -116,6 +123,14 @@ class _Worker:
             self.proc.stdin.close()
         except OSError:
             pass
+
+    def kill_group(self):
+        """SIGKILL, without waiting: its reader thread reports the exit."""
+        if self.proc.poll() is None:
+            try:
+                os.killpg(self.proc.pid, signal.SIGKILL)
+            except (ProcessLookupError, PermissionError):
+                self.proc.kill()
 
     def kill(self):
         if self.proc.poll() is None:
@@ -159,15 +174,32 @@ def run_workers(jobs: List[FileJob], opts: Options, n: int, on_done: Callable):
             w.job = None
             w.close()
 
+    # A worker stops its own file at --timeout (within a block of sources);
+    # one stuck where it cannot look (a reader, Blender, MSDM2) is killed a
+    # little later, and its file fails the same way.
+    hard_limit = None if opts.timeout is None else opts.timeout + max(2.0, 0.2 * opts.timeout)
+
+    def overdue():
+        now = time.monotonic()
+        for w in workers:
+            began = w.started_at if w.started_at is not None else w.sent_at + STARTUP_SECONDS
+            if w.job is not None and not w.timed_out and now - began > hard_limit:
+                w.timed_out = True
+                w.kill_group()
+
     try:
         for _ in range(min(n, len(pending))):
             start()
         while workers:
+            if hard_limit is not None:
+                overdue()
             try:
                 w, kind, data = events.get(timeout=0.2)
             except queue.Empty:
                 continue
-            if kind == "wrote":
+            if kind == "start":
+                w.started_at = time.monotonic()
+            elif kind == "wrote":
                 w.written.append(data)
             elif kind == "rows":
                 job, w.job = w.job, None
@@ -179,7 +211,12 @@ def run_workers(jobs: List[FileJob], opts: Options, n: int, on_done: Callable):
                 if w.job is not None:
                     remove_temporaries(opts.output_dir, {w.proc.pid})
                     remove_all(w.written)
-                    on_done(w.job, [_failed_row(w.job.display, _death(w.job, data, w.tail))])
+                    why = (
+                        "%s; its worker was stopped and its outputs removed" % timeout_message(opts.timeout)
+                        if w.timed_out
+                        else _death(w.job, data, w.tail)
+                    )
+                    on_done(w.job, [_failed_row(w.job.display, why)])
                     w.job = None
                     if pending:
                         start()
@@ -270,6 +307,8 @@ def worker_main(stdin=None, stdout=None):
         if not line.strip():
             continue
         job = FileJob(**json.loads(line))
+        stdout.write("\n" + START_MARKER + "{}\n")
+        stdout.flush()
         rows = process_file(job, opts, Journal(tell))
         # A newline first: what Blender printed may have left a line open.
         stdout.write("\n" + ROW_MARKER + json.dumps(clean_for_json(rows), default=str) + "\n")

@@ -370,6 +370,26 @@ def test_sigint_cancels_the_rest_and_writes_a_true_summary(tmp_path):
     assert _live_in_session(batch.pid) == []
 
 
+@needs_dask
+def test_a_file_over_its_timeout_fails_and_the_batch_goes_on(tmp_path):
+    """Issue 20, item 11: --timeout on a Dask worker (a task cannot be killed
+    there: the file stops itself, within a block of sources)."""
+    from test_batch_hostile import dense_patch_and_far_triangle  # tests/core is on sys.path (pytest's rootdir mode)
+
+    dense_patch_and_far_triangle(tmp_path / "a_patch.off")
+    v, f = shapes.icosphere(1)
+    save_off(str(tmp_path / "b_good.off"), v, f)
+    out = str(tmp_path / "out")
+    args = [tmp_path / "a_patch.off", tmp_path / "b_good.off", "-o", out, "--executor", "dask", "--jobs", "1"]
+    proc = run_cli("roughness", *args, "--backend", "numpy", "--timeout", "1")
+    assert proc.returncode == 1, proc.stdout + proc.stderr
+    rows = {os.path.basename(r["file"]): r for r in summary(out)["rows"]}
+    assert rows["a_patch.off"]["status"] == "failed"
+    assert "took longer than --timeout 1 s" in rows["a_patch.off"]["message"], rows["a_patch.off"]
+    assert rows["b_good.off"]["status"] == "ok"
+    assert not [n for n in os.listdir(out) if n.startswith("a_patch")] and not temporaries(out)
+
+
 def _live_in_session(sid):
     live = []
     for name in os.listdir("/proc"):

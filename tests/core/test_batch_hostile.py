@@ -539,3 +539,84 @@ def test_a_worker_whose_parent_is_already_gone_stops_before_reading_a_file():
     env["ROUGHNESS_BATCH_PARENT"] = str(os.getpid())
     proc = subprocess.run([sys.executable, "-c", code], env=env, capture_output=True, text=True, timeout=60)
     assert proc.returncode == 0 and "went on" in proc.stdout, proc.stderr
+
+
+def dense_patch_and_far_triangle(path, n=40):
+    """Item 11's mesh: a patch 1% of the box wide, and one triangle at the
+    far corner. Epsilon is relative to the box, so every window holds every
+    vertex of the patch: on the numpy backend some 20 s for 1,684 vertices."""
+    v, f = shapes.grid(n)
+    v = np.asarray(v, dtype=np.float64)
+    v = v / np.ptp(v[:, :2]) * 0.01
+    v[:, 2] = 0.001 * np.sin(3000 * v[:, 0])
+    far = np.array([[1.0, 1.0, 1.0], [1.01, 1.0, 1.0], [1.0, 1.01, 1.0]])
+    save_off(str(path), np.vstack([v, far]), np.vstack([f, np.array([[0, 1, 2]]) + len(v)]))
+
+
+def _timed_out(row, seconds):
+    return row["status"] == "failed" and ("took longer than --timeout %g s" % seconds) in row["message"]
+
+
+def test_a_file_over_its_timeout_fails_and_the_batch_goes_on_in_this_process(tmp_path):
+    """Item 11, serial: the file is stopped within the kernel's block of
+    sources, fails with the reason (naming the mostly empty box), keeps no
+    output; the next file is done."""
+    slow, good = tmp_path / "a_patch.off", tmp_path / "b_good.off"
+    dense_patch_and_far_triangle(slow)
+    small_mesh(good, 1)
+    out = tmp_path / "out"
+    t0 = time.monotonic()
+    code, printed = _run_in_process([slow, good], out, formats=("ply", "npz"), backend="numpy", timeout=1.0)
+    assert time.monotonic() - t0 < 10, "the timeout did not stop the file"
+    assert code == 1, printed
+    rows = {os.path.basename(r["file"]): r for r in summary(out)["rows"]}
+    assert _timed_out(rows["a_patch.off"], 1.0), rows["a_patch.off"]
+    assert "relative to a box that is mostly empty" in rows["a_patch.off"]["message"]
+    assert rows["b_good.off"]["status"] == "ok"
+    assert not [n for n in os.listdir(out) if n.startswith("a_patch")]
+
+
+def test_a_file_over_its_timeout_fails_and_the_batch_goes_on_with_workers(tmp_path):
+    slow, good = tmp_path / "a_patch.off", tmp_path / "b_good.off"
+    dense_patch_and_far_triangle(slow)
+    small_mesh(good, 1)
+    out = tmp_path / "out"
+    t0 = time.monotonic()
+    proc = run_cli("roughness", slow, good, "-o", out, "--jobs", "2", "--backend", "numpy", "--timeout", "1", text=True)
+    assert time.monotonic() - t0 < 20, "the timeout did not stop the file"
+    assert proc.returncode == 1, proc.stdout + proc.stderr
+    rows = {os.path.basename(r["file"]): r for r in summary(out)["rows"]}
+    assert _timed_out(rows["a_patch.off"], 1.0), rows["a_patch.off"]
+    assert rows["b_good.off"]["status"] == "ok"
+    assert not [n for n in os.listdir(out) if n.startswith("a_patch") or n.startswith(".rtmp-")]
+
+
+def test_a_worker_stuck_past_its_timeout_is_killed_and_its_file_fails(many, tmp_path):
+    """Item 11, the backstop: a worker that cannot look at its deadline
+    (here: stopped with SIGSTOP) is killed a little after it; the file
+    fails with the timeout, the other worker does the rest."""
+    out = tmp_path / "out"
+    proc = _start_batch(many, out, "2", "--timeout", "3")
+    _wait_for_first_output(out)
+    children = _children(proc.pid)
+    assert len(children) == 2, children
+    os.kill(children[0], signal.SIGSTOP)
+    try:
+        stdout, stderr = proc.communicate(timeout=120)
+    finally:
+        if _running(children[0]):
+            os.kill(children[0], signal.SIGKILL)
+    assert proc.returncode == 1, stdout[-2000:] + stderr[-2000:]
+    rows = summary(out)["rows"]
+    failed = [r for r in rows if r["status"] == "failed"]
+    assert len(rows) == 8 and len(failed) == 1, rows
+    assert _timed_out(failed[0], 3.0) and "worker was stopped" in failed[0]["message"], failed[0]
+    name = os.path.splitext(os.path.basename(failed[0]["file"]))[0]
+    assert name not in _outputs_on_disk(str(out)) and len(_outputs_on_disk(str(out))) == 7
+
+
+@pytest.mark.parametrize("value", ["0", "-1", "inf", "nan", "soon"])
+def test_a_bad_timeout_is_a_usage_error(tmp_path, value):
+    small_mesh(tmp_path / "a.off", 1)
+    proc = run_cli("roughness", tmp_path / "a.off", "-o", tmp_path / "out", "--timeout", value, text=True)
+    assert proc.returncode == 2 and "--timeout" in proc.stderr and proc.stderr.count("\n") == 1, proc.stderr
