@@ -220,22 +220,20 @@ def identity(path):
     return {"source": os.path.realpath(path), "size": st.st_size, "mtime_ns": st.st_mtime_ns}
 
 
-#: The version of the measure, until the core's parameters carry it: a
-#: record made by another version never passes for one of this.
-ALGORITHM_VERSION = 2
+def measure_settings(opts: Options) -> Optional[str]:
+    """The measure's parameters as the record holds them: the core's
+    :meth:`~..core.params.RoughnessParams.fingerprint` (epsilon, rho,
+    iterations, dihedral rule, fold guard and the algorithm's version), or
+    ``None`` for values the core refuses (such a file fails: nothing to skip)."""
+    from ..core.params import ParameterError, RoughnessParams
 
-
-def measure_settings(opts: Options) -> dict:
-    """The measure's parameters as the record holds them: every one that
-    changes the map, with the algorithm's version."""
-    return {
-        "epsilon": float(opts.epsilon),
-        "curvature_radius": float(opts.curvature_radius),
-        "iterations": int(opts.iterations),
-        "dihedral": "mepp2",
-        "fold_guard": True,
-        "algorithm_version": ALGORITHM_VERSION,
-    }
+    try:
+        params = RoughnessParams(
+            epsilon=opts.epsilon, curvature_radius=opts.curvature_radius, iterations=opts.iterations
+        )
+    except ParameterError:
+        return None
+    return params.fingerprint()
 
 
 #: Settings that only some outputs depend on: ``None`` when this run writes none of those.
@@ -259,7 +257,7 @@ def output_settings(opts: Options) -> dict:
 
 
 def settings_match(recorded, current) -> bool:
-    if not isinstance(recorded, dict):
+    if not isinstance(recorded, dict) or current.get("measure") is None:
         return False  # a record of an earlier version, without its settings
     return all(
         recorded.get(key) == value

@@ -493,13 +493,16 @@ def test_skip_existing_skips_only_when_every_setting_matches(tmp_path):
 
 
 def test_a_record_of_another_algorithm_version_is_not_trusted(tmp_path, monkeypatch):
-    from blender_addon.batch import outputs
+    from blender_addon.core import params
 
     src = tmp_path / "a.off"
     small_mesh(src, 1)
     out = tmp_path / "out"
     assert _run_in_process([src], out, formats=("npz",), skip_existing=True)[0] == 0
-    monkeypatch.setattr(outputs, "ALGORITHM_VERSION", outputs.ALGORITHM_VERSION + 1)
+    record = json.loads((out / ".a.source.json").read_text())
+    assert record["settings"]["measure"] == params.RoughnessParams().fingerprint()
+    assert "roughness-v%d " % params.ALGORITHM_VERSION in record["settings"]["measure"]
+    monkeypatch.setattr(params, "ALGORITHM_VERSION", params.ALGORITHM_VERSION + 1)
     assert _run_in_process([src], out, formats=("npz",), skip_existing=True)[0] == 0
     assert _statuses(out) == ["ok"]
 
