@@ -4,8 +4,10 @@ for ``.blend`` files.
 The core reads OBJ, PLY, OFF and STL in every context (plain Python, the bpy
 module, Blender's binary) as float64 in the file's vertex order, so a file's
 map never depends on whether Blender is installed.  A ``.blend`` is opened
-with its scripts off, whatever the preferences; the batch opens it in a
-child process (:mod:`.schedulers`), where a crash costs that file only.
+with its scripts off, whatever the preferences, and its text blocks and
+Python-expression drivers are removed before anything is made from it
+(:func:`strip_scripts`); the batch opens it in a child process
+(:mod:`.schedulers`), where a crash costs that file only.
 """
 
 from __future__ import annotations
@@ -126,6 +128,46 @@ def open_blend(bpy, path):
         raise InputError("Blender cannot open it (%s)" % (msg[-1] if msg else type(exc).__name__)) from None
 
 
+def _ids(bpy):
+    """Every ID of the open file, with the node trees embedded in materials,
+    worlds, scenes, lights and textures (they are in no collection)."""
+    for attr in dir(bpy.data):
+        try:
+            collection = getattr(bpy.data, attr)
+        except Exception:  # an attribute that cannot be read here
+            continue
+        if not isinstance(collection, bpy.types.bpy_prop_collection):
+            continue
+        for id_ in collection:
+            if not isinstance(id_, bpy.types.ID):
+                break
+            yield id_
+            tree = getattr(id_, "node_tree", None)
+            if isinstance(tree, bpy.types.ID):
+                yield tree
+
+
+def strip_scripts(bpy):
+    """Remove what would run Python in the outputs made from this file: its
+    text blocks (one registered as a module runs when the file is opened
+    where scripts are allowed) and its drivers with a Python expression.
+    The batch runs neither (the file is opened with scripts off), and a
+    blend output must not carry them to whoever opens it.  Returns how many
+    of each were removed."""
+    texts = list(bpy.data.texts)
+    for text in texts:
+        bpy.data.texts.remove(text)
+    drivers = 0
+    for id_ in _ids(bpy):
+        anim = getattr(id_, "animation_data", None)
+        if anim is None:
+            continue
+        for fcurve in [fc for fc in anim.drivers if fc.driver.type == "SCRIPTED"]:
+            anim.drivers.remove(fcurve)
+            drivers += 1
+    return len(texts), drivers
+
+
 def object_bases(job: FileJob, names: List[str]):
     """``{object name: output base}`` for the objects of a .blend: the
     file's base and the object's name made safe; a name that meets another
@@ -152,6 +194,7 @@ def read_blend_file(bpy, job: FileJob, opts: Options):
     from .. import bridge
 
     open_blend(bpy, job.path)
+    strip_scripts(bpy)
     objects = sorted((o for o in bpy.data.objects if o.type == "MESH"), key=lambda o: o.name)
     bases = object_bases(job, [o.name for o in objects])
     entries = []

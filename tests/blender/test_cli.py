@@ -637,6 +637,71 @@ def test_a_blend_never_runs_its_scripts(runner, tmp_path):
     assert not os.path.exists(marker), "the .blend's script ran"
 
 
+SCRIPTED_BLEND = """
+    import sys, json
+    import bpy
+    path = sys.argv[sys.argv.index("--") + 1] if "--" in sys.argv else sys.argv[1]
+    bpy.ops.wm.read_homefile(use_empty=True, use_factory_startup=True)
+    bpy.ops.mesh.primitive_ico_sphere_add(subdivisions=2)
+    obj = bpy.context.object
+    text = bpy.data.texts.new("on_load.py")
+    text.write("import bpy\\n")
+    text.use_module = True
+    bpy.data.texts.new("notes.txt").write("a note")
+    expression = "__import__('math').sin(frame) * 0"  # needs Python: no simple expression
+    fc = obj.driver_add("location", 2)
+    fc.driver.type = "SCRIPTED"
+    fc.driver.expression = expression
+    fc = obj.driver_add("location", 1)
+    fc.driver.type = "AVERAGE"  # no Python: kept
+    mat = bpy.data.materials.new("Mat")
+    mat.use_nodes = True
+    value = mat.node_tree.nodes.new("ShaderNodeValue")
+    fc = value.outputs[0].driver_add("default_value")
+    fc.driver.type = "SCRIPTED"
+    fc.driver.expression = expression
+    obj.data.materials.append(mat)
+    bpy.ops.wm.save_as_mainfile(filepath=path)
+    print("RESULT " + json.dumps({"ok": True}))
+"""
+
+SCRIPTS_IN = """
+    import sys, json
+    import bpy
+    path = sys.argv[sys.argv.index("--") + 1] if "--" in sys.argv else sys.argv[1]
+    bpy.ops.wm.open_mainfile(filepath=path, load_ui=False, use_scripts=False)
+    drivers = []
+    for ids in (bpy.data.objects, bpy.data.materials, bpy.data.meshes):
+        for i in ids:
+            for owner in (i, getattr(i, "node_tree", None)):
+                anim = getattr(owner, "animation_data", None)
+                if anim is not None:
+                    drivers += [(i.name, fc.data_path, fc.driver.type) for fc in anim.drivers]
+    rough = [o.name for o in bpy.data.objects if o.type == "MESH" and "roughness" in o.data.attributes]
+    print("RESULT " + json.dumps({"texts": [t.name for t in bpy.data.texts], "drivers": drivers,
+                                  "rough": rough}))
+"""
+
+
+def test_a_blend_output_holds_no_script_of_its_input(runner, tmp_path):
+    """Issue 20, item 1: the input's registered text block and Python
+    drivers (on an object, in a material's node tree) are not in the blend
+    output, which whoever opens it with scripts allowed would run; a driver
+    without Python stays, and so does the map."""
+    blend = str(tmp_path / "scripted.blend")
+    runner.python(SCRIPTED_BLEND, blend)
+    before = runner.python(SCRIPTS_IN, blend)
+    assert sorted(before["texts"]) == ["notes.txt", "on_load.py"]
+    assert sorted(d[2] for d in before["drivers"]) == ["AVERAGE", "SCRIPTED", "SCRIPTED"]
+    out = tmp_path / "out"
+    proc = runner.cli("roughness", blend, "-o", out, "--formats", "blend,npz", "-q")
+    assert proc.returncode == 0, proc.stdout[-2000:] + proc.stderr[-2000:]
+    after = runner.python(SCRIPTS_IN, str(out / "scripted_roughness.blend"))
+    assert after["texts"] == []
+    assert [d[2] for d in after["drivers"]] == ["AVERAGE"], after["drivers"]
+    assert after["rough"] == ["Icosphere"]
+
+
 PNG_INFO = """
     import sys, json
     import bpy
