@@ -8,8 +8,9 @@ byte or bit flips, an edited header number, a huge count, a chunk deleted or
 repeated, inserted junk, lines swapped or repeated, a PLY type changed.
 
 Every input must either load into valid arrays (finite float64 (N, 3)
-vertices, int64 (M, 3) faces indexing them) or raise a MeshFormatError whose
-message starts with the file's name, and the peak memory traced while
+vertices, int64 (M, 3) faces indexing them; a binary STL, one with a NUL
+byte, never as an empty mesh) or raise a MeshFormatError whose message
+starts with the file's name, and the peak memory traced while
 reading must stay within a bound proportional to the file's size.
 
 The default run (2,500 inputs) takes a few seconds; a longer one:
@@ -111,6 +112,8 @@ def seeds():
     out.update(_written(*shapes.icosphere(1), "icosphere"))
     v, f = shapes.grid(3)
     out.update(_written(v, f, "grid"))
+    # Issue 20: a binary STL whose header starts with 'solid' (CAD exporters write them).
+    out[("stl-solid-header", ".stl")] = _binary_stl_with_a_solid_header()
     quads = np.array([[0, 1, 2, 3], [0, 3, 4, 5]])
     out.update(_written(np.random.default_rng(1).normal(size=(6, 3)) * 1e3, quads, "quads"))
     if SHARED.is_dir():
@@ -296,6 +299,8 @@ def _outcome(path, size):
         result = f"{type(e).__name__}: {e}"
     else:
         result = _valid(vertices, faces)
+        if result == "loaded" and len(faces) == 0 and path.suffix == ".stl" and b"\0" in path.read_bytes():
+            result = "a binary STL read as an empty mesh"  # issue 20: its size disagrees, it must say so
     finally:
         _, peak = tracemalloc.get_traced_memory()
         tracemalloc.stop()
