@@ -165,6 +165,8 @@ JUNK = [
     b"element junk 1000000000\n",
     b"property list uint64 int x\n",
     b"property float w\n",
+    b"property float x\n",  # issue 20: a repeated name, refused
+    b"property list uchar int vertex_indices\n",
     b"f 1 2 3\n",
     b"v 1 2\n",
     b"3 0 1 2\n",
@@ -263,6 +265,18 @@ def _lines(rng, data):
     return b"\n".join(lines)
 
 
+def _header_line_repeated(rng, data):
+    """A line of the header (the first 30 lines) repeated elsewhere in it: a
+    PLY property or element declared twice, an OFF count line twice."""
+    lines = data.split(b"\n")
+    head = min(len(lines), 30)
+    if head < 3:
+        return _junk(rng, data)
+    i, j = (int(x) for x in rng.integers(1, head, 2))
+    lines.insert(i, lines[j])
+    return b"\n".join(lines)
+
+
 def _type_swap(rng, data):
     head = data[:600]
     options = [(a, b) for a, b in TYPE_SWAPS if a in head]
@@ -281,6 +295,7 @@ MUTATIONS = {
     "wrong size": _wrong_size,
     "inserted junk": _junk,
     "lines moved": _lines,
+    "header twice": _header_line_repeated,
     "ply/off type": _type_swap,
 }
 
@@ -301,12 +316,29 @@ def _outcome(path, size):
         result = _valid(vertices, faces)
         if result == "loaded" and len(faces) == 0 and path.suffix == ".stl" and b"\0" in path.read_bytes():
             result = "a binary STL read as an empty mesh"  # issue 20: its size disagrees, it must say so
+        elif result == "loaded" and path.suffix == ".ply" and _repeated_ply_property(path.read_bytes()):
+            result = "a PLY element with a repeated property name loaded"  # issue 20: which one is a guess
     finally:
         _, peak = tracemalloc.get_traced_memory()
         tracemalloc.stop()
     if result in ("loaded", "refused") and peak > BOUND_FACTOR * size + BOUND_CONSTANT:
         result = f"peak memory {peak} bytes for a file of {size}"
     return result, peak
+
+
+def _repeated_ply_property(data):
+    """Whether a PLY header declares one property name twice in an element."""
+    head = data.split(b"end_header", 1)[0].decode("latin-1").split("\n")
+    names = None
+    for line in head:
+        words = line.split()
+        if words[:1] == ["element"]:
+            names = set()
+        elif words[:1] == ["property"] and names is not None and len(words) in (3, 5):
+            if words[-1] in names:
+                return True
+            names.add(words[-1])
+    return False
 
 
 def _valid(vertices, faces):
