@@ -301,7 +301,8 @@ def add_roughness_arguments(p):
     g.add_argument(
         "--skip-existing",
         action="store_true",
-        help="skip the files whose outputs all exist, to resume an interrupted batch",
+        help="skip the files whose outputs all exist and were made with the same settings "
+        "(to resume an interrupted batch)",
     )
     g.add_argument(
         "--timeout",
