@@ -78,6 +78,23 @@ def too_long_name(opts: Options, paths: Iterable[str]) -> Optional[str]:
     return None
 
 
+def linked_folder(opts: Options, base: str) -> Optional[str]:
+    """The row's message when a sub-folder the outputs of ``base`` go to
+    (``--recursive`` keeps the inputs' folders) is a link in the output
+    folder: a link planted there would send them elsewhere.  ``None`` when
+    every one is a real folder or does not exist yet."""
+    folder = opts.output_dir
+    for part in os.path.dirname(base).split(os.sep):
+        if not part:
+            continue
+        folder = os.path.join(folder, part)
+        if os.path.islink(folder):
+            return "the output sub-folder %s is a link: outputs are never written through one" % show_name(
+                os.path.relpath(folder, opts.output_dir), 80
+            )
+    return None
+
+
 def show_name(name, keep=40):
     from .options import show_path
 

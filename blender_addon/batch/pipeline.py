@@ -19,6 +19,7 @@ from .options import Deadline, InputError, Interrupted, Options, TimedOut, timeo
 from .outputs import (
     Journal,
     file_outputs,
+    linked_folder,
     mesh_outputs,
     read_record,
     record_path,
@@ -173,7 +174,9 @@ def process_file(job: FileJob, opts: Options, journal: Optional[Journal] = None)
         skipped = skip_whole_file(job, opts)
         if skipped is not None:
             return skipped
-        too_long = too_long_name(opts, [record_path(opts, job.base), *file_outputs(opts, job.base).values()])
+        too_long = linked_folder(opts, job.base) or too_long_name(
+            opts, [record_path(opts, job.base), *file_outputs(opts, job.base).values()]
+        )
         if too_long is None and not is_blend(job.path):
             too_long = too_long_name(opts, mesh_outputs(opts, job.base).values())
         if too_long:

@@ -623,3 +623,23 @@ def test_a_bad_timeout_is_a_usage_error(tmp_path, value):
     small_mesh(tmp_path / "a.off", 1)
     proc = run_cli("roughness", tmp_path / "a.off", "-o", tmp_path / "out", "--timeout", value, text=True)
     assert proc.returncode == 2 and "--timeout" in proc.stderr and proc.stderr.count("\n") == 1, proc.stderr
+
+
+def test_a_link_planted_as_an_output_sub_folder_is_not_written_through(tmp_path):
+    """Item 2, the folders: --recursive keeps `sub/`; a link planted at
+    `out/sub` would send its outputs elsewhere. The file fails saying so."""
+    src = tmp_path / "in"
+    (src / "sub").mkdir(parents=True)
+    small_mesh(src / "sub" / "deep.off", 1)
+    small_mesh(src / "top.off", 1)
+    out, elsewhere = tmp_path / "out", tmp_path / "elsewhere"
+    out.mkdir()
+    elsewhere.mkdir()
+    os.symlink(elsewhere, out / "sub")
+    stream = io.StringIO()
+    opts = batch.Options(output_dir=str(out), formats=("npz",))
+    assert batch.run_batch([str(src)], opts, recursive=True, quiet=True, stream=stream) == 1
+    rows = {os.path.basename(r["file"]): r for r in summary(out)["rows"]}
+    assert rows["top.off"]["status"] == "ok"
+    assert rows["deep.off"]["status"] == "failed" and "is a link" in rows["deep.off"]["message"]
+    assert os.listdir(elsewhere) == []
