@@ -78,6 +78,23 @@ def too_long_name(opts: Options, paths: Iterable[str]) -> Optional[str]:
     return None
 
 
+def linked_folder(opts: Options, base: str) -> Optional[str]:
+    """The row's message when a sub-folder the outputs of ``base`` go to
+    (``--recursive`` keeps the inputs' folders) is a link in the output
+    folder: a link planted there would send them elsewhere.  ``None`` when
+    every one is a real folder or does not exist yet."""
+    folder = opts.output_dir
+    for part in os.path.dirname(base).split(os.sep):
+        if not part:
+            continue
+        folder = os.path.join(folder, part)
+        if os.path.islink(folder):
+            return "the output sub-folder %s is a link: outputs are never written through one" % show_name(
+                os.path.relpath(folder, opts.output_dir), 80
+            )
+    return None
+
+
 def show_name(name, keep=40):
     from .options import show_path
 
@@ -96,11 +113,14 @@ class Journal:
     def __init__(self, notify: Optional[Callable[[str], None]] = None):
         self.paths: List[str] = []
         self.notify = notify
+        self.deadline = None  # the file's --timeout: checked at each output
 
     def wrote(self, path):
         self.paths.append(path)
         if self.notify is not None:
             self.notify(path)
+        if self.deadline is not None:
+            self.deadline.check("stopped while writing the outputs")
 
     def take_back(self, since=0):
         """Remove what was written (an interrupted or failed file leaves
@@ -217,22 +237,20 @@ def identity(path):
     return {"source": os.path.realpath(path), "size": st.st_size, "mtime_ns": st.st_mtime_ns}
 
 
-#: The version of the measure, until the core's parameters carry it: a
-#: record made by another version never passes for one of this.
-ALGORITHM_VERSION = 2
+def measure_settings(opts: Options) -> Optional[str]:
+    """The measure's parameters as the record holds them: the core's
+    :meth:`~..core.params.RoughnessParams.fingerprint` (epsilon, rho,
+    iterations, dihedral rule, fold guard and the algorithm's version), or
+    ``None`` for values the core refuses (such a file fails: nothing to skip)."""
+    from ..core.params import ParameterError, RoughnessParams
 
-
-def measure_settings(opts: Options) -> dict:
-    """The measure's parameters as the record holds them: every one that
-    changes the map, with the algorithm's version."""
-    return {
-        "epsilon": float(opts.epsilon),
-        "curvature_radius": float(opts.curvature_radius),
-        "iterations": int(opts.iterations),
-        "dihedral": "mepp2",
-        "fold_guard": True,
-        "algorithm_version": ALGORITHM_VERSION,
-    }
+    try:
+        params = RoughnessParams(
+            epsilon=opts.epsilon, curvature_radius=opts.curvature_radius, iterations=opts.iterations
+        )
+    except ParameterError:
+        return None
+    return params.fingerprint()
 
 
 #: Settings that only some outputs depend on: ``None`` when this run writes none of those.
@@ -256,7 +274,7 @@ def output_settings(opts: Options) -> dict:
 
 
 def settings_match(recorded, current) -> bool:
-    if not isinstance(recorded, dict):
+    if not isinstance(recorded, dict) or current.get("measure") is None:
         return False  # a record of an earlier version, without its settings
     return all(
         recorded.get(key) == value
