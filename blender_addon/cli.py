@@ -33,6 +33,7 @@ from . import (
     _requires,  # noqa: F401  (one line, not a traceback, without numpy)
     batch,
 )
+from .core import params
 
 __all__ = ["main", "build_parser", "register_cli_command", "unregister_cli_command"]
 
@@ -104,7 +105,7 @@ def _parse(text, kind, what):
         raise argparse.ArgumentTypeError("%r is not %s" % (text, what)) from None
 
 
-def _percent(text, lo=0.0, hi=50.0, name="value"):
+def _percent(text, lo=0.0, hi=50.0):
     value = _parse(text, float, "a number")
     if not (lo < value <= hi):
         raise argparse.ArgumentTypeError(
@@ -113,10 +114,27 @@ def _percent(text, lo=0.0, hi=50.0, name="value"):
     return value
 
 
+def _radius_percent(limits):
+    """A radius in percent of the bounding-box side, within the core's limits."""
+    lo, hi = 100.0 * limits.minimum, 100.0 * limits.maximum
+
+    def parse(text):
+        value = _parse(text, float, "a number")
+        if not (lo <= value <= hi):
+            raise argparse.ArgumentTypeError(
+                "%s is out of range: it must be between %g and %g (percent of the bounding-box side)" % (text, lo, hi)
+            )
+        return value
+
+    return parse
+
+
 def _iterations(text):
     value = _parse(text, int, "an integer")
-    if not 0 <= value <= 100:
-        raise argparse.ArgumentTypeError("%d is out of range 0..100" % value)
+    if not params.ITERATIONS.minimum <= value <= params.ITERATIONS.maximum:
+        raise argparse.ArgumentTypeError(
+            "%d is out of range %d..%d" % (value, params.ITERATIONS.minimum, params.ITERATIONS.maximum)
+        )
     return value
 
 
@@ -200,24 +218,26 @@ def add_roughness_arguments(p):
     g.add_argument(
         "-e",
         "--epsilon",
-        type=lambda t: _percent(t, name="epsilon"),
-        default=1.0,
+        type=_radius_percent(params.EPSILON),
+        default=100.0 * params.EPSILON.default,
         metavar="PERCENT",
-        help="scale of the roughness, in percent of the bounding-cube side (default 1, the paper's)",
+        help="scale of the roughness, in percent of the bounding-cube side (default %g, the paper's)"
+        % (100.0 * params.EPSILON.default),
     )
     g.add_argument(
         "--curvature-radius",
-        type=lambda t: _percent(t, name="curvature radius"),
-        default=0.5,
+        type=_radius_percent(params.CURVATURE_RADIUS),
+        default=100.0 * params.CURVATURE_RADIUS.default,
         metavar="PERCENT",
-        help="radius of the curvature tensor's window, in percent of the bounding-cube side (default 0.5)",
+        help="radius of the curvature tensor's window, in percent of the bounding-cube side (default %g)"
+        % (100.0 * params.CURVATURE_RADIUS.default),
     )
     g.add_argument(
         "--iterations",
         type=_iterations,
-        default=5,
+        default=params.ITERATIONS.default,
         metavar="N",
-        help="iterations of the epsilon-driven Taubin smoothing (default 5)",
+        help="iterations of the epsilon-driven Taubin smoothing (default %d)" % params.ITERATIONS.default,
     )
     g = p.add_argument_group("outputs")
     g.add_argument(
@@ -326,10 +346,13 @@ def _running_as_command():
 def options_from_args(args):
     if args.color_range is not None and not args.color_range[0] < args.color_range[1]:
         raise UsageError("--color-range: MIN must be below MAX")
+    measure = params.RoughnessParams.from_percent(
+        epsilon_percent=args.epsilon, curvature_radius_percent=args.curvature_radius, iterations=args.iterations
+    )
     return batch.Options(
-        epsilon=args.epsilon / 100.0,
-        curvature_radius=args.curvature_radius / 100.0,
-        iterations=args.iterations,
+        epsilon=measure.epsilon,
+        curvature_radius=measure.curvature_radius,
+        iterations=measure.iterations,
         output_dir=os.path.abspath(args.output_dir),
         formats=tuple(args.formats),
         masking=args.masking,

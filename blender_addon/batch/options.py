@@ -9,6 +9,8 @@ import tempfile
 from dataclasses import asdict, dataclass
 from typing import Optional, Tuple
 
+from ..core.params import CURVATURE_RADIUS, EPSILON, ITERATIONS, ParameterError, RoughnessParams
+
 #: Output formats: per mesh (ply, npz, csv) and per input file (blend, png).
 FORMATS = ("ply", "npz", "csv", "blend", "png")
 MESH_FORMATS = ("ply", "npz", "csv")
@@ -51,11 +53,12 @@ class Interrupted(BaseException):
 @dataclass
 class Options:
     """What to compute and write.  Radii are fractions of the bounding-box
-    side (the command line takes percentages)."""
+    side (the command line takes percentages); :attr:`params` are the
+    measure's."""
 
-    epsilon: float = 0.01
-    curvature_radius: float = 0.005
-    iterations: int = 5
+    epsilon: float = EPSILON.default
+    curvature_radius: float = CURVATURE_RADIUS.default
+    iterations: int = ITERATIONS.default
     output_dir: str = "roughness_output"
     formats: Tuple[str, ...] = DEFAULT_FORMATS
     masking: bool = False
@@ -69,6 +72,11 @@ class Options:
     threads: Optional[int] = None  # per file; 1 when files run in parallel
     use_blender: bool = False  # decided by run_batch: blend/png outputs or .blend inputs
     isolate_blend: bool = True  # open each .blend in a child process (False in that child)
+
+    @property
+    def params(self) -> RoughnessParams:
+        """The measure's parameters (a :class:`ParameterError` if they are out of range)."""
+        return RoughnessParams(epsilon=self.epsilon, curvature_radius=self.curvature_radius, iterations=self.iterations)
 
     def to_dict(self):
         return asdict(self)
@@ -84,6 +92,10 @@ class Options:
 
 def check_values(opts: Options):
     """The values the command line may not have checked (the API's callers)."""
+    try:
+        _ = opts.params  # refused here in one line, not in each worker
+    except ParameterError as exc:
+        raise BatchUsageError(str(exc)) from None
     if opts.color_range is not None:
         lo, hi = opts.color_range
         if not (math.isfinite(lo) and math.isfinite(hi)):

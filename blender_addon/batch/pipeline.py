@@ -55,13 +55,7 @@ def compute_item(job: FileJob, item: MeshItem, opts: Options, journal: Journal):
     t0 = time.perf_counter()
     try:
         result = compute_roughness(
-            item.vertices,
-            item.faces,
-            epsilon=opts.epsilon,
-            curvature_radius=opts.curvature_radius,
-            iterations=opts.iterations,
-            backend=opts.backend,
-            threads=opts.threads,
+            item.vertices, item.faces, **opts.params.as_kwargs(), backend=opts.backend, threads=opts.threads
         )
     except RoughnessError as exc:
         row.update(status="failed", message=str(exc), roughness_seconds=time.perf_counter() - t0)

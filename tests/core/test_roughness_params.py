@@ -134,3 +134,43 @@ def test_none_and_truthy_answers_go_on(answer):
 
     r = compute_roughness(v, f, epsilon=0.05, curvature_radius=0.03, progress=progress)
     assert calls[-1] == (1.0, "done") and len(r.roughness) == len(v)
+
+
+@pytest.mark.parametrize(
+    "args, expected",
+    [
+        (["--epsilon", "50"], (0.5, 0.005, 5)),
+        (["--epsilon", "0.01", "--curvature-radius", "50", "--iterations", "0"], (0.0001, 0.5, 0)),
+        ([], (0.01, 0.005, 5)),
+    ],
+)
+def test_the_command_line_accepts_the_cores_range(args, expected):
+    from blender_addon import cli
+
+    opts = cli.options_from_args(cli.build_roughness_parser("mesh-roughness").parse_args(["x.off", *args]))
+    assert (opts.epsilon, opts.curvature_radius, opts.iterations) == expected
+    assert opts.params == RoughnessParams(*expected)
+
+
+@pytest.mark.parametrize(
+    "args, message",
+    [
+        (["--epsilon", "50.00001"], "50.00001 is out of range: it must be between 0.01 and 50"),
+        (["--epsilon", "0.009"], "0.009 is out of range"),
+        (["--curvature-radius", "nan"], "nan is out of range"),
+        (["--iterations", "101"], "101 is out of range 0..100"),
+    ],
+)
+def test_the_command_line_refuses_what_the_core_refuses(args, message):
+    from blender_addon import cli
+
+    with pytest.raises(cli.UsageError, match=message):
+        cli.build_roughness_parser("mesh-roughness").parse_args(["x.off", *args])
+
+
+def test_batch_options_of_the_api_are_checked_by_the_params():
+    from blender_addon.batch.options import BatchUsageError, Options, check_values
+
+    with pytest.raises(BatchUsageError, match=r"^epsilon = 0\.6 \(60% of the bounding-box side\) is out of range"):
+        check_values(Options(epsilon=0.6))
+    assert Options().params == RoughnessParams()
