@@ -13,6 +13,7 @@ once, when the file is opened.
 """
 
 import bpy
+import numpy as np
 from bpy.app.handlers import persistent
 from bpy.props import (
     BoolProperty,
@@ -23,6 +24,8 @@ from bpy.props import (
     StringProperty,
 )
 from bpy.types import PropertyGroup
+
+from .core import params as measure_params
 
 #: Which cluster the masking noise goes on (operator and settings).
 MASKING_TARGETS = (
@@ -61,6 +64,106 @@ DEMO_VARIANTS = (
 )
 
 
+_MAPS_DESCRIPTION = (
+    "The objects these figures describe and the fingerprints of their maps then "
+    "(see tasks/writeback.py): the panel marks the figures stale when they differ"
+)
+
+
+# ---------------------------------------------------------------------------
+# Properties that the Scene's settings and the operators share (one definition each)
+
+
+def _percent_limits(limits):
+    """The hard range of a percentage property for a radius of ``limits``:
+    Blender keeps floats in single precision, so the bounds are the float32
+    values just inside the core's (0.01% would round to 0.0099999998%)."""
+    lo = float(np.nextafter(np.float32(100.0 * limits.minimum), np.float32(np.inf)))
+    hi = float(np.float32(100.0 * limits.maximum))
+    if hi > 100.0 * limits.maximum:
+        hi = float(np.nextafter(np.float32(hi), np.float32(0.0)))
+    return lo, hi
+
+
+def radius_percent_property(name, description, limits, update=None):
+    """A radius of the measure in percent of the bounding box, within the core's limits.
+
+    Dragging moves it 0.01% a pixel (Blender: step / 100 a pixel): a drag
+    from 1% to 2% is 100 pixels, and the soft range 0.1-5% of the slider is
+    the useful one; typing reaches every value the core accepts."""
+    lo, hi = _percent_limits(limits)
+    return FloatProperty(
+        name=name,
+        description=description,
+        default=100.0 * limits.default,
+        min=lo,
+        max=hi,
+        soft_min=0.1,
+        soft_max=5.0,
+        step=1,
+        precision=2,
+        subtype="PERCENTAGE",
+        update=update,
+    )
+
+
+def masking_amplitude_property():
+    return FloatProperty(
+        name="Amplitude",
+        description=(
+            "Largest displacement along each axis, as a percentage of the largest side of "
+            "the object's bounding box (the paper: 0.15%). Each component of each moved "
+            "vertex is drawn uniformly in [-a, a]"
+        ),
+        default=0.15,
+        min=0.0,
+        max=10.0,
+        soft_max=2.0,
+        step=1,
+        precision=3,
+        subtype="PERCENTAGE",
+    )
+
+
+def masking_seed_property():
+    return IntProperty(name="Seed", description="Seed of the random noise (and draw)", default=0, min=0)
+
+
+def masking_target_property():
+    return EnumProperty(
+        name="Cluster", description="Which cluster the noise goes on", items=MASKING_TARGETS, default="ROUGH"
+    )
+
+
+def masking_selection_property():
+    return EnumProperty(
+        name="Vertices", description="Which vertices of the cluster move", items=MASKING_SELECTIONS, default="CLUSTER"
+    )
+
+
+def masking_output_property():
+    return EnumProperty(
+        name="Output", description="Where the noisy mesh goes", items=MASKING_OUTPUTS, default="NEW_OBJECT"
+    )
+
+
+def masking_measure_property():
+    return BoolProperty(
+        name="Measure",
+        description=(
+            "Measure the distortion against the original (Hausdorff mean distance and "
+            "MSDM2). Takes about as long as the roughness itself"
+        ),
+        default=True,
+    )
+
+
+def demo_variant_property():
+    return EnumProperty(
+        name="Variant", description="Which vertices the demo's noise moves", items=DEMO_VARIANTS, default="CLUSTER"
+    )
+
+
 class ComputeResult(PropertyGroup):
     """The figures of the last Compute Roughness."""
 
@@ -86,6 +189,7 @@ class ComputeResult(PropertyGroup):
     object_names: StringProperty(name="Objects Done", default="")
     backend: StringProperty(name="Backend", description="Which kernel ran the window searches", default="")
     threads: IntProperty(name="Threads", default=0)
+    maps: StringProperty(name="Maps", description=_MAPS_DESCRIPTION, default="")
 
 
 class ClassesResult(PropertyGroup):
@@ -96,6 +200,7 @@ class ClassesResult(PropertyGroup):
     rough_count: IntProperty(name="Rough Vertices", default=0)
     smooth_count: IntProperty(name="Smooth Vertices", default=0)
     threshold: FloatProperty(name="Threshold", default=0.0, precision=5)
+    maps: StringProperty(name="Maps", description=_MAPS_DESCRIPTION, default="")
 
 
 class MaskingResult(PropertyGroup):
@@ -118,6 +223,7 @@ class MaskingResult(PropertyGroup):
     hausdorff_max_relative: FloatProperty(name="Hausdorff Max", default=0.0, precision=6)
     msdm2: FloatProperty(name="MSDM2", default=0.0, precision=4)
     seconds: FloatProperty(name="Seconds", default=0.0)
+    maps: StringProperty(name="Maps", description=_MAPS_DESCRIPTION, default="")
 
 
 class DemoResult(PropertyGroup):
@@ -147,46 +253,29 @@ def _live_toggled(settings, context):
 
 class RoughnessSettings(PropertyGroup):
     # -- Parameters of the measure -------------------------------------------
-    epsilon_percent: FloatProperty(
-        name="Epsilon",
-        description=(
-            "Scale of the roughness to detect (the paper's epsilon), as a "
-            "percentage of the largest side of the object's bounding box. The "
-            "map follows the object when it is scaled or translated, but not "
-            "under a general rotation, which changes the box"
-        ),
-        default=1.0,
-        min=0.01,
-        max=20.0,
-        soft_min=0.1,
-        soft_max=5.0,
-        step=10,
-        precision=2,
-        subtype="PERCENTAGE",
+    epsilon_percent: radius_percent_property(
+        "Epsilon",
+        "Scale of the roughness to detect (the paper's epsilon), as a "
+        "percentage of the largest side of the object's bounding box. The "
+        "map follows the object when it is scaled or translated, but not "
+        "under a general rotation, which changes the box",
+        measure_params.EPSILON,
         update=_live_changed,
     )
-    curvature_radius_percent: FloatProperty(
-        name="Curvature Radius",
-        description=(
-            "Radius of the geodesic ball over which the curvature tensor is "
-            "averaged, as a percentage of the largest side of the bounding box"
-        ),
-        default=0.5,
-        min=0.01,
-        max=20.0,
-        soft_min=0.1,
-        soft_max=5.0,
-        step=10,
-        precision=2,
-        subtype="PERCENTAGE",
+    curvature_radius_percent: radius_percent_property(
+        "Curvature Radius",
+        "Radius of the geodesic ball over which the curvature tensor is "
+        "averaged, as a percentage of the largest side of the bounding box",
+        measure_params.CURVATURE_RADIUS,
         update=_live_changed,
     )
     iterations: IntProperty(
         name="Smoothing Iterations",
-        description="Iterations of the epsilon-driven Taubin smoothing",
-        default=5,
-        min=1,
-        max=100,
+        description="Iterations of the epsilon-driven Taubin smoothing (0: none, and so no roughness)",
+        default=measure_params.ITERATIONS.default,
+        min=measure_params.ITERATIONS.minimum,
+        max=measure_params.ITERATIONS.maximum,
+        soft_min=1,
         soft_max=20,
         update=_live_changed,
     )
@@ -239,48 +328,27 @@ class RoughnessSettings(PropertyGroup):
     )
 
     # -- Visual masking ---------------------------------------------------------
-    masking_target: EnumProperty(
-        name="Cluster", description="Which cluster the noise goes on", items=MASKING_TARGETS, default="ROUGH"
-    )
-    masking_amplitude_percent: FloatProperty(
-        name="Amplitude",
-        description=(
-            "Largest displacement along each axis, as a percentage of the largest side of "
-            "the object's bounding box (the paper: 0.15%). Each component of each moved "
-            "vertex is drawn uniformly in [-a, a]"
-        ),
-        default=0.15,
-        min=0.0,
-        max=10.0,
-        soft_max=2.0,
-        step=1,
-        precision=3,
-        subtype="PERCENTAGE",
-    )
-    masking_seed: IntProperty(name="Seed", description="Seed of the random noise (and draw)", default=0, min=0)
-    masking_selection: EnumProperty(
-        name="Vertices", description="Which vertices of the cluster move", items=MASKING_SELECTIONS, default="CLUSTER"
-    )
-    masking_output: EnumProperty(
-        name="Output", description="Where the noisy mesh goes", items=MASKING_OUTPUTS, default="NEW_OBJECT"
-    )
-    masking_measure: BoolProperty(
-        name="Measure",
-        description=(
-            "Measure the distortion against the original (Hausdorff mean distance and "
-            "MSDM2). Takes about as long as the roughness itself"
-        ),
-        default=True,
-    )
-    demo_variant: EnumProperty(
-        name="Variant", description="Which vertices the demo's noise moves", items=DEMO_VARIANTS, default="CLUSTER"
-    )
+    masking_target: masking_target_property()
+    masking_amplitude_percent: masking_amplitude_property()
+    masking_seed: masking_seed_property()
+    masking_selection: masking_selection_property()
+    masking_output: masking_output_property()
+    masking_measure: masking_measure_property()
+    demo_variant: demo_variant_property()
 
     # -- What the tools last did (shown by the panel, not edited) ------------
     compute_result: PointerProperty(type=ComputeResult)
     classes_result: PointerProperty(type=ClassesResult)
     masking_result: PointerProperty(type=MaskingResult)
     demo_result: PointerProperty(type=DemoResult)
+
+    def params(self):
+        """The measure's parameters (:class:`~.core.params.RoughnessParams`) of these settings."""
+        return measure_params.RoughnessParams.from_percent(
+            epsilon_percent=self.epsilon_percent,
+            curvature_radius_percent=self.curvature_radius_percent,
+            iterations=self.iterations,
+        )
 
 
 classes = (ComputeResult, ClassesResult, MaskingResult, DemoResult, RoughnessSettings)

@@ -9,7 +9,8 @@ import bpy
 
 from .. import bridge
 from ..tasks import classes as work
-from ..tasks.compute import show_in_viewport, target_objects
+from ..tasks.compute import target_objects
+from ..viewport import show_in_viewport
 from .base import RoughnessOperator
 
 

@@ -8,6 +8,7 @@ written until every object is done.
 
 import bpy
 
+from .. import viewport
 from ..tasks import compute as work
 from .base import RoughnessOperator
 
@@ -70,8 +71,8 @@ store it as the 'roughness' attribute and show it as colours"""
             if not summary.failed:
                 self.report({"ERROR"}, "No mesh object to compute: select mesh objects")
             return {"CANCELLED"}
-        work.show_in_viewport(context, getattr(self, "_area", None))
-        work.redraw_all(context)
+        viewport.show_in_viewport(context, getattr(self, "_area", None))
+        viewport.redraw_all(context)
         self.report({"INFO"}, summary.message())
         return {"FINISHED"}
 
@@ -81,13 +82,8 @@ store it as the 'roughness' attribute and show it as colours"""
         if bpy.app.background or context.window is None:
             return self.execute(context)
         settings = context.scene.roughness
-        params = work.Params.from_settings(settings)
-        summary = work.Summary()
-        tasks = work.prepare_tasks(context, work.target_objects(context), params, summary)
-        total = sum(t.n_vertices for t in tasks)
-        job = work.RoughnessJob(tasks, params)
-        if total < SYNC_VERTEX_LIMIT:
-            job.run()
+        job, summary = work.start_job(context, settings=settings, thread_from=SYNC_VERTEX_LIMIT)
+        if job.finished:
             return self._finish(context, work.apply_results(context, job, summary, settings))
 
         self._summary = summary
@@ -99,7 +95,6 @@ store it as the 'roughness' attribute and show it as colours"""
         wm.modal_handler_add(self)
         global active_job
         active_job = job
-        job.start()
         self._update_status(context)
         return {"RUNNING_MODAL"}
 
@@ -132,7 +127,7 @@ store it as the 'roughness' attribute and show it as colours"""
             job.stage.replace("_", " "),
             int(100 * job.fraction),
         )
-        if job._cancel_requested:
+        if job.cancelling:
             text = "Roughness: cancelling..."
         workspace = getattr(context, "workspace", None)
         if workspace is not None:

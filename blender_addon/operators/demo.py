@@ -6,13 +6,11 @@ and light, in a scene of its own ("Figure 7 - NAME").
 """
 
 import bpy
-from bpy.props import EnumProperty, FloatProperty, IntProperty
 
-from .. import bridge
-from ..properties import DEMO_VARIANTS
+from .. import bridge, properties
 from ..tasks import figure as work
 from ..tasks.classes import MaskingError
-from ..tasks.compute import show_in_viewport
+from ..viewport import show_in_viewport
 from .base import RoughnessOperator, fill_from_settings
 
 
@@ -26,19 +24,10 @@ distortions (Hausdorff mean, MSDM2), labels, camera and light"""
     poll_modes = {"OBJECT"}
     poll_target = "active"
 
-    amplitude_percent: FloatProperty(
-        name="Amplitude",
-        description="Noise amplitude, percentage of the bounding-box side",
-        default=0.15,
-        min=0.0,
-        max=10.0,
-        soft_max=2.0,
-        step=1,
-        precision=3,
-        subtype="PERCENTAGE",
-    )
-    seed: IntProperty(name="Seed", default=0, min=0)
-    variant: EnumProperty(name="Variant", items=DEMO_VARIANTS, default="CLUSTER")
+    # The Scene's settings, defined once in ..properties.
+    amplitude_percent: properties.masking_amplitude_property()
+    seed: properties.masking_seed_property()
+    variant: properties.demo_variant_property()
 
     @classmethod
     def poll(cls, context):

@@ -5,13 +5,11 @@ Scene's masking settings when it is called from the panel or F3.
 """
 
 import bpy
-from bpy.props import BoolProperty, EnumProperty, FloatProperty, IntProperty
 
-from .. import bridge
-from ..properties import MASKING_OUTPUTS, MASKING_SELECTIONS, MASKING_TARGETS
+from .. import bridge, properties
 from ..tasks import noise as work
 from ..tasks.classes import MaskingError
-from ..tasks.compute import show_in_viewport
+from ..viewport import show_in_viewport
 from .base import RoughnessOperator, fill_from_settings
 
 
@@ -24,31 +22,13 @@ measure the distortion against the original (Hausdorff mean distance, MSDM2)"""
     poll_modes = {"OBJECT"}
     poll_target = "active"
 
-    target: EnumProperty(
-        name="Cluster", description="Which cluster the noise goes on", items=MASKING_TARGETS, default="ROUGH"
-    )
-    amplitude_percent: FloatProperty(
-        name="Amplitude",
-        description="Largest displacement along each axis, as a percentage of the largest "
-        "side of the bounding box (the paper: 0.15%)",
-        default=0.15,
-        min=0.0,
-        max=10.0,
-        soft_max=2.0,
-        step=1,
-        precision=3,
-        subtype="PERCENTAGE",
-    )
-    seed: IntProperty(name="Seed", description="Seed of the random noise (and draw)", default=0, min=0)
-    selection: EnumProperty(
-        name="Vertices", description="Which vertices of the cluster move", items=MASKING_SELECTIONS, default="CLUSTER"
-    )
-    output: EnumProperty(
-        name="Output", description="Where the noisy mesh goes", items=MASKING_OUTPUTS, default="NEW_OBJECT"
-    )
-    measure: BoolProperty(
-        name="Measure", description="Measure the Hausdorff mean distance and MSDM2 against the original", default=True
-    )
+    # The Scene's masking settings, defined once in ..properties.
+    target: properties.masking_target_property()
+    amplitude_percent: properties.masking_amplitude_property()
+    seed: properties.masking_seed_property()
+    selection: properties.masking_selection_property()
+    output: properties.masking_output_property()
+    measure: properties.masking_measure_property()
 
     #: Operator property -> Scene setting, for :meth:`invoke`.
     SETTINGS = (

@@ -5,7 +5,10 @@ The operators (:mod:`..operators`) keep ``poll``, ``invoke``, ``execute``,
 scripts and tests can call directly:
 
 - :mod:`.compute`: read meshes, run the core, write the roughness map and its
-  fingerprint;
+  fingerprint (:func:`.compute.start_job`, :func:`.compute.compute_objects`);
+- :mod:`.writeback`: a map into the mesh and its figures into the panel, the
+  one path of Compute Roughness and Live, and whether a stored result still
+  describes the current maps;
 - :mod:`.classes`: make the map current, split the vertices into rough and
   smooth, write the vertex groups and colours;
 - :mod:`.noise`: the masking noise on one cluster of an object, measured;

@@ -13,8 +13,8 @@ attribute.  The operator writes:
 
 The roughness is computed first when the mesh has none, or when it is stale.
 "Stale" is decided by the fingerprint Compute Roughness stores with the map
-(:func:`.compute.fingerprint`: the settings of the measure, the vertex and
-triangle counts and a hash of the positions and triangles).  A map written by
+(:func:`.writeback.fingerprint`: the version and parameters of the measure,
+the vertex and triangle counts and a hash of the positions and triangles).  A map written by
 another tool, without a fingerprint, is recomputed once, then reused.
 
 Everything here works on the base mesh, before the modifiers: the masking
@@ -30,8 +30,8 @@ from .. import bridge
 from ..core.colormap import srgb_to_linear
 from ..core.masking import two_means_1d
 from ..core.mesh import referenced_vertices
-from . import compute
-from .compute import FINGERPRINT_PROPERTY, fingerprint
+from . import compute, writeback
+from .writeback import FINGERPRINT_PROPERTY, fingerprint
 
 #: Name of the two-colour attribute.
 CLASSES_ATTRIBUTE = "roughness_classes"
@@ -48,9 +48,9 @@ class MaskingError(ValueError):
     """A mesh the masking tools cannot work on, with a message for the user."""
 
 
-def masking_params(settings):
-    """The roughness parameters of the Scene's settings, on the base mesh."""
-    return replace(compute.Params.from_settings(settings), use_modifiers=False)
+def masking_options(settings):
+    """Compute Roughness's options from the Scene's settings, on the base mesh."""
+    return replace(compute.ComputeOptions.from_settings(settings), use_modifiers=False)
 
 
 @dataclass
@@ -86,29 +86,30 @@ def base_notes(obj):
     return notes
 
 
-def ensure_roughness(context, obj, params=None, settings=None):
+def ensure_roughness(context, obj, compute_options=None, settings=None):
     """The base mesh of ``obj`` and its roughness, computed first when missing
     or stale (see the module's docstring); returns a :class:`RoughnessState`.
 
-    ``params`` default to the Scene's settings (always on the base mesh);
+    ``compute_options`` (:class:`.compute.ComputeOptions`) default to the
+    Scene's settings (always on the base mesh);
     ``settings`` receive the figures of a computation, as Compute Roughness
     stores them.
     """
     check_object(obj)
     if settings is None:
         settings = getattr(context.scene, "roughness", None)
-    if params is None:
-        params = masking_params(settings)
+    if compute_options is None:
+        compute_options = masking_options(settings)
     else:
-        params = replace(params, use_modifiers=False)
+        compute_options = replace(compute_options, use_modifiers=False)
     vertices, faces = bridge.mesh_arrays(obj, use_modifiers=False)
     if len(vertices) == 0 or len(faces) == 0:
         raise MaskingError("%s has no faces" % obj.name)
-    fp = fingerprint(vertices, faces, params)
+    fp = fingerprint(vertices, faces, compute_options.measure)
     values = bridge.read_point_float(obj, bridge.ROUGHNESS_ATTRIBUTE)
     computed = False
     if values is None or obj.data.get(FINGERPRINT_PROPERTY) != fp:
-        summary = compute.compute_objects(context, objects=[obj], params=params, settings=settings)
+        summary = compute.compute_objects(context, objects=[obj], options=compute_options, settings=settings)
         if obj.name not in summary.done:
             reasons = [m for _, m in summary.failed] + [r for _, r in summary.skipped]
             raise MaskingError(
@@ -165,10 +166,10 @@ def write_classes(obj, classes, make_active=True):
     bridge.write_point_color(obj, CLASSES_ATTRIBUTE, class_colors(classes), make_active)
 
 
-def classify_object(context, obj, params=None, settings=None, write=True):
+def classify_object(context, obj, compute_options=None, settings=None, write=True):
     """Make the roughness of ``obj`` current, classify it and (``write``)
     write the groups and colours; returns ``(state, classes)``."""
-    state = ensure_roughness(context, obj, params, settings)
+    state = ensure_roughness(context, obj, compute_options, settings)
     classes = classify_state(state)
     if write:
         with bridge.object_mode(context):
@@ -183,6 +184,8 @@ def store_classes(settings, obj, classes):
     out.rough_count = classes.n_rough
     out.smooth_count = classes.n_smooth
     out.threshold = classes.threshold if classes.split else 0.0
+    # The map these classes split: the panel marks them stale once it changes.
+    out.maps = writeback.map_record(obj)
 
 
 def classes_message(obj, classes, computed):

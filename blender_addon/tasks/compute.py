@@ -4,25 +4,26 @@ For every target mesh object, the mesh is read into numpy, the core computes
 the roughness map, and the map is written as a float POINT attribute
 ``roughness`` and a FLOAT_COLOR POINT attribute ``roughness_color`` (made the
 active colour), with a fingerprint of what was computed in the mesh's custom
-property ``roughness_fingerprint`` (see :func:`fingerprint`), so that
-Classify and Masking Noise reuse a fresh map instead of computing again.
+property ``roughness_fingerprint`` (see :func:`.writeback.fingerprint`), so
+that Classify and Masking Noise reuse a fresh map instead of computing again.
 
 The work is split in three steps so that cancelling is clean:
 
 1. :func:`prepare_tasks`, on the main thread: choose the objects, read their
    arrays.  Nothing is written.
 2. :class:`RoughnessJob`: run the core on the arrays, in a background thread
-   (interactive use) or directly (``--background``, scripts, small meshes).
-   It never touches ``bpy``.  A cancel stops it; nothing is written.
-3. :func:`apply_results`, on the main thread: write all the maps at once,
-   only after every object succeeded or failed on its own.
+   (interactive use) or directly (``--background``, scripts, small meshes),
+   and prepare the maps (:func:`.writeback.prepare_map`).  It never touches
+   ``bpy``.  A cancel stops it; nothing is written.
+3. :func:`apply_results`, on the main thread: write all the maps at once
+   (:mod:`.writeback`, as Live writes its maps), only after every object
+   succeeded or failed on its own.
 
-:func:`compute_objects` chains the three synchronously; it is what
-``execute()`` and the tests call; the operator's modal path calls the
-steps itself.
+:func:`start_job` does the first step and starts the second (in a thread
+for large meshes, the operator's ``invoke``); :func:`compute_objects` chains
+the three synchronously: it is what ``execute()`` and the tests call.
 """
 
-import hashlib
 import threading
 import time
 from dataclasses import dataclass, field
@@ -32,24 +33,20 @@ import bpy
 import numpy as np
 
 from .. import bridge
-from ..core import ComputationCancelled, RoughnessError, classify_rough, compute_roughness
+from ..core import ComputationCancelled, RoughnessError, RoughnessParams, cancels, compute_roughness
 from ..core.coarse import coarse_warning
-from ..core.colormap import auto_range, roughness_colors
-from ..core.mesh import referenced_vertices
-
-#: Mesh custom property holding the fingerprint of the stored roughness.
-FINGERPRINT_PROPERTY = "roughness_fingerprint"
-
+from . import writeback
 
 # ---------------------------------------------------------------------------
 # Step 1: targets and arrays
 
 
-@dataclass
-class Params:
-    epsilon: float = 0.01  # fraction of maxdim
-    curvature_radius: float = 0.005  # fraction of maxdim
-    iterations: int = 5
+@dataclass(frozen=True)
+class ComputeOptions:
+    """A run of Compute Roughness: the measure's parameters, the mesh it reads
+    and the colours it writes."""
+
+    measure: RoughnessParams = field(default_factory=RoughnessParams)
     use_modifiers: bool = False
     range_mode: str = "AUTO"
     color_min: float = 0.0
@@ -57,33 +54,17 @@ class Params:
 
     @classmethod
     def from_settings(cls, settings):
+        """The Scene's settings (``scene.roughness``) as options."""
         return cls(
-            epsilon=settings.epsilon_percent / 100.0,
-            curvature_radius=settings.curvature_radius_percent / 100.0,
-            iterations=settings.iterations,
+            measure=settings.params(),
             use_modifiers=settings.use_modifiers,
             range_mode=settings.color_range_mode,
             color_min=settings.color_min,
             color_max=settings.color_max,
         )
 
-
-def fingerprint(vertices, faces, params):
-    """A string that changes when the roughness of ``vertices``/``faces``
-    with ``params`` would: the settings of the measure, the vertex and
-    triangle counts and a hash of the float32 positions and the triangles
-    (a few milliseconds for a million vertices, against minutes for the map)."""
-    h = hashlib.blake2b(digest_size=16)
-    h.update(np.ascontiguousarray(vertices, dtype=np.float32).tobytes())
-    h.update(np.ascontiguousarray(faces, dtype=np.int64).tobytes())
-    return "v1 eps=%.9g rho=%.9g it=%d n=%d m=%d %s" % (
-        params.epsilon,
-        params.curvature_radius,
-        params.iterations,
-        len(vertices),
-        len(faces),
-        h.hexdigest(),
-    )
+    def color_range(self, values):
+        return writeback.color_range(values, self.range_mode, self.color_min, self.color_max)
 
 
 @dataclass
@@ -145,7 +126,7 @@ def target_objects(context):
     return list(getattr(context, "selected_objects", None) or [])
 
 
-def prepare_tasks(context, objects, params, summary):
+def prepare_tasks(context, objects, options, summary):
     """Read the arrays of the usable mesh objects among ``objects``.
 
     Non-mesh objects, linked objects and meshes already taken by another
@@ -154,7 +135,7 @@ def prepare_tasks(context, objects, params, summary):
     """
     tasks = []
     seen_meshes = {}
-    depsgraph = context.evaluated_depsgraph_get() if params.use_modifiers else None
+    depsgraph = context.evaluated_depsgraph_get() if options.use_modifiers else None
     for obj in objects:
         if obj.type != "MESH":
             summary.skipped.append((obj.name, "not a mesh (%s)" % obj.type.lower()))
@@ -168,7 +149,7 @@ def prepare_tasks(context, objects, params, summary):
             continue
         seen_meshes[key] = obj.name
         try:
-            vertices, faces = bridge.mesh_arrays(obj, depsgraph, params.use_modifiers)
+            vertices, faces = bridge.mesh_arrays(obj, depsgraph, options.use_modifiers)
         except bridge.BridgeError as exc:
             summary.failed.append((obj.name, str(exc)))
             continue
@@ -185,15 +166,17 @@ def prepare_tasks(context, objects, params, summary):
 
 class RoughnessJob:
     """Runs the core on a list of tasks, synchronously (:meth:`run`) or in a
-    thread (:meth:`start`).  Touches no ``bpy`` data, so it is thread safe.
+    thread (:meth:`start`), then prepares their maps (``maps``, one
+    :class:`.writeback.PreparedMap` per computed task, and ``color_range``,
+    shared by the run).  Touches no ``bpy`` data, so it is thread safe.
 
-    ``progress(fraction, stage)`` may be given; returning ``False`` from it
-    cancels, like :meth:`cancel`.
+    ``progress(fraction, stage)`` may be given; a falsy answer other than
+    ``None`` (:func:`..core.cancels`) cancels, like :meth:`cancel`.
     """
 
-    def __init__(self, tasks, params, progress=None):
+    def __init__(self, tasks, options, progress=None):
         self.tasks = tasks
-        self.params = params
+        self.options = options
         self.external_progress = progress
         self.fraction = 0.0
         self.stage = ""
@@ -201,11 +184,17 @@ class RoughnessJob:
         self.cancelled = False
         self.finished = False
         self.seconds = 0.0
+        self.maps = []
+        self.color_range = (0.0, 0.0)
         self.exception = None  # unexpected errors, re-raised on the main thread
         self._cancel_requested = False
         self._thread = None
         total = sum(t.n_vertices for t in tasks) or 1
         self._weights = [t.n_vertices / total for t in tasks]
+
+    @property
+    def cancelling(self):
+        return self._cancel_requested
 
     def cancel(self):
         self._cancel_requested = True
@@ -217,9 +206,8 @@ class RoughnessJob:
         def progress(fraction, stage):
             self.fraction = min(1.0, offset + weight * float(fraction))
             self.stage = stage
-            if self.external_progress is not None:
-                if self.external_progress(self.fraction, stage) is False:
-                    self._cancel_requested = True
+            if self.external_progress is not None and cancels(self.external_progress(self.fraction, stage)):
+                self._cancel_requested = True
             return not self._cancel_requested
 
         return progress
@@ -235,14 +223,13 @@ class RoughnessJob:
                     task.result = compute_roughness(
                         task.vertices,
                         task.faces,
-                        epsilon=self.params.epsilon,
-                        curvature_radius=self.params.curvature_radius,
-                        iterations=self.params.iterations,
+                        **self.options.measure.as_kwargs(),
                         absolute=False,
                         progress=self._make_progress(i),
                     )
                 except RoughnessError as exc:
                     task.error = str(exc)
+            self._prepare_maps()
             self.fraction = 1.0
         except ComputationCancelled:
             self.cancelled = True
@@ -251,6 +238,17 @@ class RoughnessJob:
         finally:
             self.seconds = time.perf_counter() - t0
             self.finished = True
+
+    def _prepare_maps(self):
+        good = [t for t in self.tasks if t.error is None and t.result is not None]
+        if not good:
+            return
+        # One colour range for the whole run, so that the objects compare.
+        self.color_range = self.options.color_range(np.concatenate([t.result.roughness for t in good]))
+        measure = self.options.measure
+        self.maps = [
+            writeback.prepare_map(t.object_name, t.vertices, t.faces, t.result, measure, self.color_range) for t in good
+        ]
 
     def start(self):
         self._thread = threading.Thread(target=self.run, name="roughness", daemon=True)
@@ -261,45 +259,30 @@ class RoughnessJob:
             self._thread.join(timeout)
 
 
+def start_job(context, objects=None, options=None, progress=None, settings=None, thread_from=None):
+    """Read the targets (step 1) and start their computation (step 2): in a
+    thread when they have ``thread_from`` vertices or more (None: never),
+    else here and now.  Returns ``(job, summary)``; ``job.finished`` says
+    which.  ``objects`` default to the operator's targets, ``options`` to the
+    Scene's settings (``settings``, default the context scene's)."""
+    if options is None:
+        options = ComputeOptions.from_settings(settings if settings is not None else context.scene.roughness)
+    if objects is None:
+        objects = target_objects(context)
+    summary = Summary()
+    t0 = time.perf_counter()
+    tasks = prepare_tasks(context, objects, options, summary)
+    summary.seconds = time.perf_counter() - t0
+    job = RoughnessJob(tasks, options, progress)
+    if thread_from is not None and sum(t.n_vertices for t in tasks) >= thread_from:
+        job.start()
+    else:
+        job.run()
+    return job, summary
+
+
 # ---------------------------------------------------------------------------
 # Step 3: writing
-
-
-def _rough_share(values, faces):
-    """Rough vertices among those a face uses: the same split as Classify
-    and the batch, so an unused vertex (roughness 0) cannot pull the
-    threshold down."""
-    valid = referenced_vertices(len(values), faces)
-    return int(np.count_nonzero(classify_rough(values, valid)))
-
-
-def _write_all(good, params, color_range, summary):
-    n_rough = 0
-    share_known = True
-    max_mean_edge = 0.0
-    for task in good:
-        obj = bpy.data.objects.get(task.object_name)
-        if obj is None:
-            summary.failed.append((task.object_name, "the object was deleted meanwhile"))
-            continue
-        values = task.result.roughness
-        colors, _ = roughness_colors(values, color_range[0], color_range[1], linear=True)
-        try:
-            bridge.write_roughness(obj, values, colors)
-        except bridge.BridgeError as exc:
-            summary.failed.append((task.object_name, str(exc)))
-            continue
-        obj.data[FINGERPRINT_PROPERTY] = fingerprint(task.vertices, task.faces, params)
-        summary.done.append(task.object_name)
-        summary.vertices += task.n_vertices
-        n_rough += _rough_share(values, task.faces)
-        res = task.result
-        summary.backends.add(getattr(res, "backend", "numpy"))
-        summary.threads = max(summary.threads, int(getattr(res, "threads", 1) or 1))
-        max_mean_edge = max(max_mean_edge, res.mean_edge_length)
-        if res.mean_edge_length > params.epsilon:
-            summary.warnings.append(coarse_warning(task.object_name, res.mean_edge_length, params.epsilon))
-    return max_mean_edge, n_rough, share_known
 
 
 def apply_results(context, job, summary, settings=None):
@@ -312,100 +295,52 @@ def apply_results(context, job, summary, settings=None):
     if job.cancelled:
         summary.cancelled = True
         return summary
-    params = job.params
-    good = []
-    for task in job.tasks:
-        if task.error is not None:
-            summary.failed.append((task.object_name, task.error))
-        elif task.result is not None:
-            good.append(task)
-    if not good:
+    summary.failed.extend((t.object_name, t.error) for t in job.tasks if t.error is not None)
+    if not job.maps:
         return summary
-
-    all_values = np.concatenate([t.result.roughness for t in good])
-    if params.range_mode == "FIXED":
-        color_range = (float(params.color_min), float(params.color_max))
-    else:
-        color_range = auto_range(all_values)
-
+    epsilon = job.options.measure.epsilon
+    written = []
     with bridge.object_mode(context):
-        max_mean_edge, n_rough, share_known = _write_all(good, params, color_range, summary)
-
-    if summary.done:
-        done_values = np.concatenate([t.result.roughness for t in good if t.object_name in summary.done])
-        summary.value_range = (float(done_values.min()), float(done_values.max()))
-        summary.color_range = (float(color_range[0]), float(color_range[1]))
-        if share_known and summary.vertices:
-            summary.rough_share = n_rough / summary.vertices
-
-    if settings is not None and summary.done:
-        out = settings.compute_result
-        out.done = True
-        out.objects = len(summary.done)
-        out.vertices = summary.vertices
-        out.seconds = summary.seconds
-        out.min, out.max = summary.value_range
-        out.color_min, out.color_max = summary.color_range
-        out.rough_share = summary.rough_share
-        out.mean_edge_percent = 100.0 * max_mean_edge
-        out.epsilon_percent = 100.0 * params.epsilon
-        out.object_names = ", ".join(summary.done)[:200]
-        out.backend = "/".join(sorted(summary.backends))
-        out.threads = summary.threads
+        for prepared in job.maps:
+            obj = bpy.data.objects.get(prepared.object_name)
+            if obj is None:
+                summary.failed.append((prepared.object_name, "the object was deleted meanwhile"))
+                continue
+            try:
+                writeback.write_map(obj, prepared)
+            except bridge.BridgeError as exc:
+                summary.failed.append((prepared.object_name, str(exc)))
+                continue
+            written.append(prepared)
+            res = prepared.result
+            if res.mean_edge_length > epsilon:
+                summary.warnings.append(coarse_warning(prepared.object_name, res.mean_edge_length, epsilon))
+    if not written:
+        return summary
+    summary.done = [m.object_name for m in written]
+    summary.vertices = sum(len(m.roughness) for m in written)
+    summary.value_range = (
+        float(min(m.roughness.min() for m in written)),
+        float(max(m.roughness.max() for m in written)),
+    )
+    summary.color_range = (float(job.color_range[0]), float(job.color_range[1]))
+    summary.rough_share = sum(m.rough_count for m in written) / summary.vertices
+    summary.backends = {getattr(m.result, "backend", "numpy") for m in written}
+    summary.threads = max(int(getattr(m.result, "threads", 1) or 1) for m in written)
+    if settings is not None:
+        writeback.store_figures(settings, written, summary.seconds, job.color_range, job.options.measure)
     return summary
 
 
-def compute_objects(context, objects=None, params=None, progress=None, settings=None):
+def compute_objects(context, objects=None, options=None, progress=None, settings=None):
     """Compute and write the roughness of ``objects`` (default: the
     operator's targets) synchronously; return a :class:`Summary`.
 
-    ``params`` default to the Scene's settings, and the run's figures are
-    stored there.  ``progress(fraction, stage)`` returning ``False`` cancels:
-    then no mesh is changed.
+    ``options`` default to the Scene's settings, and the run's figures are
+    stored there.  ``progress(fraction, stage)`` returning a falsy value
+    other than ``None`` cancels: then no mesh is changed.
     """
     if settings is None:
         settings = context.scene.roughness
-    if params is None:
-        params = Params.from_settings(settings)
-    if objects is None:
-        objects = target_objects(context)
-    summary = Summary()
-    t0 = time.perf_counter()
-    tasks = prepare_tasks(context, objects, params, summary)
-    summary.seconds = time.perf_counter() - t0
-    job = RoughnessJob(tasks, params, progress)
-    job.run()
+    job, summary = start_job(context, objects, options, progress, settings)
     return apply_results(context, job, summary, settings)
-
-
-# ---------------------------------------------------------------------------
-# The viewport
-
-
-def show_in_viewport(context, area=None):
-    """Switch the 3D view the operator was called from (``area``, default
-    the context's) to Solid shading in Attribute colour mode.  Does nothing
-    in background mode."""
-    if bpy.app.background:
-        return
-    if area is None:
-        area = getattr(context, "area", None)
-    try:
-        if area is None or area.type != "VIEW_3D":
-            return
-        shading = area.spaces.active.shading
-        if shading.type != "SOLID":
-            shading.type = "SOLID"
-        shading.color_type = "VERTEX"
-        area.tag_redraw()
-    except ReferenceError:  # the area was closed meanwhile
-        pass
-
-
-def redraw_all(context):
-    screen = getattr(context, "screen", None)
-    if screen is None:
-        return
-    for area in screen.areas:
-        if area.type in {"VIEW_3D", "PROPERTIES"}:
-            area.tag_redraw()

@@ -164,7 +164,7 @@ def build_figure7(
     amplitude_percent=0.15,
     seed=0,
     variant="CLUSTER",
-    params=None,
+    compute_options=None,
     settings=None,
     measure_distortion=True,
     scene_name=None,
@@ -178,7 +178,7 @@ def build_figure7(
     t0 = time.perf_counter()
     if variant not in {"CLUSTER", "EQUAL_COUNT"}:
         raise ValueError("unknown variant %r" % (variant,))
-    state = classify.ensure_roughness(context, obj, params, settings)
+    state = classify.ensure_roughness(context, obj, compute_options, settings)
     classes = classify.classify_state(state)
     context.view_layer.update()  # obj.matrix_world after a change of its transform
     if not classes.split or not classes.n_rough or not classes.n_smooth:

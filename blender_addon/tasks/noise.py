@@ -44,6 +44,7 @@ from ..core.experiment import NoisedMesh, noised_mesh
 from ..core.masking import equal_count_masks
 from ..core.mesh import maxdim as bbox_maxdim
 from . import classes as classify
+from . import writeback
 
 #: Custom properties of a noisy copy.
 SOURCE_PROPERTY = "roughness_masking_source"
@@ -196,11 +197,11 @@ def make_copy(obj, name, collections, keep_modifiers=True):
     return new
 
 
-def apply_masking_noise(context, obj, options=None, settings=None, params=None, state=None, classes=None):
+def apply_masking_noise(context, obj, options=None, settings=None, compute_options=None, state=None, classes=None):
     """Put the masking noise on ``obj`` as ``options`` (:class:`NoiseOptions`,
     default: the Scene's settings) say; return a :class:`NoiseResult`.
 
-    ``params`` (:class:`.compute.Params`) for a roughness computed first;
+    ``compute_options`` (:class:`.compute.ComputeOptions`) for a roughness computed first;
     ``state``/``classes`` may be passed when the caller already has them (the
     demo), to classify once.  A new copy is placed beside the original along x.
     """
@@ -215,7 +216,7 @@ def apply_masking_noise(context, obj, options=None, settings=None, params=None, 
     if amplitude_percent < 0 or not np.isfinite(amplitude_percent):
         raise classify.MaskingError("The amplitude must be a non-negative percentage")
     if state is None:
-        state = classify.ensure_roughness(context, obj, params, settings)
+        state = classify.ensure_roughness(context, obj, compute_options, settings)
     if classes is None:
         classes = classify.classify_state(state)
     target, selection = options.target, options.selection
@@ -307,6 +308,14 @@ def store_result(settings, result):
     out.amplitude_percent = result.amplitude_percent
     out.seconds = result.seconds
     out.measured = result.measured
+    # The source's map chose the cluster; the copy must still exist: the panel
+    # marks these figures stale otherwise.
+    source = bpy.data.objects.get(result.source_name)
+    noisy = bpy.data.objects.get(result.object_name)
+    lines = [writeback.map_record(source)] if source is not None else []
+    if noisy is not None and noisy is not source:
+        lines.append(writeback.map_record(noisy, maps=False))
+    out.maps = "\n".join(lines)
     if result.measured:
         out.hausdorff_relative = result.noisy.hausdorff_mean
         out.hausdorff_max_relative = result.noisy.hausdorff_max

@@ -15,6 +15,7 @@ from ..operators.compute import MESH_OT_roughness_compute
 from ..operators.demo import MESH_OT_roughness_masking_demo
 from ..operators.masking import MESH_OT_roughness_masking_noise
 from ..tasks.figure import format_hausdorff
+from ..tasks.writeback import stale_reason
 
 
 class RoughnessPanelMixin:
@@ -67,6 +68,8 @@ class VIEW3D_PT_roughness(RoughnessPanelMixin, Panel):
             return
         box = layout.box()
         col = box.column(align=True)
+        if draw_stale(col, result.maps, "Compute"):
+            return
         # Short lines: the sidebar is narrow by default and cuts long labels.
         col.label(
             text="%d object%s, %s vertices"
@@ -86,6 +89,20 @@ class VIEW3D_PT_roughness(RoughnessPanelMixin, Panel):
             col.label(text="Rough cluster: not available")
         col.label(text="Mean edge: %.2f%%" % result.mean_edge_percent)
         draw_coarse_warning(col, result.mean_edge_percent, result.epsilon_percent)
+
+
+def draw_stale(col, record, tool):
+    """Say that a stored result no longer describes the current maps (its
+    object gone, its map recomputed), in place of its figures; False while
+    it still does."""
+    reason = stale_reason(record)
+    if reason is None:
+        return False
+    # Short lines: the sidebar is narrow.
+    col.label(text="Out of date:", icon="INFO")
+    col.label(text=reason, icon="BLANK1")
+    col.label(text="%s again to update" % tool, icon="BLANK1")
+    return True
 
 
 def draw_live(layout, settings, obj):
@@ -175,11 +192,13 @@ class VIEW3D_PT_roughness_masking(RoughnessPanelMixin, Panel):
         layout.operator(MESH_OT_roughness_classify.bl_idname, icon="GROUP_VERTEX")
         classes = settings.classes_result
         if classes.done:
-            n = max(classes.rough_count + classes.smooth_count, 1)
             col = layout.box().column(align=True)
             col.label(text=classes.object)
-            col.label(text="Rough: %s (%.1f%%)" % (format(classes.rough_count, ","), 100.0 * classes.rough_count / n))
-            col.label(text="Smooth: %s" % format(classes.smooth_count, ","))
+            if not draw_stale(col, classes.maps, "Classify"):
+                n = max(classes.rough_count + classes.smooth_count, 1)
+                rough = "Rough: %s (%.1f%%)" % (format(classes.rough_count, ","), 100.0 * classes.rough_count / n)
+                col.label(text=rough)
+                col.label(text="Smooth: %s" % format(classes.smooth_count, ","))
 
         layout.separator()
         col = layout.column()
@@ -196,6 +215,7 @@ class VIEW3D_PT_roughness_masking(RoughnessPanelMixin, Panel):
             box = layout.box()
             col = box.column(align=True)
             col.label(text="%s: noise on the %s" % (noise.object, _TARGET_TEXT.get(noise.target, noise.target)))
+        if noise.done and not draw_stale(col, noise.maps, "Masking Noise"):
             col.label(text="%s vertices moved" % format(noise.moved, ","))
             col.label(text="Noise %s%.3g%%, %.2f s" % ("\u00b1", noise.amplitude_percent, noise.seconds))
             if noise.measured:

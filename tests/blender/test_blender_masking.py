@@ -19,7 +19,7 @@ bpy = pytest.importorskip("bpy", reason="needs the bpy module (pip install bpy)"
 from blender_helpers import FakeLayout, select_only  # noqa: E402
 
 from blender_addon import bridge  # noqa: E402
-from blender_addon.core import compute_roughness  # noqa: E402
+from blender_addon.core import ALGORITHM_VERSION, compute_roughness  # noqa: E402
 from blender_addon.core.colormap import srgb_to_linear  # noqa: E402
 from blender_addon.core.distance import surface_distance  # noqa: E402
 from blender_addon.core.masking import classify_rough, equal_count_masks, masking_noise  # noqa: E402
@@ -143,7 +143,7 @@ def test_classify_writes_groups_and_colours_of_the_core_2_means(clean):
     s = bpy.context.scene.roughness
     assert s.classes_result.done and s.classes_result.rough_count == rough.sum()
     assert s.classes_result.smooth_count == (valid & ~rough).sum()
-    assert me[classify.FINGERPRINT_PROPERTY].startswith("v1 eps=0.01 ")
+    assert me[classify.FINGERPRINT_PROPERTY].startswith("roughness-v%d eps=0.01 " % ALGORITHM_VERSION)
 
 
 def test_roughness_is_reused_when_fresh_and_recomputed_when_stale(clean, monkeypatch):

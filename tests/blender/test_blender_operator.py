@@ -13,7 +13,7 @@ from blender_addon import bridge  # noqa: E402
 from blender_addon.core import compute_roughness  # noqa: E402
 from blender_addon.core.colormap import auto_range, roughness_colors  # noqa: E402
 from blender_addon.core.mesh import referenced_vertices  # noqa: E402
-from blender_addon.tasks import compute  # noqa: E402
+from blender_addon.tasks import compute, writeback  # noqa: E402
 
 USER_ATTRIBUTES = ("roughness", "roughness_color")
 
@@ -144,8 +144,8 @@ def test_suzanne_attributes_equal_core(clean):
     assert s.compute_result.mean_edge_percent > s.compute_result.epsilon_percent  # Suzanne is coarse
     assert 0.0 < s.compute_result.rough_share < 1.0
     assert s.compute_result.backend in {"numpy", "native"} and s.compute_result.threads >= 1
-    assert obj.data[compute.FINGERPRINT_PROPERTY] == compute.fingerprint(
-        vertices, faces, compute.Params.from_settings(s)
+    assert obj.data[writeback.FINGERPRINT_PROPERTY] == writeback.fingerprint(
+        vertices, faces, compute.ComputeOptions.from_settings(s).measure
     )
 
 
@@ -316,10 +316,10 @@ def test_cancel_of_several_objects_writes_none(clean):
 def test_threaded_job_gives_the_same_map_and_cancels(clean):
     obj = add_suzanne(subdivisions=1)
     context = bpy.context
-    params = compute.Params.from_settings(context.scene.roughness)
+    options = compute.ComputeOptions.from_settings(context.scene.roughness)
     summary = compute.Summary()
-    tasks = compute.prepare_tasks(context, [obj], params, summary)
-    job = compute.RoughnessJob(tasks, params)
+    tasks = compute.prepare_tasks(context, [obj], options, summary)
+    job = compute.RoughnessJob(tasks, options)
     job.start()
     job.join(120)
     assert job.finished and not job.cancelled and job.exception is None
@@ -332,10 +332,10 @@ def test_threaded_job_gives_the_same_map_and_cancels(clean):
     # Cancel from the main thread while the job runs in its thread.
     context.scene.roughness.epsilon_percent = 2.0
     before = point_float(obj.data, "roughness")
-    params = compute.Params.from_settings(context.scene.roughness)
+    options = compute.ComputeOptions.from_settings(context.scene.roughness)
     summary = compute.Summary()
-    tasks = compute.prepare_tasks(context, [obj], params, summary)
-    job = compute.RoughnessJob(tasks, params)
+    tasks = compute.prepare_tasks(context, [obj], options, summary)
+    job = compute.RoughnessJob(tasks, options)
     job.cancel()
     job.start()
     job.join(120)

@@ -76,7 +76,7 @@ def scene(clean):
 @pytest.fixture
 def gate(monkeypatch):
     """Hold every computation at its first progress call until ``gate.open()``."""
-    real = live.compute_roughness
+    real = live.workers.compute_roughness
     g = type("Gate", (), {})()
     g.started, g.released = threading.Event(), threading.Event()
     g.open = g.released.set
@@ -89,7 +89,7 @@ def gate(monkeypatch):
 
         return real(*args, progress=wait_then, **kwargs)
 
-    monkeypatch.setattr(live, "compute_roughness", held)
+    monkeypatch.setattr(live.workers, "compute_roughness", held)
     return g
 
 
@@ -143,14 +143,14 @@ def test_a_second_change_cancels_the_first_and_only_the_last_is_written(scene, g
     scene.live = True
     live._poll()  # the first value (1%) goes to the worker
     assert gate.started.wait(10)  # ... and is computing
-    cancelled = live._cancelled_in_threads
+    cancelled = live.workers.cancelled_count
     for eps in (1.5, 2.0, 3.0):  # newer values while it runs
         scene.epsilon_percent = eps
         live._poll()
     gate.open()
     pump()
     assert live.status.writes == [("Suzanne", 0.03, 5, pytest.approx(0.005))]
-    assert live._cancelled_in_threads > cancelled
+    assert live.workers.cancelled_count > cancelled
     np.testing.assert_array_equal(stored(obj), core_map(v, f, 3.0, scene))
 
 

@@ -8,17 +8,13 @@ Three actors, so that the interface never waits for the computation:
   they never read the mesh.
 - The poller (:func:`_poll`, a ``bpy.app.timers`` function, main thread)
   reads the active object's arrays once per change, hands them to that
-  object's worker, and writes the newest finished map with ``foreach_set``
-  (the colours, the fingerprint and the figures the panel shows are made
-  in the worker, as Compute Roughness's ``apply_results`` makes them).
-  That is all it does on the main thread.
-- One worker thread per object runs the core on the newest request. A newer
-  request cancels the running one: the progress callback returns False as
-  soon as the request is not the newest any more, which the kernel checks
-  between blocks of sources. A result that is not the newest is dropped,
-  never written. The worker keeps a :class:`..core.cache.GeometryCache`, so
-  the topology, the Z-order and the original curvature are computed once per
-  geometry.
+  object's worker, and writes the newest finished map through
+  :mod:`..tasks.writeback`, as Compute Roughness does (the colours, the
+  fingerprint and the rough count are made in the worker). That is all it
+  does on the main thread.
+- One worker thread per object (:mod:`.worker`) runs the core on the newest
+  request; a newer request cancels the running one, and a result that is not
+  the newest is dropped, never written.
 
 Undo: the slider's change is the undo step Blender pushes for any property;
 the writes here push none (a timer writing data pushes nothing). After an
@@ -32,22 +28,18 @@ so Live waits until the value has stopped changing for
 once. Python sees no mouse release, so "stopped changing" stands for it.
 """
 
-import os
-import threading
 import time
 from dataclasses import dataclass, field
 from typing import Dict, List, Optional
 
 import bpy
-import numpy as np
 from bpy.app.handlers import persistent
 
-from . import bridge
-from .core import ComputationCancelled, RoughnessError, classify_rough, compute_roughness
-from .core.cache import GeometryCache
-from .core.colormap import auto_range, roughness_colors
-from .core.mesh import referenced_vertices
-from .tasks import compute as work
+from .. import bridge, viewport
+from ..tasks import writeback
+from ..tasks.compute import ComputeOptions
+from . import worker as workers
+from .worker import Request, Worker
 
 #: Above this many vertices Live computes once the value stops changing
 #: (benchmarks/bench_live.py: Armadillo's 40K vertices take ~0.2 s from the
@@ -62,38 +54,6 @@ POLL_INTERVAL = 0.02
 PAUSED_INTERVAL = 0.25
 #: Writes kept in ``status.writes`` (for tests and scripts).
 WRITES_KEPT = 100
-
-
-@dataclass
-class Request:
-    """One value to compute for one object: the arrays as read on the main
-    thread, with everything the worker needs and nothing of ``bpy``."""
-
-    object_name: str
-    mesh_name: str
-    vertices: object
-    faces: object
-    params: work.Params
-    stored_fingerprint: str
-    requested_at: float
-    generation: int = 0
-
-
-@dataclass
-class Outcome:
-    """A finished computation, with everything the main thread writes
-    already made (colours, fingerprint, rough share): on the dragon these
-    take 0.4 s of numpy, which must not be a frame's."""
-
-    request: Request
-    result: object = None  # a RoughnessResult, or None
-    error: Optional[str] = None
-    fresh: bool = False  # the stored map already is this value's
-    seconds: float = 0.0
-    colors: object = None
-    color_range: tuple = (0.0, 0.0)
-    fingerprint: str = ""
-    rough_count: int = 0
 
 
 @dataclass
@@ -115,133 +75,7 @@ class Status:
 status = Status()
 
 
-class Worker:
-    """The background computation of one object: one thread, newest request wins."""
-
-    def __init__(self, object_name):
-        self.object_name = object_name
-        self.cache = GeometryCache()
-        self._cond = threading.Condition()
-        self._pending: Optional[Request] = None
-        self._generation = 0
-        self._stop = False
-        self.running: Optional[Request] = None
-        self.outcome: Optional[Outcome] = None
-        self._thread = threading.Thread(target=self._loop, name="roughness-live", daemon=True)
-        self._thread.start()
-
-    @property
-    def generation(self):
-        return self._generation
-
-    def submit(self, request):
-        with self._cond:
-            self._generation += 1
-            request.generation = self._generation
-            self._pending = request
-            self._cond.notify()
-
-    def cancel(self):
-        """Make whatever runs or waits stale: it will not be written."""
-        with self._cond:
-            self._generation += 1
-            self._pending = None
-            self.outcome = None
-
-    def stop(self):
-        with self._cond:
-            self._stop = True
-            self._generation += 1
-            self._pending = None
-            self._cond.notify()
-
-    def join(self, timeout=None):
-        self._thread.join(timeout)
-
-    def busy(self):
-        with self._cond:
-            return self._pending is not None or self.running is not None
-
-    def take_outcome(self):
-        """The finished outcome if it is the newest request's, else None (and it is dropped)."""
-        with self._cond:
-            outcome, self.outcome = self.outcome, None
-            if outcome is None or outcome.request.generation != self._generation:
-                return None
-            return outcome
-
-    def _is_current(self, request):
-        return request.generation == self._generation and not self._stop
-
-    def _loop(self):
-        while True:
-            with self._cond:
-                while self._pending is None and not self._stop:
-                    self._cond.wait()
-                if self._stop:
-                    return
-                request, self._pending = self._pending, None
-                self.running = request
-            outcome = self._run(request)
-            with self._cond:
-                self.running = None
-                if outcome is not None and self._is_current(request):
-                    self.outcome = outcome
-
-    def _run(self, request):
-        t0 = time.perf_counter()
-        outcome = Outcome(request)
-        outcome.fingerprint = work.fingerprint(request.vertices, request.faces, request.params)
-        if outcome.fingerprint == request.stored_fingerprint:
-            outcome.fresh = True
-            return outcome
-        p = request.params
-        try:
-            outcome.result = compute_roughness(
-                request.vertices,
-                request.faces,
-                epsilon=p.epsilon,
-                curvature_radius=p.curvature_radius,
-                iterations=p.iterations,
-                progress=lambda fraction, stage: self._is_current(request),
-                cache=self.cache,
-                threads=live_threads(),
-            )
-        except ComputationCancelled:
-            global _cancelled_in_threads
-            _cancelled_in_threads += 1
-            return None
-        except RoughnessError as exc:
-            outcome.error = str(exc)
-        except Exception as exc:
-            outcome.error = "%s: %s" % (type(exc).__name__, exc)
-        if outcome.result is not None:
-            values = outcome.result.roughness
-            # The same colours, range and split as Compute Roughness's apply_results.
-            if p.range_mode == "FIXED":
-                outcome.color_range = (float(p.color_min), float(p.color_max))
-            else:
-                outcome.color_range = auto_range(values)
-            outcome.colors, _ = roughness_colors(values, *outcome.color_range, linear=True)
-            valid = referenced_vertices(len(values), request.faces)
-            outcome.rough_count = int(np.count_nonzero(classify_rough(values, valid)))
-        outcome.seconds = time.perf_counter() - t0
-        return outcome
-
-
 _workers: Dict[str, Worker] = {}
-_cancelled_in_threads = 0
-
-
-def live_threads() -> int:
-    """The kernel's threads for a live map: every core but one.
-
-    While the slider moves, Blender's main thread redraws the viewport (and
-    with software OpenGL its drawing threads need a core too); a computation
-    on every core made those redraws wait for it. Compute Roughness, which
-    the user waits for anyway, keeps every core.
-    """
-    return max(1, (os.cpu_count() or 1) - 1)
 
 
 #: When the settings last changed and nothing read them yet (None: nothing to do).
@@ -266,7 +100,7 @@ def settings_changed(settings=None, context=None):
 def live_toggled(settings, context):
     if settings.live:
         status.message = ""
-        work.show_in_viewport(context)
+        viewport.show_in_viewport(context)
         settings_changed(settings, context)
     else:
         cancel_all()
@@ -301,10 +135,10 @@ def _read_request(context, settings, now):
         _paused = True
         status.message = "Live paused in Edit mode"
         return None
-    params = work.Params.from_settings(settings)
-    depsgraph = context.evaluated_depsgraph_get() if params.use_modifiers else None
+    options = ComputeOptions.from_settings(settings)
+    depsgraph = context.evaluated_depsgraph_get() if options.use_modifiers else None
     try:
-        vertices, faces = bridge.mesh_arrays(obj, depsgraph, params.use_modifiers)
+        vertices, faces = bridge.mesh_arrays(obj, depsgraph, options.use_modifiers)
     except bridge.BridgeError as exc:
         status.message = str(exc)
         return None
@@ -312,9 +146,8 @@ def _read_request(context, settings, now):
         status.message = "Live: %s has no faces" % obj.name
         return None
     status.message = ""
-    return Request(
-        obj.name, obj.data.name_full, vertices, faces, params, str(obj.data.get(work.FINGERPRINT_PROPERTY, "")), now
-    )
+    stored = str(obj.data.get(writeback.FINGERPRINT_PROPERTY, ""))
+    return Request(obj.name, obj.data.name_full, vertices, faces, options, stored, now)
 
 
 def _large(context):
@@ -336,37 +169,18 @@ def _write(context, outcome):
     if outcome.error is not None:
         status.message = "%s: %s" % (request.object_name, outcome.error)
         return
-    values = outcome.result.roughness
+    prepared = outcome.prepared
     try:
-        bridge.write_roughness(obj, values, outcome.colors)
+        writeback.write_map(obj, prepared)
     except bridge.BridgeError as exc:  # the vertex count changed meanwhile
         status.message = str(exc)
         return
-    obj.data[work.FINGERPRINT_PROPERTY] = outcome.fingerprint
-    _store_figures(context.scene.roughness, outcome)
-    p = request.params
-    status.writes.append((request.object_name, p.epsilon, p.iterations, p.curvature_radius))
+    measure = request.options.measure
+    writeback.store_figures(context.scene.roughness, [prepared], outcome.seconds, outcome.color_range, measure)
+    status.writes.append((request.object_name, measure.epsilon, measure.iterations, measure.curvature_radius))
     del status.writes[:-WRITES_KEPT]  # a session of scrubbing must not grow it forever
     status.last_seconds = outcome.seconds
     status.last_latency = time.perf_counter() - request.requested_at
-
-
-def _store_figures(settings, outcome):
-    """The panel's figures of the written map, as Compute Roughness stores them."""
-    res, p, n = outcome.result, outcome.request.params, len(outcome.result.roughness)
-    out = settings.compute_result
-    out.done = True
-    out.objects = 1
-    out.vertices = n
-    out.seconds = outcome.seconds
-    out.min, out.max = float(res.roughness.min()), float(res.roughness.max())
-    out.color_min, out.color_max = outcome.color_range
-    out.rough_share = outcome.rough_count / n
-    out.mean_edge_percent = 100.0 * res.mean_edge_length
-    out.epsilon_percent = 100.0 * p.epsilon
-    out.object_names = outcome.request.object_name[:200]
-    out.backend = res.backend
-    out.threads = res.threads
 
 
 def _poll():
@@ -418,7 +232,7 @@ def _poll_once():
     running = next((w for w in _workers.values() if w.busy()), None)
     was_running = status.running
     status.running = running is not None
-    status.cancelled = _cancelled_in_threads
+    status.cancelled = workers.cancelled_count
     if running is not None:
         if not was_running or status.object_name != running.object_name:
             status.started_at = now
@@ -438,21 +252,13 @@ _redrawn_at = 0.0
 
 
 def _redraw(context, force=False):
-    """Redraw the 3D views' sidebars (the panel), not the views: a view redraws
-    by itself when a map is written, and drawing it at every poll would cost
-    the frames Live must not take (software OpenGL takes tenths of a second)."""
+    """Redraw the panel, at most every :data:`REDRAW_INTERVAL` unless ``force``."""
     global _redrawn_at
     now = time.perf_counter()
     if not force and now - _redrawn_at < REDRAW_INTERVAL:
         return
     _redrawn_at = now
-    wm = context.window_manager
-    for window in wm.windows if wm is not None else ():
-        for area in window.screen.areas:
-            if area.type == "VIEW_3D":
-                for region in area.regions:
-                    if region.type == "UI":
-                        region.tag_redraw()
+    viewport.redraw_sidebars(context)
 
 
 def cancel_all():
