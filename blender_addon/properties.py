@@ -88,9 +88,11 @@ def _percent_limits(limits):
 def radius_percent_property(name, description, limits, update=None):
     """A radius of the measure in percent of the bounding box, within the core's limits.
 
-    Dragging moves it 0.01% a pixel (Blender: step / 100 a pixel): a drag
-    from 1% to 2% is 100 pixels, and the soft range 0.1-5% of the slider is
-    the useful one; typing reaches every value the core accepts."""
+    A drag moves it step / 100 = 0.01% a pixel where Blender grabs the
+    cursor, else the soft range in about 100 pixels (Blender 3.4 under Xvfb):
+    0.1-2% keeps that under 0.02% a pixel (it was 0.1-5% with step 10: 70
+    pixels went from 2% to the floor).  Typing reaches every value the core
+    accepts, and Blender widens the soft range to a typed value."""
     lo, hi = _percent_limits(limits)
     return FloatProperty(
         name=name,
@@ -99,7 +101,7 @@ def radius_percent_property(name, description, limits, update=None):
         min=lo,
         max=hi,
         soft_min=0.1,
-        soft_max=5.0,
+        soft_max=2.0,
         step=1,
         precision=2,
         subtype="PERCENTAGE",

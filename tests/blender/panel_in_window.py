@@ -3,15 +3,18 @@
     xvfb-run -a -s "-screen 0 1400x900x24" blender --factory-startup \\
         --enable-event-simulate --python-exit-code 1 \\
         --python tests/blender/panel_in_window.py -- \\
-        --output docs/panel.png [--subdivisions 3] [--click X Y]
+        --output docs/panel.png [--subdivisions 3] [--click X Y] [--stale]
 
 Enables the add-on from this checkout, adds Suzanne with ``--subdivisions``
 levels of Subdivision applied (3 clears the coarse-mesh warning at the
 default epsilon of 1%), computes its roughness, opens the N panel and saves a
 screenshot of the window.  The sidebar's tab cannot be chosen from Python in
 Blender 3.4, so ``--click X Y`` (window pixels, origin bottom left) clicks it,
-with simulated events (an Esc closes the splash screen first).  Everything runs from ``bpy.app.timers``, since the
-interface draws only while Blender's event loop runs.
+with simulated events (an Esc closes the splash screen first).  ``--stale``
+classifies the mesh and then computes it again at epsilon 2%, so that the
+Classify box describes a map that is no longer there (issue 21.5).
+Everything runs from ``bpy.app.timers``, since the interface draws only
+while Blender's event loop runs.
 """
 
 import json
@@ -42,6 +45,7 @@ def _opt(name, default=None, n=1):
 OUTPUT = os.path.abspath(_opt("--output", "panel.png"))
 SUBDIVISIONS = int(_opt("--subdivisions", "3"))
 CLICK = _opt("--click", None, n=2)
+STALE = "--stale" in argv
 state = {"step": 0}
 
 
@@ -60,6 +64,10 @@ def setup():
         obj = add_suzanne(subdivisions=SUBDIVISIONS)
         select_only(obj)
         assert bpy.ops.mesh.roughness_compute("EXEC_DEFAULT") == {"FINISHED"}
+        if STALE:
+            assert bpy.ops.mesh.roughness_classify("EXEC_DEFAULT") == {"FINISHED"}
+            bpy.context.scene.roughness.epsilon_percent = 2.0
+            assert bpy.ops.mesh.roughness_compute("EXEC_DEFAULT") == {"FINISHED"}
     space = area.spaces.active
     space.show_region_ui = True
     space.shading.type = "SOLID"

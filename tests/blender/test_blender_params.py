@@ -52,14 +52,16 @@ def test_the_settings_typed_beyond_the_limits_are_clamped_to_accepted_values(cle
     assert p.iterations == 0
 
 
-def test_dragging_epsilon_70_pixels_moves_it_under_one_percent(addon):
-    # Blender moves a float step / 100 per pixel of a drag (continuous grab):
-    # with step 10 a drag of 70 px went from 2% to the 0.1% floor (issue 21.12).
-    prop = rna(RoughnessSettings, "epsilon_percent")
-    per_pixel = prop.step / 100.0
-    assert 70 * per_pixel <= 1.0
-    assert (prop.soft_min, prop.soft_max) == (pytest.approx(0.1), pytest.approx(5.0))
-    assert prop.hard_min < prop.soft_min and prop.hard_max > prop.soft_max  # typing reaches further
+def test_dragging_epsilon_70_pixels_moves_it_by_less_than_two_percent(addon):
+    # Blender moves a float step / 100 a pixel where it grabs the cursor, and
+    # its soft range in about 100 px where not (3.4 under Xvfb, measured): with
+    # step 10 and 0.1-5% a drag of 70 px went from 2% to the 0.1% floor (issue 21.12).
+    for name in ("epsilon_percent", "curvature_radius_percent"):
+        prop = rna(RoughnessSettings, name)
+        assert 70 * prop.step / 100.0 <= 1.0
+        assert 70 * (prop.soft_max - prop.soft_min) / 100.0 < 2.0 - 0.1
+        assert prop.soft_min <= 100 * P.EPSILON.default <= prop.soft_max
+        assert prop.hard_min < prop.soft_min and prop.hard_max > prop.soft_max  # typing reaches further
 
 
 def test_settings_params_divide_the_percent_as_the_core_expects(clean):
