@@ -215,23 +215,19 @@ def add_roughness_arguments(p):
         "-r", "--recursive", action="store_true", help="also look in the sub-folders of folder inputs; '**' in patterns"
     )
     g = p.add_argument_group("the measure")
-    g.add_argument(
-        "-e",
-        "--epsilon",
-        type=_radius_percent(params.EPSILON),
-        default=100.0 * params.EPSILON.default,
-        metavar="PERCENT",
-        help="scale of the roughness, in percent of the bounding-cube side (default %g, the paper's)"
-        % (100.0 * params.EPSILON.default),
-    )
-    g.add_argument(
-        "--curvature-radius",
-        type=_radius_percent(params.CURVATURE_RADIUS),
-        default=100.0 * params.CURVATURE_RADIUS.default,
-        metavar="PERCENT",
-        help="radius of the curvature tensor's window, in percent of the bounding-cube side (default %g)"
-        % (100.0 * params.CURVATURE_RADIUS.default),
-    )
+    for flags, limits, what in (
+        (("-e", "--epsilon"), params.EPSILON, "scale of the roughness"),
+        (("--curvature-radius",), params.CURVATURE_RADIUS, "radius of the curvature tensor's window"),
+    ):
+        default = 100.0 * limits.default
+        g.add_argument(
+            *flags,
+            type=_radius_percent(limits),
+            default=default,
+            metavar="PERCENT",
+            help="%s, in percent of the bounding-cube side (default %g%s)"
+            % (what, default, ", the paper's" if limits is params.EPSILON else ""),
+        )
     g.add_argument(
         "--iterations",
         type=_iterations,

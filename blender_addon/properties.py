@@ -109,6 +109,10 @@ def radius_percent_property(name, description, limits, update=None):
     )
 
 
+def _color_bound_property(name, description, default):
+    return FloatProperty(name=name, description=description, default=default, min=0.0, soft_max=10.0, precision=4)
+
+
 def masking_amplitude_property():
     return FloatProperty(
         name="Amplitude",
@@ -312,22 +316,8 @@ class RoughnessSettings(PropertyGroup):
         ),
         default="AUTO",
     )
-    color_min: FloatProperty(
-        name="Min",
-        description="Roughness shown in dark blue (and below)",
-        default=0.0,
-        min=0.0,
-        soft_max=10.0,
-        precision=4,
-    )
-    color_max: FloatProperty(
-        name="Max",
-        description="Roughness shown in red (and above)",
-        default=1.0,
-        min=0.0,
-        soft_max=10.0,
-        precision=4,
-    )
+    color_min: _color_bound_property("Min", "Roughness shown in dark blue (and below)", 0.0)
+    color_max: _color_bound_property("Max", "Roughness shown in red (and above)", 1.0)
 
     # -- Visual masking ---------------------------------------------------------
     masking_target: masking_target_property()

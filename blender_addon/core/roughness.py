@@ -122,6 +122,19 @@ _FRAME_EXPONENTS = 20
 _FRAME_OFFSET = 16.0
 
 
+#: The per-vertex arrays of a result, in its order; all but the last are
+#: curvatures (per unit length), the last positions.
+_PER_VERTEX = (
+    "roughness",
+    "curvature",
+    "curvature_smoothed",
+    "average_curvature",
+    "average_curvature_smoothed",
+    "smoothed_vertices",
+)
+_CURVATURES = _PER_VERTEX[:-1]
+
+
 @dataclass(frozen=True)
 class _Frame:
     """Caller's positions = ``ldexp(local, exponent) + centre``; the scaling is exact."""
@@ -156,16 +169,7 @@ def _in_caller_frame(result: RoughnessResult, frame: _Frame, absolute: bool) -> 
     per_length = {}
     if absolute:
         # C and R are per scene unit: a curvature scales as one over a length.
-        per_length = {
-            name: np.ldexp(getattr(result, name), -frame.exponent)
-            for name in (
-                "roughness",
-                "curvature",
-                "curvature_smoothed",
-                "average_curvature",
-                "average_curvature_smoothed",
-            )
-        }
+        per_length = {name: np.ldexp(getattr(result, name), -frame.exponent) for name in _CURVATURES}
     return replace(
         result,
         smoothed_vertices=np.ldexp(result.smoothed_vertices, frame.exponent) + frame.centre,
@@ -377,22 +381,9 @@ def _pipeline(v, f, run: _Run, topology, cache) -> RoughnessResult:
     rough = np.maximum(ac - ac_s, 0.0)
     rough[~topo.referenced] = 0.0
     stages.done()
+    arrays = dict(zip(_PER_VERTEX, (rough, curv, curv_s, ac, ac_s, smooth)))
     if order is not None:
-        rough, curv, curv_s, ac, ac_s, smooth = (_unpermute(a, order) for a in (rough, curv, curv_s, ac, ac_s, smooth))
-    return RoughnessResult(
-        roughness=rough,
-        curvature=curv,
-        curvature_smoothed=curv_s,
-        average_curvature=ac,
-        average_curvature_smoothed=ac_s,
-        smoothed_vertices=smooth,
-        maxdim=d,
-        curvature_scale=scale,
-        epsilon=eps,
-        curvature_radius=rho,
-        iterations=run.iterations,
-        mean_edge_length=mean_edge_length(topo, v) / d,
-        timings=stages.timings,
-        backend=which,
-        threads=n_threads,
-    )
+        arrays = {name: _unpermute(a, order) for name, a in arrays.items()}
+    lengths = dict(maxdim=d, curvature_scale=scale, epsilon=eps, curvature_radius=rho)
+    run_info = dict(iterations=run.iterations, timings=stages.timings, backend=which, threads=n_threads)
+    return RoughnessResult(**arrays, **lengths, **run_info, mean_edge_length=mean_edge_length(topo, v) / d)

@@ -1,5 +1,7 @@
 """What every operator of the add-on shares: the poll rules, once."""
 
+from .. import bridge
+from ..tasks.classes import MaskingError
 from ..tasks.compute import target_objects
 
 
@@ -37,6 +39,39 @@ class RoughnessOperator:
             cls.poll_message_set("Select one or more mesh objects")
             return False
         return True
+
+    def attempt(self, work, *args, **kwargs):
+        """``work(*args, **kwargs)``, its notes reported; ``None`` with the
+        error reported when the mesh cannot be worked on."""
+        try:
+            done = work(*args, **kwargs)
+        except (MaskingError, bridge.BridgeError) as exc:
+            self.report({"ERROR"}, str(exc))
+            return None
+        for note in getattr(done, "notes", ()):
+            self.report({"INFO"}, note)
+        return done
+
+
+class ActiveMeshOperator(RoughnessOperator):
+    """An operator on the active mesh object, in Object mode (the masking tools)."""
+
+    poll_modes = {"OBJECT"}
+    poll_target = "active"
+
+
+class FromSceneSettings:
+    """Mixin of the operators whose properties default to the Scene's settings.
+
+    ``SETTINGS`` pairs each operator property with its Scene setting; from the
+    panel or F3 (:meth:`invoke`) the properties the caller did not set take
+    the setting's value (a script's call runs ``execute()`` directly)."""
+
+    SETTINGS = ()
+
+    def invoke(self, context, event):
+        fill_from_settings(self.properties, context.scene.roughness, self.SETTINGS)
+        return self.execute(context)
 
 
 def fill_from_settings(properties, settings, mapping):

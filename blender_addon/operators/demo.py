@@ -7,22 +7,19 @@ and light, in a scene of its own ("Figure 7 - NAME").
 
 import bpy
 
-from .. import bridge, properties
+from .. import properties
 from ..tasks import figure as work
-from ..tasks.classes import MaskingError
 from ..viewport import show_in_viewport
-from .base import RoughnessOperator, fill_from_settings
+from .base import ActiveMeshOperator, FromSceneSettings
 
 
-class MESH_OT_roughness_masking_demo(RoughnessOperator, bpy.types.Operator):
+class MESH_OT_roughness_masking_demo(FromSceneSettings, ActiveMeshOperator, bpy.types.Operator):
     """Build the paper's Figure 7 from the active mesh in a scene of its own: the \
 rough/smooth classes, the same noise on the smooth and on the rough cluster, their \
 distortions (Hausdorff mean, MSDM2), labels, camera and light"""
 
     bl_idname = "mesh.roughness_masking_demo"
     bl_label = "Masking Demo (Figure 7)"
-    poll_modes = {"OBJECT"}
-    poll_target = "active"
 
     # The Scene's settings, defined once in ..properties.
     amplitude_percent: properties.masking_amplitude_property()
@@ -44,20 +41,19 @@ distortions (Hausdorff mean, MSDM2), labels, camera and light"""
         ("variant", "demo_variant"),
     )
 
-    def invoke(self, context, event):
-        fill_from_settings(self.properties, context.scene.roughness, self.SETTINGS)
-        return self.execute(context)
-
     def execute(self, context):
         settings = context.scene.roughness
-        obj = context.active_object
-        try:
-            fig = work.build_figure7(context, obj, self.amplitude_percent, self.seed, self.variant, settings=settings)
-        except (MaskingError, bridge.BridgeError) as exc:
-            self.report({"ERROR"}, str(exc))
+        fig = self.attempt(
+            work.build_figure7,
+            context,
+            context.active_object,
+            self.amplitude_percent,
+            self.seed,
+            self.variant,
+            settings=settings,
+        )
+        if fig is None:
             return {"CANCELLED"}
-        for note in fig.notes:
-            self.report({"INFO"}, note)
         work.store_figure(settings, fig)
         scene = bpy.data.scenes[fig.scene_name]
         work.store_figure(scene.roughness, fig)

@@ -6,21 +6,18 @@ Scene's masking settings when it is called from the panel or F3.
 
 import bpy
 
-from .. import bridge, properties
+from .. import properties
 from ..tasks import noise as work
-from ..tasks.classes import MaskingError
 from ..viewport import show_in_viewport
-from .base import RoughnessOperator, fill_from_settings
+from .base import ActiveMeshOperator, FromSceneSettings
 
 
-class MESH_OT_roughness_masking_noise(RoughnessOperator, bpy.types.Operator):
+class MESH_OT_roughness_masking_noise(FromSceneSettings, ActiveMeshOperator, bpy.types.Operator):
     """Put uniform noise on the rough (or smooth) cluster of the active mesh and \
 measure the distortion against the original (Hausdorff mean distance, MSDM2)"""
 
     bl_idname = "mesh.roughness_masking_noise"
     bl_label = "Masking Noise"
-    poll_modes = {"OBJECT"}
-    poll_target = "active"
 
     # The Scene's masking settings, defined once in ..properties.
     target: properties.masking_target_property()
@@ -30,34 +27,14 @@ measure the distortion against the original (Hausdorff mean distance, MSDM2)"""
     output: properties.masking_output_property()
     measure: properties.masking_measure_property()
 
-    #: Operator property -> Scene setting, for :meth:`invoke`.
-    SETTINGS = (
-        ("target", "masking_target"),
-        ("amplitude_percent", "masking_amplitude_percent"),
-        ("seed", "masking_seed"),
-        ("selection", "masking_selection"),
-        ("output", "masking_output"),
-        ("measure", "masking_measure"),
-    )
-
-    def invoke(self, context, event):
-        # From the panel or F3 (a script's call runs execute() directly).
-        fill_from_settings(self.properties, context.scene.roughness, self.SETTINGS)
-        return self.execute(context)
+    SETTINGS = work.MASKING_SETTINGS
 
     def execute(self, context):
         settings = context.scene.roughness
-        obj = context.active_object
-        options = work.NoiseOptions(
-            self.target, self.amplitude_percent, self.seed, self.selection, self.output, self.measure
-        )
-        try:
-            result = work.apply_masking_noise(context, obj, options, settings=settings)
-        except (MaskingError, bridge.BridgeError) as exc:
-            self.report({"ERROR"}, str(exc))
+        options = work.NoiseOptions(**{name: getattr(self, name) for name, _ in self.SETTINGS})
+        result = self.attempt(work.apply_masking_noise, context, context.active_object, options, settings=settings)
+        if result is None:
             return {"CANCELLED"}
-        for note in result.notes:
-            self.report({"INFO"}, note)
         work.store_result(settings, result)
         if result.output == "NEW_OBJECT":
             new = bpy.data.objects[result.object_name]

@@ -69,6 +69,18 @@ def noise_mask(classes, target, selection="CLUSTER", seed=0):
     return rough_pick if target == "ROUGH" else smooth_pick
 
 
+#: Each option of :class:`NoiseOptions` (and property of the Masking Noise
+#: operator) and the Scene setting it defaults to.
+MASKING_SETTINGS = (
+    ("target", "masking_target"),
+    ("amplitude_percent", "masking_amplitude_percent"),
+    ("seed", "masking_seed"),
+    ("selection", "masking_selection"),
+    ("output", "masking_output"),
+    ("measure", "masking_measure"),
+)
+
+
 @dataclass
 class NoiseOptions:
     """How :func:`apply_masking_noise` noises an object; the Scene's masking
@@ -88,14 +100,7 @@ class NoiseOptions:
 
     @classmethod
     def from_settings(cls, settings, **overrides):
-        values = dict(
-            target=settings.masking_target,
-            amplitude_percent=settings.masking_amplitude_percent,
-            seed=settings.masking_seed,
-            selection=settings.masking_selection,
-            output=settings.masking_output,
-            measure=settings.masking_measure,
-        )
+        values = {name: getattr(settings, setting) for name, setting in MASKING_SETTINGS}
         values.update(overrides)
         return cls(**values)
 

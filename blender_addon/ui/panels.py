@@ -28,6 +28,13 @@ class RoughnessPanelMixin:
         return context.mode in {"OBJECT", "EDIT_MESH"}
 
 
+def _settings_layout(layout, context):
+    """``layout`` set for settings (labels left, no keyframe dots), and the Scene's settings."""
+    layout.use_property_split = True
+    layout.use_property_decorate = False
+    return layout, context.scene.roughness
+
+
 def _length_text(context, value):
     """``value`` (scene units) as Blender would show a length."""
     unit = context.scene.unit_settings
@@ -43,10 +50,7 @@ class VIEW3D_PT_roughness(RoughnessPanelMixin, Panel):
     bl_label = "Roughness"
 
     def draw(self, context):
-        layout = self.layout
-        layout.use_property_split = True
-        layout.use_property_decorate = False
-        settings = context.scene.roughness
+        layout, settings = _settings_layout(self.layout, context)
 
         col = layout.column()
         col.prop(settings, "epsilon_percent", text="Epsilon")
@@ -151,10 +155,7 @@ class VIEW3D_PT_roughness_advanced(RoughnessPanelMixin, Panel):
     bl_options = {"DEFAULT_CLOSED"}
 
     def draw(self, context):
-        layout = self.layout
-        layout.use_property_split = True
-        layout.use_property_decorate = False
-        settings = context.scene.roughness
+        layout, settings = _settings_layout(self.layout, context)
 
         col = layout.column()
         col.prop(settings, "curvature_radius_percent", text="Curvature Radius")
@@ -174,6 +175,15 @@ class VIEW3D_PT_roughness_advanced(RoughnessPanelMixin, Panel):
             row.label(text="Last colours: %.4g - %.4g" % (result.color_min, result.color_max))
 
 
+#: The masking settings in the panel, with their (short) labels.
+_MASKING_FIELDS = (
+    ("masking_target", "Cluster"),
+    ("masking_amplitude_percent", "Amplitude"),
+    ("masking_seed", "Seed"),
+    ("masking_selection", "Vertices"),
+    ("masking_output", "Output"),
+    ("masking_measure", "Measure"),
+)
 _TARGET_TEXT = {"ROUGH": "rough cluster", "SMOOTH": "smooth cluster", "ALL": "all vertices"}
 
 
@@ -184,10 +194,7 @@ class VIEW3D_PT_roughness_masking(RoughnessPanelMixin, Panel):
     bl_parent_id = "VIEW3D_PT_roughness"
 
     def draw(self, context):
-        layout = self.layout
-        layout.use_property_split = True
-        layout.use_property_decorate = False
-        settings = context.scene.roughness
+        layout, settings = _settings_layout(self.layout, context)
 
         layout.operator(MESH_OT_roughness_classify.bl_idname, icon="GROUP_VERTEX")
         classes = settings.classes_result
@@ -202,12 +209,8 @@ class VIEW3D_PT_roughness_masking(RoughnessPanelMixin, Panel):
 
         layout.separator()
         col = layout.column()
-        col.prop(settings, "masking_target", text="Cluster")
-        col.prop(settings, "masking_amplitude_percent", text="Amplitude")
-        col.prop(settings, "masking_seed", text="Seed")
-        col.prop(settings, "masking_selection", text="Vertices")
-        col.prop(settings, "masking_output", text="Output")
-        col.prop(settings, "masking_measure", text="Measure")
+        for name, text in _MASKING_FIELDS:
+            col.prop(settings, name, text=text)
         layout.operator(MESH_OT_roughness_masking_noise.bl_idname, icon="RNDCURVE")
 
         noise = settings.masking_result
