@@ -242,15 +242,12 @@ def measure_settings(opts: Options) -> Optional[str]:
     :meth:`~..core.params.RoughnessParams.fingerprint` (epsilon, rho,
     iterations, dihedral rule, fold guard and the algorithm's version), or
     ``None`` for values the core refuses (such a file fails: nothing to skip)."""
-    from ..core.params import ParameterError, RoughnessParams
+    from ..core.params import ParameterError
 
     try:
-        params = RoughnessParams(
-            epsilon=opts.epsilon, curvature_radius=opts.curvature_radius, iterations=opts.iterations
-        )
+        return opts.params.fingerprint()
     except ParameterError:
         return None
-    return params.fingerprint()
 
 
 #: Settings that only some outputs depend on: ``None`` when this run writes none of those.

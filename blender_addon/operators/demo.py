@@ -6,39 +6,25 @@ and light, in a scene of its own ("Figure 7 - NAME").
 """
 
 import bpy
-from bpy.props import EnumProperty, FloatProperty, IntProperty
 
-from .. import bridge
-from ..properties import DEMO_VARIANTS
+from .. import properties
 from ..tasks import figure as work
-from ..tasks.classes import MaskingError
-from ..tasks.compute import show_in_viewport
-from .base import RoughnessOperator, fill_from_settings
+from ..viewport import show_in_viewport
+from .base import ActiveMeshOperator, FromSceneSettings
 
 
-class MESH_OT_roughness_masking_demo(RoughnessOperator, bpy.types.Operator):
+class MESH_OT_roughness_masking_demo(FromSceneSettings, ActiveMeshOperator, bpy.types.Operator):
     """Build the paper's Figure 7 from the active mesh in a scene of its own: the \
 rough/smooth classes, the same noise on the smooth and on the rough cluster, their \
 distortions (Hausdorff mean, MSDM2), labels, camera and light"""
 
     bl_idname = "mesh.roughness_masking_demo"
     bl_label = "Masking Demo (Figure 7)"
-    poll_modes = {"OBJECT"}
-    poll_target = "active"
 
-    amplitude_percent: FloatProperty(
-        name="Amplitude",
-        description="Noise amplitude, percentage of the bounding-box side",
-        default=0.15,
-        min=0.0,
-        max=10.0,
-        soft_max=2.0,
-        step=1,
-        precision=3,
-        subtype="PERCENTAGE",
-    )
-    seed: IntProperty(name="Seed", default=0, min=0)
-    variant: EnumProperty(name="Variant", items=DEMO_VARIANTS, default="CLUSTER")
+    # The Scene's settings, defined once in ..properties.
+    amplitude_percent: properties.masking_amplitude_property()
+    seed: properties.masking_seed_property()
+    variant: properties.demo_variant_property()
 
     @classmethod
     def poll(cls, context):
@@ -55,20 +41,19 @@ distortions (Hausdorff mean, MSDM2), labels, camera and light"""
         ("variant", "demo_variant"),
     )
 
-    def invoke(self, context, event):
-        fill_from_settings(self.properties, context.scene.roughness, self.SETTINGS)
-        return self.execute(context)
-
     def execute(self, context):
         settings = context.scene.roughness
-        obj = context.active_object
-        try:
-            fig = work.build_figure7(context, obj, self.amplitude_percent, self.seed, self.variant, settings=settings)
-        except (MaskingError, bridge.BridgeError) as exc:
-            self.report({"ERROR"}, str(exc))
+        fig = self.attempt(
+            work.build_figure7,
+            context,
+            context.active_object,
+            self.amplitude_percent,
+            self.seed,
+            self.variant,
+            settings=settings,
+        )
+        if fig is None:
             return {"CANCELLED"}
-        for note in fig.notes:
-            self.report({"INFO"}, note)
         work.store_figure(settings, fig)
         scene = bpy.data.scenes[fig.scene_name]
         work.store_figure(scene.roughness, fig)

@@ -15,6 +15,7 @@ from ..operators.compute import MESH_OT_roughness_compute
 from ..operators.demo import MESH_OT_roughness_masking_demo
 from ..operators.masking import MESH_OT_roughness_masking_noise
 from ..tasks.figure import format_hausdorff
+from ..tasks.writeback import stale_reason
 
 
 class RoughnessPanelMixin:
@@ -25,6 +26,13 @@ class RoughnessPanelMixin:
     @classmethod
     def poll(cls, context):
         return context.mode in {"OBJECT", "EDIT_MESH"}
+
+
+def _settings_layout(layout, context):
+    """``layout`` set for settings (labels left, no keyframe dots), and the Scene's settings."""
+    layout.use_property_split = True
+    layout.use_property_decorate = False
+    return layout, context.scene.roughness
 
 
 def _length_text(context, value):
@@ -42,10 +50,7 @@ class VIEW3D_PT_roughness(RoughnessPanelMixin, Panel):
     bl_label = "Roughness"
 
     def draw(self, context):
-        layout = self.layout
-        layout.use_property_split = True
-        layout.use_property_decorate = False
-        settings = context.scene.roughness
+        layout, settings = _settings_layout(self.layout, context)
 
         col = layout.column()
         col.prop(settings, "epsilon_percent", text="Epsilon")
@@ -67,6 +72,8 @@ class VIEW3D_PT_roughness(RoughnessPanelMixin, Panel):
             return
         box = layout.box()
         col = box.column(align=True)
+        if draw_stale(col, result.maps, "Compute"):
+            return
         # Short lines: the sidebar is narrow by default and cuts long labels.
         col.label(
             text="%d object%s, %s vertices"
@@ -86,6 +93,20 @@ class VIEW3D_PT_roughness(RoughnessPanelMixin, Panel):
             col.label(text="Rough cluster: not available")
         col.label(text="Mean edge: %.2f%%" % result.mean_edge_percent)
         draw_coarse_warning(col, result.mean_edge_percent, result.epsilon_percent)
+
+
+def draw_stale(col, record, tool):
+    """Say that a stored result no longer describes the current maps (its
+    object gone, its map recomputed), in place of its figures; False while
+    it still does."""
+    reason = stale_reason(record)
+    if reason is None:
+        return False
+    # Short lines: the sidebar is narrow.
+    col.label(text="Out of date:", icon="INFO")
+    col.label(text=reason, icon="BLANK1")
+    col.label(text="%s again to update" % tool, icon="BLANK1")
+    return True
 
 
 def draw_live(layout, settings, obj):
@@ -134,10 +155,7 @@ class VIEW3D_PT_roughness_advanced(RoughnessPanelMixin, Panel):
     bl_options = {"DEFAULT_CLOSED"}
 
     def draw(self, context):
-        layout = self.layout
-        layout.use_property_split = True
-        layout.use_property_decorate = False
-        settings = context.scene.roughness
+        layout, settings = _settings_layout(self.layout, context)
 
         col = layout.column()
         col.prop(settings, "curvature_radius_percent", text="Curvature Radius")
@@ -157,6 +175,15 @@ class VIEW3D_PT_roughness_advanced(RoughnessPanelMixin, Panel):
             row.label(text="Last colours: %.4g - %.4g" % (result.color_min, result.color_max))
 
 
+#: The masking settings in the panel, with their (short) labels.
+_MASKING_FIELDS = (
+    ("masking_target", "Cluster"),
+    ("masking_amplitude_percent", "Amplitude"),
+    ("masking_seed", "Seed"),
+    ("masking_selection", "Vertices"),
+    ("masking_output", "Output"),
+    ("masking_measure", "Measure"),
+)
 _TARGET_TEXT = {"ROUGH": "rough cluster", "SMOOTH": "smooth cluster", "ALL": "all vertices"}
 
 
@@ -167,28 +194,23 @@ class VIEW3D_PT_roughness_masking(RoughnessPanelMixin, Panel):
     bl_parent_id = "VIEW3D_PT_roughness"
 
     def draw(self, context):
-        layout = self.layout
-        layout.use_property_split = True
-        layout.use_property_decorate = False
-        settings = context.scene.roughness
+        layout, settings = _settings_layout(self.layout, context)
 
         layout.operator(MESH_OT_roughness_classify.bl_idname, icon="GROUP_VERTEX")
         classes = settings.classes_result
         if classes.done:
-            n = max(classes.rough_count + classes.smooth_count, 1)
             col = layout.box().column(align=True)
             col.label(text=classes.object)
-            col.label(text="Rough: %s (%.1f%%)" % (format(classes.rough_count, ","), 100.0 * classes.rough_count / n))
-            col.label(text="Smooth: %s" % format(classes.smooth_count, ","))
+            if not draw_stale(col, classes.maps, "Classify"):
+                n = max(classes.rough_count + classes.smooth_count, 1)
+                rough = "Rough: %s (%.1f%%)" % (format(classes.rough_count, ","), 100.0 * classes.rough_count / n)
+                col.label(text=rough)
+                col.label(text="Smooth: %s" % format(classes.smooth_count, ","))
 
         layout.separator()
         col = layout.column()
-        col.prop(settings, "masking_target", text="Cluster")
-        col.prop(settings, "masking_amplitude_percent", text="Amplitude")
-        col.prop(settings, "masking_seed", text="Seed")
-        col.prop(settings, "masking_selection", text="Vertices")
-        col.prop(settings, "masking_output", text="Output")
-        col.prop(settings, "masking_measure", text="Measure")
+        for name, text in _MASKING_FIELDS:
+            col.prop(settings, name, text=text)
         layout.operator(MESH_OT_roughness_masking_noise.bl_idname, icon="RNDCURVE")
 
         noise = settings.masking_result
@@ -196,6 +218,7 @@ class VIEW3D_PT_roughness_masking(RoughnessPanelMixin, Panel):
             box = layout.box()
             col = box.column(align=True)
             col.label(text="%s: noise on the %s" % (noise.object, _TARGET_TEXT.get(noise.target, noise.target)))
+        if noise.done and not draw_stale(col, noise.maps, "Masking Noise"):
             col.label(text="%s vertices moved" % format(noise.moved, ","))
             col.label(text="Noise %s%.3g%%, %.2f s" % ("\u00b1", noise.amplitude_percent, noise.seconds))
             if noise.measured:
