@@ -176,6 +176,17 @@ def _load(bpy, args, core, bridge):
     return obj, origin
 
 
+def coarse_warnings(name, state, epsilon):
+    """The coarse-mesh warning the panel and the batch give (mean edge longer
+    than epsilon, with what to do), as a list of zero or one line."""
+    from .core.coarse import coarse_warning
+    from .core.mesh import MeshTopology, maxdim, mean_edge_length
+
+    topology = MeshTopology.build(len(state.vertices), state.faces)
+    mean_edge = mean_edge_length(topology, state.vertices) / maxdim(state.vertices, state.valid)
+    return [coarse_warning(name, mean_edge, epsilon)] if mean_edge > epsilon else []
+
+
 def _write_json(path, data):
     tmp = path + ".partial"
     with open(tmp, "w") as fh:
@@ -226,6 +237,9 @@ def run(args):
         raise DemoError(str(exc)) from exc
     timings["roughness"] = time.perf_counter() - t0
     classes = classify.classify_state(state)
+    warnings = coarse_warnings(obj.name, state, args.epsilon / 100.0)
+    for line in warnings:
+        print("warning: " + line)
 
     other = "EQUAL_COUNT" if variant == "CLUSTER" else "CLUSTER"
     outputs = {}
@@ -294,6 +308,7 @@ def run(args):
                 "figure_variant": variant.lower(),
             },
             "paper_lion": PAPER_LION,
+            "warnings": warnings,
             "timings_seconds": timings,
             "outputs": outputs,
         }
@@ -325,6 +340,8 @@ def _print_summary(data):
         % (format(c["rough"], ","), 100 * c["rough_share"], format(c["smooth"], ","))
     )
     print("paper (Lion): Hausdorff mean 0.71e-3 rough vs 0.66e-3 smooth, MSDM 0.36 vs 0.42")
+    for line in data["warnings"]:
+        print("warning: " + line)
     print("total %.1f s" % data["timings_seconds"]["total"])
     print("outputs:")
     for path in data["outputs"].values():
