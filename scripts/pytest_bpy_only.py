@@ -7,7 +7,11 @@ they start the binary, so every venv would run the same thing again. The
 main run (``.venv``) runs them once; the 4.2, 4.5, 5.2 and 5.3 runs test the
 module. A user's own ``-k`` still applies (this is not a ``-k``)."""
 
-BINARY_FILES = ("tests/blender/test_blender_binary.py", "tests/blender/test_live_window.py")
+BINARY_FILES = (
+    "tests/blender/test_blender_binary.py",
+    "tests/blender/test_live_window.py",
+    "tests/blender/test_noise_window.py",
+)
 
 
 def _drives_the_binary(item):

@@ -244,7 +244,7 @@ def apply_masking_noise(context, obj, options=None, settings=None, params=None, 
             if had_keys:
                 notes.append("%s: the shape keys were not copied, the copy is the noisy basis" % new.name)
             bridge.write_positions(new, noisy.vertices)
-            new.matrix_world = obj.matrix_world @ _offset_matrix(obj)
+            new.matrix_world = beside(context, obj)
             target_obj = new
         else:
             moved_keys = bridge.write_positions(obj, noisy.vertices)
@@ -286,14 +286,89 @@ def apply_masking_noise(context, obj, options=None, settings=None, params=None, 
     return result
 
 
-def _offset_matrix(obj):
-    """Object-space translation that puts a copy beside ``obj``: 1.2 times
-    the bounding box's x size along its local x."""
-    from mathutils import Matrix
+def _world_box(obj, matrix=None):
+    """(lo, hi) of the world-space bounding box of ``obj``'s mesh vertices.
 
-    xs = [c[0] for c in obj.bound_box]
-    width = (max(xs) - min(xs)) if xs else 0.0
-    return Matrix.Translation((1.2 * width if width > 0 else 1.0, 0.0, 0.0))
+    From the vertices, not ``obj.bound_box``: a mesh written by a script in
+    this same step has a bound box of zeros until the depsgraph is evaluated
+    (the copy then landed 1 m away whatever the object's size)."""
+    n = len(obj.data.vertices)
+    co = np.empty(3 * n, np.float64)
+    obj.data.vertices.foreach_get("co", co)
+    m = np.array(matrix if matrix is not None else obj.matrix_world, np.float64)
+    world = co.reshape(-1, 3) @ m[:3, :3].T + m[:3, 3]
+    return world.min(axis=0), world.max(axis=0)
+
+
+def _view(context):
+    """(area, region, region_data) of the 3D view the operator runs in, or Nones."""
+    area = getattr(context, "area", None)
+    rv3d = getattr(context, "region_data", None)
+    if area is None or area.type != "VIEW_3D" or rv3d is None:
+        return None, None, None
+    region = next((r for r in area.regions if r.type == "WINDOW"), None)
+    return area, region, rv3d
+
+
+def beside(context, obj, gap=0.1):
+    """The world matrix that puts a copy of ``obj`` beside it, at its own size.
+
+    Moved by the width of the object's bounding box (plus ``gap`` of it)
+    along the view's horizontal, to the left: the sidebar, where the button
+    is, covers the right of the view. Without a 3D view (a script, the
+    batch) along the world's -x. In a view, the view then takes in both
+    objects when the copy would not be seen (:func:`frame_both`)."""
+    from mathutils import Matrix, Vector
+
+    _, _, rv3d = _view(context)
+    left = Vector((-1.0, 0.0, 0.0))
+    if rv3d is not None:
+        left = rv3d.view_rotation @ Vector((-1.0, 0.0, 0.0))
+    lo, hi = _world_box(obj)
+    axis = np.array(left, np.float64)
+    # The box's extent along the axis: the projection of its size vector on |axis|.
+    width = float(np.abs(axis) @ (hi - lo))
+    if not width > 0:
+        width = float(np.max(hi - lo)) or 1.0
+    matrix = Matrix.Translation(left * (width * (1.0 + gap))) @ obj.matrix_world
+    if rv3d is not None:
+        frame_both(context, lo, hi, matrix, obj)
+    return matrix
+
+
+def frame_both(context, lo, hi, copy_matrix, obj):
+    """Move and widen the 3D view so that the original and its copy (world
+    box ``lo``-``hi`` and the same box moved by ``copy_matrix``) are both in
+    the part of the view that the sidebar leaves free; nothing changes when
+    they already are."""
+    from bpy_extras.view3d_utils import location_3d_to_region_2d
+    from mathutils import Vector
+
+    area, region, rv3d = _view(context)
+    if region is None:
+        return
+    clo, chi = _world_box(obj, copy_matrix)
+    lo, hi = np.minimum(lo, clo), np.maximum(hi, chi)
+    ui = next((r for r in area.regions if r.type == "UI"), None)
+    free_width = region.width - (ui.width if ui is not None and ui.width > 1 else 0)
+    corners = [Vector((x, y, z)) for x in (lo[0], hi[0]) for y in (lo[1], hi[1]) for z in (lo[2], hi[2])]
+
+    def in_view():
+        rv3d.update()  # the projection follows view_location and view_distance
+        for c in corners:
+            p = location_3d_to_region_2d(region, rv3d, c)
+            if p is None or not (0 <= p.x <= free_width and 0 <= p.y <= region.height):
+                return False
+        return True
+
+    if in_view():
+        return
+    rv3d.view_location = Vector(((lo + hi) / 2.0).tolist())
+    rv3d.view_distance = max(rv3d.view_distance, float(np.linalg.norm(hi - lo)) / 2.0)
+    for _ in range(40):  # widen by steps until every corner is inside
+        if in_view():
+            break
+        rv3d.view_distance *= 1.25
 
 
 def store_result(settings, result):

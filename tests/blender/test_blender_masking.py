@@ -245,7 +245,8 @@ def test_noise_moves_only_the_cluster_by_at_most_the_amplitude(clean, target):
     expected = masking_noise(before, mask, amplitude=0.0015, seed=3, maxdim=maxdim(before))
     np.testing.assert_allclose(after, expected, atol=1e-6)
     # Beside the original, selected and active; the copy remembers its origin.
-    assert copy.location.x > obj.location.x + 0.9 * obj.dimensions.x
+    # (on the left: the sidebar covers the right of the view; test_noise_placement.py has the sizes)
+    assert copy.location.x < obj.location.x - 0.9 * obj.dimensions.x
     assert bpy.context.active_object == copy
     assert copy[masking.SOURCE_PROPERTY] == "Shape"
 
@@ -621,7 +622,10 @@ def test_panel_draws_the_buttons_and_the_last_figures(clean):
     s = bpy.context.scene.roughness
     labels = [t for kind, t in draw_masking_panel() if kind == "label"]
     assert "MSDM2: %.3f" % s.masking_result.msdm2 in labels
-    assert "Hausdorff mean / box: %s" % demo.format_hausdorff(s.masking_result.hausdorff_relative) in labels
+    assert "Hausdorff/box: %s" % demo.format_hausdorff(s.masking_result.hausdorff_relative) in labels
+    assert "Noise on smooth cluster" in labels and "Shape_noise_smooth" in labels
+    # The sidebar shows about 24 characters uncut at its default width.
+    assert max(len(t) for t in labels) <= 24, labels
     select_only(obj)
     assert bpy.ops.mesh.roughness_classify() == {"FINISHED"}
     labels = [t for kind, t in draw_masking_panel() if kind == "label"]
