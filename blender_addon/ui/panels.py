@@ -55,7 +55,13 @@ class VIEW3D_PT_roughness(RoughnessPanelMixin, Panel):
             side = max(obj.dimensions)
             row = col.row()
             row.alignment = "RIGHT"
-            row.label(text="= %s on %s" % (_length_text(context, side * settings.epsilon_percent / 100.0), obj.name))
+            text = "= %s on %s" % (_length_text(context, side * settings.epsilon_percent / 100.0), obj.name)
+            if len(text) > 24:  # a long object name goes on a line of its own, uncut
+                row.label(text=text[: text.index(" on ")])
+                row = col.row()
+                row.alignment = "RIGHT"
+                text = text[text.index(" on ") + 1 :]
+            row.label(text=text)
         col.prop(settings, "use_modifiers")
 
         layout.separator()
@@ -195,11 +201,13 @@ class VIEW3D_PT_roughness_masking(RoughnessPanelMixin, Panel):
         if noise.done:
             box = layout.box()
             col = box.column(align=True)
-            col.label(text="%s: noise on the %s" % (noise.object, _TARGET_TEXT.get(noise.target, noise.target)))
+            # Lines of at most ~24 characters: what the default sidebar shows uncut.
+            col.label(text=noise.object)
+            col.label(text="Noise on %s" % _TARGET_TEXT.get(noise.target, noise.target))
             col.label(text="%s vertices moved" % format(noise.moved, ","))
-            col.label(text="Noise %s%.3g%%, %.2f s" % ("\u00b1", noise.amplitude_percent, noise.seconds))
+            col.label(text="%s%.3g%%, %.2f s" % ("\u00b1", noise.amplitude_percent, noise.seconds))
             if noise.measured:
-                col.label(text="Hausdorff mean / box: %s" % format_hausdorff(noise.hausdorff_relative))
+                col.label(text="Hausdorff/box: %s" % format_hausdorff(noise.hausdorff_relative))
                 col.label(text="MSDM2: %.3f" % noise.msdm2)
             else:
                 col.label(text="Distortion not measured")
@@ -212,11 +220,14 @@ class VIEW3D_PT_roughness_masking(RoughnessPanelMixin, Panel):
         if demo.done:
             box = layout.box()
             col = box.column(align=True)
-            col.label(text="Scene: %s" % demo.scene)
-            col.label(text="Noise on smooth:")
-            col.label(text="  Hausdorff %s, MSDM2 %.3f" % (format_hausdorff(demo.hausdorff_smooth), demo.msdm2_smooth))
-            col.label(text="Noise on rough:")
-            col.label(text="  Hausdorff %s, MSDM2 %.3f" % (format_hausdorff(demo.hausdorff_rough), demo.msdm2_rough))
+            col.label(text=demo.scene, icon="SCENE_DATA")
+            for cluster, hausdorff, msdm2 in (
+                ("smooth", demo.hausdorff_smooth, demo.msdm2_smooth),
+                ("rough", demo.hausdorff_rough, demo.msdm2_rough),
+            ):
+                col.label(text="Noise on %s:" % cluster)
+                col.label(text="  Hausdorff/box: %s" % format_hausdorff(hausdorff))
+                col.label(text="  MSDM2: %.3f" % msdm2)
 
 
 classes = (VIEW3D_PT_roughness, VIEW3D_PT_roughness_advanced, VIEW3D_PT_roughness_masking)
