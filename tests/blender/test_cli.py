@@ -649,6 +649,9 @@ PNG_INFO = """
     px = px.reshape(h, w, img.channels)
     bg = px[0, 0, :3]
     fg = np.abs(px[..., :3] - bg).max(axis=2) > 0.02
+    # The objects only: the legend's band (batch/render.py LEGEND_BAND of the
+    # height, at the bottom; Blender's rows go bottom-up) is left out.
+    fg[: int(0.17 * h) + 1] = False
     rows, cols = np.nonzero(fg)
     print("RESULT " + json.dumps({"channels": img.channels, "bg": bg.tolist(),
                                   "alpha": float(px[..., 3].min()) if img.channels == 4 else 1.0,
