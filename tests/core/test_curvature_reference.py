@@ -35,7 +35,7 @@ REFERENCE_MEAN = {0.005: 26.04, 0.003: 43.24}
 
 pytestmark = pytest.mark.skipif(
     not (MESH.is_file() and all(p.is_file() for p in REFERENCE.values())),
-    reason=f"the shared data folder {SHARED} (Bimba and the MEPP2 reference curvatures) is absent",
+    reason="../shared (Bimba and the MEPP2 reference curvatures in ../shared/reference) is absent",
 )
 
 
