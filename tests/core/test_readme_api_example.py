@@ -21,7 +21,10 @@ def readme_blocks():
     return code, printed.splitlines()
 
 
-@pytest.mark.skipif(not os.path.isfile(BIMBA), reason="../shared/meshes/bimba_original.off is absent")
+@pytest.mark.skipif(
+    not os.path.isfile(BIMBA),
+    reason="../shared/meshes/bimba_original.off is absent (the sample meshes beside the checkout)",
+)
 def test_the_api_example_prints_what_the_readme_shows():
     code, expected = readme_blocks()
     env = dict(os.environ, PYTHONPATH=ROOT)
