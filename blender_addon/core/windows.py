@@ -6,9 +6,12 @@ search from ``v`` over mesh edges that never leaves the open ball
 would leave the ball gives an edge point instead, at the parameter ``t``
 where the edge crosses the sphere.
 
-The search runs for a whole chunk of sources at once, one BFS level at a
-time, on (source, vertex) pairs. Pairs are deduplicated with a stamp matrix
-of shape (chunk, N) rather than by sorting, which is what keeps it linear.
+:func:`iter_local_windows` runs the search (:mod:`.window_search`) for a
+whole chunk of sources at once and hands each chunk's events to reducers,
+one per output the caller asks for: the window vertices, the edge points
+(their edges, their vectors), the inside edges, or, summed during the
+search, the umbrella operator's edge-point vectors (§3) and the sums of a
+value over the members (eq. 2, §4.3).
 """
 
 from __future__ import annotations
@@ -19,6 +22,7 @@ from typing import Callable, Iterator, Optional
 import numpy as np
 
 from .mesh import MeshTopology
+from .window_search import Graph, GridIndex, search
 from .zorder import morton_order
 
 # Entries of a chunk's (sources x box vertices) matrices: 4 MB of "seen" bytes
@@ -68,18 +72,6 @@ def split_axes(positions):
     return tuple(np.ascontiguousarray(p[:, c]) for c in range(3))
 
 
-def sphere_crossing(ux, uy, uz, wx, wy, wz, r2):
-    """Parameter ``t`` in (0, 1] where ``u + t w`` meets the sphere of radius ``r``.
-
-    Solves ``|u + t w|^2 = r^2`` with ``|u| < r <= |u + w|``: the positive
-    root of ``(w.w) t^2 + 2 (u.w) t + (u.u - r^2)``.
-    """
-    uu = ux * ux
-    uu += uy * uy
-    uu += uz * uz
-    return _crossing(ux, uy, uz, wx, wy, wz, uu, r2)
-
-
 def iter_local_windows(
     topology: MeshTopology,
     positions: np.ndarray,
@@ -104,7 +96,8 @@ def iter_local_windows(
     the edges of the edge points (their ``ep_a``, ``ep_b``, ``ep_t``,
     ``ep_halfedge`` are then empty): a caller that needs only the edge-point
     vectors saves their cost. ``vector_sums=True`` gives, instead of the
-    edge points, the sum of their ``e - p_v`` and their count per source.
+    edge points, the sum of their ``e - p_v`` and their count per source
+    (with or without ``edge_vectors``).
     ``values`` (one per vertex) gives their sum over the members of each
     window, and the member count (see :func:`window_sums`).
     """
@@ -122,28 +115,15 @@ def iter_local_windows(
     if values is not None:
         values = np.ascontiguousarray(values, dtype=np.float64)
     size = chunk_size or CHUNK_SOURCES
-    index = _GridIndex(xyz, r, size)
-    degree = np.diff(topology.indptr)
+    index = GridIndex(xyz, r, size)
+    graph = Graph(xyz, topology.indptr, topology.indices, np.diff(topology.indptr))
     total = len(sources)
     scratch = _take_scratch(n)
     for start in range(0, total, size):
         for src, box in _fit_chunks(index, sources[start : start + size], r):
-            yield _bfs_chunk(
-                xyz,
-                topology.indptr,
-                topology.indices,
-                degree,
-                src,
-                box,
-                r,
-                scratch,
-                edge_vectors,
-                inside_edges,
-                members,
-                edge_ends,
-                vector_sums,
-                values,
-            )
+            reducers = _reducers(src, edge_vectors, inside_edges, members, edge_ends, vector_sums, values)
+            search(graph, src, box, r, scratch, reducers)
+            yield _window_chunk(src, reducers)
         if progress is not None:
             progress(min(start + size, total) / max(total, 1))
     # Only a search that ran to its end leaves the scratch zero: after an
@@ -189,59 +169,6 @@ class _Scratch:
         return self.seen, self.claim
 
 
-class _GridIndex:
-    """Vertices bucketed in a uniform grid, so that a box query reads only the cells it meets.
-
-    The cells are about a quarter of a chunk's box (the chunk's extent plus
-    ``2 r``), so a query reads some tens of cells and little beyond the box.
-    """
-
-    MAX_CELLS = 1 << 21
-
-    def __init__(self, xyz, r, chunk):
-        self.xyz = xyz
-        self.lo = np.array([c.min() for c in xyz])
-        span = np.array([c.max() for c in xyz]) - self.lo
-        n = len(xyz[0])
-        # A chunk of Z-ordered sources covers about chunk/n of the surface.
-        extent = float(span.max()) * min(1.0, 2.0 * np.sqrt(chunk / max(n, 1)))
-        cell = max((extent + 2.0 * r) / 4.0, np.finfo(np.float64).tiny)
-        while np.prod(np.floor(span / cell) + 1) > self.MAX_CELLS:
-            cell *= 1.5
-        self.cell = cell
-        self.dims = (np.floor(span / cell) + 1).astype(np.int64)
-        ids = self._cells(xyz)
-        self.order = np.argsort(ids, kind="stable")
-        counts = np.bincount(ids, minlength=int(np.prod(self.dims)))
-        self.start = np.concatenate([[0], np.cumsum(counts)])
-
-    def _coord(self, values, axis):
-        q = np.floor((values - self.lo[axis]) / self.cell).astype(np.int64)
-        return np.clip(q, 0, self.dims[axis] - 1)
-
-    def _cells(self, xyz):
-        cx, cy, cz = (self._coord(c, a) for a, c in enumerate(xyz))
-        return (cx * self.dims[1] + cy) * self.dims[2] + cz
-
-    def box(self, src, r):
-        """Indices of the vertices in the bounding box of ``src`` grown by ``r``."""
-        lo = [c[src].min() - r for c in self.xyz]
-        hi = [c[src].max() + r for c in self.xyz]
-        ranges = [np.arange(self._coord(np.float64(lo[a]), a), self._coord(np.float64(hi[a]), a) + 1) for a in range(3)]
-        cells = (
-            (ranges[0][:, None, None] * self.dims[1] + ranges[1][None, :, None]) * self.dims[2]
-            + ranges[2][None, None, :]
-        ).ravel()
-        first, last = self.start[cells], self.start[cells + 1]
-        count = last - first
-        ends = np.cumsum(count)
-        cand = np.repeat(first - ends + count, count)
-        cand += np.arange(int(ends[-1]), dtype=np.int64)
-        cand = self.order[cand]
-        x, y, z = (c[cand] for c in self.xyz)
-        return cand[(x >= lo[0]) & (x <= hi[0]) & (y >= lo[1]) & (y <= hi[1]) & (z >= lo[2]) & (z <= hi[2])]
-
-
 def _fit_chunks(index, src, r):
     """Split ``src`` until each part's matrices (sources x box vertices) fit the budget.
 
@@ -256,208 +183,175 @@ def _fit_chunks(index, src, r):
     yield from _fit_chunks(index, src[half:], r)
 
 
-def _bfs_chunk(
-    xyz,
-    indptr,
-    indices,
-    degree,
-    src,
-    box,
-    r,
-    scratch,
-    edge_vectors,
-    inside_edges,
-    members=True,
-    edge_ends=True,
-    vector_sums=False,
-    values=None,
-):
-    """The windows of the sources ``src``, whose balls all lie in ``box``.
+# ---------------------------------------------------------------------------
+# The reducers: what each mode keeps of the windows
 
-    One BFS level at a time over (source, vertex) pairs: each frontier pair
-    expands to all the half-edges of its vertex. An expansion onto a vertex
-    already in that source's window is an inside edge; one onto a vertex out
-    of the ball gives an edge point; one onto a new vertex in the ball adds it
-    to the window, once, whichever frontier pair reached it.
+
+class _Reducer:
+    """Keeps what one mode needs of a chunk's windows, from the search's events.
+
+    ``events`` names the methods the search calls: ``members(src, v)`` for
+    the vertices entering the windows at a level, ``edge_points(points)``
+    (an :class:`EdgePoints`) and ``inside_edges(src, halfedge)``.
+    :meth:`fields` gives the :class:`WindowChunk` fields it fills.
     """
-    x, y, z = xyz
-    r2 = r * r
-    s_count = len(src)
-    # Every window vertex lies in the ball, so in the sources' box grown by r:
-    # the matrices need a column for those vertices only. Column 0 stands for
-    # every vertex outside the box (never in a ball, never written).
-    cols = len(box) + 1
-    local = scratch.local
-    local[box] = np.arange(1, cols)
-    seen, claim = scratch.matrices(s_count * cols)
 
-    sx, sy, sz = x.take(src), y.take(src), z.take(src)
-    fr_s = np.arange(s_count, dtype=np.int64)
-    fr_v = src
-    fr_u = (np.zeros(s_count), np.zeros(s_count), np.zeros(s_count))
-    fr_d2 = np.zeros(s_count)
-    keys = [fr_s * cols + local.take(src)]
-    seen[keys[0]] = 1
+    events = ()
+
+    def fields(self):
+        raise NotImplementedError
+
+
+def _cat(parts, dtype):
+    return np.concatenate(parts) if parts else np.zeros(0, dtype=dtype)
+
+
+class _Members(_Reducer):
+    """The window vertices ``V(v, r)``, each source first in its own window."""
+
+    events = ("members",)
+
+    def __init__(self, src):
+        self.src = [np.arange(len(src), dtype=np.int64)]
+        self.vert = [src]
+
+    def members(self, s, v):
+        self.src.append(s)
+        self.vert.append(v)
+
+    def fields(self):
+        return {"vert_src": _cat(self.src, np.int64), "vert": _cat(self.vert, np.int64)}
+
+
+class _EdgePointList(_Reducer):
+    """The edge points' sources and, with ``ends``, their edges ``(a, b)``, half-edges and ``t``."""
+
+    events = ("edge_points",)
+
+    def __init__(self, ends):
+        self.ends = ends
+        self.parts = {k: [] for k in ("src", "a", "b", "t", "halfedge")}
+
+    def edge_points(self, points):
+        self.parts["src"].append(points.src)
+        if self.ends:
+            for k in ("a", "b", "t", "halfedge"):
+                self.parts[k].append(getattr(points, k))
+
+    def fields(self):
+        p = self.parts
+        return {
+            "ep_src": _cat(p["src"], np.int64),
+            "ep_a": _cat(p["a"], np.int64),
+            "ep_b": _cat(p["b"], np.int64),
+            "ep_t": _cat(p["t"], np.float64),
+            "ep_halfedge": _cat(p["halfedge"], np.int64),
+        }
+
+
+class _EdgeVectors(_Reducer):
+    """The edge points as vectors ``e - p_v``, in the order of :class:`_EdgePointList`."""
+
+    events = ("edge_points",)
+
+    def __init__(self):
+        self.parts = ([], [], [])
+
+    def edge_points(self, points):
+        for part, c in zip(self.parts, points.vectors):
+            part.append(c)
+
+    def fields(self):
+        return {"ep_vec": np.stack([_cat(part, np.float64) for part in self.parts], axis=1)}
+
+
+class _InsideEdges(_Reducer):
+    """The directed edges whose two ends lie in the window (each undirected one twice)."""
+
+    events = ("inside_edges",)
+
+    def __init__(self):
+        self.src, self.halfedge = [], []
+
+    def inside_edges(self, s, he):
+        self.src.append(s)
+        self.halfedge.append(he)
+
+    def fields(self):
+        return {"in_src": _cat(self.src, np.int64), "in_halfedge": _cat(self.halfedge, np.int64)}
+
+
+class _UmbrellaSums(_Reducer):
+    """Per source, ``sum (e - p_v)`` over the edge points and their count: the umbrella operator's (§3)."""
+
+    events = ("edge_points",)
+
+    def __init__(self, n_sources):
+        self.total = np.zeros((n_sources, 3))
+        self.count = np.zeros(n_sources, dtype=np.int64)
+
+    def edge_points(self, points):
+        n = len(self.count)
+        for c, vec in enumerate(points.vectors):
+            self.total[:, c] += np.bincount(points.src, weights=vec, minlength=n)
+        self.count += np.bincount(points.src, minlength=n)
+
+    def fields(self):
+        return {"ep_vec_sum": self.total, "ep_count": self.count}
+
+
+class _ValueSums(_Reducer):
+    """Per source, the sum of per-vertex values over the members and their count (§4.3).
+
+    Members are the window vertices and the edge points, whose value is
+    eq. (2)'s ``(1 - t) f(a) + t f(b)``.
+    """
+
+    events = ("members", "edge_points")
+
+    def __init__(self, values, src):
+        self.values = values
+        self.total = values.take(src)  # each source is a member of its own window
+        self.count = np.ones(len(src), dtype=np.int64)
+
+    def members(self, s, v):
+        n = len(self.count)
+        self.total += np.bincount(s, weights=self.values.take(v), minlength=n)
+        self.count += np.bincount(s, minlength=n)
+
+    def edge_points(self, points):
+        n = len(self.count)
+        at_edge = interpolate_at_edges(self.values, points.a, points.b, points.t)
+        self.total += np.bincount(points.src, weights=at_edge, minlength=n)
+        self.count += np.bincount(points.src, minlength=n)
+
+    def fields(self):
+        return {"value_sum": self.total, "member_count": self.count}
+
+
+def _reducers(src, edge_vectors, inside_edges, members, edge_ends, vector_sums, values):
+    """The reducers that the flags of :func:`iter_local_windows` select."""
+    chosen = [_Members(src)] if members else []
     if vector_sums:
-        vec_sum = np.zeros((s_count, 3))
-        vec_count = np.zeros(s_count, dtype=np.int64)
+        chosen.append(_UmbrellaSums(len(src)))
+    else:
+        chosen.append(_EdgePointList(edge_ends))
+        if edge_vectors:
+            chosen.append(_EdgeVectors())
+    if inside_edges:
+        chosen.append(_InsideEdges())
     if values is not None:
-        value_sum = values.take(src)  # each source is a member of its own window
-        member_count = np.ones(s_count, dtype=np.int64)
-
-    vert_src, vert = ([fr_s], [fr_v]) if members else ([], [])
-    ep = {k: [] for k in ("src", "a", "b", "t", "he", "vx", "vy", "vz")}
-    in_src, in_he = [], []
-    first = True
-    while len(fr_v):
-        deg = degree.take(fr_v)
-        ends = np.cumsum(deg)
-        total = int(ends[-1])
-        if total == 0:
-            break
-        rep = np.repeat(np.arange(len(fr_v)), deg)
-        he = np.repeat(indptr.take(fr_v) - ends + deg, deg)
-        he += np.arange(total, dtype=np.int64)
-        b = indices.take(he)
-        s = fr_s.take(rep)
-        key = s * cols
-        key += local.take(b)
-        # On the first level (the one-ring of each source: distinct vertices,
-        # none of them seen yet) nothing is known.
-        if not first:
-            known = seen.take(key).view(bool)
-            if inside_edges:
-                in_src.append(s[known])
-                in_he.append(he[known])
-            new = np.flatnonzero(~known)
-            rep, s, b, he, key = rep.take(new), s.take(new), b.take(new), he.take(new), key.take(new)
-        dx = x.take(b)
-        dx -= sx.take(s)
-        dy = y.take(b)
-        dy -= sy.take(s)
-        dz = z.take(b)
-        dz -= sz.take(s)
-        d2 = dx * dx
-        d2 += dy * dy
-        d2 += dz * dz
-        inside = d2 < r2
-
-        out = np.flatnonzero(~inside)
-        if len(out):
-            ro = rep.take(out)
-            ux, uy, uz = fr_u[0].take(ro), fr_u[1].take(ro), fr_u[2].take(ro)
-            wx = dx.take(out)
-            wx -= ux
-            wy = dy.take(out)
-            wy -= uy
-            wz = dz.take(out)
-            wz -= uz
-            t = _crossing(ux, uy, uz, wx, wy, wz, fr_d2.take(ro), r2)
-            ep_s = s.take(out)
-            if not vector_sums:
-                ep["src"].append(ep_s)
-            if values is not None or edge_ends:
-                ep_a, ep_b = fr_v.take(ro), b.take(out)
-            if values is not None:
-                at_edge = interpolate_at_edges(values, ep_a, ep_b, t)
-                value_sum += np.bincount(ep_s, weights=at_edge, minlength=s_count)
-                member_count += np.bincount(ep_s, minlength=s_count)
-            if edge_ends:
-                ep["a"].append(ep_a)
-                ep["b"].append(ep_b)
-                ep["t"].append(t)
-                ep["he"].append(he.take(out))
-            if edge_vectors:
-                wx *= t
-                wx += ux
-                wy *= t
-                wy += uy
-                wz *= t
-                wz += uz
-                if vector_sums:
-                    for c, w in enumerate((wx, wy, wz)):
-                        vec_sum[:, c] += np.bincount(ep_s, weights=w, minlength=s_count)
-                    vec_count += np.bincount(ep_s, minlength=s_count)
-                else:
-                    ep["vx"].append(wx)
-                    ep["vy"].append(wy)
-                    ep["vz"].append(wz)
-
-        ins = np.flatnonzero(inside)
-        if inside_edges:
-            in_src.append(s.take(ins))
-            in_he.append(he.take(ins))
-        key = key.take(ins)
-        if not first:
-            # Several frontier pairs may reach the same new vertex: the last
-            # write wins the claim, and only the winner enters the frontier.
-            ids = np.arange(1, len(key) + 1, dtype=np.int32)
-            claim[key] = ids
-            win = np.flatnonzero(claim.take(key) == ids)
-            ins = ins.take(win)
-            key = key.take(win)
-        seen[key] = 1
-        keys.append(key)
-        fr_s, fr_v = s.take(ins), b.take(ins)
-        fr_u = (dx.take(ins), dy.take(ins), dz.take(ins))
-        fr_d2 = d2.take(ins)
-        if members:
-            vert_src.append(fr_s)
-            vert.append(fr_v)
-        if values is not None:
-            value_sum += np.bincount(fr_s, weights=values.take(fr_v), minlength=s_count)
-            member_count += np.bincount(fr_s, minlength=s_count)
-        first = False
-
-    keys = np.concatenate(keys)
-    # ``claim`` needs no clearing: an entry is only read right after the same
-    # level wrote it.
-    seen[keys] = 0
-    local[box] = 0
-
-    def cat(parts, dtype):
-        return np.concatenate(parts) if parts else np.zeros(0, dtype=dtype)
-
-    ep_vec = None
-    if edge_vectors and not vector_sums:
-        ep_vec = np.stack([cat(ep[k], np.float64) for k in ("vx", "vy", "vz")], axis=1)
-    return WindowChunk(
-        sources=src,
-        vert_src=cat(vert_src, np.int64),
-        vert=cat(vert, np.int64),
-        ep_src=cat(ep["src"], np.int64),
-        ep_a=cat(ep["a"], np.int64),
-        ep_b=cat(ep["b"], np.int64),
-        ep_t=cat(ep["t"], np.float64),
-        ep_halfedge=cat(ep["he"], np.int64),
-        ep_vec=ep_vec,
-        in_src=cat(in_src, np.int64) if inside_edges else None,
-        in_halfedge=cat(in_he, np.int64) if inside_edges else None,
-        ep_vec_sum=vec_sum if vector_sums else None,
-        ep_count=vec_count if vector_sums else None,
-        value_sum=value_sum if values is not None else None,
-        member_count=member_count if values is not None else None,
-    )
+        chosen.append(_ValueSums(values, src))
+    return chosen
 
 
-def _crossing(ux, uy, uz, wx, wy, wz, uu, r2):
-    """:func:`sphere_crossing` with ``|u|^2`` already known (the frontier's own distance)."""
-    # a > 0 (the two ends are on either side of the sphere) and c < 0, so the
-    # root is real and positive; where b > 0 the subtraction loses relative
-    # precision only when t is tiny, and t's absolute error stays at round-off.
-    a = wx * wx
-    a += wy * wy
-    a += wz * wz
-    b = ux * wx
-    b += uy * wy
-    b += uz * wz
-    c = uu - r2
-    disc = b * b
-    disc -= a * c
-    t = np.sqrt(disc, out=disc)
-    t -= b
-    t /= a
-    return np.clip(t, np.finfo(np.float64).tiny, 1.0, out=t)
+def _window_chunk(src, reducers):
+    """The chunk's :class:`WindowChunk`: what the reducers kept, empty lists for the rest."""
+    fields = {k: np.zeros(0, dtype=np.int64) for k in ("vert_src", "vert", "ep_src", "ep_a", "ep_b", "ep_halfedge")}
+    fields["ep_t"] = np.zeros(0)
+    for red in reducers:
+        fields.update(red.fields())
+    return WindowChunk(sources=src, **fields)
 
 
 @dataclass

@@ -455,6 +455,13 @@ def test_lighter_outputs_are_the_same_windows(random_mesh, r):
             np.testing.assert_allclose(ch.ep_vec_sum[k], total, rtol=0, atol=1e-12)
             seen.add(int(src))
     assert seen == set(full) == set(range(len(v)))
+    # The sums need no edge_vectors=True: the same numbers without it.
+    for ch, alone in zip(
+        iter_local_windows(topo, v, r, edge_vectors=True, vector_sums=True, chunk_size=40),
+        iter_local_windows(topo, v, r, vector_sums=True, chunk_size=40),
+    ):
+        assert np.array_equal(alone.sources, ch.sources)
+        assert np.array_equal(alone.ep_vec_sum, ch.ep_vec_sum) and np.array_equal(alone.ep_count, ch.ep_count)
     # Window vertices alone, without the edge ends: the same sets.
     for ch in iter_local_windows(topo, v, r, edge_ends=False, chunk_size=40):
         for k, src in enumerate(ch.sources):
