@@ -439,12 +439,17 @@ def test_msdm2_bimba_with_itself(bimba):
 def test_bvh_far_queries_and_split_chunks(monkeypatch):
     # Far from the surface the Morton guess is poor and the frontier wide:
     # force the bound tightening and the halving of the query chunks.
-    from blender_addon.core import distance
+    from blender_addon.core import bvh
 
-    monkeypatch.setattr(distance, "_WIDE_FRONTIER", 1)
-    monkeypatch.setattr(distance, "_CANDIDATE_BUDGET", 64)
+    monkeypatch.setattr(bvh, "_WIDE_FRONTIER", 1)
+    monkeypatch.setattr(bvh, "_CANDIDATE_BUDGET", 64)
+    calls = []
+    query = bvh.TriangleBVH._query_chunk
+    monkeypatch.setattr(bvh.TriangleBVH, "_query_chunk", lambda self, p: calls.append(len(p)) or query(self, p))
     v, f = bumpy_sphere(2)
     rng = np.random.default_rng(9)
     pts = np.concatenate([rng.normal(scale=8.0, size=(120, 3)), v[:30] * 1.01])
     res = TriangleBVH(v, f, leaf_size=4).closest(pts)
     np.testing.assert_allclose(res.distance**2, brute_closest(v, f, pts), rtol=1e-9, atol=1e-14)
+    # One chunk of 150 queries, halved again and again (down to two queries at least once).
+    assert calls[0] == len(pts) and len(calls) > 8 and min(calls) <= 2
