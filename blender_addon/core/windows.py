@@ -206,21 +206,32 @@ def _cat(parts, dtype):
     return np.concatenate(parts) if parts else np.zeros(0, dtype=dtype)
 
 
-class _Members(_Reducer):
+class _Pairs(_Reducer):
+    """(source, item) pairs heard level by level, kept as the two fields ``names``."""
+
+    names = ()
+
+    def __init__(self):
+        self.parts = ([], [])
+
+    def _add(self, s, item):
+        self.parts[0].append(s)
+        self.parts[1].append(item)
+
+    def fields(self):
+        return {name: _cat(part, np.int64) for name, part in zip(self.names, self.parts)}
+
+
+class _Members(_Pairs):
     """The window vertices ``V(v, r)``, each source first in its own window."""
 
     events = ("members",)
+    names = ("vert_src", "vert")
+    members = _Pairs._add
 
     def __init__(self, src):
-        self.src = [np.arange(len(src), dtype=np.int64)]
-        self.vert = [src]
-
-    def members(self, s, v):
-        self.src.append(s)
-        self.vert.append(v)
-
-    def fields(self):
-        return {"vert_src": _cat(self.src, np.int64), "vert": _cat(self.vert, np.int64)}
+        super().__init__()
+        self._add(np.arange(len(src), dtype=np.int64), src)
 
 
 class _EdgePointList(_Reducer):
@@ -265,20 +276,12 @@ class _EdgeVectors(_Reducer):
         return {"ep_vec": np.stack([_cat(part, np.float64) for part in self.parts], axis=1)}
 
 
-class _InsideEdges(_Reducer):
-    """The directed edges whose two ends lie in the window (each undirected one twice)."""
+class _InsideEdges(_Pairs):
+    """The directed edges whose two ends lie in the window (each undirected one twice), as CSR half-edges."""
 
     events = ("inside_edges",)
-
-    def __init__(self):
-        self.src, self.halfedge = [], []
-
-    def inside_edges(self, s, he):
-        self.src.append(s)
-        self.halfedge.append(he)
-
-    def fields(self):
-        return {"in_src": _cat(self.src, np.int64), "in_halfedge": _cat(self.halfedge, np.int64)}
+    names = ("in_src", "in_halfedge")
+    inside_edges = _Pairs._add
 
 
 class _UmbrellaSums(_Reducer):
