@@ -223,22 +223,37 @@ class TriangleBVH:
         return child
 
     def _query_chunk(self, p):
-        """Exact closest triangle of each point.
+        """Exact closest triangle of each point: ``(d2, slot, bary)``.
 
         1. An upper bound: among the triangles next to the point in Morton
            order, the one whose bounding sphere is nearest, evaluated exactly.
         2. A level-by-level descent keeps the (point, node) pairs whose box
-           is no farther than the bound.
+           is no farther than the bound (:meth:`_descend`).
         3. In the surviving leaves, the triangles whose bounding sphere is no
-           farther than the bound are evaluated exactly.
+           farther than the bound are evaluated exactly (:meth:`_search_leaves`).
 
         Pruning only drops what is provably farther than a triangle already
         found, so the answer is exact; the relative slack of 1e-9 absorbs
         rounding in the distances compared.
         """
+        best = self._morton_guess(p)
+        bound = best[0] * (1.0 + 1e-9)
+        leaves = self._descend(p, bound)
+        if leaves is None:
+            # Too many pairs for one pass: halve the queries.
+            half = len(p) // 2
+            parts = [self._query_chunk(p[:half]), self._query_chunk(p[half:])]
+            return tuple(np.concatenate([a, b]) for a, b in zip(*parts))
+        self._search_leaves(p, *leaves, bound, *best)
+        return best
+
+    def _descend(self, p, bound):
+        """The (point, leaf) pairs ``(q, node)`` whose box is within ``bound``, sorted by point.
+
+        ``bound`` (squared distances) may tighten on the way. None when the
+        pairs exceed the candidate budget and the points can be halved.
+        """
         nq = len(p)
-        best_d2, best_slot, best_bary = self._morton_guess(p)
-        bound = best_d2 * (1.0 + 1e-9)
         q = np.arange(nq)
         node = np.zeros(nq, dtype=np.int64)
         for level in range(len(self._levels) - 1):
@@ -262,10 +277,11 @@ class TriangleBVH:
                 tight = np.minimum.reduceat(_dot(far, far), first) * (1.0 + 1e-9)
                 bound[q[first]] = np.minimum(bound[q[first]], tight)
             if len(q) > _CANDIDATE_BUDGET and nq > 1:
-                # Too many pairs for one pass: halve the queries.
-                half = nq // 2
-                parts = [self._query_chunk(p[:half]), self._query_chunk(p[half:])]
-                return tuple(np.concatenate([a, b]) for a, b in zip(*parts))
+                return None
+        return q, node
+
+    def _search_leaves(self, p, q, node, bound, best_d2, best_slot, best_bary):
+        """Evaluate the triangles of the leaves ``node`` near the points ``q``, keeping the best in ``best_*``."""
         b = self.leaf_size
         step = max(1, _CANDIDATE_BUDGET // b)
         for start in range(0, len(q), step):
@@ -287,7 +303,6 @@ class TriangleBVH:
             best_d2[qb] = d2[better]
             best_slot[qb] = slot[better]
             best_bary[qb] = bary[better]
-        return best_d2, best_slot, best_bary
 
     def _morton_guess(self, p, window: int = 8):
         """A near triangle for each point, found among its neighbours in Morton order.

@@ -76,14 +76,13 @@ _COLUMN_OFFSETS = np.array([(i, j) for i in range(-2, 3) for j in range(-2, 3)],
 def radius_chunks(points, radius, budget=_CANDIDATE_BUDGET):
     """:func:`radius_pairs` by chunks of sources: ``(sources, i_local, j, d2)``.
 
-    A grid hash on two axes and a sorted third: the points are bucketed in
-    vertical columns of side ``r/2`` and sorted by (column, height). The
+    A grid hash on two axes and a sorted third (:class:`_ColumnGrid`): the
     neighbours of ``p`` in a column at horizontal distance ``d_h`` lie in the
     height range ``|z - z_p| <= sqrt(r^2 - d_h^2)``, one contiguous run of the
     sorted points found by binary search. The candidates hug the ball, so
-    few are rejected by the exact test. ``sources`` are the chunk's source
-    indices and ``i_local`` indexes into them, so that per-source sums need
-    a bincount of the chunk's size only.
+    few are rejected by the exact test ``|p_i - p_j|^2 <= r^2``. ``sources``
+    are the chunk's source indices and ``i_local`` indexes into them, so
+    that per-source sums need a bincount of the chunk's size only.
     """
     pts = np.ascontiguousarray(points, dtype=np.float64)
     n = len(pts)
@@ -92,51 +91,13 @@ def radius_chunks(points, radius, budget=_CANDIDATE_BUDGET):
     r = float(radius)
     if not (r > 0 and np.isfinite(r)):
         raise ValueError(f"radius must be positive and finite, got {radius}")
-    lo = pts.min(axis=0)
-    # The longest axis is the sorted one: fewer, fuller columns.
-    z_axis = int(np.argmax(pts.max(axis=0) - lo))
-    xy_axes = [k for k in range(3) if k != z_axis]
-    side = 0.5 * r
-    xy = pts[:, xy_axes] - lo[xy_axes]
-    z = pts[:, z_axis] - lo[z_axis]
-    col = np.floor(xy / side).astype(np.int64) + 2  # two empty columns each side
-    ny = int(col[:, 1].max()) + 3
-    ckey = col[:, 0] * ny + col[:, 1]
-    order = np.lexsort((z, ckey))
-    ukey, ucount = np.unique(ckey[order], return_counts=True)
-    rank = np.repeat(np.arange(len(ukey)), ucount)  # column rank of each sorted point
-    # One sorted key for (column, height); columns are spaced by more than
-    # the widest height range, so a run never spills into the next column.
-    span = float(z.max()) + 2.0 * r + 1.0
-    skey = rank * span + z[order]
-    sxy, sz, spts = xy[order], z[order], pts[order]
-    off = _COLUMN_OFFSETS[:, 0] * ny + _COLUMN_OFFSETS[:, 1]
-    nkey = ukey[:, None] + off[None, :]
-    pos = np.minimum(np.searchsorted(ukey, nkey), len(ukey) - 1)
-    nrank = np.where(ukey[pos] == nkey, pos, -1)  # (columns, 25)
-    ucol = np.stack([ukey // ny, ukey % ny], axis=1)
+    grid = _ColumnGrid(pts, r)
     r2 = r * r
-    # Height ranges are widened by a relative 1e-9 and a few ulps of the key,
-    # so rounding can only add candidates, which the exact test removes.
-    slack = 1e-9 * r + 8.0 * np.finfo(float).eps * (len(ukey) * span)
     n_off = len(_COLUMN_OFFSETS)
     src_step = max(1, budget // 512)
     for s0 in range(0, n, src_step):
         s1 = min(n, s0 + src_step)
-        cr = rank[s0:s1]
-        nb = nrank[cr]  # (S, 25)
-        ccol = (ucol[cr][:, None, :] + _COLUMN_OFFSETS[None, :, :] - 2).astype(np.float64) * side
-        # Horizontal distance from each point to each neighbour column.
-        pxy = sxy[s0:s1, None, :]
-        gap = np.maximum(np.maximum(ccol - pxy, pxy - (ccol + side)), 0.0)
-        h2 = r2 - np.einsum("sok,sok->so", gap, gap)
-        ok = (nb >= 0) & (h2 >= 0)
-        hz = np.sqrt(np.maximum(h2, 0.0)) + slack
-        base = nb * span + sz[s0:s1, None]
-        first = np.searchsorted(skey, np.where(ok, base - hz, 0.0), side="left")
-        last = np.searchsorted(skey, np.where(ok, base + hz, 0.0), side="right")
-        cnt = np.where(ok, last - first, 0).ravel()
-        first = first.ravel()
+        first, cnt = grid.runs(s0, s1)
         per_source = cnt.reshape(s1 - s0, n_off).sum(axis=1)
         cum = np.cumsum(per_source)
         a = 0
@@ -149,12 +110,70 @@ def radius_chunks(points, radius, budget=_CANDIDATE_BUDGET):
             # Runs of the sorted points: the gathers read memory almost in order.
             js = np.repeat(first[a * n_off : b * n_off] - seg, c) + np.arange(total)
             i_local = np.repeat(np.arange(b - a), per_source[a:b])
-            diff = np.repeat(spts[s0 + a : s0 + b], per_source[a:b], axis=0)
-            diff -= spts[js]
+            diff = np.repeat(grid.spts[s0 + a : s0 + b], per_source[a:b], axis=0)
+            diff -= grid.spts[js]
             d2 = _dot(diff, diff)
             keep = d2 <= r2
-            yield order[s0 + a : s0 + b], i_local[keep], order[js[keep]], d2[keep]
+            yield grid.order[s0 + a : s0 + b], i_local[keep], grid.order[js[keep]], d2[keep]
             a = b
+
+
+class _ColumnGrid:
+    """Points bucketed in vertical columns of side ``r/2`` and sorted by (column, height).
+
+    ``order`` is the sorted order of the points, ``spts`` the points in it;
+    the columns are on the two shortest axes of the box, the height is the
+    longest (fewer, fuller columns).
+    """
+
+    def __init__(self, pts, r):
+        lo = pts.min(axis=0)
+        z_axis = int(np.argmax(pts.max(axis=0) - lo))
+        xy_axes = [k for k in range(3) if k != z_axis]
+        self.side = side = 0.5 * r
+        xy = pts[:, xy_axes] - lo[xy_axes]
+        z = pts[:, z_axis] - lo[z_axis]
+        col = np.floor(xy / side).astype(np.int64) + 2  # two empty columns each side
+        ny = int(col[:, 1].max()) + 3
+        ckey = col[:, 0] * ny + col[:, 1]
+        self.order = order = np.lexsort((z, ckey))
+        ukey, ucount = np.unique(ckey[order], return_counts=True)
+        self.rank = rank = np.repeat(np.arange(len(ukey)), ucount)  # column rank of each sorted point
+        # One sorted key for (column, height); columns are spaced by more than
+        # the widest height range, so a run never spills into the next column.
+        self.span = span = float(z.max()) + 2.0 * r + 1.0
+        self.skey = rank * span + z[order]
+        self.sxy, self.sz, self.spts = xy[order], z[order], pts[order]
+        off = _COLUMN_OFFSETS[:, 0] * ny + _COLUMN_OFFSETS[:, 1]
+        nkey = ukey[:, None] + off[None, :]
+        pos = np.minimum(np.searchsorted(ukey, nkey), len(ukey) - 1)
+        self.nrank = np.where(ukey[pos] == nkey, pos, -1)  # (columns, 25): the neighbour columns' ranks
+        self.ucol = np.stack([ukey // ny, ukey % ny], axis=1)
+        self.r2 = r * r
+        # Height ranges are widened by a relative 1e-9 and a few ulps of the key,
+        # so rounding can only add candidates, which the exact test removes.
+        self.slack = 1e-9 * r + 8.0 * np.finfo(float).eps * (len(ukey) * span)
+
+    def runs(self, s0, s1):
+        """For the sorted points ``s0:s1`` and each of their 25 neighbour columns, the run of candidates.
+
+        Returns ``(first, count)``, flat (point-major): the run starts at
+        sorted position ``first`` and holds ``count`` points (0 where the
+        column is empty or out of reach).
+        """
+        cr = self.rank[s0:s1]
+        nb = self.nrank[cr]  # (S, 25)
+        ccol = (self.ucol[cr][:, None, :] + _COLUMN_OFFSETS[None, :, :] - 2).astype(np.float64) * self.side
+        # Horizontal distance from each point to each neighbour column.
+        pxy = self.sxy[s0:s1, None, :]
+        gap = np.maximum(np.maximum(ccol - pxy, pxy - (ccol + self.side)), 0.0)
+        h2 = self.r2 - np.einsum("sok,sok->so", gap, gap)
+        ok = (nb >= 0) & (h2 >= 0)
+        hz = np.sqrt(np.maximum(h2, 0.0)) + self.slack
+        base = nb * self.span + self.sz[s0:s1, None]
+        first = np.searchsorted(self.skey, np.where(ok, base - hz, 0.0), side="left")
+        last = np.searchsorted(self.skey, np.where(ok, base + hz, 0.0), side="right")
+        return first.ravel(), np.where(ok, last - first, 0).ravel()
 
 
 # ---------------------------------------------------------------------------
