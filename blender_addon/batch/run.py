@@ -193,6 +193,7 @@ def _run(opts, file_jobs, problems, jobs, quiet, argv, stream, t0, started, clus
                 "up": opts.up,
                 "backend": opts.backend,
                 "color_range": list(opts.color_range) if opts.color_range else None,
+                "timeout_seconds": opts.timeout,
             },
             "totals": {
                 "files": len(file_jobs),

@@ -90,6 +90,7 @@ class _Worker:
         )
         self.job = None
         self.sent_at = 0.0
+        self.started_at = None
         self.timed_out = False
         self.written: List[str] = []
         self.tail = collections.deque(maxlen=20)
