@@ -50,7 +50,15 @@ def _failed_row(display, message):
 
 def run_serial(jobs: List[FileJob], opts: Options, on_done: Callable):
     for job in jobs:
-        on_done(job, process_file(job, opts))
+        rows = None
+        try:
+            rows = process_file(job, opts)
+        finally:
+            # A signal that lands once the file's outputs are renamed, but
+            # before its rows are recorded, must not leave outputs that the
+            # summary calls "not run": record them, then let it stop the batch.
+            if rows is not None:
+                on_done(job, rows)
 
 
 def cli_script_path():
