@@ -304,7 +304,7 @@ def add_roughness_arguments(p):
         choices=("local", "dask"),
         default="local",
         help="'local' (default): this process or --jobs processes; 'dask': each file "
-        'one task of a Dask cluster (pip install "mesh-roughness[dask]"), a '
+        'one task of a Dask cluster (pip install "dask[distributed]"), a '
         "local one of --jobs workers unless --scheduler is given",
     )
     g.add_argument(

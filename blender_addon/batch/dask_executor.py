@@ -35,7 +35,9 @@ from .inputs import FileJob
 from .options import BatchUsageError, Interrupted, Options
 from .outputs import Journal, remove_all, remove_temporaries
 
-INSTALL_HINT = '--executor dask needs Dask: pip install "mesh-roughness[dask]" (or pip install "dask[distributed]")'
+INSTALL_HINT = (
+    '--executor dask needs Dask: pip install "dask[distributed]" (or, in the project\'s folder, pip install ".[dask]")'
+)
 ENV_ADDRESS = "DASK_SCHEDULER_ADDRESS"
 CONNECT_TIMEOUT = "20s"
 
@@ -138,7 +140,7 @@ def _error_rows(job: FileJob, exc, distributed):
         return _failed(
             job,
             "the Dask worker cannot run the batch (%s: %s): install this project "
-            'on the workers (pip install "mesh-roughness[dask]")' % (type(exc).__name__, exc),
+            "on the workers (pip install . in the project's folder, on each worker)" % (type(exc).__name__, exc),
         )
     return _failed(job, "the Dask task failed: %s: %s" % (type(exc).__name__, exc))
 

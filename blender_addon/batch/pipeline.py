@@ -150,10 +150,9 @@ def _read(job: FileJob, opts: Options, bpy):
             add_mesh_object(bpy, item, up_axis(opts, False))
         return [item]
     if bpy is None:
-        raise InputError(
-            "a .blend file needs Blender: run under `blender --background --python "
-            "blender_addon/cli.py -- roughness ...` or in a Python with the bpy module"
-        )
+        from ..cli import needs_blender_message
+
+        raise InputError("a .blend file " + needs_blender_message())
     return read_blend_file(bpy, job, opts)
 
 

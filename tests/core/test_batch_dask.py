@@ -428,7 +428,7 @@ def test_without_dask_exits_2_with_how_to_install(tmp_path):
     assert proc.returncode == 2, proc.stdout + proc.stderr
     lines = proc.stderr.strip().splitlines()
     assert len(lines) == 1, proc.stderr
-    assert 'pip install "mesh-roughness[dask]"' in lines[0]
+    assert 'pip install ".[dask]"' in lines[0]
     assert 'pip install "dask[distributed]"' in lines[0]
     assert not out.exists()  # nothing computed, nothing written
 
