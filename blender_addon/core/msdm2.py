@@ -193,41 +193,50 @@ def _walk_backend(backend):
 
 
 class _Mepp2Curvatures:
-    """MEPP2's curvature (spec §6) of both meshes at the three scales, per ``D`` (a direction's), computed once."""
+    """MEPP2's curvature (spec §6) of both meshes at the three scales, per ``D`` (a direction's), computed once.
+
+    :meth:`prepare` computes a mesh's maps for every ``D`` the comparison
+    needs at once: the C walk then serves the six radii in one pass.
+    """
 
     def __init__(self, curvature_fn, backend, walk, threads):
         self.curvature_fn, self.backend, self.walk, self.threads = curvature_fn, backend, walk, threads
         self._cache = {}
 
     def __call__(self, mesh, d):
-        key = (id(mesh), d)
-        if key not in self._cache:
-            self._cache[key] = self._compute(mesh, d)
-        return self._cache[key]
+        if (id(mesh), d) not in self._cache:
+            self.prepare(mesh, [d])
+        return self._cache[(id(mesh), d)]
 
-    def _compute(self, mesh, d):
+    def prepare(self, mesh, ds):
+        ds = sorted({float(d) for d in ds if (id(mesh), float(d)) not in self._cache})
+        if not ds:
+            return
         if self.curvature_fn is not None:
-            return _scale_curvatures(mesh, d, self.curvature_fn, self.backend, self.threads)
+            for d in ds:
+                self._cache[(id(mesh), d)] = _scale_curvatures(mesh, d, self.curvature_fn, self.backend, self.threads)
+            return
         if mesh.edge_t is None:
             # beta / |e| * e e^T per edge (no fold guard: MSDM2 compares the meshes as given).
             mesh.edge_t = edge_tensors(mesh.topology, mesh.v, backend=self.backend, threads=self.threads)
-        rhos = [r * d for r in MSDM2_RADII]
+        rhos = sorted((r * d, d, s) for d in ds for s, r in enumerate(MSDM2_RADII))
         if self.walk == "native":
             tensors = native_mepp2.curvature_tensors(
-                mesh.topology, mesh.v, rhos, mesh.edge_t, resolve_threads(self.threads)
+                mesh.topology, mesh.v, [rho for rho, _, _ in rhos], mesh.edge_t, resolve_threads(self.threads)
             )
         else:
-            tensors = [mepp2_window.curvature_tensors(mesh.topology, mesh.v, rho, mesh.edge_t) for rho in rhos]
-        out = np.empty((len(MSDM2_RADII), len(mesh.v)))
-        for s, rho in enumerate(rhos):
-            t = tensors[s] / (np.pi * rho * rho)
+            tensors = [mepp2_window.curvature_tensors(mesh.topology, mesh.v, rho, mesh.edge_t) for rho, _, _ in rhos]
+        out = {d: np.empty((len(MSDM2_RADII), len(mesh.v))) for d in ds}
+        for k, (rho, d, s) in enumerate(rhos):
+            t = tensors[k] / (np.pi * rho * rho)
             if self.backend == "native":
                 mag = native.curvature_magnitudes(t, resolve_threads(self.threads))
             else:
                 k1, k2 = principal_curvatures(t)
                 mag = np.abs(k1) + np.abs(k2)
-            out[s] = mag * (0.5 * d)
-        return out
+            out[d][s] = mag * (0.5 * d)
+        for d in ds:
+            self._cache[(id(mesh), d)] = out[d]
 
 
 #: A closest point this close (in barycentric coordinates) to a side of its triangle may be as close to a
@@ -510,11 +519,11 @@ def msdm2(
         if window == "mepp2":
             walk = _walk_backend(backend)
             curvatures = _Mepp2Curvatures(curvature_fn, backend, walk, threads)
-            d = _own_maxdim(dist, maxdim)
+            d, d_ref = _own_maxdim(dist, maxdim), _own_maxdim(ref, maxdim)
+            for mesh in (dist, ref):
+                curvatures.prepare(mesh, [d, d_ref])
             g_dr, l_dr = _directed_mepp2(dist, ref, d, curvatures, neighbourhood, backend, walk, threads)
-            g_rd, l_rd = _directed_mepp2(
-                ref, dist, _own_maxdim(ref, maxdim), curvatures, neighbourhood, backend, walk, threads
-            )
+            g_rd, l_rd = _directed_mepp2(ref, dist, d_ref, curvatures, neighbourhood, backend, walk, threads)
         else:
             d = _own_maxdim(dist, maxdim)
             c_ref = _scale_curvatures(ref, d, curvature_fn, backend, threads)

@@ -402,5 +402,5 @@ def test_the_c_walk_refuses_radii_it_cannot_share(walk_lib, pair):
     topo, x, y, matched = walk_inputs(v, f)
     with pytest.raises(ValueError, match="ascending"):
         native_mepp2.local_scores(topo, v, matched, x, y, [0.2, 0.1, 0.3], np.arange(5))
-    with pytest.raises(ValueError, match="1 to 4"):
-        native_mepp2.local_scores(topo, v, matched, x, y, np.full(5, 0.1), np.arange(5))
+    with pytest.raises(ValueError, match="1 to 8"):
+        native_mepp2.local_scores(topo, v, matched, x, y, np.full(9, 0.1), np.arange(5))

@@ -24,7 +24,7 @@ MW_VERSION = 1
 #: Centres per call: a few milliseconds of work, so threads share the load evenly.
 BLOCK = 1024
 #: Radii one call may take (the kernel's MW_MAX_SCALES).
-MAX_SCALES = 4
+MAX_SCALES = 8
 #: Members a thread's buffer holds at first; a window with more makes it grow (the kernel says so).
 MEMBERS = 1 << 14
 _MEMBERS_FULL = 1

@@ -44,7 +44,7 @@
  *       caller grows the buffer and calls again; out is then incomplete).
  *
  * radii: 1 to MW_MAX_SCALES values, ascending. Scratch, per thread: mark (n
- * int64, zero at first, never cleared: a walk stamps it with 8 * ++*epoch
+ * int64, zero at first, never cleared: a walk stamps it with STAMP * ++*epoch
  * plus its state), epoch (1 int64, zero at first), stacks (nr n int32: one
  * per stage, a vertex enters each at most once), seen (n int32), members
  * (5 capacity doubles).
@@ -54,7 +54,11 @@
 #include <stdint.h>
 
 #define MW_VERSION 1
-#define MW_MAX_SCALES 4
+#define MW_MAX_SCALES 8
+/* mark[v] - base, base = 16 * stamp: the smallest radius known to hold v (3 bits), and whether v was handled. */
+#define LEVEL 7
+#define HANDLED 8
+#define STAMP 16
 #define MW_MEMBERS_FULL 1
 #define CLIP_CURVATURE 0
 #define CLIP_STATISTICS 1
@@ -161,13 +165,12 @@ static void inside_from(sink_t *k, int32_t j, int32_t nr, int64_t he) {
     }
 }
 
-/* The walk from s for every radius; returns the number of vertices in seen (s first), or -1 if the sink is full.
- * mark[v] - base: bits 0-1 the smallest radius known to hold v, bit 2 set once v's half-edges are handled. */
+/* The walk from s for every radius; returns the number of vertices in seen (s first), or -1 if the sink is full. */
 static int64_t walk(sink_t *k, int64_t n, const int64_t *indptr, const int32_t *indices, const double *pos,
                     const double *radii, int32_t nr, int64_t s, int64_t *mark, int64_t base, int32_t *stacks,
                     int32_t *seen) {
     const double *o = pos + 3 * s;
-    int64_t tops[MW_MAX_SCALES] = {0, 0, 0, 0};
+    int64_t tops[MW_MAX_SCALES] = {0};
     int64_t nseen = 0;
     mark[s] = base;
     stacks[tops[0]++] = (int32_t)s;
@@ -177,8 +180,8 @@ static int64_t walk(sink_t *k, int64_t n, const int64_t *indptr, const int32_t *
             int64_t a = stack[--tops[j]];
             const double *pa = pos + 3 * a;
             double w[3] = {pa[0] - o[0], pa[1] - o[1], pa[2] - o[2]};
-            if ((mark[a] - base) & 4) continue;
-            mark[a] = base + 4 + j;
+            if ((mark[a] - base) & HANDLED) continue;
+            mark[a] = base + HANDLED + j;
             seen[nseen++] = (int32_t)a;
             for (int64_t he = indptr[a]; he < indptr[a + 1]; he++) {
                 int64_t b = indices[he];
@@ -193,7 +196,7 @@ static int64_t walk(sink_t *k, int64_t n, const int64_t *indptr, const int32_t *
                     double t = clip(vv, 2.0 * vw, ww, radii[jj], k->rule, &inside, &zero);
                     if (inside) {
                         int64_t st = mark[b] - base;
-                        if (mark[b] < base || (!(st & 4) && (st & 3) > jj)) {
+                        if (mark[b] < base || (!(st & HANDLED) && (st & LEVEL) > jj)) {
                             mark[b] = base + jj;
                             stacks[jj * n + tops[jj]++] = (int32_t)b;
                         }
@@ -219,7 +222,7 @@ void mw_curvature_tensors(int64_t n, const int64_t *indptr, const int32_t *indic
     for (int64_t i = 0; i < count; i++) {
         for (int32_t j = 0; j < nr; j++)
             for (int c = 0; c < 6; c++) k.acc[j][c] = 0.0;
-        walk(&k, n, indptr, indices, pos, radii, nr, sources[i], mark, 8 * ++*epoch, stacks, seen);
+        walk(&k, n, indptr, indices, pos, radii, nr, sources[i], mark, STAMP * ++*epoch, stacks, seen);
         for (int32_t j = 0; j < nr; j++)
             for (int c = 0; c < 6; c++) out[6 * (nr * i + j) + c] = k.acc[j][c];
     }
@@ -274,7 +277,7 @@ int32_t mw_local_scores(int64_t n, const int64_t *indptr, const int32_t *indices
     }
     for (int64_t i = 0; i < count; i++) {
         int64_t s = sources[i];
-        int64_t base = 8 * ++*epoch;
+        int64_t base = STAMP * ++*epoch;
         int64_t nseen;
         k.o = pos + 3 * s;
         k.om = matched + 3 * s;
@@ -288,7 +291,7 @@ int32_t mw_local_scores(int64_t n, const int64_t *indptr, const int32_t *indices
         /* Every visited vertex but the centre is a member of each window that holds it. */
         for (int64_t q = 1; q < nseen; q++) {
             int64_t v = seen[q];
-            for (int32_t j = (int32_t)((mark[v] - base) & 3); j < nr; j++)
+            for (int32_t j = (int32_t)((mark[v] - base) & LEVEL); j < nr; j++)
                 if (put_member(&k, j, xs[v * nr + j], ys[v * nr + j], pos + 3 * v, matched + 3 * v))
                     return MW_MEMBERS_FULL;
         }
