@@ -387,13 +387,13 @@ def _check_options(neighbourhood, window):
         raise ValueError(f"window must be one of {WINDOWS}, got {window!r}")
 
 
-def _prepare(ref_v, ref_f, dist_v, dist_f, maxdim, neighbourhood, window, backend):
+def _prepare(ref_v, ref_f, dist_v, dist_f, maxdim, neighbourhood, window, backend, both=True):
     _check_options(neighbourhood, window)
     ref_v, ref_f = validate_mesh(ref_v, ref_f)
     dist_v, dist_f = validate_mesh(dist_v, dist_f)
     _resolve_maxdim(dist_v, dist_f, maxdim)  # the caller's value checked in the caller's units
-    if window == "mepp2" and maxdim is not None:
-        _resolve_maxdim(ref_v, ref_f, maxdim)  # it serves the reverse direction too
+    if both and window == "mepp2" and maxdim is not None:
+        _resolve_maxdim(ref_v, ref_f, maxdim)  # it serves the reverse direction, sampling the reference
     ref_v, dist_v, maxdim = _in_frame(ref_v, dist_v, dist_f, maxdim)
     backend = resolve_backend(backend)
     ref, dist = _Mesh(ref_v, ref_f, backend), _Mesh(dist_v, dist_f, backend)
@@ -423,7 +423,9 @@ def msdm2_directed(
     Returns ``(global, local)``, the global score and the (N_dist,) local
     map; see :func:`msdm2` for the definition and the parameters.
     """
-    ref, dist, maxdim, backend = _prepare(ref_v, ref_f, dist_v, dist_f, maxdim, neighbourhood, window, backend)
+    ref, dist, maxdim, backend = _prepare(
+        ref_v, ref_f, dist_v, dist_f, maxdim, neighbourhood, window, backend, both=False
+    )
     d = _own_maxdim(dist, maxdim)
     try:
         if window == "mepp2":
