@@ -95,7 +95,7 @@ def run_one(name, neighbourhood, backend, window):
     h = distance.surface_distance(v, f, w, g, backend=backend)
     t_h = time.perf_counter() - t0
     clock = _Clock(msdm2, ["_scale_curvatures", "_window_moments", "_ball_moments"])
-    walk_curvature = _Clock(msdm2._Mepp2Curvatures, ["__call__"])
+    walk_curvature = _Clock(msdm2._Mepp2Curvatures, ["prepare"])
     walk_stats = [_Clock(native_mepp2, ["local_scores"]), _Clock(mepp2_window, ["local_scores"])]
     closest = distance.TriangleBVH.closest
     spent = [0.0]
@@ -123,7 +123,7 @@ def run_one(name, neighbourhood, backend, window):
                 "hausdorff_s": t_h,
                 "msdm2_s": t_m,
                 "msdm2_cpu_s": cpu_m,
-                "curvature_s": c["_scale_curvatures"] + walk_curvature.total["__call__"],
+                "curvature_s": c["_scale_curvatures"] + walk_curvature.total["prepare"],
                 "closest_s": spent[0],
                 "stats_s": c["_window_moments"] + c["_ball_moments"] + sum(k.total["local_scores"] for k in walk_stats),
                 "hausdorff_rel": h.mean_relative,
