@@ -1,9 +1,12 @@
 """MSDM2, Lavoué's multiscale mesh distortion metric (SGP 2011), as spec §6 fixes it.
 
 At three scales, the curvature of both meshes, matched point to surface,
-compared through Gaussian-weighted statistics over local windows. The
-window sums go through the same kernel as the roughness
-(:mod:`.window_sums`); each mesh's topology is built once and serves all
+compared through Gaussian-weighted statistics over local windows. By
+default the windows, the matching and the statistics follow Lavoué's own
+implementation, MEPP2 (:mod:`.mepp2_window`, in C :mod:`.native.mepp2`),
+so that scores compare with published ones; ``window="full"`` keeps the
+full windows of spec §1, whose sums go through the roughness's kernel
+(:mod:`.window_sums`). Each mesh's topology is built once and serves all
 the scales.
 """
 
