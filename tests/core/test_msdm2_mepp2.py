@@ -279,13 +279,19 @@ def walk_inputs(v, f, seed=0):
     return topo, x, y, matched
 
 
-@pytest.mark.parametrize("mesh", ["bumpy", "awkward"])
+@pytest.mark.parametrize("mesh", ["bumpy", "awkward", "six radii"])
 def test_the_c_walk_equals_the_numpy_walk(walk_lib, mesh):
     v, f = bumpy(3) if mesh == "bumpy" else awkward_grid()
-    topo, x, y, matched = walk_inputs(v, f)
     d = bbox_maxdim(v)
+    radii = {
+        "bumpy": [0.02 * d, 0.06 * d, 0.125 * d],
+        "awkward": [0.6, 1.0, 2.0],
+        # As MSDM2 asks for both directions' D at once: equal and nearly equal radii.
+        "six radii": [0.6, 0.6, 1.0, 1.0 + 1e-12, 2.0, 3.5],
+    }[mesh]
+    topo, x, y, matched = walk_inputs(v, f)
+    x, y = (np.resize(a, (len(radii), len(v))) for a in (x, y))
     et = edge_tensors(topo, v)
-    radii = [0.02 * d, 0.06 * d, 0.125 * d] if mesh == "bumpy" else [0.6, 1.0, 2.0]
     got = native_mepp2.curvature_tensors(topo, v, radii, et, threads=2)
     for s, r in enumerate(radii):
         want = mw.curvature_tensors(topo, v, r, et)
