@@ -2,7 +2,7 @@
 
     python benchmarks/bench_scaling.py --out /tmp/scaling              # 10K..1M
     python benchmarks/bench_scaling.py --out /tmp/scaling --max-vertices 6000000   # to 5M: long
-    python benchmarks/bench_scaling.py --replot /tmp/scaling/scaling.json --out /tmp/scaling2
+    python benchmarks/bench_scaling.py --replot /tmp/scaling/scaling.json --out /tmp/scaling2 --metric cpu
 
 The generated bumpy spheres of bench_roughness.py (10K, 40K, 160K, 400K,
 1M, 2.5M, 5M vertices) run the whole pipeline (epsilon 1%, rho 0.5%, 5
@@ -49,9 +49,9 @@ def run(name, backend, threads, epsilon, radius):
     return row
 
 
-def slope(rows):
-    """The least-squares slope of log(wall) on log(vertices), or None under two points."""
-    pts = [(r["vertices"], r["total"]) for r in rows if "total" in r and r["total"] > 0]
+def slope(rows, metric="total"):
+    """The least-squares slope of log(seconds) on log(vertices), or None under two points."""
+    pts = [(r["vertices"], r[metric]) for r in rows if "total" in r and r[metric] > 0]
     if len(pts) < 2:
         return None
     x, y = np.log([p[0] for p in pts]), np.log([p[1] for p in pts])
@@ -68,17 +68,18 @@ def write_new(path, data, binary=False):
         fh.write(data)
 
 
-def report(rows, meta, out_dir):
+def report(rows, meta, out_dir, metric="total"):
     groups = {s: [r for r in rows if (r.get("backend"), r.get("requested_threads")) == s] for s in SERIES}
     series = []
     for (backend, threads), rs in groups.items():
         ok = sorted((r for r in rs if "total" in r), key=lambda r: r["vertices"])
         if ok:
-            k = slope(ok)
+            k = slope(ok, metric)
             name = label(backend, threads) + (f": slope {k:.2f}" if k is not None else "")
-            series.append((name, [r["vertices"] for r in ok], [r["total"] for r in ok]))
-    title = f"roughness, wall seconds against vertices, log-log ({meta['when']}, load {meta['load']:.1f})"
-    png = tiny_png.loglog_png(series, title, "vertices", "seconds")
+            series.append((name, [r["vertices"] for r in ok], [r[metric] for r in ok]))
+    what = "wall" if metric == "total" else "cpu"
+    title = f"roughness, {what} seconds against vertices, log-log ({meta['when']}, load {meta['load']:.1f})"
+    png = tiny_png.loglog_png(series, title, "vertices", f"{what} seconds")
     lines = [
         f"# {meta['when']}, load {meta['load']:.1f} at the start, {meta['cores']} cores; library: {meta['library']}",
         "",
@@ -93,7 +94,7 @@ def report(rows, meta, out_dir):
             f"| {r['mesh']} | {r['vertices']:,} | {r['backend']} | {r['threads']} | {r['total']:.2f} | "
             f"{r['cpu']:.2f} | {r['peak_mb']:.0f} | {r['load_before']:.1f} |"
         )
-    lines += ["", "Fitted slopes of log(wall) on log(N): " + "; ".join(s[0] for s in series), ""]
+    lines += ["", f"Fitted slopes of log({what} s) on log(N): " + "; ".join(s[0] for s in series), ""]
     os.makedirs(out_dir, exist_ok=True)
     write_new(os.path.join(out_dir, "scaling.png"), png, binary=True)
     write_new(os.path.join(out_dir, "scaling.md"), "\n".join(lines))
@@ -108,11 +109,17 @@ def main(argv=None):
     ap.add_argument("--epsilon", type=float, default=0.01)
     ap.add_argument("--curvature-radius", type=float, default=0.005)
     ap.add_argument("--replot", help="redraw from a scaling.json instead of running")
+    ap.add_argument(
+        "--metric",
+        choices=("wall", "cpu"),
+        default="wall",
+        help="what the picture and the slopes show: wall seconds, or CPU seconds (all threads; on a loaded machine)",
+    )
     args = ap.parse_args(argv)
     if args.replot:
         with open(args.replot) as fh:
             saved = json.load(fh)
-        print(report(saved["runs"], saved["meta"], args.out))
+        print(report(saved["runs"], saved["meta"], args.out, "total" if args.metric == "wall" else "cpu"))
         return
     names = [n for n in bench_roughness.GENERATED if bench_roughness._vertices(n) <= args.max_vertices]
     meta = {
@@ -134,7 +141,7 @@ def main(argv=None):
             shown = f"{row['total']:.2f} s wall, {row['cpu']:.2f} s CPU" if "total" in row else row["error"]
             print(f"{name} {label(backend, threads)}: {shown} (load {os.getloadavg()[0]:.1f})", flush=True)
     write_new(os.path.join(args.out, "scaling.json"), json.dumps({"meta": meta, "runs": rows}, indent=1))
-    print(report(rows, meta, args.out))
+    print(report(rows, meta, args.out, "total" if args.metric == "wall" else "cpu"))
 
 
 if __name__ == "__main__":
