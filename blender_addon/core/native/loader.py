@@ -26,7 +26,7 @@ from typing import Tuple
 from . import platforms
 
 #: Must equal the library's ``rk_version()`` (RK_VERSION in roughness_kernel.h).
-KERNEL_VERSION = 5
+KERNEL_VERSION = 6
 
 _p, _i32, _i64, _f64 = ctypes.c_void_p, ctypes.c_int32, ctypes.c_int64, ctypes.c_double
 _WINDOWS_ARGS = [_i32, _i64, _p, _p, _p, _p, _p, _i64, _f64, _p, _i64, _p, _i64, _p]
@@ -51,14 +51,11 @@ class RKScratch(ctypes.Structure):
     _fields_ = [
         ("capacity", _i64),
         ("generation", _i64),
-        ("level", _i64),
         ("stamp", _p),
-        ("cstamp", _p),
         ("cpos", _p),
         ("queue", _p),
         ("qinfo", _p),
         ("cand", _p),
-        ("cinfo", _p),
         ("epbuf", _p),
         ("mbuf", _p),
     ]

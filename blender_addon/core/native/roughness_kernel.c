@@ -138,8 +138,6 @@ RK_INLINE int search(int mode, const double *pos, const int64_t *indptr, const i
 
 /*
  * The smoothing's sum, in exactly the numpy backend's order of additions:
- * (A branch-free version of this search, as above, measured 13% slower on
- * the dragon: its candidate bookkeeping stores on every expansion.)
  * one BFS level at a time, each level's edge points summed on their own and
  * then added to the total, the next frontier ordered by the last expansion
  * that reached each new vertex. The smoothed positions feed back into ten
@@ -148,15 +146,22 @@ RK_INLINE int search(int mode, const double *pos, const int64_t *indptr, const i
  * rk_gang_windows instead, 2 to 3 times faster, equal to numpy to round-off
  * (1e-12 on every output of the pipeline, tested).
  *
- * cstamp/cpos mark the candidates of the current level (the level counter
- * is scratch->level); cand/cinfo hold them, as many as capacity.
+ * Branch-light as search(): each level's expansions are appended to two
+ * lists by 0/1 flags, its edge points (epq, eph: queue slot, half-edge) and
+ * its new vertices (cand, with cexp the expansion's index in the level),
+ * while cpos[b] keeps the last expansion that found b; the next frontier is
+ * then the new vertices whose entry is that last one, in list order, their
+ * offsets computed again. (The version before moved a re-found candidate to
+ * the end of a list at a branch per expansion: 1.08 times as long on
+ * Armadillo's smoothing windows, bench_kernel_builds.py.)
  */
-static int search_umbrella(const double *pos, const int64_t *indptr, const int32_t *indices, int64_t n,
-                           double r, int64_t v, double *row, int32_t gen, rk_scratch *scratch)
+static int search_umbrella(const double *pos, const int64_t *indptr, const int32_t *indices, double r, int64_t v,
+                           double *row, int32_t gen, rk_scratch *scratch)
 {
-    int32_t *const stamp = scratch->stamp, *const cstamp = scratch->cstamp, *const cpos = scratch->cpos;
+    int32_t *const stamp = scratch->stamp, *const cpos = scratch->cpos;
     int32_t *const queue = scratch->queue, *const cand = scratch->cand;
-    double *const qinfo = scratch->qinfo, *const cinfo = scratch->cinfo;
+    int32_t *const epq = scratch->epbuf, *const eph = epq + scratch->capacity, *const cexp = eph + scratch->capacity;
+    double *const qinfo = scratch->qinfo;
     const int64_t capacity = scratch->capacity;
     const double r2 = r * r;
     const double sx = pos[3 * v], sy = pos[3 * v + 1], sz = pos[3 * v + 2];
@@ -167,64 +172,61 @@ static int search_umbrella(const double *pos, const int64_t *indptr, const int32
     queue[0] = (int32_t)v;
     qinfo[0] = qinfo[1] = qinfo[2] = qinfo[3] = 0.0;
     while (head < tail) {
-        const int32_t level = rk_next_generation(cstamp, n, &scratch->level);
         const int64_t level_end = tail;
-        int64_t nc = 0;
-        double lacc[3] = {0.0, 0.0, 0.0};
+        int64_t ne = 0, nc = 0;
+        int32_t e = 0;
         for (int64_t q = head; q < level_end; q++) {
             const int64_t a = queue[q];
-            const double *ua = qinfo + 4 * q;
-            const double ux = ua[0], uy = ua[1], uz = ua[2], uu = ua[3];
-            for (int64_t h = indptr[a]; h < indptr[a + 1]; h++) {
+            const int64_t h0 = indptr[a], h1 = indptr[a + 1];
+            if (ne + (h1 - h0) > capacity || nc + (h1 - h0) > capacity) return RK_QUEUE_FULL;
+            for (int64_t h = h0; h < h1; h++, e++) {
                 const int64_t b = indices[h];
-                if (stamp[b] == gen) continue; /* an inside edge: no edge point */
-                if (cstamp[b] == level) {
-                    /* Reached again in this level: the later expansion claims it. */
-                    const int64_t old = cpos[b];
-                    if (nc >= capacity) return RK_QUEUE_FULL;
-                    cand[old] = -1;
-                    cpos[b] = (int32_t)nc;
-                    cand[nc] = (int32_t)b;
-                    memcpy(cinfo + 4 * nc, cinfo + 4 * old, 4 * sizeof(double));
-                    nc++;
-                    continue;
-                }
                 const double dx = pos[3 * b] - sx;
                 const double dy = pos[3 * b + 1] - sy;
                 const double dz = pos[3 * b + 2] - sz;
                 double d2 = dx * dx;
                 d2 += dy * dy;
                 d2 += dz * dz;
-                if (d2 < r2) {
-                    if (nc >= capacity) return RK_QUEUE_FULL;
-                    cstamp[b] = level;
-                    cpos[b] = (int32_t)nc;
-                    cand[nc] = (int32_t)b;
-                    double *cb = cinfo + 4 * nc;
-                    cb[0] = dx;
-                    cb[1] = dy;
-                    cb[2] = dz;
-                    cb[3] = d2;
-                    nc++;
-                    continue;
-                }
-                const double wx = dx - ux, wy = dy - uy, wz = dz - uz;
-                const double t = rk_crossing(ux, uy, uz, wx, wy, wz, uu, r2);
-                rk_add_edge_vector(lacc, ux, uy, uz, wx, wy, wz, t);
-                count++;
+                /* A stamped vertex passed d2 < r2 with these very operations: out of the ball is never stamped. */
+                const int32_t in = d2 < r2;
+                const int32_t fresh = in & (stamp[b] != gen);
+                epq[ne] = (int32_t)q;
+                eph[ne] = (int32_t)h;
+                ne += 1 - in;
+                cand[nc] = (int32_t)b;
+                cexp[nc] = e;
+                nc += fresh;
+                if (fresh) cpos[b] = e;
             }
         }
+        double lacc[3] = {0.0, 0.0, 0.0};
+        for (int64_t i = 0; i < ne; i++) {
+            const int64_t q = epq[i], b = indices[eph[i]];
+            const double *ua = qinfo + 4 * q;
+            const double ux = ua[0], uy = ua[1], uz = ua[2], uu = ua[3];
+            const double wx = (pos[3 * b] - sx) - ux, wy = (pos[3 * b + 1] - sy) - uy, wz = (pos[3 * b + 2] - sz) - uz;
+            const double t = rk_crossing(ux, uy, uz, wx, wy, wz, uu, r2);
+            rk_add_edge_vector(lacc, ux, uy, uz, wx, wy, wz, t);
+        }
+        count += ne;
         acc[0] += lacc[0];
         acc[1] += lacc[1];
         acc[2] += lacc[2];
         head = level_end;
-        for (int64_t c = 0; c < nc; c++) {
-            const int32_t b = cand[c];
-            if (b < 0) continue;
-            if (tail >= capacity) return RK_QUEUE_FULL;
+        if (tail + nc > capacity) return RK_QUEUE_FULL;
+        for (int64_t i = 0; i < nc; i++) {
+            const int32_t b = cand[i];
+            if (cpos[b] != cexp[i]) continue; /* found again later in this level: that entry places it */
             stamp[b] = gen;
             queue[tail] = b;
-            memcpy(qinfo + 4 * tail, cinfo + 4 * c, 4 * sizeof(double));
+            double *ub = qinfo + 4 * tail;
+            ub[0] = pos[3 * b] - sx;
+            ub[1] = pos[3 * b + 1] - sy;
+            ub[2] = pos[3 * b + 2] - sz;
+            double d2 = ub[0] * ub[0];
+            d2 += ub[1] * ub[1];
+            d2 += ub[2] * ub[2];
+            ub[3] = d2;
             tail++;
         }
     }
@@ -235,8 +237,6 @@ static int search_umbrella(const double *pos, const int64_t *indptr, const int32
     return RK_OK;
 }
 
-
-/* Sources searched together by the smoothing: one bit each in a 64-bit mask. */
 /* The single-source searches of each mode; the arguments as rk_windows' (roughness_kernel.h). */
 RK_EXPORT int32_t rk_windows(int32_t mode, int64_t n, const double *pos, const int64_t *indptr,
                              const int32_t *indices, const int32_t *hedge, const double *data, int64_t k,
@@ -253,7 +253,7 @@ RK_EXPORT int32_t rk_windows(int32_t mode, int64_t n, const double *pos, const i
         int status = RK_OK;
         switch (mode) {
         case RK_UMBRELLA:
-            status = search_umbrella(pos, indptr, indices, n, radius, v, row, gen, scratch);
+            status = search_umbrella(pos, indptr, indices, radius, v, row, gen, scratch);
             break;
         case RK_VALUES:
             status = search(RK_VALUES, pos, indptr, indices, hedge, data, k, radius, v, row, scratch->stamp, gen,

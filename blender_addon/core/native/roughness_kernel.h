@@ -28,7 +28,7 @@
 #endif
 
 /* Must equal KERNEL_VERSION in native/loader.py: the loader refuses any other. */
-#define RK_VERSION 5
+#define RK_VERSION 6
 
 /* The modes of the window sums: what each source's row holds. */
 enum {
@@ -50,15 +50,13 @@ enum { RK_OK = 0, RK_QUEUE_FULL = 1, RK_BAD_MODE = 2 };
 typedef struct rk_scratch {
     int64_t capacity;   /* entries of queue and of each third of epbuf; the searches ask for more with RK_QUEUE_FULL */
     int64_t generation; /* the last mark written in stamp */
-    int64_t level;      /* the last mark written in cstamp */
     int32_t *stamp;     /* n: the window (or gang) of the current search, zero at first */
-    int32_t *cstamp;    /* n: the candidates of one BFS level (the umbrella's order), zero at first */
-    int32_t *cpos;      /* n: a candidate's slot in cand; the gangs' local index of a vertex */
+    int32_t *cpos;      /* n: the last expansion that found a vertex (the umbrella's order); the gangs' local index */
     int32_t *queue;     /* capacity: the window's vertices in the order found */
     double *qinfo;      /* 4 capacity: their offset from the source and squared distance */
-    int32_t *cand;      /* capacity + 1: the candidates of a level */
-    double *cinfo;      /* 4 capacity: their offset and squared distance */
-    int32_t *epbuf;     /* 3 capacity: edge points (queue slot, half-edge), inside half-edges; the gangs' queue and sort */
+    int32_t *cand;      /* capacity: the new vertices of a level (the umbrella); the gangs' queued flags */
+    int32_t *epbuf;     /* 3 capacity: edge points (queue slot, half-edge), inside half-edges or the umbrella's
+                           expansion indices; the gangs' queue and sort */
     uint64_t *mbuf;     /* 2 capacity: the gangs' two 64-bit masks per vertex met */
 } rk_scratch;
 

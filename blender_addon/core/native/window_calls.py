@@ -133,11 +133,9 @@ class Scratch:
     def __init__(self, n: int, capacity: int = 4096):
         self.n = n
         self.stamp = np.zeros(n, dtype=np.int32)
-        self.cstamp = np.zeros(n, dtype=np.int32)  # the candidates of a level (the umbrella's order)
-        self.cpos = np.zeros(n, dtype=np.int32)
+        self.cpos = np.zeros(n, dtype=np.int32)  # the last expansion that found a vertex (the umbrella's order)
         self.struct = RKScratch()
         self.struct.stamp = self.stamp.ctypes.data
-        self.struct.cstamp = self.cstamp.ctypes.data
         self.struct.cpos = self.cpos.ctypes.data
         # The address, taken once: ctypes.byref on every call costs as much as a small block.
         self.address = ctypes.addressof(self.struct)
@@ -150,14 +148,13 @@ class Scratch:
     def _grow(self, capacity):
         self.queue = np.empty(capacity, dtype=np.int32)
         self.qinfo = np.empty(4 * capacity, dtype=np.float64)
-        self.cand = np.empty(capacity + 1, dtype=np.int32)  # and a dummy slot
-        self.cinfo = np.empty(4 * capacity, dtype=np.float64)
+        self.cand = np.empty(capacity, dtype=np.int32)
         # The edge points' (queue slot, half-edge) and the inside half-edges of a search.
         self.epbuf = np.empty(3 * capacity, dtype=np.int32)
         # The gangs: two 64-bit masks per vertex met.
         self.mbuf = np.empty(2 * capacity, dtype=np.uint64)
         s = self.struct
-        for name in ("queue", "qinfo", "cand", "cinfo", "epbuf", "mbuf"):
+        for name in ("queue", "qinfo", "cand", "epbuf", "mbuf"):
             setattr(s, name, getattr(self, name).ctypes.data)
         s.capacity = int(capacity)
 
@@ -192,7 +189,7 @@ class BlockCall:
             status = self.fn(*self.head, sources.ctypes.data, len(sources), *self.out, scratch.address)
             if status == 0:
                 return
-            # A window holds at most n vertices, a level's candidates at most one per half-edge.
+            # A window holds at most n vertices, a level's new vertices and edge points at most one per half-edge.
             if status == _QUEUE_FULL and scratch.capacity <= self.km.n + len(self.km.indices):
                 scratch._grow(2 * scratch.capacity)
                 continue
