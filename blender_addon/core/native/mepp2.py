@@ -8,7 +8,6 @@ the numpy reference with a warning.
 
 from __future__ import annotations
 
-import ctypes
 import queue
 import threading
 from concurrent.futures import ThreadPoolExecutor
@@ -34,27 +33,16 @@ _bound = {}
 
 
 def _lib():
+    # The loader has set every signature (roughness_kernel.h, loader.SIGNATURES)
+    # and refused a library without these functions; the walk's own version
+    # guards against a kernel whose walk changed under this binding.
     lib = load()
     with _lock:
         if _bound.get("lib") is lib:
             return lib
-        try:
-            version, curv, local = lib.mw_version, lib.mw_curvature_tensors, lib.mw_local_scores
-        except AttributeError:
-            raise NativeUnavailable(
-                "the kernel library has no MEPP2 window (mw_version, mw_curvature_tensors, mw_local_scores): "
-                "it was built without mepp2_window.c"
-            ) from None
-        version.restype = ctypes.c_int32
-        version.argtypes = []
-        found = int(version())
+        found = int(lib.mw_version())
         if found != MW_VERSION:
             raise NativeUnavailable(f"the kernel's MEPP2 window is version {found}, this add-on needs {MW_VERSION}")
-        p, i64, i32 = ctypes.c_void_p, ctypes.c_int64, ctypes.c_int32
-        curv.restype = None
-        curv.argtypes = [i64, p, p, p, p, p, p, i32, p, i64, p, p, p, p, p]
-        local.restype = i32
-        local.argtypes = [i64, p, p, p, p, p, p, p, i32, p, i64, p, p, p, p, p, p, i64]
         _bound["lib"] = lib
         return lib
 

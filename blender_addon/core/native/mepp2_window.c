@@ -15,7 +15,7 @@
  * threads run it at once on disjoint blocks of centres, each with its own
  * scratch. Inputs are checked by the Python side (core/native/mepp2.py).
  *
- * Entry points (declarations for roughness_kernel.h):
+ * Entry points (declared, and documented, in roughness_kernel.h):
  *
  *   int32_t mw_version(void);
  *       MW_VERSION; the binding refuses a library whose value differs.
@@ -53,6 +53,8 @@
 #include <math.h>
 #include <stdint.h>
 
+#include "roughness_kernel.h"
+
 #define MW_VERSION 1
 #define MW_MAX_SCALES 8
 /* mark[v] - base, base = 16 * stamp: the smallest radius known to hold v (3 bits), and whether v was handled. */
@@ -63,7 +65,7 @@
 #define CLIP_CURVATURE 0
 #define CLIP_STATISTICS 1
 
-int32_t mw_version(void) { return MW_VERSION; }
+RK_EXPORT int32_t mw_version(void) { return MW_VERSION; }
 
 
 static double dot3(const double *a, const double *b) { return a[0] * b[0] + a[1] * b[1] + a[2] * b[2]; }
@@ -211,7 +213,7 @@ static int64_t walk(sink_t *k, int64_t n, const int64_t *indptr, const int32_t *
     return nseen;
 }
 
-void mw_curvature_tensors(int64_t n, const int64_t *indptr, const int32_t *indices, const int32_t *hedge,
+RK_EXPORT void mw_curvature_tensors(int64_t n, const int64_t *indptr, const int32_t *indices, const int32_t *hedge,
                           const double *pos, const double *edge_t, const double *radii, int32_t nr,
                           const int64_t *sources, int64_t count, double *out, int64_t *mark, int64_t *epoch,
                           int32_t *stacks, int32_t *seen) {
@@ -258,7 +260,7 @@ static double local_score(const sink_t *k, int32_t j) {
     return (lum + con + 0.5 * str) / 2.5;
 }
 
-int32_t mw_local_scores(int64_t n, const int64_t *indptr, const int32_t *indices, const double *pos,
+RK_EXPORT int32_t mw_local_scores(int64_t n, const int64_t *indptr, const int32_t *indices, const double *pos,
                         const double *matched, const double *xs, const double *ys, const double *radii, int32_t nr,
                         const int64_t *sources, int64_t count, double *out, int64_t *mark, int64_t *epoch,
                         int32_t *stacks, int32_t *seen, double *members, int64_t capacity) {

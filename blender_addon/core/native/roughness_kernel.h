@@ -28,7 +28,7 @@
 #endif
 
 /* Must equal KERNEL_VERSION in native/loader.py: the loader refuses any other. */
-#define RK_VERSION 6
+#define RK_VERSION 7
 
 /* The modes of the window sums: what each source's row holds. */
 enum {
@@ -104,6 +104,41 @@ RK_EXPORT void rk_face_normals(int64_t f_begin, int64_t f_end, const double *pos
 RK_EXPORT void rk_edge_tensors(int64_t e_begin, int64_t e_end, const double *pos, const int64_t *faces,
                                const int64_t *edges, const int64_t *edge_faces, const double *normals,
                                const uint8_t *bad, int32_t mepp2, double *out);
+
+/*
+ * MSDM2's windows as Lavoue's MEPP2 walks them (mepp2_window.c; spec §6,
+ * "MEPP2 window"). One walk serves every radius of a call: radii holds 1 to
+ * 8 values, ascending. Scratch, per thread: mark (n int64, zero at first,
+ * never cleared), epoch (1 int64, zero at first), stacks (nr n int32), seen
+ * (n int32), members (5 capacity doubles).
+ */
+/* Must equal MW_VERSION in native/mepp2.py. */
+RK_EXPORT int32_t mw_version(void);
+
+/*
+ * For each centre sources[i] and radius radii[j], the sum over the used
+ * half-edges of its window (curvature clipping) of t * edge_t[hedge[k]] (6
+ * doubles, the upper triangle), into out[6 (nr i + j) ..]; not divided by
+ * pi r^2.
+ */
+RK_EXPORT void mw_curvature_tensors(int64_t n, const int64_t *indptr, const int32_t *indices, const int32_t *hedge,
+                                    const double *pos, const double *edge_t, const double *radii, int32_t nr,
+                                    const int64_t *sources, int64_t count, double *out, int64_t *mark,
+                                    int64_t *epoch, int32_t *stacks, int32_t *seen);
+
+/*
+ * For each centre sources[i] and scale j, MSDM2's local score over its
+ * statistics window of radius radii[j] (statistics clipping), into
+ * out[nr i + j]. x, y (N, nr): the sampled and the matched curvature of each
+ * scale; matched (N, 3): the closest points. Returns 0, or 1 (members full)
+ * when a window has more than `capacity` members: the caller grows the
+ * buffer and calls again (out is then incomplete).
+ */
+RK_EXPORT int32_t mw_local_scores(int64_t n, const int64_t *indptr, const int32_t *indices, const double *pos,
+                                  const double *matched, const double *x, const double *y, const double *radii,
+                                  int32_t nr, const int64_t *sources, int64_t count, double *out, int64_t *mark,
+                                  int64_t *epoch, int32_t *stacks, int32_t *seen, double *members,
+                                  int64_t capacity);
 
 /*
  * Queries [q_begin, q_end) of points p (Q, 3): the exact closest triangle
