@@ -13,9 +13,11 @@ finds the box's vertices.
 from __future__ import annotations
 
 from dataclasses import dataclass
-from functools import cached_property
 
 import numpy as np
+
+# The least t of an edge point: t lies in (0, 1] (spec §1), even where rounding gives 0.
+_TINY = np.finfo(np.float64).tiny
 
 
 class GridIndex:
@@ -48,6 +50,11 @@ class GridIndex:
         q = np.floor((values - self.lo[axis]) / self.cell).astype(np.int64)
         return np.clip(q, 0, self.dims[axis] - 1)
 
+    def _cell_of(self, value, axis):
+        """:meth:`_coord` of one value, in Python ints (np.clip costs microseconds on a scalar)."""
+        q = int(np.floor((np.float64(value) - self.lo[axis]) / self.cell))
+        return min(max(q, 0), int(self.dims[axis]) - 1)
+
     def _cells(self, xyz):
         cx, cy, cz = (self._coord(c, a) for a, c in enumerate(xyz))
         return (cx * self.dims[1] + cy) * self.dims[2] + cz
@@ -56,7 +63,7 @@ class GridIndex:
         """Indices of the vertices in the bounding box of ``src`` grown by ``r``."""
         lo = [c[src].min() - r for c in self.xyz]
         hi = [c[src].max() + r for c in self.xyz]
-        ranges = [np.arange(self._coord(np.float64(lo[a]), a), self._coord(np.float64(hi[a]), a) + 1) for a in range(3)]
+        ranges = [np.arange(self._cell_of(lo[a], a), self._cell_of(hi[a], a) + 1) for a in range(3)]
         cells = (
             (ranges[0][:, None, None] * self.dims[1] + ranges[1][None, :, None]) * self.dims[2]
             + ranges[2][None, None, :]
@@ -92,10 +99,14 @@ def search(graph, src, box, r, scratch, reducers):
     Each reducer hears, level by level, the events it subscribes to
     (:class:`~.windows._Reducer`); the sources themselves it is given when built.
     """
+    # Array methods (x.nonzero(), x.repeat()) rather than np.flatnonzero and
+    # np.repeat: they skip numpy's Python wrappers, microseconds a call that
+    # count on small windows, where a level is some tens of microseconds.
     r2 = r * r
     inside_edges = [red.inside_edges for red in reducers if "inside_edges" in red.events]
     edge_points = [red.edge_points for red in reducers if "edge_points" in red.events]
     members = [red.members for red in reducers if "members" in red.events]
+    parts = set().union(*(red.edge_parts for red in reducers))
     # Every window vertex lies in the ball, so in the sources' box grown by r:
     # the matrices need a column for those vertices only. Column 0 stands for
     # every vertex outside the box (never in a ball, never written).
@@ -104,7 +115,8 @@ def search(graph, src, box, r, scratch, reducers):
     local[box] = np.arange(1, cols)
     seen, claim = scratch.matrices(len(src) * cols)
 
-    origin = tuple(c.take(src) for c in graph.xyz)  # p_v of each source
+    x, y, z = graph.xyz
+    origin = x.take(src), y.take(src), z.take(src)  # p_v of each source
     fr_s = np.arange(len(src), dtype=np.int64)
     fr_v = src
     fr_u = (np.zeros(len(src)), np.zeros(len(src)), np.zeros(len(src)))  # p_a - p_v of each frontier pair
@@ -125,19 +137,25 @@ def search(graph, src, box, r, scratch, reducers):
         if not first:
             known = seen.take(key).view(bool)
             if inside_edges:
-                _tell(inside_edges, s[known], he[known])
-            new = np.flatnonzero(~known)
+                ks, khe = s[known], he[known]
+                for listen in inside_edges:
+                    listen(ks, khe)
+            new = (~known).nonzero()[0]
             rep, s, b, he, key = rep.take(new), s.take(new), b.take(new), he.take(new), key.take(new)
         (dx, dy, dz), d2 = _offsets(graph.xyz, origin, s, b)
         inside = d2 < r2
 
-        out = np.flatnonzero(~inside)
+        out = (~inside).nonzero()[0]
         if len(out) and edge_points:
-            _tell(edge_points, EdgePoints(s, b, he, (dx, dy, dz), out, rep, fr_v, fr_u, fr_d2, r2))
+            points = EdgePoints(parts, s, b, he, (dx, dy, dz), out, rep, fr_v, fr_u, fr_d2, r2)
+            for listen in edge_points:
+                listen(points)
 
-        ins = np.flatnonzero(inside)
+        ins = inside.nonzero()[0]
         if inside_edges:
-            _tell(inside_edges, s.take(ins), he.take(ins))
+            ks, khe = s.take(ins), he.take(ins)
+            for listen in inside_edges:
+                listen(ks, khe)
         key = key.take(ins)
         if not first:
             win = _claim(claim, key)
@@ -148,7 +166,8 @@ def search(graph, src, box, r, scratch, reducers):
         fr_s, fr_v = s.take(ins), b.take(ins)
         fr_u = (dx.take(ins), dy.take(ins), dz.take(ins))
         fr_d2 = d2.take(ins)
-        _tell(members, fr_s, fr_v)
+        for listen in members:
+            listen(fr_s, fr_v)
         first = False
 
     # ``claim`` needs no clearing: an entry is only read right after the same
@@ -157,34 +176,30 @@ def search(graph, src, box, r, scratch, reducers):
     local[box] = 0
 
 
-def _tell(listeners, *event):
-    for listen in listeners:
-        listen(*event)
-
-
 def _offsets(xyz, origin, s, b):
     """``p_b - p_v`` per axis and ``|p_b - p_v|^2`` for the pairs ``(v, b)``, ``v`` the source ``s``."""
-    d = []
-    for c, o in zip(xyz, origin):
-        dc = c.take(b)
-        dc -= o.take(s)
-        d.append(dc)
-    dx, dy, dz = d
+    (x, y, z), (ox, oy, oz) = xyz, origin
+    dx = x.take(b)
+    dx -= ox.take(s)
+    dy = y.take(b)
+    dy -= oy.take(s)
+    dz = z.take(b)
+    dz -= oz.take(s)
     d2 = dx * dx
     d2 += dy * dy
     d2 += dz * dz
-    return d, d2
+    return (dx, dy, dz), d2
 
 
 def _expand(graph, fr_v):
     """Every half-edge ``(a, b)`` of the frontier vertices ``a``: ``(pair, half-edge, b)``, or None if none."""
     deg = graph.degree.take(fr_v)
-    ends = np.cumsum(deg)
+    ends = deg.cumsum()
     total = int(ends[-1])
     if total == 0:
         return None
-    rep = np.repeat(np.arange(len(fr_v)), deg)
-    he = np.repeat(graph.indptr.take(fr_v) - ends + deg, deg)
+    rep = np.arange(len(fr_v)).repeat(deg)
+    he = (graph.indptr.take(fr_v) - ends + deg).repeat(deg)
     he += np.arange(total, dtype=np.int64)
     return rep, he, graph.indices.take(he)
 
@@ -196,58 +211,45 @@ def _claim(claim, key):
     """
     ids = np.arange(1, len(key) + 1, dtype=np.int32)
     claim[key] = ids
-    return np.flatnonzero(claim.take(key) == ids)
+    return (claim.take(key) == ids).nonzero()[0]
 
 
 class EdgePoints:
-    """The edge points met at one BFS level, each part computed the first time a reducer asks.
+    """The edge points met at one BFS level: the parts that some reducer reads, the others None.
 
     The expansion ``k`` leaves the ball of source ``src[k]`` along the mesh
     edge ``(a, b)``: with ``u = p_a - p_v`` and ``w = p_b - p_a`` the edge
-    point is ``e = p_v + u + t w`` (:func:`sphere_crossing`).
+    point is ``e = p_v + u + t w`` (:func:`sphere_crossing`); ``vectors`` is
+    ``e - p_v`` per axis, ``halfedge`` the CSR half-edge ``(a, b)``. ``parts``
+    names the optional ones to compute (``a``, ``b``, ``halfedge``,
+    ``vectors``); ``src`` and ``t`` are always there.
     """
 
-    def __init__(self, s, b, he, d, out, rep, fr_v, fr_u, fr_d2, r2):
-        self._b, self._he, self._out, self._fr_v = b, he, out, fr_v
+    __slots__ = ("src", "t", "a", "b", "halfedge", "vectors")
+
+    def __init__(self, parts, s, b, he, d, out, rep, fr_v, fr_u, fr_d2, r2):
         self.src = s.take(out)
-        self._pair = rep.take(out)  # the frontier pair each one expands
-        self._u = tuple(c.take(self._pair) for c in fr_u)
-        self._w = tuple(_minus(dc.take(out), uc) for dc, uc in zip(d, self._u))  # (p_b - p_v) - (p_a - p_v)
-        self.t = sphere_crossing(self._u, self._w, fr_d2.take(self._pair), r2)
-
-    @cached_property
-    def a(self):
-        """The inside end of each edge, in the window."""
-        return self._fr_v.take(self._pair)
-
-    @cached_property
-    def b(self):
-        """The outside end of each edge."""
-        return self._b.take(self._out)
-
-    @cached_property
-    def halfedge(self):
-        """The CSR half-edge ``(a, b)`` of each edge."""
-        return self._he.take(self._out)
-
-    @cached_property
-    def vectors(self):
-        """``e - p_v = u + t w`` per axis.
-
-        Written over ``w``, which nothing reads once ``t`` is known: these
-        arrays are as long as the level's edge points.
-        """
-        w, self._w = self._w, None
-        for uc, wc in zip(self._u, w):
-            wc *= self.t
-            wc += uc
-        return w
-
-
-def _minus(x, y):
-    """``x - y`` written over ``x`` (a fresh gather): one array less per level."""
-    x -= y
-    return x
+        pair = rep.take(out)  # the frontier pair each one expands
+        ux, uy, uz = fr_u[0].take(pair), fr_u[1].take(pair), fr_u[2].take(pair)
+        # w = (p_b - p_v) - (p_a - p_v), written over fresh gathers.
+        wx, wy, wz = d[0].take(out), d[1].take(out), d[2].take(out)
+        wx -= ux
+        wy -= uy
+        wz -= uz
+        self.t = t = sphere_crossing((ux, uy, uz), (wx, wy, wz), fr_d2.take(pair), r2)
+        self.a = fr_v.take(pair) if "a" in parts else None
+        self.b = b.take(out) if "b" in parts else None
+        self.halfedge = he.take(out) if "halfedge" in parts else None
+        self.vectors = None
+        if "vectors" in parts:
+            # u + t w over w, which nothing reads once t is known.
+            wx *= t
+            wx += ux
+            wy *= t
+            wy += uy
+            wz *= t
+            wz += uz
+            self.vectors = wx, wy, wz
 
 
 def sphere_crossing(u, w, uu, r2):
@@ -272,4 +274,6 @@ def sphere_crossing(u, w, uu, r2):
     t = np.sqrt(disc, out=disc)
     t -= b
     t /= a
-    return np.clip(t, np.finfo(np.float64).tiny, 1.0, out=t)
+    # np.clip's Python wrappers cost more than the arithmetic on small levels.
+    np.maximum(t, _TINY, out=t)
+    return np.minimum(t, 1.0, out=t)

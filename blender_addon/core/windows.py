@@ -192,11 +192,14 @@ class _Reducer:
 
     ``events`` names the methods the search calls: ``members(src, v)`` for
     the vertices entering the windows at a level, ``edge_points(points)``
-    (an :class:`EdgePoints`) and ``inside_edges(src, halfedge)``.
-    :meth:`fields` gives the :class:`WindowChunk` fields it fills.
+    (an :class:`~.window_search.EdgePoints`) and ``inside_edges(src,
+    halfedge)``; ``edge_parts`` the parts of the edge points it reads
+    besides ``src`` and ``t``. :meth:`fields` gives the
+    :class:`WindowChunk` fields it fills.
     """
 
     events = ()
+    edge_parts = ()
 
     def fields(self):
         raise NotImplementedError
@@ -241,13 +244,17 @@ class _EdgePointList(_Reducer):
 
     def __init__(self, ends):
         self.ends = ends
+        self.edge_parts = ("a", "b", "halfedge") if ends else ()
         self.parts = {k: [] for k in ("src", "a", "b", "t", "halfedge")}
 
     def edge_points(self, points):
-        self.parts["src"].append(points.src)
+        p = self.parts
+        p["src"].append(points.src)
         if self.ends:
-            for k in ("a", "b", "t", "halfedge"):
-                self.parts[k].append(getattr(points, k))
+            p["a"].append(points.a)
+            p["b"].append(points.b)
+            p["t"].append(points.t)
+            p["halfedge"].append(points.halfedge)
 
     def fields(self):
         p = self.parts
@@ -264,6 +271,7 @@ class _EdgeVectors(_Reducer):
     """The edge points as vectors ``e - p_v``, in the order of :class:`_EdgePointList`."""
 
     events = ("edge_points",)
+    edge_parts = ("vectors",)
 
     def __init__(self):
         self.parts = ([], [], [])
@@ -288,6 +296,7 @@ class _UmbrellaSums(_Reducer):
     """Per source, ``sum (e - p_v)`` over the edge points and their count: the umbrella operator's (§3)."""
 
     events = ("edge_points",)
+    edge_parts = ("vectors",)
 
     def __init__(self, n_sources):
         self.total = np.zeros((n_sources, 3))
@@ -311,6 +320,7 @@ class _ValueSums(_Reducer):
     """
 
     events = ("members", "edge_points")
+    edge_parts = ("a", "b")
 
     def __init__(self, values, src):
         self.values = values
@@ -350,11 +360,17 @@ def _reducers(src, edge_vectors, inside_edges, members, edge_ends, vector_sums, 
 
 def _window_chunk(src, reducers):
     """The chunk's :class:`WindowChunk`: what the reducers kept, empty lists for the rest."""
-    fields = {k: np.zeros(0, dtype=np.int64) for k in ("vert_src", "vert", "ep_src", "ep_a", "ep_b", "ep_halfedge")}
-    fields["ep_t"] = np.zeros(0)
+    fields = {}
     for red in reducers:
         fields.update(red.fields())
+    for k in _PAIR_FIELDS:
+        if k not in fields:
+            fields[k] = np.zeros(0, dtype=np.float64 if k == "ep_t" else np.int64)
     return WindowChunk(sources=src, **fields)
+
+
+# The fields of WindowChunk that are never None, empty when no reducer fills them.
+_PAIR_FIELDS = ("vert_src", "vert", "ep_src", "ep_a", "ep_b", "ep_t", "ep_halfedge")
 
 
 @dataclass
