@@ -343,7 +343,14 @@ class _ValueSums(_Reducer):
 
 
 def _reducers(src, edge_vectors, inside_edges, members, edge_ends, vector_sums, values):
-    """The reducers that the flags of :func:`iter_local_windows` select."""
+    """The reducers that the flags of :func:`iter_local_windows` select.
+
+    The modes of :mod:`.window_sums` ask for: UMBRELLA (smoothing)
+    :class:`_UmbrellaSums`; VALUES (averages) :class:`_ValueSums` and the
+    edge points' sources; TENSORS (curvature) the window vertices, the edge
+    points and the inside edges; MOMENTS (MSDM2) the vertices and the edge
+    points.
+    """
     chosen = [_Members(src)] if members else []
     if vector_sums:
         chosen.append(_UmbrellaSums(len(src)))
