@@ -12,7 +12,7 @@ static double dot3(const double *x, const double *y)
     return s;
 }
 
-/* distance._closest_on_edges: the nearest of the three edges, for a (near) zero-area triangle. */
+/* bvh._closest_on_edges: the nearest of the three edges, for a (near) zero-area triangle. */
 static void closest_on_edges(const double *p, const double *a, const double *b, const double *c,
                              double *bary)
 {
