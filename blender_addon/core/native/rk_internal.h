@@ -2,7 +2,7 @@
  * What the kernel's C files share: the inline helpers of the window sums.
  * Not part of the boundary (roughness_kernel.h is).
  *
- * Arithmetic follows the numpy backend (windows.py) operation for operation,
+ * Arithmetic follows the numpy backend (window_search.py) operation for operation,
  * so that, built with -ffp-contract=off, the two agree to round-off: each
  * helper fixes one order of operations, and every copy of a sum uses it.
  */
