@@ -32,6 +32,8 @@ def test_one_version_in_pyproject_manifest_and_bl_info():
 
 def test_pip_install_gives_the_package_and_the_command(tmp_path):
     target = tmp_path / "site"
+    leftovers = ("build", "mesh_roughness.egg-info")
+    before = {name for name in leftovers if os.path.lexists(os.path.join(ROOT, name))}
     run = subprocess.run(
         [
             sys.executable,
@@ -51,6 +53,12 @@ def test_pip_install_gives_the_package_and_the_command(tmp_path):
     )
     assert run.returncode == 0, run.stderr[-2000:]
     assert (target / "blender_addon" / "core" / "__init__.py").is_file()
+    # The build leaves no second copy of the sources in the checkout (packaging/build_backend.py).
+    assert {name for name in leftovers if os.path.lexists(os.path.join(ROOT, name))} == before
+    # Every source of the kernel is installed, so that the installed copy can build its library.
+    native_dir = os.path.join(ROOT, "blender_addon", "core", "native")
+    sources = {f for f in os.listdir(native_dir) if f.endswith((".c", ".h"))}
+    assert sources and sources <= set(os.listdir(target / "blender_addon" / "core" / "native"))
     script = target / "bin" / "mesh-roughness"
     assert script.is_file()
     # From another folder, the installed package answers (not the checkout).
