@@ -57,8 +57,10 @@ from . import _requires  # noqa: F401  (one line, not a traceback, without numpy
 # isort: split
 import numpy as np
 
-#: Size of the generated mesh: feature_shape(DEMO_SHAPE_N), 6 n^2 + 2 vertices.
-DEMO_SHAPE_N = 64
+#: Size of the generated mesh: feature_shape(DEMO_SHAPE_N), 6 n^2 + 2 vertices (75,266): the
+#: smallest n whose mean edge (0.92% of the box) is under the default epsilon of 1%, so the
+#: demo's own mesh is not in the coarse regime it warns about (n = 64: 1.60%).
+DEMO_SHAPE_N = 112
 #: The paper's numbers on the Lion (Figure 7), for comparison in the JSON.
 PAPER_LION = {"hausdorff_mean": {"rough": 0.71e-3, "smooth": 0.66e-3}, "msdm": {"rough": 0.36, "smooth": 0.42}}
 

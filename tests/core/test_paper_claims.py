@@ -156,7 +156,8 @@ def test_demo_rims_are_not_rough_at_the_demos_settings():
     5 times farther in the smoothing than its neighbours, where the caps'
     grid meets the rim square on (0, 90, 180, 270 degrees): 56 of its 384 rim
     vertices came out rough. From n = 56 on no rim vertex is rough; the demo
-    uses n = 64.
+    uses n = 112, the first n whose mean edge (0.92% of D) is under epsilon,
+    so that it gives no coarse-mesh warning.
     """
     from blender_addon.demo import DEMO_SHAPE_N
 
@@ -165,9 +166,9 @@ def test_demo_rims_are_not_rough_at_the_demos_settings():
     v = v.astype(np.float32).astype(np.float64)  # as the demo reads it back from Blender
     result = compute_roughness(v, f, epsilon=eps, curvature_radius=0.005)
     rough = classify_rough(result.roughness)
-    assert result.mean_edge_length < 2 * eps
+    assert result.mean_edge_length < eps  # the demo's mesh is not coarse: no warning
     radial = np.hypot(v[:, 0], v[:, 1])
-    rim = (np.abs(np.abs(v[:, 2]) - 1.0) < 1e-6) & (radial > 0.999)
+    rim = (np.abs(np.abs(v[:, 2]) - 1.0) < 1e-6) & (radial > 1 - 1e-6)
     assert rim.sum() == 8 * DEMO_SHAPE_N
     assert not rough[rim].any()
     assert rough[noisy].mean() > 0.9
