@@ -164,12 +164,12 @@ def build_figure7(
     amplitude_percent=0.15,
     seed=0,
     variant="CLUSTER",
+    *,
     compute_options=None,
     settings=None,
     measure_distortion=True,
     scene_name=None,
     resolution_width=DEFAULT_WIDTH,
-    elevation_degrees=ELEVATION_DEGREES,
 ):
     """Build the Figure-7 scene of ``obj`` (see the module's docstring) and
     return a :class:`Figure7`.  ``variant`` 'CLUSTER' (the paper) or
@@ -242,7 +242,7 @@ def build_figure7(
             _caption(pair["rough"], amplitude_percent),
         ),
     ]
-    cam, texts = layout_row(scene, slots, name, resolution_width, elevation_degrees)
+    cam, texts = layout_row(scene, slots, name, resolution_width, ELEVATION_DEGREES)
     notes = list(state.notes)
     if obj.modifiers:
         notes.append("The figure's copies have no modifiers: they show the measured base mesh")
