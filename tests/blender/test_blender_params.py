@@ -135,6 +135,7 @@ def test_compute_and_live_write_the_same_map_colours_and_figures(clean):
     del obj.data[writeback.FINGERPRINT_PROPERTY]
     s.compute_result.done = False
     live.clear()
+    live.status.writes.clear()
     s.live = True
     for _ in range(400):
         live._poll()
@@ -209,3 +210,39 @@ def test_masking_figures_go_stale_when_the_copy_is_deleted(clean):
 
 def test_a_record_of_an_older_file_counts_as_current(clean):
     assert writeback.stale_reason("") is None
+
+
+def test_live_writing_another_map_makes_the_classes_stale(clean):
+    obj = add_suzanne(subdivisions=1)
+    select_only(obj)
+    s = bpy.context.scene.roughness
+    assert bpy.ops.mesh.roughness_classify() == {"FINISHED"}
+    assert writeback.stale_reason(s.classes_result.maps) is None
+    live.clear()
+    live.status.writes.clear()
+    s.live = True
+    s.epsilon_percent = 2.0
+    for _ in range(400):
+        live._poll()
+        live.wait_idle(30)
+        if live.status.writes:
+            break
+    s.live = False
+    assert live.status.writes, live.status.message
+    assert writeback.stale_reason(s.classes_result.maps) == "Suzanne's map changed"
+    assert writeback.stale_reason(s.compute_result.maps) is None  # Live's own figures describe its map
+
+
+@pytest.mark.parametrize("answer", [False, 0, np.False_])
+def test_a_falsy_progress_answer_cancels_compute_and_writes_nothing(clean, answer):
+    obj = add_suzanne()
+    select_only(obj)
+    summary = compute.compute_objects(bpy.context, progress=lambda fraction, stage: answer)
+    assert summary.cancelled and "roughness" not in obj.data.attributes
+
+
+def test_a_progress_callback_that_returns_nothing_goes_on(clean):
+    obj = add_suzanne()
+    select_only(obj)
+    summary = compute.compute_objects(bpy.context, progress=lambda fraction, stage: None)
+    assert not summary.cancelled and summary.done == ["Suzanne"]
