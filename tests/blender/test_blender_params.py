@@ -246,3 +246,19 @@ def test_a_progress_callback_that_returns_nothing_goes_on(clean):
     select_only(obj)
     summary = compute.compute_objects(bpy.context, progress=lambda fraction, stage: None)
     assert not summary.cancelled and summary.done == ["Suzanne"]
+
+
+def test_a_map_of_an_older_version_of_the_measure_is_recomputed(clean):
+    from blender_addon.core import ALGORITHM_VERSION
+    from blender_addon.tasks import classes
+
+    obj = add_suzanne()
+    select_only(obj)
+    assert bpy.ops.mesh.roughness_compute() == {"FINISHED"}
+    fp = obj.data[writeback.FINGERPRINT_PROPERTY]
+    assert fp.startswith("roughness-v%d " % ALGORITHM_VERSION)
+    assert not classes.ensure_roughness(bpy.context, obj).computed  # fresh: reused
+    older = fp.replace("roughness-v%d " % ALGORITHM_VERSION, "roughness-v%d " % (ALGORITHM_VERSION - 1), 1)
+    obj.data[writeback.FINGERPRINT_PROPERTY] = older
+    assert classes.ensure_roughness(bpy.context, obj).computed  # the older version's map is not taken as fresh
+    assert obj.data[writeback.FINGERPRINT_PROPERTY] == fp
