@@ -13,7 +13,7 @@ from __future__ import annotations
 
 import numbers
 import time
-from dataclasses import dataclass, field, replace
+from dataclasses import dataclass, field, fields, replace
 from typing import Callable, Dict, Optional
 
 import numpy as np
@@ -122,16 +122,9 @@ _FRAME_EXPONENTS = 20
 _FRAME_OFFSET = 16.0
 
 
-#: The per-vertex arrays of a result, in its order; all but the last are
-#: curvatures (per unit length), the last positions.
-_PER_VERTEX = (
-    "roughness",
-    "curvature",
-    "curvature_smoothed",
-    "average_curvature",
-    "average_curvature_smoothed",
-    "smoothed_vertices",
-)
+#: The per-vertex arrays of a result: its first six fields, the curvatures
+#: (per unit length) and then the smoothed positions.
+_PER_VERTEX = tuple(f.name for f in fields(RoughnessResult))[:6]
 _CURVATURES = _PER_VERTEX[:-1]
 
 

@@ -121,6 +121,33 @@ def test_start_job_runs_small_targets_now_and_large_ones_in_a_thread(clean):
     assert job.maps[0].fingerprint == job2.maps[0].fingerprint
 
 
+def live_until_written(settings, **changes):
+    """Turn Live on, make ``changes`` to the settings, poll until a map is written, turn Live off."""
+    live.clear()
+    live.status.writes.clear()
+    settings.live = True
+    for name, value in changes.items():
+        setattr(settings, name, value)
+    for _ in range(400):
+        live._poll()
+        live.wait_idle(30)
+        if live.status.writes:
+            break
+    live._poll()
+    settings.live = False
+    assert live.status.writes, live.status.message
+
+
+def classified_suzanne():
+    """Suzanne subdivided once, selected and classified; the Scene's settings."""
+    obj = add_suzanne(subdivisions=1)
+    select_only(obj)
+    s = bpy.context.scene.roughness
+    assert bpy.ops.mesh.roughness_classify() == {"FINISHED"}
+    assert writeback.stale_reason(s.classes_result.maps) is None
+    return obj, s
+
+
 def test_compute_and_live_write_the_same_map_colours_and_figures(clean):
     obj = add_suzanne(subdivisions=1)
     select_only(obj)
@@ -134,17 +161,7 @@ def test_compute_and_live_write_the_same_map_colours_and_figures(clean):
         obj.data.attributes.remove(obj.data.attributes[a])
     del obj.data[writeback.FINGERPRINT_PROPERTY]
     s.compute_result.done = False
-    live.clear()
-    live.status.writes.clear()
-    s.live = True
-    for _ in range(400):
-        live._poll()
-        live.wait_idle(30)
-        if live.status.writes:
-            break
-    live._poll()
-    s.live = False
-    assert live.status.writes, live.status.message
+    live_until_written(s)
     assert np.array_equal(stored(obj, "roughness"), written[0])
     assert np.array_equal(stored(obj, "roughness_color"), written[1])
     assert obj.data[writeback.FINGERPRINT_PROPERTY] == written[2]
@@ -167,11 +184,7 @@ def draw(panel_cls):
 def test_classes_figures_go_stale_when_the_map_changes_or_the_object_goes(clean):
     from blender_addon.ui import panels
 
-    obj = add_suzanne(subdivisions=1)
-    select_only(obj)
-    s = bpy.context.scene.roughness
-    assert bpy.ops.mesh.roughness_classify() == {"FINISHED"}
-    assert writeback.stale_reason(s.classes_result.maps) is None
+    obj, s = classified_suzanne()
     labels = draw(panels.VIEW3D_PT_roughness_masking)
     assert any(t.startswith("Rough: ") for t in labels) and "Out of date:" not in labels
 
@@ -213,22 +226,8 @@ def test_a_record_of_an_older_file_counts_as_current(clean):
 
 
 def test_live_writing_another_map_makes_the_classes_stale(clean):
-    obj = add_suzanne(subdivisions=1)
-    select_only(obj)
-    s = bpy.context.scene.roughness
-    assert bpy.ops.mesh.roughness_classify() == {"FINISHED"}
-    assert writeback.stale_reason(s.classes_result.maps) is None
-    live.clear()
-    live.status.writes.clear()
-    s.live = True
-    s.epsilon_percent = 2.0
-    for _ in range(400):
-        live._poll()
-        live.wait_idle(30)
-        if live.status.writes:
-            break
-    s.live = False
-    assert live.status.writes, live.status.message
+    obj, s = classified_suzanne()
+    live_until_written(s, epsilon_percent=2.0)
     assert writeback.stale_reason(s.classes_result.maps) == "Suzanne's map changed"
     assert writeback.stale_reason(s.compute_result.maps) is None  # Live's own figures describe its map
 
