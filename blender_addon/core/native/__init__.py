@@ -16,6 +16,11 @@ from __future__ import annotations
 #: (one pass, CPU: 3.7x slower at 0.5 mean edges, 1.1x slower at 2.7 on
 #: Armadillo, 1.1x faster at 2 on a regular sphere, 2.6x faster at 4.5 on the dragon).
 GANG_RADIUS = 3.0
+#: The cluster search (cluster_windows.c) where the radius is at least this many mean edge lengths
+#: (before the gangs' test); infinite: off until measured faster.
+CLUSTER_RADIUS = float("inf")
+#: The side of the clusters' voxel cells, in window radii.
+CLUSTER_CELL = 1.0 / 3.0
 #: Below this many items a second thread costs more than it saves (mesh_calls.in_ranges).
 _MIN_PER_THREAD = 4096
 
@@ -31,6 +36,7 @@ from .mesh_calls import (  # noqa: E402
     topology_arrays,
 )
 from .window_calls import (  # noqa: E402
+    CLUSTERS,
     GANGS,
     MAX_VALUES,
     MOMENTS,
@@ -47,6 +53,9 @@ from .window_calls import (  # noqa: E402
 )
 
 __all__ = [
+    "CLUSTER_CELL",
+    "CLUSTER_RADIUS",
+    "CLUSTERS",
     "GANG_RADIUS",
     "GANGS",
     "KERNEL_VERSION",

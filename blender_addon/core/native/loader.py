@@ -26,7 +26,7 @@ from typing import Tuple
 from . import platforms
 
 #: Must equal the library's ``rk_version()`` (RK_VERSION in roughness_kernel.h).
-KERNEL_VERSION = 6
+KERNEL_VERSION = 8
 
 _p, _i32, _i64, _f64 = ctypes.c_void_p, ctypes.c_int32, ctypes.c_int64, ctypes.c_double
 _WINDOWS_ARGS = [_i32, _i64, _p, _p, _p, _p, _p, _i64, _f64, _p, _i64, _p, _i64, _p]
@@ -37,6 +37,9 @@ SIGNATURES = {
     "rk_version": (_i32, []),
     "rk_windows": (_i32, _WINDOWS_ARGS),
     "rk_gang_windows": (_i32, _WINDOWS_ARGS),
+    "rk_cluster_labels": (_i64, [_i64, _p, _p, _p, _f64, _p, _p]),
+    "rk_cluster_fill": (None, [_i64, _p, _p, _p, _p, _i64, _p]),
+    "rk_cluster_windows": (_i32, _WINDOWS_ARGS + [_p, _p]),
     "rk_curvature_magnitudes": (None, [_i64, _i64, _p, _p]),
     "rk_face_normals": (None, [_i64, _i64, _p, _p, _p, _p, _f64, _f64, _p, _p]),
     "rk_edge_tensors": (None, [_i64, _i64, _p, _p, _p, _p, _p, _p, _i32, _p]),
@@ -58,6 +61,21 @@ class RKScratch(ctypes.Structure):
         ("cand", _p),
         ("epbuf", _p),
         ("mbuf", _p),
+    ]
+
+
+class RKClusters(ctypes.Structure):
+    """``struct rk_clusters`` of roughness_kernel.h, field for field."""
+
+    _fields_ = [
+        ("count", _i64),
+        ("label", _p),
+        ("centre", _p),
+        ("radius", _p),
+        ("size", _p),
+        ("sums", _p),
+        ("bptr", _p),
+        ("bslot", _p),
     ]
 
 

@@ -28,7 +28,7 @@
 #endif
 
 /* Must equal KERNEL_VERSION in native/loader.py: the loader refuses any other. */
-#define RK_VERSION 6
+#define RK_VERSION 8
 
 /* The modes of the window sums: what each source's row holds. */
 enum {
@@ -59,6 +59,46 @@ typedef struct rk_scratch {
                            expansion indices; the gangs' queue and sort */
     uint64_t *mbuf;     /* 2 capacity: the gangs' two 64-bit masks per vertex met */
 } rk_scratch;
+
+/*
+ * A partition of the vertices into connected clusters with their aggregates
+ * (cluster_windows.c), built per call by rk_cluster_labels and
+ * rk_cluster_fill, then read by every thread's rk_cluster_windows. K = count.
+ */
+typedef struct rk_clusters {
+    int64_t count;  /* K */
+    int32_t *label; /* n: each vertex's cluster */
+    double *centre; /* 3 K: the mean of the members' positions */
+    double *radius; /* K: the largest distance of a member from centre */
+    int32_t *size;  /* K: the members */
+    double *sums;   /* k K: the sums of the k values over the members (VALUES) */
+    int64_t *bptr;  /* K + 1: each cluster's range of bslot */
+    int32_t *bslot; /* 2 bptr[K]: (vertex, CSR slot) of the half-edges leaving each cluster */
+} rk_clusters;
+
+/*
+ * The connected pieces of the voxel cells of side cell into label (n, the
+ * clusters numbered by their first vertex); returns K, and in n_boundary
+ * the half-edges whose two ends are in different clusters.
+ */
+RK_EXPORT int64_t rk_cluster_labels(int64_t n, const double *pos, const int64_t *indptr, const int32_t *indices,
+                                    double cell, int32_t *label, int64_t *n_boundary);
+
+/* Everything of clusters but count and label (given): data (n, k) the values, k = 0 for none. */
+RK_EXPORT void rk_cluster_fill(int64_t n, const double *pos, const int64_t *indptr, const int32_t *indices,
+                               const double *data, int64_t k, rk_clusters *clusters);
+
+/*
+ * rk_windows for UMBRELLA or VALUES, a cluster wholly inside the ball taken
+ * at once: the same members and edge points, the sums equal to round-off.
+ * clusters of these very positions (and values); cmark (K) is the thread's,
+ * zero at first.
+ */
+RK_EXPORT int32_t rk_cluster_windows(int32_t mode, int64_t n, const double *pos, const int64_t *indptr,
+                                     const int32_t *indices, const int32_t *hedge, const double *data, int64_t k,
+                                     double radius, const int64_t *sources, int64_t n_sources, double *out,
+                                     int64_t width, rk_scratch *scratch, const rk_clusters *clusters,
+                                     int32_t *cmark);
 
 /* RK_VERSION: the loader calls nothing else before it matches. */
 RK_EXPORT int32_t rk_version(void);

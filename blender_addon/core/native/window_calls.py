@@ -13,11 +13,13 @@ from typing import Tuple
 
 import numpy as np
 
-from .loader import RKScratch
+from .loader import RKClusters, RKScratch
 
 UMBRELLA, VALUES, TENSORS, MOMENTS = 0, 1, 2, 3
 #: Or'ed into UMBRELLA or VALUES: 64 sources searched at once (``rk_gang_windows``).
 GANGS = 16
+#: Or'ed into UMBRELLA or VALUES: clusters wholly inside the ball taken at once (``rk_cluster_windows``).
+CLUSTERS = 32
 #: Output columns of each mode (VALUES: k values + the count).
 _WIDTH = {UMBRELLA: 4, TENSORS: 6, MOMENTS: 6}
 MAX_VALUES = 7
@@ -30,6 +32,18 @@ def _gang_radius() -> float:
     from . import GANG_RADIUS
 
     return GANG_RADIUS
+
+
+def _cluster_radius() -> float:
+    from . import CLUSTER_RADIUS
+
+    return CLUSTER_RADIUS
+
+
+def _cluster_cell() -> float:
+    from . import CLUSTER_CELL
+
+    return CLUSTER_CELL
 
 
 class KernelMesh:
@@ -74,8 +88,13 @@ class KernelMesh:
         return self._edge_length
 
     def mode_for(self, mode: int, positions, radius: float) -> int:
-        """``mode``, with :data:`GANGS` where the windows are wide enough for it to pay."""
-        if mode in (UMBRELLA, VALUES) and radius >= _gang_radius() * self.mean_edge_length(positions):
+        """``mode``, with :data:`CLUSTERS` or :data:`GANGS` where the windows are wide enough for it to pay."""
+        if mode not in (UMBRELLA, VALUES):
+            return mode
+        edge = self.mean_edge_length(positions)
+        if radius >= _cluster_radius() * edge:
+            return mode | CLUSTERS
+        if radius >= _gang_radius() * edge:
             return mode | GANGS
         return mode
 
@@ -159,6 +178,51 @@ class Scratch:
         s.capacity = int(capacity)
 
 
+class Clusters:
+    """The kernel's ``struct rk_clusters`` of one call: connected pieces of voxel cells of side ``cell``.
+
+    Built from these very positions and values (linear work), then read by
+    every thread; each thread's marks are a fresh zeroed array per block.
+    """
+
+    def __init__(self, lib, km: KernelMesh, positions, data, k: int, cell: float):
+        n = km.n
+        self.label = np.empty(n, dtype=np.int32)
+        nb = ctypes.c_int64(0)
+        count = int(
+            lib.rk_cluster_labels(
+                n,
+                positions.ctypes.data,
+                km.indptr.ctypes.data,
+                km.indices.ctypes.data,
+                float(cell),
+                self.label.ctypes.data,
+                ctypes.addressof(nb),
+            )
+        )
+        self.count = count
+        self.centre = np.empty(3 * count)
+        self.radius = np.empty(count)
+        self.size = np.empty(count, dtype=np.int32)
+        self.sums = np.empty(max(k, 1) * count)
+        self.bptr = np.empty(count + 1, dtype=np.int64)
+        self.bslot = np.empty(2 * max(int(nb.value), 1), dtype=np.int32)
+        self.struct = RKClusters()
+        self.struct.count = count
+        for name in ("label", "centre", "radius", "size", "sums", "bptr", "bslot"):
+            setattr(self.struct, name, getattr(self, name).ctypes.data)
+        self.address = ctypes.addressof(self.struct)
+        lib.rk_cluster_fill(
+            n,
+            positions.ctypes.data,
+            km.indptr.ctypes.data,
+            km.indices.ctypes.data,
+            data.ctypes.data,
+            k,
+            self.address,
+        )
+
+
 class BlockCall:
     """One mode's kernel call with the pointers of its arrays taken once, for every block.
 
@@ -171,8 +235,12 @@ class BlockCall:
         self.km = km
         chosen = km.mode_for(mode, positions, radius)
         self.fn = lib.rk_gang_windows if chosen & GANGS else lib.rk_windows
+        self.clusters = None
+        if chosen & CLUSTERS:
+            self.fn = lib.rk_cluster_windows
+            self.clusters = Clusters(lib, km, positions, data, k if mode == VALUES else 0, _cluster_cell() * radius)
         self.head = (
-            chosen & ~GANGS,
+            chosen & ~(GANGS | CLUSTERS),
             km.n,
             positions.ctypes.data,
             km.indptr.ctypes.data,
@@ -185,8 +253,13 @@ class BlockCall:
         self.out = (out.ctypes.data, out.shape[1])
 
     def __call__(self, sources: np.ndarray, scratch: Scratch) -> None:
+        tail = ()
+        if self.clusters is not None:
+            # Zeroed pages from calloc: cheaper than keeping marks per thread and clearing them.
+            marks = np.zeros(max(self.clusters.count, 1), dtype=np.int32)
+            tail = (self.clusters.address, marks.ctypes.data)
         while True:
-            status = self.fn(*self.head, sources.ctypes.data, len(sources), *self.out, scratch.address)
+            status = self.fn(*self.head, sources.ctypes.data, len(sources), *self.out, scratch.address, *tail)
             if status == 0:
                 return
             # A window holds at most n vertices, a level's new vertices and edge points at most one per half-edge.
