@@ -49,7 +49,8 @@ def main():
     ap.add_argument("--sphere", type=int, default=0, help="a generated bumpy sphere of about this many vertices")
     ap.add_argument("--epsilon", type=float, default=0.01, help="fraction of the box's largest side")
     ap.add_argument("--rounds", type=int, default=3)
-    ap.add_argument("--cells", default="0.333", help="cluster cell sides in radii, comma separated")
+    ap.add_argument("--cells", default="0.333", help="finest cluster cell sides in radii, comma separated")
+    ap.add_argument("--levels", default="1", help="cluster levels, comma separated (each pairs with every cell)")
     ap.add_argument("--k", type=int, default=2, help="values averaged at once (VALUES)")
     args = ap.parse_args()
     name, v, f = _mesh(args)
@@ -66,7 +67,11 @@ def main():
         ("average 2 eps", VALUES, 2 * args.epsilon * side, vals),
     ]
     searches = [("one source", np.inf, np.inf, None), ("gangs", np.inf, 0.0, None)]
-    searches += [(f"clusters {c}", 0.0, np.inf, float(c)) for c in args.cells.split(",")]
+    searches += [
+        (f"clusters {c} x{lv}", 0.0, np.inf, (float(c), int(lv)))
+        for c in args.cells.split(",")
+        for lv in args.levels.split(",")
+    ]
     print(f"{name}: {len(v)} vertices, mean edge {edge:.4g}, load {os.getloadavg()[0]:.2f}")
     for label, mode, r, data in sets:
         best = {s[0]: (np.inf, np.inf) for s in searches}
@@ -75,7 +80,7 @@ def main():
             for sname, cr, gr, cell in searches:
                 native.CLUSTER_RADIUS, native.GANG_RADIUS = cr, gr
                 if cell is not None:
-                    native.CLUSTER_CELL = cell
+                    native.CLUSTER_CELL, native.CLUSTER_LEVELS = cell
                 c0, w0 = time.process_time(), time.perf_counter()
                 out = window_sums.window_rows(mode, topo, v, r, data, backend="native", threads=1, zordered=True)
                 c1, w1 = time.process_time(), time.perf_counter()
@@ -87,7 +92,7 @@ def main():
             cpu, wall = best[sname]
             same = np.array_equal(rows[sname][:, -1], ref[:, -1])
             err = float(np.abs(rows[sname] - ref).max() / max(np.abs(ref).max(), 1e-300))
-            print(f"    {sname:14s} {cpu:8.3f} s CPU ({wall:.3f} wall)  counts equal: {same}  max rel diff {err:.1e}")
+            print(f"    {sname:18s} {cpu:8.3f} s CPU ({wall:.3f} wall)  counts equal: {same}  max rel diff {err:.1e}")
     print(f"load at the end {os.getloadavg()[0]:.2f}")
 
 

@@ -23,11 +23,12 @@ pytestmark = pytest.mark.skipif(not ok, reason=f"the native kernel is unavailabl
 MODES = (UMBRELLA, VALUES)
 
 
-@pytest.fixture(params=[1.0 / 3.0, 0.15])
+@pytest.fixture(params=[(1.0 / 3.0, 1), (0.15, 1), (0.1, 3)], ids=["cells r/3", "cells 0.15 r", "3 levels from 0.1 r"])
 def clusters(request, monkeypatch):
-    """The cluster search forced for UMBRELLA and VALUES, with cells of two sizes (in radii)."""
+    """The cluster search forced for UMBRELLA and VALUES: cells of two sizes (in radii), and three nested levels."""
     monkeypatch.setattr(native, "CLUSTER_RADIUS", 0.0)
-    monkeypatch.setattr(native, "CLUSTER_CELL", request.param)
+    monkeypatch.setattr(native, "CLUSTER_CELL", request.param[0])
+    monkeypatch.setattr(native, "CLUSTER_LEVELS", request.param[1])
     return request.param
 
 
@@ -61,7 +62,7 @@ def _taken_whole(topo, v, r):
     """How many (source, cluster) pairs the search takes whole: the path must really be exercised."""
     km = native.kernel_mesh(topo)
     p = native.checked_positions(v, km.n)
-    cl = native.window_calls.Clusters(native.load(), km, p, np.zeros(1), 0, native.CLUSTER_CELL * r)
+    cl = native.window_calls.Clusters(native.load(), km, p, np.zeros(1), 0, native.CLUSTER_CELL * r).levels[0]
     centre = cl.centre.reshape(-1, 3)
     d = np.linalg.norm(centre[None, :, :] - p[::17, None, :], axis=2)
     return int(((d + cl.radius[None, :]) < r * (1 - 1e-9)).sum()), cl
@@ -99,6 +100,22 @@ def test_the_clusters_are_connected_pieces_of_cells(bumpy, monkeypatch):
     assert np.all(label[topo.indices[pairs[:, 1]]] != label[pairs[:, 0]])
     owner = np.repeat(np.arange(cl.count), np.diff(cl.bptr))
     assert np.array_equal(label[pairs[:, 0]], owner)
+
+
+def test_each_level_is_a_union_of_clusters_of_the_level_below(bumpy):
+    # What makes several levels exact: a coarse cluster decided first never holds a finer one taken before.
+    v, _, topo = bumpy
+    km = native.kernel_mesh(topo)
+    p = native.checked_positions(v, km.n)
+    cl = native.window_calls.Clusters(native.load(), km, p, np.zeros(1), 0, 0.05, levels=4)
+    counts = [lv.count for lv in cl.levels]
+    assert counts == sorted(counts, reverse=True) and counts[0] > counts[-1] > 1
+    for fine, coarse in zip(cl.levels[:-1], cl.levels[1:]):
+        parent = np.full(fine.count, -1)
+        parent[fine.label] = coarse.label
+        assert np.array_equal(parent[fine.label], coarse.label)
+    with pytest.raises(ValueError, match="levels"):
+        native.window_calls.Clusters(native.load(), km, p, np.zeros(1), 0, 0.05, levels=9)
 
 
 @pytest.mark.parametrize("r", [0.09, 0.3, 0.7, 1.3])

@@ -19,8 +19,10 @@ GANG_RADIUS = 3.0
 #: The cluster search (cluster_windows.c) where the radius is at least this many mean edge lengths
 #: (before the gangs' test); infinite: off until measured faster.
 CLUSTER_RADIUS = float("inf")
-#: The side of the clusters' voxel cells, in window radii.
+#: The side of the finest clusters' voxel cells, in window radii.
 CLUSTER_CELL = 1.0 / 3.0
+#: Levels of clusters: cells of CLUSTER_CELL, twice that, ... (each level a union of the one below).
+CLUSTER_LEVELS = 1
 #: Below this many items a second thread costs more than it saves (mesh_calls.in_ranges).
 _MIN_PER_THREAD = 4096
 
@@ -54,6 +56,7 @@ from .window_calls import (  # noqa: E402
 
 __all__ = [
     "CLUSTER_CELL",
+    "CLUSTER_LEVELS",
     "CLUSTER_RADIUS",
     "CLUSTERS",
     "GANG_RADIUS",

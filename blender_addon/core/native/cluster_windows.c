@@ -110,47 +110,64 @@ RK_EXPORT void rk_cluster_fill(int64_t n, const double *pos, const int64_t *indp
 }
 
 /*
- * One source's row. cmark[K] is gen once cluster K is taken whole for this
- * source, -gen once it is found cut (then its vertices are stamped one by
- * one in stamp); the queue holds vertices (>= 0) and taken clusters (-1 - K).
+ * One source's row. levels[0 .. n_levels) are partitions from the finest to
+ * the coarsest, each cluster of a level a union of clusters of the level
+ * below (cells of twice the side, on the same grid). cmark holds every
+ * level's marks one level after the other (off[l] the first of level l):
+ * gen once the cluster is taken whole for this source, -gen once it is found
+ * cut. A vertex's clusters are always decided from the coarsest down, at the
+ * first touch of any of their vertices, so a cluster taken whole has no part
+ * in the window before. The queue holds vertices (>= 0) and taken clusters
+ * (-1 - off[l] - K).
  */
 RK_INLINE int cluster_row(int mode, const double *pos, const int64_t *indptr, const int32_t *indices,
                           const double *data, int64_t k, double r, int64_t v, double *row, int32_t *stamp,
-                          int32_t gen, int32_t *queue, int64_t capacity, const rk_clusters *cl, int32_t *cmark)
+                          int32_t gen, int32_t *queue, int64_t capacity, const rk_clusters *levels,
+                          int64_t n_levels, const int64_t *off, int32_t *cmark)
 {
     const double r2 = r * r, inner = r * (1.0 - 1e-9);
     const double sx = pos[3 * v], sy = pos[3 * v + 1], sz = pos[3 * v + 2];
-    const int32_t *const label = cl->label;
     double acc[8] = {0, 0, 0, 0, 0, 0, 0, 0};
     int64_t count = 0, head = 0, tail = 0;
 
-    /* b is in the ball and next to the window (or the source): it, or its whole cluster, joins. */
+    /* b is in the ball and next to the window (or the source): it, or its largest inside cluster, joins. */
 #define RK_JOIN(b)                                                                                  \
     do {                                                                                            \
-        const int32_t K = label[b];                                                                 \
-        const int32_t mk = cmark[K];                                                                \
-        if (mk == gen) break;                                                                       \
-        if (mk != -gen) {                                                                           \
-            const double *q = cl->centre + 3 * (int64_t)K;                                          \
+        /* Stamped: a vertex of the window already (the commonest case, so tested first). */        \
+        if (stamp[b] == gen) break;                                                                 \
+        int joined = 0;                                                                             \
+        for (int64_t l = n_levels - 1; l >= 0; l--) {                                               \
+            const rk_clusters *cl = levels + l;                                                     \
+            const int64_t K = cl->label[b];                                                         \
+            int32_t *const mk = cmark + off[l] + K;                                                 \
+            if (*mk == gen) {                                                                       \
+                joined = 1;                                                                         \
+                break;                                                                              \
+            }                                                                                       \
+            if (*mk == -gen) continue;                                                              \
+            const double *q = cl->centre + 3 * K;                                                   \
             const double qx = q[0] - sx, qy = q[1] - sy, qz = q[2] - sz;                            \
             if (sqrt(qx * qx + qy * qy + qz * qz) + cl->radius[K] < inner) {                        \
                 if (tail >= capacity) return RK_QUEUE_FULL;                                         \
-                cmark[K] = gen;                                                                     \
-                queue[tail++] = -1 - K;                                                             \
-                if (mode == RK_VALUES) count += cl->size[K];                                        \
-                if (mode == RK_VALUES)                                                              \
-                    for (int64_t c = 0; c < k; c++) acc[c] += cl->sums[(int64_t)K * k + c];         \
+                *mk = gen;                                                                          \
+                queue[tail++] = (int32_t)(-1 - off[l] - K);                                         \
+                if (mode == RK_VALUES) {                                                            \
+                    count += cl->size[K];                                                           \
+                    for (int64_t c = 0; c < k; c++) acc[c] += cl->sums[K * k + c];                  \
+                }                                                                                   \
+                joined = 1;                                                                         \
                 break;                                                                              \
             }                                                                                       \
-            cmark[K] = -gen;                                                                        \
+            *mk = -gen;                                                                             \
         }                                                                                           \
-        if (stamp[b] == gen) break;                                                                 \
+        if (joined) break;                                                                          \
         if (tail >= capacity) return RK_QUEUE_FULL;                                                 \
         stamp[b] = gen;                                                                             \
         queue[tail++] = (int32_t)(b);                                                               \
-        count += mode == RK_VALUES;                                                                 \
-        if (mode == RK_VALUES)                                                                      \
+        if (mode == RK_VALUES) {                                                                    \
+            count++;                                                                                \
             for (int64_t c = 0; c < k; c++) acc[c] += data[(int64_t)(b) * k + c];                   \
+        }                                                                                           \
     } while (0)
 
     /* The half-edge h from window vertex a (offset ux, uy, uz from the source, uu its square): as search(). */
@@ -187,7 +204,11 @@ RK_INLINE int cluster_row(int mode, const double *pos, const int64_t *indptr, co
             uu += uz * uz;
             for (int64_t h = indptr[a]; h < indptr[a + 1]; h++) RK_EXPAND(a, h);
         } else {
-            const int64_t K = -1 - (int64_t)item;
+            const int64_t at = -1 - (int64_t)item;
+            int64_t l = 0;
+            while (at >= off[l + 1]) l++;
+            const rk_clusters *cl = levels + l;
+            const int64_t K = at - off[l];
             int64_t a = -1;
             double ux = 0.0, uy = 0.0, uz = 0.0, uu = 0.0;
             for (int64_t j = cl->bptr[K]; j < cl->bptr[K + 1]; j++) {
@@ -214,22 +235,27 @@ RK_INLINE int cluster_row(int mode, const double *pos, const int64_t *indptr, co
 RK_EXPORT int32_t rk_cluster_windows(int32_t mode, int64_t n, const double *pos, const int64_t *indptr,
                                      const int32_t *indices, const int32_t *hedge, const double *data, int64_t k,
                                      double radius, const int64_t *sources, int64_t n_sources, double *out,
-                                     int64_t width, rk_scratch *scratch, const rk_clusters *clusters,
-                                     int32_t *cmark)
+                                     int64_t width, rk_scratch *scratch, const rk_clusters *levels,
+                                     int64_t n_levels, int32_t *cmark)
 {
     (void)hedge; /* the arguments of rk_windows: no edge tensor here */
     if ((mode != RK_UMBRELLA && mode != RK_VALUES) || (mode == RK_VALUES && (k < 1 || k > 7))) return RK_BAD_MODE;
+    if (n_levels < 1 || n_levels > RK_CLUSTER_LEVELS) return RK_BAD_MODE;
+    int64_t off[RK_CLUSTER_LEVELS + 1];
+    off[0] = 0;
+    for (int64_t l = 0; l < n_levels; l++) off[l + 1] = off[l] + levels[l].count;
     for (int64_t i = 0; i < n_sources; i++) {
         const int32_t gen = rk_next_generation(scratch->stamp, n, &scratch->generation);
         /* The stamps were just cleared (or are new): the cluster marks go with them. */
-        if (gen == 1) memset(cmark, 0, (size_t)clusters->count * sizeof(int32_t));
+        if (gen == 1) memset(cmark, 0, (size_t)off[n_levels] * sizeof(int32_t));
         const int64_t v = sources[i];
         const int status = mode == RK_VALUES
                                ? cluster_row(RK_VALUES, pos, indptr, indices, data, k, radius, v, out + v * width,
-                                             scratch->stamp, gen, scratch->queue, scratch->capacity, clusters, cmark)
+                                             scratch->stamp, gen, scratch->queue, scratch->capacity, levels,
+                                             n_levels, off, cmark)
                                : cluster_row(RK_UMBRELLA, pos, indptr, indices, data, k, radius, v,
                                              out + v * width, scratch->stamp, gen, scratch->queue,
-                                             scratch->capacity, clusters, cmark);
+                                             scratch->capacity, levels, n_levels, off, cmark);
         if (status != RK_OK) return status;
     }
     return RK_OK;

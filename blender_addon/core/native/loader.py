@@ -39,7 +39,7 @@ SIGNATURES = {
     "rk_gang_windows": (_i32, _WINDOWS_ARGS),
     "rk_cluster_labels": (_i64, [_i64, _p, _p, _p, _f64, _p, _p]),
     "rk_cluster_fill": (None, [_i64, _p, _p, _p, _p, _i64, _p]),
-    "rk_cluster_windows": (_i32, _WINDOWS_ARGS + [_p, _p]),
+    "rk_cluster_windows": (_i32, _WINDOWS_ARGS + [_p, _i64, _p]),
     "rk_curvature_magnitudes": (None, [_i64, _i64, _p, _p]),
     "rk_face_normals": (None, [_i64, _i64, _p, _p, _p, _p, _f64, _f64, _p, _p]),
     "rk_edge_tensors": (None, [_i64, _i64, _p, _p, _p, _p, _p, _p, _i32, _p]),

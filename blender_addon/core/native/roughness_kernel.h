@@ -88,17 +88,21 @@ RK_EXPORT int64_t rk_cluster_labels(int64_t n, const double *pos, const int64_t 
 RK_EXPORT void rk_cluster_fill(int64_t n, const double *pos, const int64_t *indptr, const int32_t *indices,
                                const double *data, int64_t k, rk_clusters *clusters);
 
+/* The most levels of clusters rk_cluster_windows takes. */
+#define RK_CLUSTER_LEVELS 8
+
 /*
  * rk_windows for UMBRELLA or VALUES, a cluster wholly inside the ball taken
  * at once: the same members and edge points, the sums equal to round-off.
- * clusters of these very positions (and values); cmark (K) is the thread's,
- * zero at first.
+ * levels (n_levels) from the finest to the coarsest, each cluster a union of
+ * clusters of the level below, all of these very positions (and values);
+ * cmark (the levels' counts together) is the thread's, zero at first.
  */
 RK_EXPORT int32_t rk_cluster_windows(int32_t mode, int64_t n, const double *pos, const int64_t *indptr,
                                      const int32_t *indices, const int32_t *hedge, const double *data, int64_t k,
                                      double radius, const int64_t *sources, int64_t n_sources, double *out,
-                                     int64_t width, rk_scratch *scratch, const rk_clusters *clusters,
-                                     int32_t *cmark);
+                                     int64_t width, rk_scratch *scratch, const rk_clusters *levels,
+                                     int64_t n_levels, int32_t *cmark);
 
 /* RK_VERSION: the loader calls nothing else before it matches. */
 RK_EXPORT int32_t rk_version(void);

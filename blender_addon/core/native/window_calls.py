@@ -23,6 +23,7 @@ CLUSTERS = 32
 #: Output columns of each mode (VALUES: k values + the count).
 _WIDTH = {UMBRELLA: 4, TENSORS: 6, MOMENTS: 6}
 MAX_VALUES = 7
+MAX_CLUSTER_LEVELS = 8  # RK_CLUSTER_LEVELS
 _QUEUE_FULL = 1  # RK_QUEUE_FULL
 
 
@@ -44,6 +45,12 @@ def _cluster_cell() -> float:
     from . import CLUSTER_CELL
 
     return CLUSTER_CELL
+
+
+def _cluster_levels() -> int:
+    from . import CLUSTER_LEVELS
+
+    return CLUSTER_LEVELS
 
 
 class KernelMesh:
@@ -178,49 +185,43 @@ class Scratch:
         s.capacity = int(capacity)
 
 
-class Clusters:
-    """The kernel's ``struct rk_clusters`` of one call: connected pieces of voxel cells of side ``cell``.
-
-    Built from these very positions and values (linear work), then read by
-    every thread; each thread's marks are a fresh zeroed array per block.
-    """
+class ClusterLevel:
+    """One partition's arrays, as ``struct rk_clusters`` points to them: connected pieces of cells of side ``cell``."""
 
     def __init__(self, lib, km: KernelMesh, positions, data, k: int, cell: float):
         n = km.n
         self.label = np.empty(n, dtype=np.int32)
         nb = ctypes.c_int64(0)
-        count = int(
-            lib.rk_cluster_labels(
-                n,
-                positions.ctypes.data,
-                km.indptr.ctypes.data,
-                km.indices.ctypes.data,
-                float(cell),
-                self.label.ctypes.data,
-                ctypes.addressof(nb),
-            )
-        )
-        self.count = count
-        self.centre = np.empty(3 * count)
-        self.radius = np.empty(count)
-        self.size = np.empty(count, dtype=np.int32)
-        self.sums = np.empty(max(k, 1) * count)
-        self.bptr = np.empty(count + 1, dtype=np.int64)
+        mesh = (n, positions.ctypes.data, km.indptr.ctypes.data, km.indices.ctypes.data)
+        self.count = int(lib.rk_cluster_labels(*mesh, float(cell), self.label.ctypes.data, ctypes.addressof(nb)))
+        self.centre = np.empty(3 * self.count)
+        self.radius = np.empty(self.count)
+        self.size = np.empty(self.count, dtype=np.int32)
+        self.sums = np.empty(max(k, 1) * self.count)
+        self.bptr = np.empty(self.count + 1, dtype=np.int64)
         self.bslot = np.empty(2 * max(int(nb.value), 1), dtype=np.int32)
         self.struct = RKClusters()
-        self.struct.count = count
+        self.struct.count = self.count
         for name in ("label", "centre", "radius", "size", "sums", "bptr", "bslot"):
             setattr(self.struct, name, getattr(self, name).ctypes.data)
-        self.address = ctypes.addressof(self.struct)
-        lib.rk_cluster_fill(
-            n,
-            positions.ctypes.data,
-            km.indptr.ctypes.data,
-            km.indices.ctypes.data,
-            data.ctypes.data,
-            k,
-            self.address,
-        )
+        lib.rk_cluster_fill(*mesh, data.ctypes.data, k, ctypes.addressof(self.struct))
+
+
+class Clusters:
+    """The cluster levels of one call, cells of ``cell``, ``2 cell``, ... (each a union of the one below).
+
+    Built from these very positions and values (linear work), then read by
+    every thread; each block's marks are a fresh zeroed array.
+    """
+
+    def __init__(self, lib, km: KernelMesh, positions, data, k: int, cell: float, levels: int = 1):
+        if not 1 <= levels <= MAX_CLUSTER_LEVELS:
+            raise ValueError(f"cluster levels must be 1 to {MAX_CLUSTER_LEVELS}, got {levels!r}")
+        # Doubling is exact, so the coarser cells' indices are the finer ones' halved: the levels nest.
+        self.levels = [ClusterLevel(lib, km, positions, data, k, cell * 2.0**i) for i in range(levels)]
+        self.array = (RKClusters * levels)(*[lv.struct for lv in self.levels])
+        self.address = ctypes.addressof(self.array)
+        self.n_marks = sum(lv.count for lv in self.levels)
 
 
 class BlockCall:
@@ -238,7 +239,9 @@ class BlockCall:
         self.clusters = None
         if chosen & CLUSTERS:
             self.fn = lib.rk_cluster_windows
-            self.clusters = Clusters(lib, km, positions, data, k if mode == VALUES else 0, _cluster_cell() * radius)
+            self.clusters = Clusters(
+                lib, km, positions, data, k if mode == VALUES else 0, _cluster_cell() * radius, _cluster_levels()
+            )
         self.head = (
             chosen & ~(GANGS | CLUSTERS),
             km.n,
@@ -256,8 +259,8 @@ class BlockCall:
         tail = ()
         if self.clusters is not None:
             # Zeroed pages from calloc: cheaper than keeping marks per thread and clearing them.
-            marks = np.zeros(max(self.clusters.count, 1), dtype=np.int32)
-            tail = (self.clusters.address, marks.ctypes.data)
+            marks = np.zeros(max(self.clusters.n_marks, 1), dtype=np.int32)
+            tail = (self.clusters.address, len(self.clusters.levels), marks.ctypes.data)
         while True:
             status = self.fn(*self.head, sources.ctypes.data, len(sources), *self.out, scratch.address, *tail)
             if status == 0:
