@@ -213,3 +213,17 @@ def test_cluster_rows_on_the_shared_meshes(shared_dir, name, clusters):
     r = 0.02 * side  # the averages' 2 epsilon
     got, values = _rows(topo, v, r)
     _assert_same_windows(got, _numpy_rows(topo, v, r, values))
+
+
+def test_a_far_vertex_and_tiny_cells_keep_the_levels_nested(bumpy, monkeypatch):
+    # Cells 1e-12 of the radius and a loose vertex 1e200 away: the cell indices pass 2^63 and are bounded, and
+    # the coarser levels still nest, so the rows stay numpy's.
+    v, f, _ = bumpy
+    v = np.vstack([v, [[1e200, 0.0, 0.0]]])
+    topo = MeshTopology.build(len(v), f)
+    monkeypatch.setattr(native, "CLUSTER_RADIUS", 0.0)
+    monkeypatch.setattr(native, "CLUSTER_CELL", 1e-12)
+    monkeypatch.setattr(native, "CLUSTER_LEVELS", 3)
+    got, values = _rows(topo, v, 0.5)
+    _assert_same_windows(got, _numpy_rows(topo, v, 0.5, values))
+    assert got[VALUES][-1, -1] == 1  # the loose vertex's window is itself

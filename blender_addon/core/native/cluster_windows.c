@@ -19,8 +19,19 @@
 
 #include "rk_internal.h"
 
-/* The cell of one coordinate: any partition into connected pieces is exact, the cells only make them compact. */
-RK_INLINE int64_t cell_of(double x, double lo, double inv) { return (int64_t)floor((x - lo) * inv); }
+/*
+ * The cell of one coordinate at level shift: the finest index, bounded (a
+ * far vertex or a tiny cell must not overflow the cast), halved shift times.
+ * A coarser index is computed from the finer one, never from the coordinate
+ * again, so that each coarse cell is exactly a union of finer cells. Any
+ * partition into connected pieces is exact: the cells only make them compact.
+ */
+RK_INLINE int64_t cell_of(double x, double lo, double inv, int64_t shift)
+{
+    double y = floor((x - lo) * inv);
+    if (!(y < 4503599627370496.0)) y = 4503599627370496.0; /* 2^52; also catches 0 * inf */
+    return (int64_t)y >> shift;
+}
 
 RK_INLINE int32_t find_root(int32_t *parent, int32_t x)
 {
@@ -32,7 +43,7 @@ RK_INLINE int32_t find_root(int32_t *parent, int32_t x)
 }
 
 RK_EXPORT int64_t rk_cluster_labels(int64_t n, const double *pos, const int64_t *indptr, const int32_t *indices,
-                                    double cell, int32_t *label, int64_t *n_boundary)
+                                    double cell, int64_t shift, int32_t *label, int64_t *n_boundary)
 {
     double lo[3] = {INFINITY, INFINITY, INFINITY};
     for (int64_t v = 0; v < n; v++)
@@ -42,12 +53,12 @@ RK_EXPORT int64_t rk_cluster_labels(int64_t n, const double *pos, const int64_t 
     for (int64_t v = 0; v < n; v++) label[v] = (int32_t)v;
     /* Union by the smaller root: every parent is a smaller index than its child. */
     for (int64_t a = 0; a < n; a++) {
-        const int64_t ax = cell_of(pos[3 * a], lo[0], inv), ay = cell_of(pos[3 * a + 1], lo[1], inv),
-                      az = cell_of(pos[3 * a + 2], lo[2], inv);
+        const int64_t ax = cell_of(pos[3 * a], lo[0], inv, shift), ay = cell_of(pos[3 * a + 1], lo[1], inv, shift),
+                      az = cell_of(pos[3 * a + 2], lo[2], inv, shift);
         for (int64_t h = indptr[a]; h < indptr[a + 1]; h++) {
             const int64_t b = indices[h];
-            if (b <= a || cell_of(pos[3 * b], lo[0], inv) != ax || cell_of(pos[3 * b + 1], lo[1], inv) != ay ||
-                cell_of(pos[3 * b + 2], lo[2], inv) != az)
+            if (b <= a || cell_of(pos[3 * b], lo[0], inv, shift) != ax ||
+                cell_of(pos[3 * b + 1], lo[1], inv, shift) != ay || cell_of(pos[3 * b + 2], lo[2], inv, shift) != az)
                 continue;
             const int32_t ra = find_root(label, (int32_t)a), rb = find_root(label, (int32_t)b);
             if (ra < rb)

@@ -37,7 +37,7 @@ SIGNATURES = {
     "rk_version": (_i32, []),
     "rk_windows": (_i32, _WINDOWS_ARGS),
     "rk_gang_windows": (_i32, _WINDOWS_ARGS),
-    "rk_cluster_labels": (_i64, [_i64, _p, _p, _p, _f64, _p, _p]),
+    "rk_cluster_labels": (_i64, [_i64, _p, _p, _p, _f64, _i64, _p, _p]),
     "rk_cluster_fill": (None, [_i64, _p, _p, _p, _p, _i64, _p]),
     "rk_cluster_windows": (_i32, _WINDOWS_ARGS + [_p, _i64, _p]),
     "rk_curvature_magnitudes": (None, [_i64, _i64, _p, _p]),

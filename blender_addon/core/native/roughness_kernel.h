@@ -77,12 +77,13 @@ typedef struct rk_clusters {
 } rk_clusters;
 
 /*
- * The connected pieces of the voxel cells of side cell into label (n, the
- * clusters numbered by their first vertex); returns K, and in n_boundary
- * the half-edges whose two ends are in different clusters.
+ * The connected pieces of the voxel cells of side cell * 2^shift (each a
+ * union of the cells of the smaller shifts) into label (n, the clusters
+ * numbered by their first vertex); returns K, and in n_boundary the
+ * half-edges whose two ends are in different clusters.
  */
 RK_EXPORT int64_t rk_cluster_labels(int64_t n, const double *pos, const int64_t *indptr, const int32_t *indices,
-                                    double cell, int32_t *label, int64_t *n_boundary);
+                                    double cell, int64_t shift, int32_t *label, int64_t *n_boundary);
 
 /* Everything of clusters but count and label (given): data (n, k) the values, k = 0 for none. */
 RK_EXPORT void rk_cluster_fill(int64_t n, const double *pos, const int64_t *indptr, const int32_t *indices,

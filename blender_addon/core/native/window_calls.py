@@ -186,14 +186,17 @@ class Scratch:
 
 
 class ClusterLevel:
-    """One partition's arrays, as ``struct rk_clusters`` points to them: connected pieces of cells of side ``cell``."""
+    """One partition's arrays, as ``struct rk_clusters`` points to them: connected pieces of cells of side
+    ``cell * 2**shift``."""
 
-    def __init__(self, lib, km: KernelMesh, positions, data, k: int, cell: float):
+    def __init__(self, lib, km: KernelMesh, positions, data, k: int, cell: float, shift: int = 0):
         n = km.n
         self.label = np.empty(n, dtype=np.int32)
         nb = ctypes.c_int64(0)
         mesh = (n, positions.ctypes.data, km.indptr.ctypes.data, km.indices.ctypes.data)
-        self.count = int(lib.rk_cluster_labels(*mesh, float(cell), self.label.ctypes.data, ctypes.addressof(nb)))
+        self.count = int(
+            lib.rk_cluster_labels(*mesh, float(cell), int(shift), self.label.ctypes.data, ctypes.addressof(nb))
+        )
         self.centre = np.empty(3 * self.count)
         self.radius = np.empty(self.count)
         self.size = np.empty(self.count, dtype=np.int32)
@@ -217,8 +220,8 @@ class Clusters:
     def __init__(self, lib, km: KernelMesh, positions, data, k: int, cell: float, levels: int = 1):
         if not 1 <= levels <= MAX_CLUSTER_LEVELS:
             raise ValueError(f"cluster levels must be 1 to {MAX_CLUSTER_LEVELS}, got {levels!r}")
-        # Doubling is exact, so the coarser cells' indices are the finer ones' halved: the levels nest.
-        self.levels = [ClusterLevel(lib, km, positions, data, k, cell * 2.0**i) for i in range(levels)]
+        # The coarser cells' indices are the finest ones' halved (in C): the levels nest exactly.
+        self.levels = [ClusterLevel(lib, km, positions, data, k, cell, i) for i in range(levels)]
         self.array = (RKClusters * levels)(*[lv.struct for lv in self.levels])
         self.address = ctypes.addressof(self.array)
         self.n_marks = sum(lv.count for lv in self.levels)
