@@ -270,7 +270,7 @@ def test_window_and_degenerate_tests_run_clean_on_the_sanitized_kernel(tmp_path)
     # (test_native.py holds the two backends' window and degenerate cases).
     files = [
         os.path.join(ROOT, "tests", "core", name)
-        for name in ("test_windows.py", "test_degenerate.py", "test_native.py")
+        for name in ("test_windows.py", "test_degenerate.py", "test_native.py", "test_cluster_windows.py")
     ]
     proc = subprocess.run(
         [sys.executable, "-m", "pytest", "-q", "-p", "no:cacheprovider", *[f for f in files if os.path.isfile(f)]],

@@ -13,14 +13,17 @@ from typing import Tuple
 
 import numpy as np
 
-from .loader import RKScratch
+from .loader import RKClusters, RKScratch
 
 UMBRELLA, VALUES, TENSORS, MOMENTS = 0, 1, 2, 3
 #: Or'ed into UMBRELLA or VALUES: 64 sources searched at once (``rk_gang_windows``).
 GANGS = 16
+#: Or'ed into UMBRELLA or VALUES: clusters wholly inside the ball taken at once (``rk_cluster_windows``).
+CLUSTERS = 32
 #: Output columns of each mode (VALUES: k values + the count).
 _WIDTH = {UMBRELLA: 4, TENSORS: 6, MOMENTS: 6}
 MAX_VALUES = 7
+MAX_CLUSTER_LEVELS = 8  # RK_CLUSTER_LEVELS
 _QUEUE_FULL = 1  # RK_QUEUE_FULL
 
 
@@ -30,6 +33,24 @@ def _gang_radius() -> float:
     from . import GANG_RADIUS
 
     return GANG_RADIUS
+
+
+def _cluster_radius() -> float:
+    from . import CLUSTER_RADIUS
+
+    return CLUSTER_RADIUS
+
+
+def _cluster_cell() -> float:
+    from . import CLUSTER_CELL
+
+    return CLUSTER_CELL
+
+
+def _cluster_levels() -> int:
+    from . import CLUSTER_LEVELS
+
+    return CLUSTER_LEVELS
 
 
 class KernelMesh:
@@ -74,8 +95,13 @@ class KernelMesh:
         return self._edge_length
 
     def mode_for(self, mode: int, positions, radius: float) -> int:
-        """``mode``, with :data:`GANGS` where the windows are wide enough for it to pay."""
-        if mode in (UMBRELLA, VALUES) and radius >= _gang_radius() * self.mean_edge_length(positions):
+        """``mode``, with :data:`CLUSTERS` or :data:`GANGS` where the windows are wide enough for it to pay."""
+        if mode not in (UMBRELLA, VALUES):
+            return mode
+        edge = self.mean_edge_length(positions)
+        if radius >= _cluster_radius() * edge:
+            return mode | CLUSTERS
+        if radius >= _gang_radius() * edge:
             return mode | GANGS
         return mode
 
@@ -159,6 +185,48 @@ class Scratch:
         s.capacity = int(capacity)
 
 
+class ClusterLevel:
+    """One partition's arrays, as ``struct rk_clusters`` points to them: connected pieces of cells of side
+    ``cell * 2**shift``."""
+
+    def __init__(self, lib, km: KernelMesh, positions, data, k: int, cell: float, shift: int = 0):
+        n = km.n
+        self.label = np.empty(n, dtype=np.int32)
+        nb = ctypes.c_int64(0)
+        mesh = (n, positions.ctypes.data, km.indptr.ctypes.data, km.indices.ctypes.data)
+        self.count = int(
+            lib.rk_cluster_labels(*mesh, float(cell), int(shift), self.label.ctypes.data, ctypes.addressof(nb))
+        )
+        self.centre = np.empty(3 * self.count)
+        self.radius = np.empty(self.count)
+        self.size = np.empty(self.count, dtype=np.int32)
+        self.sums = np.empty(max(k, 1) * self.count)
+        self.bptr = np.empty(self.count + 1, dtype=np.int64)
+        self.bslot = np.empty(2 * max(int(nb.value), 1), dtype=np.int32)
+        self.struct = RKClusters()
+        self.struct.count = self.count
+        for name in ("label", "centre", "radius", "size", "sums", "bptr", "bslot"):
+            setattr(self.struct, name, getattr(self, name).ctypes.data)
+        lib.rk_cluster_fill(*mesh, data.ctypes.data, k, ctypes.addressof(self.struct))
+
+
+class Clusters:
+    """The cluster levels of one call, cells of ``cell``, ``2 cell``, ... (each a union of the one below).
+
+    Built from these very positions and values (linear work), then read by
+    every thread; each block's marks are a fresh zeroed array.
+    """
+
+    def __init__(self, lib, km: KernelMesh, positions, data, k: int, cell: float, levels: int = 1):
+        if not 1 <= levels <= MAX_CLUSTER_LEVELS:
+            raise ValueError(f"cluster levels must be 1 to {MAX_CLUSTER_LEVELS}, got {levels!r}")
+        # The coarser cells' indices are the finest ones' halved (in C): the levels nest exactly.
+        self.levels = [ClusterLevel(lib, km, positions, data, k, cell, i) for i in range(levels)]
+        self.array = (RKClusters * levels)(*[lv.struct for lv in self.levels])
+        self.address = ctypes.addressof(self.array)
+        self.n_marks = sum(lv.count for lv in self.levels)
+
+
 class BlockCall:
     """One mode's kernel call with the pointers of its arrays taken once, for every block.
 
@@ -171,8 +239,14 @@ class BlockCall:
         self.km = km
         chosen = km.mode_for(mode, positions, radius)
         self.fn = lib.rk_gang_windows if chosen & GANGS else lib.rk_windows
+        self.clusters = None
+        if chosen & CLUSTERS:
+            self.fn = lib.rk_cluster_windows
+            self.clusters = Clusters(
+                lib, km, positions, data, k if mode == VALUES else 0, _cluster_cell() * radius, _cluster_levels()
+            )
         self.head = (
-            chosen & ~GANGS,
+            chosen & ~(GANGS | CLUSTERS),
             km.n,
             positions.ctypes.data,
             km.indptr.ctypes.data,
@@ -185,8 +259,13 @@ class BlockCall:
         self.out = (out.ctypes.data, out.shape[1])
 
     def __call__(self, sources: np.ndarray, scratch: Scratch) -> None:
+        tail = ()
+        if self.clusters is not None:
+            # Zeroed pages from calloc: cheaper than keeping marks per thread and clearing them.
+            marks = np.zeros(max(self.clusters.n_marks, 1), dtype=np.int32)
+            tail = (self.clusters.address, len(self.clusters.levels), marks.ctypes.data)
         while True:
-            status = self.fn(*self.head, sources.ctypes.data, len(sources), *self.out, scratch.address)
+            status = self.fn(*self.head, sources.ctypes.data, len(sources), *self.out, scratch.address, *tail)
             if status == 0:
                 return
             # A window holds at most n vertices, a level's new vertices and edge points at most one per half-edge.
