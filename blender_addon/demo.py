@@ -194,7 +194,7 @@ def run(args):
             "blender --background --python blender_addon/demo.py -- ..."
         ) from exc
     from . import bridge, core
-    from .tasks import classes as classify
+    from .tasks import clusters as classify
     from .tasks import figure as demo_op
 
     t_start = time.perf_counter()

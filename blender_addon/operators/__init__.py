@@ -1,8 +1,8 @@
 """The add-on's operators, one module per user action; each registers its own classes."""
 
-from . import classify, compute, demo, masking
+from . import classify, compute, figure7, masking
 
-_MODULES = (compute, classify, masking, demo)
+_MODULES = (compute, classify, masking, figure7)
 
 
 def register():

@@ -1,7 +1,7 @@
 """What every operator of the add-on shares: the poll rules, once."""
 
 from .. import bridge
-from ..tasks.classes import MaskingError
+from ..tasks.clusters import MaskingError
 from ..tasks.compute import target_objects
 
 

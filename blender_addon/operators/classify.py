@@ -1,6 +1,6 @@
 """Classify Rough / Smooth: ``mesh.roughness_classify`` (paper §6, spec §5).
 
-The work is :mod:`..tasks.classes`'s: the roughness is reused when fresh
+The work is :mod:`..tasks.clusters`'s: the roughness is reused when fresh
 (its fingerprint matches), computed first when missing or stale; then the
 vertex groups ``rough`` and ``smooth`` and the ``roughness_classes`` colours.
 """
@@ -8,7 +8,7 @@ vertex groups ``rough`` and ``smooth`` and the ``roughness_classes`` colours.
 import bpy
 
 from .. import bridge
-from ..tasks import classes as work
+from ..tasks import clusters
 from ..tasks.compute import target_objects
 from ..viewport import show_in_viewport
 from .base import RoughnessOperator
@@ -33,8 +33,8 @@ colours green and blue"""
                 continue
             seen.add(obj.data.name_full)
             try:
-                state, classes = work.classify_object(context, obj, settings=settings)
-            except (work.MaskingError, bridge.BridgeError) as exc:
+                state, classes = clusters.classify_object(context, obj, settings=settings)
+            except (clusters.MaskingError, bridge.BridgeError) as exc:
                 self.report({"WARNING"} if len(objects) > 1 else {"ERROR"}, str(exc))
                 continue
             for note in state.notes:
@@ -44,7 +44,7 @@ colours green and blue"""
                     {"WARNING"},
                     "%s: the roughness is constant, so there is no rough cluster: every vertex is smooth" % obj.name,
                 )
-            work.store_classes(settings, obj, classes)
+            clusters.store_classes(settings, obj, classes)
             last = (obj, classes, state.computed)
             done += 1
         if not done:
@@ -52,7 +52,9 @@ colours green and blue"""
         show_in_viewport(context)
         self.report(
             {"INFO"},
-            "Classes: " + work.classes_message(*last) + ("" if done == 1 else " (and %d more objects)" % (done - 1)),
+            "Classes: "
+            + clusters.classes_message(*last)
+            + ("" if done == 1 else " (and %d more objects)" % (done - 1)),
         )
         return {"FINISHED"}
 

@@ -9,7 +9,7 @@ written until every object is done.
 import bpy
 
 from .. import viewport
-from ..tasks import compute as work
+from ..tasks import compute
 from .base import RoughnessOperator
 
 #: Below this many vertices in total, invoke() computes synchronously.
@@ -51,7 +51,7 @@ store it as the 'roughness' attribute and show it as colours"""
     # -- the synchronous path ------------------------------------------------
 
     def execute(self, context):
-        summary = work.compute_objects(context)
+        summary = compute.compute_objects(context)
         return self._finish(context, summary)
 
     def _finish(self, context, summary):
@@ -82,9 +82,9 @@ store it as the 'roughness' attribute and show it as colours"""
         if bpy.app.background or context.window is None:
             return self.execute(context)
         settings = context.scene.roughness
-        job, summary = work.start_job(context, settings=settings, thread_from=SYNC_VERTEX_LIMIT)
+        job, summary = compute.start_job(context, settings=settings, thread_from=SYNC_VERTEX_LIMIT)
         if job.finished:
-            return self._finish(context, work.apply_results(context, job, summary, settings))
+            return self._finish(context, compute.apply_results(context, job, summary, settings))
 
         self._summary = summary
         self._job = job
@@ -104,7 +104,7 @@ store it as the 'roughness' attribute and show it as colours"""
             job.cancel()
         if job.finished:
             self._cleanup(context)
-            return self._finish(context, work.apply_results(context, job, self._summary, context.scene.roughness))
+            return self._finish(context, compute.apply_results(context, job, self._summary, context.scene.roughness))
         if event.type == "TIMER":
             self._update_status(context)
         if event.type in _NAVIGATION_EVENTS:

@@ -7,7 +7,7 @@ Scene's masking settings when it is called from the panel or F3.
 import bpy
 
 from .. import properties
-from ..tasks import noise as work
+from ..tasks import noise
 from ..viewport import show_in_viewport
 from .base import ActiveMeshOperator, FromSceneSettings
 
@@ -27,15 +27,15 @@ measure the distortion against the original (Hausdorff mean distance, MSDM2)"""
     output: properties.masking_output_property()
     measure: properties.masking_measure_property()
 
-    SETTINGS = work.MASKING_SETTINGS
+    SETTINGS = noise.MASKING_SETTINGS
 
     def execute(self, context):
         settings = context.scene.roughness
-        options = work.NoiseOptions(**{name: getattr(self, name) for name, _ in self.SETTINGS})
-        result = self.attempt(work.apply_masking_noise, context, context.active_object, options, settings=settings)
+        options = noise.NoiseOptions(**{name: getattr(self, name) for name, _ in self.SETTINGS})
+        result = self.attempt(noise.apply_masking_noise, context, context.active_object, options, settings=settings)
         if result is None:
             return {"CANCELLED"}
-        work.store_result(settings, result)
+        noise.store_result(settings, result)
         if result.output == "NEW_OBJECT":
             new = bpy.data.objects[result.object_name]
             # A rerun removed the earlier copy: until the view layer is

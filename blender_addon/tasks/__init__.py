@@ -9,7 +9,7 @@ scripts and tests can call directly:
 - :mod:`.writeback`: a map into the mesh and its figures into the panel, the
   one path of Compute Roughness and Live, and whether a stored result still
   describes the current maps;
-- :mod:`.classes`: make the map current, split the vertices into rough and
+- :mod:`.clusters`: make the map current, split the vertices into rough and
   smooth, write the vertex groups and colours;
 - :mod:`.noise`: the masking noise on one cluster of an object, measured;
 - :mod:`.figure`: the paper's Figure 7 as a scene of its own, and its render.

@@ -32,8 +32,7 @@ import numpy as np
 from .. import bridge
 from ..core.colormap import srgb_to_linear
 from ..core.experiment import MaskingReport, masking_experiment
-from . import classes as classify
-from . import noise
+from . import clusters, noise
 from .layout import DEFAULT_WIDTH, ELEVATION_DEGREES, FIGURE_PROPERTY, Slot, layout_row, own, setup_render, world_points  # noqa: F401
 
 #: Colour attribute of the noisy copies (neutral grey).
@@ -178,23 +177,23 @@ def build_figure7(
     t0 = time.perf_counter()
     if variant not in {"CLUSTER", "EQUAL_COUNT"}:
         raise ValueError("unknown variant %r" % (variant,))
-    state = classify.ensure_roughness(context, obj, compute_options, settings)
-    classes = classify.classify_state(state)
+    state = clusters.ensure_roughness(context, obj, compute_options, settings)
+    classes = clusters.classify_state(state)
     context.view_layer.update()  # obj.matrix_world after a change of its transform
     if not classes.split or not classes.n_rough or not classes.n_smooth:
-        raise classify.MaskingError(
+        raise clusters.MaskingError(
             "%s: the roughness does not split into a rough and a smooth cluster "
             "(%d rough, %d smooth vertices)" % (obj.name, classes.n_rough, classes.n_smooth)
         )
     with bridge.object_mode(context):
-        classify.write_classes(obj, classes)
+        clusters.write_classes(obj, classes)
     equal = variant == "EQUAL_COUNT"
     name = scene_name or "Figure 7 - %s%s" % (obj.name, " (equal count)" if equal else "")
     scene = figure_scene(name)
     base = obj.name
     prefix = "%s_%s" % (base, "fig7_equal" if equal else "fig7")
     classes_copy = _figure_copy(obj, scene, "%s_classes" % prefix)
-    classify.write_classes(classes_copy, classes)
+    clusters.write_classes(classes_copy, classes)
     n_valid = max(int(classes.valid.sum()), 1)
 
     report = masking_experiment(
@@ -300,7 +299,7 @@ def build_roughness_view(
     copy = _figure_copy(obj, scene, "%s_roughness_view" % obj.name)
     me = copy.data
     if me.color_attributes.get(bridge.COLOR_ATTRIBUTE) is None:
-        raise classify.MaskingError("%s has no roughness colours" % obj.name)
+        raise clusters.MaskingError("%s has no roughness colours" % obj.name)
     bridge._make_active_color(me, bridge.COLOR_ATTRIBUTE)
     vertices = bridge.read_vertices(me)
     label = "Roughness map"

@@ -23,7 +23,7 @@ against the original.
   stored in the Scene's settings for the panel, and as custom properties of
   the noisy object.
 
-The roughness is computed first if missing or stale (see :mod:`.classes`).
+The roughness is computed first if missing or stale (see :mod:`.clusters`).
 The noise and the measures are the core's masking experiment
 (:mod:`..core.experiment`), so the numbers match the demo's and the batch's.
 Everything works on the base mesh: with modifiers, the noise goes under the
@@ -43,8 +43,7 @@ from .. import bridge
 from ..core.experiment import NoisedMesh, noised_mesh
 from ..core.masking import equal_count_masks
 from ..core.mesh import maxdim as bbox_maxdim
-from . import classes as classify
-from . import writeback
+from . import clusters, writeback
 
 #: Custom properties of a noisy copy.
 SOURCE_PROPERTY = "roughness_masking_source"
@@ -219,15 +218,15 @@ def apply_masking_noise(context, obj, options=None, settings=None, compute_optio
         raise ValueError("unknown output %r" % (options.output,))
     amplitude_percent = float(options.amplitude_percent)
     if amplitude_percent < 0 or not np.isfinite(amplitude_percent):
-        raise classify.MaskingError("The amplitude must be a non-negative percentage")
+        raise clusters.MaskingError("The amplitude must be a non-negative percentage")
     if state is None:
-        state = classify.ensure_roughness(context, obj, compute_options, settings)
+        state = clusters.ensure_roughness(context, obj, compute_options, settings)
     if classes is None:
-        classes = classify.classify_state(state)
+        classes = clusters.classify_state(state)
     target, selection = options.target, options.selection
     mask = noise_mask(classes, target, selection, options.seed)
     if not mask.any():
-        raise classify.MaskingError(
+        raise clusters.MaskingError(
             "%s: the %s cluster is empty (%s), nothing to noise"
             % (obj.name, target.lower(), "the roughness is constant" if not classes.split else "no vertex in it")
         )

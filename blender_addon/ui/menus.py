@@ -5,7 +5,7 @@ import bpy
 
 from ..operators.classify import MESH_OT_roughness_classify
 from ..operators.compute import MESH_OT_roughness_compute
-from ..operators.demo import MESH_OT_roughness_masking_demo
+from ..operators.figure7 import MESH_OT_roughness_masking_demo
 from ..operators.masking import MESH_OT_roughness_masking_noise
 
 _MENUS = ("VIEW3D_MT_object", "VIEW3D_MT_edit_mesh")

@@ -12,7 +12,7 @@ from bpy.types import Panel
 from ..core.coarse import coarse_advice, times
 from ..operators.classify import MESH_OT_roughness_classify
 from ..operators.compute import MESH_OT_roughness_compute
-from ..operators.demo import MESH_OT_roughness_masking_demo
+from ..operators.figure7 import MESH_OT_roughness_masking_demo
 from ..operators.masking import MESH_OT_roughness_masking_noise
 from ..tasks.figure import format_hausdorff
 from ..tasks.writeback import stale_reason

@@ -27,9 +27,9 @@ from blender_addon.core.mesh import maxdim, referenced_vertices  # noqa: E402
 from blender_addon.core.msdm2 import msdm2  # noqa: E402
 from blender_addon.core.shapes import feature_shape  # noqa: E402
 from blender_addon.operators.base import fill_from_settings  # noqa: E402
-from blender_addon.operators.demo import MESH_OT_roughness_masking_demo  # noqa: E402
+from blender_addon.operators.figure7 import MESH_OT_roughness_masking_demo  # noqa: E402
 from blender_addon.operators.masking import MESH_OT_roughness_masking_noise  # noqa: E402
-from blender_addon.tasks import classes as classify  # noqa: E402
+from blender_addon.tasks import clusters as classify  # noqa: E402
 from blender_addon.tasks import compute  # noqa: E402
 from blender_addon.tasks import figure as demo  # noqa: E402
 from blender_addon.tasks import noise as masking  # noqa: E402

@@ -12,7 +12,7 @@ from blender_helpers import FakeLayout, add_suzanne, select_only  # noqa: E402
 from blender_addon import bridge, live  # noqa: E402
 from blender_addon.core import RoughnessParams, compute_roughness  # noqa: E402
 from blender_addon.core import params as P  # noqa: E402
-from blender_addon.operators.demo import MESH_OT_roughness_masking_demo  # noqa: E402
+from blender_addon.operators.figure7 import MESH_OT_roughness_masking_demo  # noqa: E402
 from blender_addon.operators.masking import MESH_OT_roughness_masking_noise  # noqa: E402
 from blender_addon.properties import RoughnessSettings  # noqa: E402
 from blender_addon.tasks import compute, writeback  # noqa: E402
@@ -249,15 +249,15 @@ def test_a_progress_callback_that_returns_nothing_goes_on(clean):
 
 def test_a_map_of_an_older_version_of_the_measure_is_recomputed(clean):
     from blender_addon.core import ALGORITHM_VERSION
-    from blender_addon.tasks import classes
+    from blender_addon.tasks import clusters
 
     obj = add_suzanne()
     select_only(obj)
     assert bpy.ops.mesh.roughness_compute() == {"FINISHED"}
     fp = obj.data[writeback.FINGERPRINT_PROPERTY]
     assert fp.startswith("roughness-v%d " % ALGORITHM_VERSION)
-    assert not classes.ensure_roughness(bpy.context, obj).computed  # fresh: reused
+    assert not clusters.ensure_roughness(bpy.context, obj).computed  # fresh: reused
     older = fp.replace("roughness-v%d " % ALGORITHM_VERSION, "roughness-v%d " % (ALGORITHM_VERSION - 1), 1)
     obj.data[writeback.FINGERPRINT_PROPERTY] = older
-    assert classes.ensure_roughness(bpy.context, obj).computed  # the older version's map is not taken as fresh
+    assert clusters.ensure_roughness(bpy.context, obj).computed  # the older version's map is not taken as fresh
     assert obj.data[writeback.FINGERPRINT_PROPERTY] == fp

@@ -8,7 +8,7 @@ and light, in a scene of its own ("Figure 7 - NAME").
 import bpy
 
 from .. import properties
-from ..tasks import figure as work
+from ..tasks import figure
 from ..viewport import show_in_viewport
 from .base import ActiveMeshOperator, FromSceneSettings
 
@@ -30,7 +30,7 @@ distortions (Hausdorff mean, MSDM2), labels, camera and light"""
     def poll(cls, context):
         if not super().poll(context):
             return False
-        if context.active_object.get(work.FIGURE_PROPERTY):
+        if context.active_object.get(figure.FIGURE_PROPERTY):
             cls.poll_message_set("This object belongs to a figure: use the original")
             return False
         return True
@@ -44,7 +44,7 @@ distortions (Hausdorff mean, MSDM2), labels, camera and light"""
     def execute(self, context):
         settings = context.scene.roughness
         fig = self.attempt(
-            work.build_figure7,
+            figure.build_figure7,
             context,
             context.active_object,
             self.amplitude_percent,
@@ -54,9 +54,9 @@ distortions (Hausdorff mean, MSDM2), labels, camera and light"""
         )
         if fig is None:
             return {"CANCELLED"}
-        work.store_figure(settings, fig)
+        figure.store_figure(settings, fig)
         scene = bpy.data.scenes[fig.scene_name]
-        work.store_figure(scene.roughness, fig)
+        figure.store_figure(scene.roughness, fig)
         window = getattr(context, "window", None)
         if window is not None and not bpy.app.background:
             window.scene = scene
