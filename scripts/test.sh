@@ -1,7 +1,8 @@
 #!/usr/bin/env bash
 # Sets up everything the tests need (once; scripts/setup_env.sh says what it
 # installs as it goes), then runs the whole suite:
-#   1. the core on the newest numpy, without Blender (.venv-core);
+#   1. the core, the batch and the builds on the newest numpy, without Blender
+#      (.venv-core: tests/core, tests/batch, tests/build);
 #   2. everything (core + add-on) with the bpy 5.0.1 module (.venv), which also
 #      drives the real Debian blender 3.4 binary, its window under Xvfb and
 #      the extension install;
@@ -60,7 +61,7 @@ bpy_only() {  # bpy_only VENV NAME ARGS...: tests/blender in one more bpy module
 # Lint and format first: seconds, and a style slip is cheaper to see before the tests.
 run .venv/bin/ruff check .
 run .venv/bin/ruff format --check .
-run_pytest .venv-core/bin/python tests/core "$@"
+run_pytest .venv-core/bin/python tests/core tests/batch tests/build "$@"
 run_pytest .venv/bin/python tests "$@"
 bpy_only .venv-bpy42 "Blender 4.2 LTS" "$@"
 bpy_only .venv-bpy45 "Blender 4.5 LTS" "$@"

@@ -562,7 +562,7 @@ def test_headless_demo_writes_png_and_json_and_the_noise_shows(clean, tmp_path):
 
 
 def test_demo_command_line_missing_and_bad_mesh(tmp_path):
-    # The usage errors, which need no bpy, are in tests/core/test_demo_usage.py.
+    # The usage errors, which need no bpy, are in tests/batch/test_demo_usage.py.
     from blender_addon import demo as main_job
 
     assert main_job.main(["--mesh", str(tmp_path / "missing.off"), "-o", str(tmp_path)]) == 1

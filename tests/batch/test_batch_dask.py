@@ -374,7 +374,7 @@ def test_sigint_cancels_the_rest_and_writes_a_true_summary(tmp_path):
 def test_a_file_over_its_timeout_fails_and_the_batch_goes_on(tmp_path):
     """Issue 20, item 11: --timeout on a Dask worker (a task cannot be killed
     there: the file stops itself, within a block of sources)."""
-    from test_batch_hostile import dense_patch_and_far_triangle  # tests/core is on sys.path (pytest's rootdir mode)
+    from test_batch_hostile import dense_patch_and_far_triangle  # tests/batch is on sys.path (pytest's rootdir mode)
 
     dense_patch_and_far_triangle(tmp_path / "a_patch.off")
     v, f = shapes.icosphere(1)
