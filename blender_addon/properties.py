@@ -192,6 +192,12 @@ class ComputeResult(PropertyGroup):
         default=0.0,
     )
     epsilon_percent: FloatProperty(name="Epsilon Used", default=0.0)
+    bulk_percent: FloatProperty(
+        name="Bulk Side",
+        description="Side of the box holding 98% of the vertices, as a percentage of the whole bounding box "
+        "(small: a few outlying parts make the box mostly empty, and epsilon, relative to it, large)",
+        default=100.0,
+    )
     object_names: StringProperty(name="Objects Done", default="")
     backend: StringProperty(name="Backend", description="Which kernel ran the window searches", default="")
     threads: IntProperty(name="Threads", default=0)

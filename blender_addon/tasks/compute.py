@@ -34,7 +34,7 @@ import numpy as np
 
 from .. import bridge
 from ..core import ComputationCancelled, RoughnessError, RoughnessParams, cancels, compute_roughness
-from ..core.coarse import coarse_warning
+from ..core.coarse import coarse_warning, sparse_box_warning
 from . import writeback
 
 # ---------------------------------------------------------------------------
@@ -315,6 +315,9 @@ def apply_results(context, job, summary, settings=None):
             res = prepared.result
             if res.mean_edge_length > epsilon:
                 summary.warnings.append(coarse_warning(prepared.object_name, res.mean_edge_length, epsilon))
+            sparse = sparse_box_warning(prepared.object_name, prepared.bulk, epsilon)
+            if sparse:
+                summary.warnings.append(sparse)
     if not written:
         return summary
     summary.done = [m.object_name for m in written]

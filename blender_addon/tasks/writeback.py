@@ -26,6 +26,7 @@ import numpy as np
 
 from .. import bridge
 from ..core import RoughnessParams, classify_rough
+from ..core.coarse import bulk_side
 from ..core.colormap import auto_range, roughness_colors
 from ..core.mesh import referenced_vertices
 
@@ -62,6 +63,7 @@ class PreparedMap:
     colors: np.ndarray  # (N, 4) scene-linear RGBA
     fingerprint: str
     rough_count: int  # vertices in the rough cluster, as Classify and the batch split them
+    bulk: float = 1.0  # core.coarse.bulk_side of the vertices: below MOSTLY_EMPTY the box is mostly empty
 
     @property
     def roughness(self):
@@ -82,6 +84,7 @@ def prepare_map(object_name, vertices, faces, result, measure, colors_between, k
         colors,
         known_fingerprint or fingerprint(vertices, faces, measure),
         int(np.count_nonzero(classify_rough(values, valid))),
+        bulk_side(vertices),
     )
 
 
@@ -106,6 +109,7 @@ def store_figures(settings, maps, seconds, colors_between, measure):
     out.rough_share = sum(m.rough_count for m in maps) / n if n else -1.0
     out.mean_edge_percent = 100.0 * max(m.result.mean_edge_length for m in maps)
     out.epsilon_percent = 100.0 * measure.epsilon
+    out.bulk_percent = 100.0 * min(m.bulk for m in maps)
     out.object_names = ", ".join(m.object_name for m in maps)[:200]
     out.backend = "/".join(sorted({getattr(m.result, "backend", "numpy") for m in maps}))
     out.threads = max(int(getattr(m.result, "threads", 1) or 1) for m in maps)

@@ -9,7 +9,7 @@ import time
 import bpy
 from bpy.types import Panel
 
-from ..core.coarse import coarse_advice, times
+from ..core.coarse import panel_lines
 from ..operators.classify import MESH_OT_roughness_classify
 from ..operators.compute import MESH_OT_roughness_compute
 from ..operators.figure7 import MESH_OT_roughness_masking_demo
@@ -98,7 +98,7 @@ class VIEW3D_PT_roughness(RoughnessPanelMixin, Panel):
         else:
             col.label(text="Rough cluster: not available")
         col.label(text="Mean edge: %.2f%%" % result.mean_edge_percent)
-        draw_coarse_warning(col, result.mean_edge_percent, result.epsilon_percent)
+        draw_coarse_warning(col, result.mean_edge_percent, result.epsilon_percent, result.bulk_percent)
 
 
 def draw_stale(col, record, tool):
@@ -136,23 +136,15 @@ def draw_live(layout, settings, obj):
         col.label(text=status.message, icon="ERROR")
 
 
-def draw_coarse_warning(col, mean_edge_percent, epsilon_percent):
-    """What a mean edge longer than epsilon means for the map, and the two ways out."""
-    if not mean_edge_percent > epsilon_percent > 0.0:
-        return
-    levels, eps = coarse_advice(mean_edge_percent / 100.0, epsilon_percent / 100.0)
-    # Short lines: the sidebar is about 20 characters wide by default.
-    for text, icon in (
-        ("Edges > epsilon:", "ERROR"),
-        ("the map shows the", "BLANK1"),
-        ("mesh's edges more", "BLANK1"),
-        ("than its relief.", "BLANK1"),
-        ("Subdivide %s," % times(levels), "BLANK1"),
-        ("or Epsilon \u2265 %.1f%%" % eps, "BLANK1"),
-    ):
+def draw_coarse_warning(col, mean_edge_percent, epsilon_percent, bulk_percent=100.0):
+    """What a mean edge longer than epsilon, or a mostly empty box, means for
+    the map, and the ways out (core.coarse.panel_lines: short lines, the
+    sidebar is about 20 characters wide by default)."""
+    for text in panel_lines(mean_edge_percent / 100.0, epsilon_percent / 100.0, bulk_percent / 100.0):
         row = col.row()
         row.alert = True
-        row.label(text=text, icon=icon)
+        # Each warning's first line ends with a colon: it carries the icon.
+        row.label(text=text, icon="ERROR" if text.endswith(":") else "BLANK1")
 
 
 class VIEW3D_PT_roughness_advanced(RoughnessPanelMixin, Panel):

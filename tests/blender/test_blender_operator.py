@@ -606,3 +606,36 @@ def test_bridge_vertex_group_holds_the_mask(clean):
     member = np.array([any(g.group == group.index for g in v.groups) for v in obj.data.vertices])
     np.testing.assert_array_equal(member, mask2)
     assert len(obj.vertex_groups) == 1
+
+
+def test_a_mostly_empty_box_is_named_in_the_report_and_the_panel(clean):
+    """Issue 20, item 11, in the add-on: a dense patch 1% of the box wide and
+    one far triangle. Epsilon is relative to the whole box, so every window
+    holds most of the patch; the report and the panel say why, with numbers."""
+    from blender_addon.core import shapes
+    from blender_addon.ui import panels
+
+    v, f = shapes.grid(30)  # 961 vertices: the 3 far ones are under the 1% that bulk_side leaves out
+    v = np.asarray(v, dtype=np.float64)
+    v = v / np.ptp(v[:, :2]) * 0.01
+    far = np.array([[1.0, 1.0, 1.0], [1.01, 1.0, 1.0], [1.0, 1.01, 1.0]])
+    me = bpy.data.meshes.new("Patch")
+    me.from_pydata(np.vstack([v, far]).tolist(), [], (np.vstack([f, np.array([[0, 1, 2]]) + len(v)])).tolist())
+    obj = bpy.data.objects.new("Patch", me)
+    bpy.context.collection.objects.link(obj)
+    select_only(obj)
+    summary = compute.compute_objects(bpy.context)
+    assert summary.done == ["Patch"]
+    (line,) = [w for w in summary.warnings if "mostly empty" in w]
+    assert line.startswith("Patch: ") and "98% of the vertices" in line
+    result = bpy.context.scene.roughness.compute_result
+    assert 0.0 < result.bulk_percent < 2.0  # the patch is ~1% of the box
+    labels = [t for kind, t in draw_panel(panels.VIEW3D_PT_roughness) if kind == "label"]
+    assert "Box mostly empty:" in labels and "to the whole box." in labels
+    # A mesh that fills its box gets no such line.
+    select_only(add_suzanne())
+    summary = compute.compute_objects(bpy.context)
+    assert not [w for w in summary.warnings if "mostly empty" in w]
+    assert bpy.context.scene.roughness.compute_result.bulk_percent > 50.0
+    labels = [t for kind, t in draw_panel(panels.VIEW3D_PT_roughness) if kind == "label"]
+    assert "Box mostly empty:" not in labels
