@@ -163,49 +163,11 @@ def _run(opts, file_jobs, problems, jobs, quiet, argv, stream, t0, started, clus
         if interrupted is not None:
             log("interrupted (%s): the summary lists the files done so far" % signal.Signals(interrupted).name)
 
-        rows = list(problems)
-        for job in file_jobs:
-            if job.path in rows_by_path:
-                rows.extend(rows_by_path[job.path])
-            else:
-                rows.append(
-                    {"file": job.display, "object": "", "status": "not run", "message": "the batch was interrupted"}
-                )
-        rows = clean_for_json(rows)
-        n_ok = sum(r.get("status") == "ok" for r in rows)
-        n_skip = sum(r.get("status") == "skipped" for r in rows)
-        n_not_run = sum(r.get("status") == "not run" for r in rows)
-        n_fail = len(rows) - n_ok - n_skip - n_not_run
+        rows = _all_rows(problems, file_jobs, rows_by_path)
+        n_ok, n_skip, n_fail, n_not_run = _counts(rows)
         wall = time.perf_counter() - t0
-        info = {
-            "command": [os.fsdecode(a) for a in argv] if argv is not None else None,
-            "started": started,
-            "wall_seconds": wall,
-            "environment": dict(environment_info(), jobs=n, executor="dask" if cluster is not None else "local"),
-            "parameters": {
-                "epsilon_percent": 100 * opts.epsilon,
-                "curvature_radius_percent": 100 * opts.curvature_radius,
-                "iterations": opts.iterations,
-                "formats": list(opts.formats),
-                "masking": opts.masking,
-                "masking_amplitude_percent": 100 * opts.masking_amplitude,
-                "seed": opts.seed,
-                "up": opts.up,
-                "backend": opts.backend,
-                "color_range": list(opts.color_range) if opts.color_range else None,
-                "timeout_seconds": opts.timeout,
-            },
-            "totals": {
-                "files": len(file_jobs),
-                "rows": len(rows),
-                "ok": n_ok,
-                "skipped": n_skip,
-                "failed": n_fail,
-                "not_run": n_not_run,
-                "vertices": int(sum(r.get("vertices") or 0 for r in rows if r.get("status") == "ok")),
-                "interrupted": interrupted is not None,
-            },
-        }
+        run = {"argv": argv, "started": started, "wall": wall, "jobs": n, "cluster": cluster}
+        info = _summary_info(opts, file_jobs, rows, run, interrupted)
         # A second signal while the summary is written must not lose it.
         signal_names = {signal.SIGINT: EXIT_SIGINT, signal.SIGTERM: EXIT_SIGTERM}
         try:
@@ -232,6 +194,64 @@ def _run(opts, file_jobs, problems, jobs, quiet, argv, stream, t0, started, clus
     if interrupted is not None:
         return signal_names.get(interrupted, EXIT_SIGINT)
     return EXIT_OK if n_fail == 0 and written else EXIT_FAILED
+
+
+def _all_rows(problems, file_jobs, rows_by_path):
+    """The summary's rows in the inputs' order: the inputs refused up front,
+    then each file's rows, or one "not run" row for a file the batch did not reach."""
+    rows = list(problems)
+    for job in file_jobs:
+        if job.path in rows_by_path:
+            rows.extend(rows_by_path[job.path])
+        else:
+            rows.append(
+                {"file": job.display, "object": "", "status": "not run", "message": "the batch was interrupted"}
+            )
+    return clean_for_json(rows)
+
+
+def _counts(rows):
+    """(ok, skipped, failed, not run): every row that is none of the others failed."""
+    n_ok = sum(r.get("status") == "ok" for r in rows)
+    n_skip = sum(r.get("status") == "skipped" for r in rows)
+    n_not_run = sum(r.get("status") == "not run" for r in rows)
+    return n_ok, n_skip, len(rows) - n_ok - n_skip - n_not_run, n_not_run
+
+
+def _summary_info(opts, file_jobs, rows, run, interrupted):
+    """summary.json's header: the command, the environment, the settings and the totals."""
+    n_ok, n_skip, n_fail, n_not_run = _counts(rows)
+    return {
+        "command": [os.fsdecode(a) for a in run["argv"]] if run["argv"] is not None else None,
+        "started": run["started"],
+        "wall_seconds": run["wall"],
+        "environment": dict(
+            environment_info(), jobs=run["jobs"], executor="dask" if run["cluster"] is not None else "local"
+        ),
+        "parameters": {
+            "epsilon_percent": 100 * opts.epsilon,
+            "curvature_radius_percent": 100 * opts.curvature_radius,
+            "iterations": opts.iterations,
+            "formats": list(opts.formats),
+            "masking": opts.masking,
+            "masking_amplitude_percent": 100 * opts.masking_amplitude,
+            "seed": opts.seed,
+            "up": opts.up,
+            "backend": opts.backend,
+            "color_range": list(opts.color_range) if opts.color_range else None,
+            "timeout_seconds": opts.timeout,
+        },
+        "totals": {
+            "files": len(file_jobs),
+            "rows": len(rows),
+            "ok": n_ok,
+            "skipped": n_skip,
+            "failed": n_fail,
+            "not_run": n_not_run,
+            "vertices": int(sum(r.get("vertices") or 0 for r in rows if r.get("status") == "ok")),
+            "interrupted": interrupted is not None,
+        },
+    }
 
 
 def summary_failure(exc, opts):
