@@ -12,7 +12,6 @@ is in :mod:`.batch`.
 """
 
 import argparse
-import math
 import os
 import sys
 
@@ -33,6 +32,7 @@ from . import (
     _requires,  # noqa: F401  (one line, not a traceback, without numpy)
     batch,
 )
+from .batch import arguments
 from .core import params
 
 __all__ = ["main", "build_parser", "register_cli_command", "unregister_cli_command"]
@@ -97,97 +97,6 @@ class _Parser(argparse.ArgumentParser):
         raise UsageError(message)
 
 
-def _parse(text, kind, what):
-    """``kind(text)``, or argparse's error saying the text is not ``what``."""
-    try:
-        return kind(text)
-    except ValueError:
-        raise argparse.ArgumentTypeError("%r is not %s" % (text, what)) from None
-
-
-def _percent(text, lo=0.0, hi=50.0):
-    value = _parse(text, float, "a number")
-    if not (lo < value <= hi):
-        raise argparse.ArgumentTypeError(
-            "%g is out of range: it must be > %g and <= %g (percent of the bounding-box side)" % (value, lo, hi)
-        )
-    return value
-
-
-def _radius_percent(limits):
-    """A radius in percent of the bounding-box side, within the core's limits."""
-    lo, hi = 100.0 * limits.minimum, 100.0 * limits.maximum
-
-    def parse(text):
-        value = _parse(text, float, "a number")
-        if not (lo <= value <= hi):
-            raise argparse.ArgumentTypeError(
-                "%s is out of range: it must be between %g and %g (percent of the bounding-box side)" % (text, lo, hi)
-            )
-        return value
-
-    return parse
-
-
-def _iterations(text):
-    value = _parse(text, int, "an integer")
-    if not params.ITERATIONS.minimum <= value <= params.ITERATIONS.maximum:
-        raise argparse.ArgumentTypeError(
-            "%d is out of range %d..%d" % (value, params.ITERATIONS.minimum, params.ITERATIONS.maximum)
-        )
-    return value
-
-
-def _jobs(text):
-    value = _parse(text, int, "an integer")
-    if value < 0:
-        raise argparse.ArgumentTypeError("must be >= 1 (or 0 for one per CPU)")
-    return value or (os.cpu_count() or 1)
-
-
-def _formats(text):
-    items = [t.strip().lower() for t in text.split(",") if t.strip()]
-    if not items:
-        raise argparse.ArgumentTypeError("empty list")
-    bad = [t for t in items if t not in batch.FORMATS]
-    if bad:
-        raise argparse.ArgumentTypeError(
-            "unknown format %s (choose from %s)" % (", ".join(repr(b) for b in bad), ",".join(batch.FORMATS))
-        )
-    return tuple(dict.fromkeys(items))
-
-
-def _size(text):
-    try:
-        w, h = (int(x) for x in text.lower().split("x"))
-    except ValueError:
-        raise argparse.ArgumentTypeError("%r is not WIDTHxHEIGHT, e.g. 640x480" % text) from None
-    if not (16 <= w <= 8192 and 16 <= h <= 8192):
-        raise argparse.ArgumentTypeError("%dx%d is out of range 16..8192" % (w, h))
-    return (w, h)
-
-
-def _float(text):
-    value = _parse(text, float, "a number")
-    if not math.isfinite(value):
-        raise argparse.ArgumentTypeError("%r is not a finite number" % text)
-    return value
-
-
-def _seconds(text):
-    value = _parse(text, float, "a number of seconds")
-    if not (0 < value < math.inf):
-        raise argparse.ArgumentTypeError("%r: the timeout must be a number of seconds > 0" % text)
-    return value
-
-
-def _seed(text):
-    value = _parse(text, int, "an integer")
-    if value < 0:
-        raise argparse.ArgumentTypeError("%d: the seed must be >= 0" % value)
-    return value
-
-
 def build_parser(prog=None):
     """The top-level parser (``PROG COMMAND ...``), for its help."""
     parser = _Parser(
@@ -214,6 +123,14 @@ def build_roughness_parser(prog=None):
 
 
 def add_roughness_arguments(p):
+    """The options of ``roughness``, by group: the inputs, the measure, the outputs, the running."""
+    _input_arguments(p)
+    _measure_arguments(p.add_argument_group("the measure"))
+    _output_arguments(p.add_argument_group("outputs"))
+    _running_arguments(p.add_argument_group("running"))
+
+
+def _input_arguments(p):
     p.add_argument(
         "inputs", nargs="*", metavar="IN", help="mesh files (.obj .ply .stl .off .blend), folders or glob patterns"
     )
@@ -221,7 +138,9 @@ def add_roughness_arguments(p):
     g.add_argument(
         "-r", "--recursive", action="store_true", help="also look in the sub-folders of folder inputs; '**' in patterns"
     )
-    g = p.add_argument_group("the measure")
+
+
+def _measure_arguments(g):
     for flags, limits, what in (
         (("-e", "--epsilon"), params.EPSILON, "scale of the roughness"),
         (("--curvature-radius",), params.CURVATURE_RADIUS, "radius of the curvature tensor's window"),
@@ -229,7 +148,7 @@ def add_roughness_arguments(p):
         default = 100.0 * limits.default
         g.add_argument(
             *flags,
-            type=_radius_percent(limits),
+            type=arguments.radius_percent(limits),
             default=default,
             metavar="PERCENT",
             help="%s, in percent of the bounding-cube side (default %g%s)"
@@ -237,12 +156,14 @@ def add_roughness_arguments(p):
         )
     g.add_argument(
         "--iterations",
-        type=_iterations,
+        type=arguments.iterations,
         default=params.ITERATIONS.default,
         metavar="N",
         help="iterations of the epsilon-driven Taubin smoothing (default %d)" % params.ITERATIONS.default,
     )
-    g = p.add_argument_group("outputs")
+
+
+def _output_arguments(g):
     g.add_argument(
         "-o",
         "--output-dir",
@@ -253,7 +174,7 @@ def add_roughness_arguments(p):
     g.add_argument(
         "-f",
         "--formats",
-        type=_formats,
+        type=arguments.formats,
         default=batch.DEFAULT_FORMATS,
         metavar="LIST",
         help="comma-separated output formats among %s (default ply,npz); see below" % ",".join(batch.FORMATS),
@@ -261,12 +182,16 @@ def add_roughness_arguments(p):
     g.add_argument(
         "--color-range",
         nargs=2,
-        type=_float,
+        type=arguments.finite_float,
         metavar=("MIN", "MAX"),
         help="roughness values mapped to dark blue and red (default: the 1st and 99th percentiles of each mesh)",
     )
     g.add_argument(
-        "--png-size", type=_size, default=(640, 480), metavar="WxH", help="size of the png render (default 640x480)"
+        "--png-size",
+        type=arguments.png_size,
+        default=(640, 480),
+        metavar="WxH",
+        help="size of the png render (default 640x480)",
     )
     g.add_argument(
         "--up",
@@ -283,17 +208,19 @@ def add_roughness_arguments(p):
     )
     g.add_argument(
         "--masking-amplitude",
-        type=lambda t: _percent(t, hi=10.0),
+        type=lambda t: arguments.percent(t, hi=10.0),
         default=0.15,
         metavar="PERCENT",
         help="noise amplitude for --masking, percent of the bounding-cube side (default 0.15, the paper's)",
     )
-    g.add_argument("--seed", type=_seed, default=0, help="seed of the masking noise (default 0)")
-    g = p.add_argument_group("running")
+    g.add_argument("--seed", type=arguments.seed, default=0, help="seed of the masking noise (default 0)")
+
+
+def _running_arguments(g):
     g.add_argument(
         "-j",
         "--jobs",
-        type=_jobs,
+        type=arguments.jobs,
         default=1,
         metavar="N",
         help="files in N parallel processes (default 1; 0: one per CPU). In Blender "
@@ -322,7 +249,7 @@ def add_roughness_arguments(p):
     )
     g.add_argument(
         "--timeout",
-        type=_seconds,
+        type=arguments.seconds,
         metavar="SECONDS",
         help="time budget per file: a file that takes longer fails with that reason (its outputs "
         "removed) and the batch goes on (default: none)",
