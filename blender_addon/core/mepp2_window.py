@@ -26,6 +26,9 @@ Two clipping rules, as MEPP2 has two functions:
 An edge between two window vertices is used at most once: the direction
 test cannot hold from both ends, since the two dot products sum to
 ``-|p_b - p_a|^2``.
+
+The matching (spec §6, "Matching") is here too: :func:`closest_faces`, with
+its rule for ties, and :func:`heron_match`, MEPP2's interpolation weights.
 """
 
 from __future__ import annotations
@@ -33,6 +36,8 @@ from __future__ import annotations
 from typing import Iterator, NamedTuple
 
 import numpy as np
+
+from .bvh import closest_point_on_triangles
 
 CURVATURE, STATISTICS = 0, 1
 #: Centres walked at once by the numpy reference: bounds its memory.
@@ -293,3 +298,55 @@ def heron_match(target_v, target_f, face, points, values):
     q = np.flatnonzero(alone)
     out[:, q] = corners[pick[q], :, q].T
     return out
+
+
+#: A closest point this close (in barycentric coordinates) to a side of its triangle may be as close to a
+#: neighbouring triangle: those are compared again (see :func:`closest_faces`).
+TIE_BARY = 1e-4
+#: Triangles whose distances differ by less than this fraction of the target's box side are tied.
+TIE_DISTANCE = 1e-12
+
+
+def closest_faces(tgt, points, backend, threads):
+    """The closest triangle of ``tgt`` and the closest point on it, for every point; ties to the lowest face index.
+
+    With MEPP2's Heron weights the matched curvature jumps from one
+    triangle to its neighbour where a point is equally close to both (its
+    closest point on their shared side or corner), and which one a search
+    finds first is the search's own affair (MEPP2: CGAL's AABB tree; the
+    numpy and C trees here differ on some 0.4% of Bimba's vertices, at
+    rounding-level distances). The lowest-index triangle among those tied
+    makes the choice depend on the mesh alone. ``tgt``: MSDM2's mesh (its
+    ``bvh``, ``vertex_faces()`` and ``maxdim``).
+    """
+    cp = tgt.bvh.closest(points, backend=backend, threads=threads)
+    face, closest = cp.face.copy(), cp.points.copy()
+    big = cp.bary > TIE_BARY
+    near = np.flatnonzero(~big.all(axis=1))
+    if not len(near):
+        return face, closest
+    v, f = tgt.bvh.vertices, tgt.bvh.faces
+    starts, corner_face = tgt.vertex_faces()
+    found = f[face[near]]
+    # A tied triangle holds the shared closest point, so the corners the point is not near to:
+    # gather the triangles around the nearest corner, keep those holding every such corner.
+    anchor = found[np.arange(len(near)), np.argmax(cp.bary[near], axis=1)]
+    deg = starts[anchor + 1] - starts[anchor]
+    slots = np.repeat(starts[anchor] - (np.cumsum(deg) - deg), deg) + np.arange(int(deg.sum()))
+    q = np.repeat(np.arange(len(near)), deg)
+    cand = corner_face[slots]  # ascending face index within each query
+    keep = np.ones(len(cand), dtype=bool)
+    for c in range(3):
+        need = np.repeat(np.where(big[near, c], found[:, c], -1), deg)
+        keep &= (need < 0) | (f[cand] == need[:, None]).any(axis=1)
+    q, cand = q[keep], cand[keep]
+    tri = v[f[cand]]
+    bary, d2 = closest_point_on_triangles(points[near[q]], tri[:, 0], tri[:, 1], tri[:, 2])
+    dist = np.sqrt(d2)
+    best = np.full(len(near), np.inf)
+    np.minimum.at(best, q, dist)
+    pick = np.flatnonzero(dist <= best[q] + TIE_DISTANCE * tgt.maxdim)
+    pick = pick[np.r_[True, q[pick][1:] != q[pick][:-1]]]  # the lowest face index of each query
+    face[near[q[pick]]] = cand[pick]
+    closest[near[q[pick]]] = np.einsum("qk,qkj->qj", bary[pick], tri[pick])
+    return face, closest

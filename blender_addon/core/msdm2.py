@@ -20,7 +20,7 @@ import numpy as np
 
 from . import mepp2_window, native
 from .curvature import edge_tensors, normal_cycle_curvature, principal_curvatures
-from .distance import TriangleBVH, closest_point_on_triangles, radius_chunks, referenced
+from .distance import TriangleBVH, radius_chunks, referenced
 from .mesh import MeshTopology, validate_mesh
 from .mesh import maxdim as bbox_maxdim
 from .native import MOMENTS
@@ -242,63 +242,12 @@ class _Mepp2Curvatures:
             self._cache[(id(mesh), d)] = out[d]
 
 
-#: A closest point this close (in barycentric coordinates) to a side of its triangle may be as close to a
-#: neighbouring triangle: those are compared again (see :func:`_closest_faces`).
-TIE_BARY = 1e-4
-#: Triangles whose distances differ by less than this fraction of the target's box side are tied.
-TIE_DISTANCE = 1e-12
-
-
-def _closest_faces(tgt, points, backend, threads):
-    """The closest triangle of ``tgt`` and the closest point on it, for every point; ties to the lowest face index.
-
-    With MEPP2's Heron weights the matched curvature jumps from one
-    triangle to its neighbour where a point is equally close to both (its
-    closest point on their shared side or corner), and which one a search
-    finds first is the search's own affair (MEPP2: CGAL's AABB tree; the
-    numpy and C trees here differ on some 0.4% of Bimba's vertices, at
-    rounding-level distances). The lowest-index triangle among those tied
-    makes the choice depend on the mesh alone.
-    """
-    cp = tgt.bvh.closest(points, backend=backend, threads=threads)
-    face, closest = cp.face.copy(), cp.points.copy()
-    big = cp.bary > TIE_BARY
-    near = np.flatnonzero(~big.all(axis=1))
-    if not len(near):
-        return face, closest
-    v, f = tgt.bvh.vertices, tgt.bvh.faces
-    starts, corner_face = tgt.vertex_faces()
-    found = f[face[near]]
-    # A tied triangle holds the shared closest point, so the corners the point is not near to:
-    # gather the triangles around the nearest corner, keep those holding every such corner.
-    anchor = found[np.arange(len(near)), np.argmax(cp.bary[near], axis=1)]
-    deg = starts[anchor + 1] - starts[anchor]
-    slots = np.repeat(starts[anchor] - (np.cumsum(deg) - deg), deg) + np.arange(int(deg.sum()))
-    q = np.repeat(np.arange(len(near)), deg)
-    cand = corner_face[slots]  # ascending face index within each query
-    keep = np.ones(len(cand), dtype=bool)
-    for c in range(3):
-        need = np.repeat(np.where(big[near, c], found[:, c], -1), deg)
-        keep &= (need < 0) | (f[cand] == need[:, None]).any(axis=1)
-    q, cand = q[keep], cand[keep]
-    tri = v[f[cand]]
-    bary, d2 = closest_point_on_triangles(points[near[q]], tri[:, 0], tri[:, 1], tri[:, 2])
-    dist = np.sqrt(d2)
-    best = np.full(len(near), np.inf)
-    np.minimum.at(best, q, dist)
-    pick = np.flatnonzero(dist <= best[q] + TIE_DISTANCE * tgt.maxdim)
-    pick = pick[np.r_[True, q[pick][1:] != q[pick][:-1]]]  # the lowest face index of each query
-    face[near[q[pick]]] = cand[pick]
-    closest[near[q[pick]]] = np.einsum("qk,qkj->qj", bary[pick], tri[pick])
-    return face, closest
-
-
 def _directed_mepp2(samp, tgt, d, curvatures, neighbourhood, backend, walk, threads):
     """One direction by MEPP2's rules: every vertex of ``samp`` against the surface of ``tgt``, ``D = d``."""
     used = samp.used
     idx = np.flatnonzero(used)
     x = curvatures(samp, d)
-    face, closest = _closest_faces(tgt, samp.v[used], backend, threads)
+    face, closest = mepp2_window.closest_faces(tgt, samp.v[used], backend, threads)
     y = np.zeros_like(x)
     y[:, used] = mepp2_window.heron_match(tgt.bvh.vertices, tgt.bvh.faces, face, samp.v[used], curvatures(tgt, d))
     local = np.zeros(len(samp.v))
