@@ -57,6 +57,8 @@ from . import _requires  # noqa: F401  (one line, not a traceback, without numpy
 # isort: split
 import numpy as np
 
+from .batch.outputs import atomic_output
+
 #: Size of the generated mesh: feature_shape(DEMO_SHAPE_N), 6 n^2 + 2 vertices (75,266): the
 #: smallest n whose mean edge (0.92% of the box) is under the default epsilon of 1%, so the
 #: demo's own mesh is not in the coarse regime it warns about (n = 64: 1.60%).
@@ -190,11 +192,31 @@ def coarse_warnings(name, state, epsilon):
 
 
 def _write_json(path, data):
-    tmp = path + ".partial"
-    with open(tmp, "w") as fh:
-        json.dump(data, fh, indent=2)
-        fh.write("\n")
-    os.replace(tmp, path)
+    # Through a new file in a private folder, renamed when complete: never
+    # through a link planted at the name (the batch's own writer).
+    with atomic_output(path) as tmp:
+        with open(tmp, "w") as fh:
+            json.dump(data, fh, indent=2)
+            fh.write("\n")
+
+
+def _save_map(out_dir, state, classes, settings, epsilon_percent):
+    """roughness.npz: the map, the clusters, the mesh and the settings that made them."""
+    npz = os.path.join(out_dir, "roughness.npz")
+    with atomic_output(npz) as tmp:
+        np.savez_compressed(
+            tmp,
+            roughness=state.roughness,
+            rough=classes.rough,
+            smooth=classes.smooth,
+            valid=state.valid,
+            vertices=state.vertices,
+            faces=state.faces,
+            epsilon=epsilon_percent / 100.0,
+            curvature_radius=settings.curvature_radius_percent / 100.0,
+            iterations=settings.iterations,
+        )
+    return npz
 
 
 def run(args):
@@ -208,7 +230,7 @@ def run(args):
         ) from exc
     from . import bridge, core
     from .tasks import clusters as classify
-    from .tasks import figure as demo_op
+    from .tasks import figure
 
     t_start = time.perf_counter()
 
@@ -250,39 +272,24 @@ def run(args):
         png = "figure7.png" if v == variant else "figure7_%s.png" % v.lower()
         t0 = time.perf_counter()
         try:
-            fig = demo_op.build_figure7(
+            fig = figure.build_figure7(
                 bpy.context, obj, args.amplitude, args.seed, v, settings=settings, resolution_width=args.width
             )
         except classify.MaskingError as exc:
             raise DemoError(str(exc)) from exc
         timings["figure7_%s_scene_and_measures" % v.lower()] = time.perf_counter() - t0
         t0 = time.perf_counter()
-        outputs[png] = demo_op.render_scene(bpy.data.scenes[fig.scene_name], os.path.join(out_dir, png))
+        outputs[png] = figure.render_scene(bpy.data.scenes[fig.scene_name], os.path.join(out_dir, png))
         timings["render_" + png] = time.perf_counter() - t0
         figures[v] = fig
-    demo_op.store_figure(settings, figures[variant])
+    figure.store_figure(settings, figures[variant])
 
     t0 = time.perf_counter()
-    rough_scene = demo_op.build_roughness_view(bpy.context, obj, epsilon_percent=args.epsilon)
-    outputs["roughness.png"] = demo_op.render_scene(rough_scene, os.path.join(out_dir, "roughness.png"))
+    rough_scene = figure.build_roughness_view(bpy.context, obj, epsilon_percent=args.epsilon)
+    outputs["roughness.png"] = figure.render_scene(rough_scene, os.path.join(out_dir, "roughness.png"))
     timings["render_roughness"] = time.perf_counter() - t0
 
-    npz = os.path.join(out_dir, "roughness.npz")
-    tmp = npz + ".partial.npz"
-    np.savez_compressed(
-        tmp,
-        roughness=state.roughness,
-        rough=classes.rough,
-        smooth=classes.smooth,
-        valid=state.valid,
-        vertices=state.vertices,
-        faces=state.faces,
-        epsilon=args.epsilon / 100.0,
-        curvature_radius=settings.curvature_radius_percent / 100.0,
-        iterations=settings.iterations,
-    )
-    os.replace(tmp, npz)
-    outputs["roughness.npz"] = npz
+    outputs["roughness.npz"] = _save_map(out_dir, state, classes, settings, args.epsilon)
 
     if args.blend:
         blend = os.path.join(out_dir, "figure7.blend")
@@ -291,8 +298,8 @@ def run(args):
 
     # One experiment, both variants: the schema of core.experiment, plus the run's context.
     report = figures[variant].report
-    for figure in figures.values():
-        report.variants.update(figure.report.variants)
+    for made in figures.values():
+        report.variants.update(made.report.variants)
     timings["total"] = time.perf_counter() - t_start
     data = report.as_dict()
     data.update(

@@ -521,10 +521,19 @@ def test_headless_demo_writes_png_and_json_and_the_noise_shows(clean, tmp_path):
     from blender_addon import demo as main_job
 
     out = tmp_path / "demo"
+    # Links planted at the names the demo once wrote through, and at a final
+    # name: the files they point to are never written.
+    out.mkdir()
+    victim = tmp_path / "victim.txt"
+    victim.write_text("keep")
+    for name in ("masking.json.partial", "roughness.npz.partial.npz", "masking.json"):
+        os.symlink(victim, out / name)
     code = main_job.main(["--output-dir", str(out), "--shape-n", "32", "--width", "900"])
     assert code == 0
+    assert victim.read_text() == "keep"
     for name in ("figure7.png", "figure7_equal_count.png", "roughness.png", "roughness.npz", "masking.json"):
-        assert (out / name).is_file(), name
+        assert (out / name).is_file() and not (out / name).is_symlink(), name
+    assert not [n for n in os.listdir(out) if n.startswith(".rtmp-")]  # no temporary left
     data = json.loads((out / "masking.json").read_text())
     for variant in ("cluster", "equal_count"):
         for cluster in ("rough", "smooth"):
