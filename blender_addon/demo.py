@@ -200,6 +200,13 @@ def _write_json(path, data):
             fh.write("\n")
 
 
+def _render(figure, scene, path):
+    """Render ``scene`` to the PNG ``path`` through an exclusive temporary (Blender writes through links)."""
+    with atomic_output(path) as tmp:
+        figure.render_scene(scene, tmp)
+    return path
+
+
 def _save_map(out_dir, state, classes, settings, epsilon_percent):
     """roughness.npz: the map, the clusters, the mesh and the settings that made them."""
     npz = os.path.join(out_dir, "roughness.npz")
@@ -279,14 +286,14 @@ def run(args):
             raise DemoError(str(exc)) from exc
         timings["figure7_%s_scene_and_measures" % v.lower()] = time.perf_counter() - t0
         t0 = time.perf_counter()
-        outputs[png] = figure.render_scene(bpy.data.scenes[fig.scene_name], os.path.join(out_dir, png))
+        outputs[png] = _render(figure, bpy.data.scenes[fig.scene_name], os.path.join(out_dir, png))
         timings["render_" + png] = time.perf_counter() - t0
         figures[v] = fig
     figure.store_figure(settings, figures[variant])
 
     t0 = time.perf_counter()
     rough_scene = figure.build_roughness_view(bpy.context, obj, epsilon_percent=args.epsilon)
-    outputs["roughness.png"] = figure.render_scene(rough_scene, os.path.join(out_dir, "roughness.png"))
+    outputs["roughness.png"] = _render(figure, rough_scene, os.path.join(out_dir, "roughness.png"))
     timings["render_roughness"] = time.perf_counter() - t0
 
     outputs["roughness.npz"] = _save_map(out_dir, state, classes, settings, args.epsilon)

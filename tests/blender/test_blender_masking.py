@@ -526,7 +526,7 @@ def test_headless_demo_writes_png_and_json_and_the_noise_shows(clean, tmp_path):
     out.mkdir()
     victim = tmp_path / "victim.txt"
     victim.write_text("keep")
-    for name in ("masking.json.partial", "roughness.npz.partial.npz", "masking.json"):
+    for name in ("masking.json.partial", "roughness.npz.partial.npz", "masking.json", "figure7.png"):
         os.symlink(victim, out / name)
     code = main_job.main(["--output-dir", str(out), "--shape-n", "32", "--width", "900"])
     assert code == 0
