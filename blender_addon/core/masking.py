@@ -16,7 +16,7 @@ from typing import Optional, Tuple
 
 import numpy as np
 
-from .mesh import MeshError
+from .mesh import MeshError, check_finite_vertices
 from .mesh import maxdim as bbox_maxdim
 
 __all__ = ["TwoMeans", "classify_rough", "equal_count_masks", "masking_noise", "two_means_1d"]
@@ -165,13 +165,7 @@ def masking_noise(
     amp = float(amplitude)
     if not (np.isfinite(amp) and amp >= 0):
         raise ValueError(f"amplitude must be finite and >= 0, got {amplitude}")
-    bad = ~np.isfinite(v).all(axis=1)
-    if bad.any():
-        first = int(np.flatnonzero(bad)[0])
-        raise MeshError(
-            f"{int(bad.sum())} vertices have NaN or infinite coordinates "
-            f"(the first is vertex {first}: {v[first].tolist()}): the noise needs a finite box"
-        )
+    check_finite_vertices(v, ": the noise needs a finite box")
     if maxdim is not None and not (np.isfinite(float(maxdim)) and float(maxdim) >= 0):
         raise ValueError(
             f"maxdim = {maxdim!r} is not a finite length >= 0: it stands for the bounding box's "

@@ -17,6 +17,18 @@ class MeshError(ValueError):
     """The mesh cannot be processed; the message says why."""
 
 
+def check_finite_vertices(v, why=""):
+    """A :class:`MeshError` naming how many vertices have NaN or infinite
+    coordinates, and the first of them; ``why`` says what needs them finite."""
+    bad = ~np.isfinite(v).all(axis=1)
+    if bad.any():
+        first = int(np.flatnonzero(bad)[0])
+        raise MeshError(
+            f"{int(bad.sum())} vertices have NaN or infinite coordinates "
+            f"(the first is vertex {first}: {v[first].tolist()}){why}"
+        )
+
+
 def validate_mesh(vertices, faces):
     """Check and convert ``vertices`` (N, 3) and ``faces`` (M, 3).
 
@@ -46,13 +58,7 @@ def validate_mesh(vertices, faces):
         raise MeshError("the mesh is empty: it has no vertices")
     if len(f) == 0:
         raise MeshError("the mesh has no faces: the roughness needs a surface")
-    bad = ~np.isfinite(v).all(axis=1)
-    if bad.any():
-        first = int(np.flatnonzero(bad)[0])
-        raise MeshError(
-            f"{int(bad.sum())} vertices have NaN or infinite coordinates "
-            f"(the first is vertex {first}: {v[first].tolist()})"
-        )
+    check_finite_vertices(v)
     out = (f < 0) | (f >= len(v))
     if out.any():
         row = int(np.flatnonzero(out.any(axis=1))[0])
