@@ -102,6 +102,11 @@ class Runner:
         script = os.path.join(self.tmp, "snippet_%d.py" % abs(hash(code)))
         with open(script, "w") as f:
             f.write(textwrap.dedent(code))
+            if self.kind == "bpy-module":
+                # The bpy 4.2 module can crash in its exit handlers (SIGSEGV after
+                # its Python drivers ran, as in conftest.py): a snippet that got
+                # to its end leaves without them.
+                f.write("\nimport os as _os, sys as _sys\n_sys.stdout.flush()\n_sys.stderr.flush()\n_os._exit(0)\n")
         env = dict(os.environ, PYTHONPATH=ROOT) if self.kind == "bpy-module" else blender_env()
         if self.kind == "bpy-module":
             cmd = [self.exe, script, *map(str, args)]
