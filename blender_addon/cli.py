@@ -428,8 +428,21 @@ def unregister_cli_command():
     _cli_handle = None
 
 
-if __name__ == "__main__":
+def run():
+    """The process's entry point (``mesh-roughness``, ``python -m blender_addon.cli``):
+    :func:`main`, then the exit with its code."""
     code = main()
     sys.stdout.flush()
     sys.stderr.flush()
+    bpy = sys.modules.get("bpy")
+    if bpy is not None and not getattr(bpy.app, "binary_path", "") and tuple(bpy.app.version[:2]) < (5, 1):
+        # The bpy module before 5.1 can crash (4.2: SIGSEGV) or deadlock (4.5:
+        # a static destructor waits on its own thread) in its C++ exit handlers
+        # once a .blend's drivers or a render ran. Every output is written and
+        # renamed, the summary flushed: leave without them.
+        os._exit(code)
     sys.exit(code)
+
+
+if __name__ == "__main__":
+    run()
