@@ -4,6 +4,23 @@ only where a helper needs it, so the module imports anywhere.
 """
 
 
+def script_args():
+    """A window script's own arguments: those after ``--`` on Blender's command line."""
+    import sys
+
+    return sys.argv[sys.argv.index("--") + 1 :] if "--" in sys.argv else []
+
+
+def script_option(name, default=None, n=1):
+    """The value of ``name`` among :func:`script_args`, ``n`` values as a list
+    when ``n > 1``, or ``default`` when it is not given."""
+    argv = script_args()
+    if name not in argv:
+        return default
+    i = argv.index(name)
+    return argv[i + 1] if n == 1 else argv[i + 1 : i + 1 + n]
+
+
 def add_suzanne(name="Suzanne", subdivisions=0):
     """Suzanne, named ``name``, with ``subdivisions`` levels of Subdivision applied."""
     import bpy

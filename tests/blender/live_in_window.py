@@ -31,21 +31,17 @@ import numpy as np
 HERE = os.path.dirname(os.path.abspath(__file__))
 ROOT = os.path.dirname(os.path.dirname(HERE))
 sys.path.insert(0, ROOT)
+sys.path.insert(0, HERE)
+
+from blender_helpers import script_args, script_option  # noqa: E402
 
 import blender_addon  # noqa: E402
 from blender_addon import bridge, live  # noqa: E402
 from blender_addon.core import compute_roughness, load_mesh  # noqa: E402
 
-argv = sys.argv[sys.argv.index("--") + 1 :] if "--" in sys.argv else []
-
-
-def _opt(name, default=None):
-    return argv[argv.index(name) + 1] if name in argv else default
-
-
-RESULT = _opt("--result")
-MESH = os.path.abspath(_opt("--mesh", os.path.join(ROOT, "..", "shared", "meshes", "armadillo.obj")))
-SCREENSHOTS = _opt("--screenshots")
+RESULT = script_option("--result")
+MESH = os.path.abspath(script_option("--mesh", os.path.join(ROOT, "..", "shared", "meshes", "armadillo.obj")))
+SCREENSHOTS = script_option("--screenshots")
 VALUES = [0.6 + 0.15 * i for i in range(10)]  # percent, 50 ms apart
 SHOTS = [0.5, 1.0, 2.0, 4.0]
 STEP_SECONDS = 0.05
@@ -272,7 +268,7 @@ def step():
             out["screenshots"] = os.path.abspath(SCREENSHOTS)
             out["screenshot_size"] = combine(s["shots"], os.path.abspath(SCREENSHOTS))
             for path, _ in s["shots"]:
-                if "--keep-shots" not in argv:
+                if "--keep-shots" not in script_args():
                     os.remove(path)
             finish(0)
             return None

@@ -25,23 +25,13 @@ HERE = os.path.dirname(os.path.abspath(__file__))
 sys.path.insert(0, os.path.dirname(os.path.dirname(HERE)))
 sys.path.insert(0, HERE)
 
-from blender_helpers import add_suzanne, select_only  # noqa: E402
+from blender_helpers import add_suzanne, script_args, script_option, select_only  # noqa: E402
 
 import blender_addon  # noqa: E402
 
-argv = sys.argv[sys.argv.index("--") + 1 :] if "--" in sys.argv else []
-
-
-def _opt(name, default=None, n=1):
-    if name not in argv:
-        return default
-    i = argv.index(name)
-    return argv[i + 1] if n == 1 else argv[i + 1 : i + 1 + n]
-
-
-OUTPUT = os.path.abspath(_opt("--output", "noise.png"))
-RESULT = os.path.abspath(_opt("--result", "noise.json"))
-CLICK = _opt("--click", None, n=2)
+OUTPUT = os.path.abspath(script_option("--output", "noise.png"))
+RESULT = os.path.abspath(script_option("--result", "noise.json"))
+CLICK = script_option("--click", None, n=2)
 state = {"step": 0, "out": {}}
 
 
@@ -113,7 +103,7 @@ def tick():
             out["view_distance_before"] = rv3d.view_distance
             with bpy.context.temp_override(window=win, area=area, region=region):
                 assert bpy.ops.mesh.roughness_masking_noise("EXEC_DEFAULT") == {"FINISHED"}
-                if "--demo" in argv:
+                if "--demo" in script_args():
                     select_only(obj)
                     assert bpy.ops.mesh.roughness_masking_demo("EXEC_DEFAULT") == {"FINISHED"}
             out["view_distance_after"] = rv3d.view_distance

@@ -28,24 +28,14 @@ HERE = os.path.dirname(os.path.abspath(__file__))
 sys.path.insert(0, os.path.dirname(os.path.dirname(HERE)))
 sys.path.insert(0, HERE)
 
-from blender_helpers import add_suzanne, select_only  # noqa: E402
+from blender_helpers import add_suzanne, script_args, script_option, select_only  # noqa: E402
 
 import blender_addon  # noqa: E402
 
-argv = sys.argv[sys.argv.index("--") + 1 :] if "--" in sys.argv else []
-
-
-def _opt(name, default=None, n=1):
-    if name not in argv:
-        return default
-    i = argv.index(name)
-    return argv[i + 1] if n == 1 else argv[i + 1 : i + 1 + n]
-
-
-OUTPUT = os.path.abspath(_opt("--output", "panel.png"))
-SUBDIVISIONS = int(_opt("--subdivisions", "3"))
-CLICK = _opt("--click", None, n=2)
-STALE = "--stale" in argv
+OUTPUT = os.path.abspath(script_option("--output", "panel.png"))
+SUBDIVISIONS = int(script_option("--subdivisions", "3"))
+CLICK = script_option("--click", None, n=2)
+STALE = "--stale" in script_args()
 state = {"step": 0}
 
 

@@ -26,14 +26,15 @@ HERE = os.path.dirname(os.path.abspath(__file__))
 sys.path.insert(0, os.path.dirname(os.path.dirname(HERE)))
 sys.path.insert(0, HERE)
 
-from blender_helpers import add_suzanne, select_only  # noqa: E402
+from blender_helpers import add_suzanne, script_option, select_only  # noqa: E402
 
 import blender_addon  # noqa: E402
 from blender_addon.tasks import writeback  # noqa: E402
 
-argv = sys.argv[sys.argv.index("--") + 1 :] if "--" in sys.argv else []
-RESULT = os.path.abspath(argv[argv.index("--result") + 1]) if "--result" in argv else None
-SCREENSHOT = os.path.abspath(argv[argv.index("--screenshot") + 1]) if "--screenshot" in argv else None
+RESULT = script_option("--result")
+RESULT = os.path.abspath(RESULT) if RESULT else None
+SCREENSHOT = script_option("--screenshot")
+SCREENSHOT = os.path.abspath(SCREENSHOT) if SCREENSHOT else None
 #: Pixels from the sidebar region's top right corner, at the factory UI scale.
 TAB_FROM_CORNER = (13, 174)
 #: The Epsilon field: 60% across the region, 45 px below its top.

@@ -117,11 +117,14 @@ def test_the_add_on_tests_pass_in_the_real_binary(tmp_path):
 
 MODAL_SCRIPT = os.path.join(HERE, "run_modal_in_blender.py")
 
-
-@pytest.mark.skipif(
+#: The tests that drive a real Blender window (the binary under Xvfb).
+needs_window = pytest.mark.skipif(
     blender_binary() is None or shutil.which("xvfb-run") is None,
     reason="needs a blender binary and xvfb-run (apt-get install xvfb) for a Blender with a window",
 )
+
+
+@needs_window
 def test_modal_operator_in_a_window_progress_and_esc_cancel(tmp_path):
     import json
 

@@ -6,10 +6,9 @@ Skipped without a blender binary, xvfb-run or the shared meshes."""
 
 import json
 import os
-import shutil
 
 import pytest
-from test_blender_binary import NO_BINARY, blender_binary, run, run_pytest_in_blender, windowed_blender
+from test_blender_binary import NO_BINARY, blender_binary, needs_window, run, run_pytest_in_blender, windowed_blender
 
 HERE = os.path.dirname(os.path.abspath(__file__))
 SCRIPT = os.path.join(HERE, "live_in_window.py")
@@ -30,10 +29,7 @@ def test_the_live_tests_pass_in_the_real_binary(tmp_path):
     assert " passed" in log and " failed" not in log, log[-3000:]
 
 
-@pytest.mark.skipif(
-    blender_binary() is None or shutil.which("xvfb-run") is None,
-    reason="needs a blender binary and xvfb-run (apt-get install xvfb)",
-)
+@needs_window
 @pytest.mark.skipif(
     not os.path.isfile(ARMADILLO),
     reason="../shared/meshes/armadillo.obj is absent (the sample meshes beside the checkout)",

@@ -7,19 +7,15 @@ Skipped without a blender binary or xvfb-run."""
 
 import json
 import os
-import shutil
 
 import pytest
-from test_blender_binary import blender_binary, run, windowed_blender
+from test_blender_binary import needs_window, run, windowed_blender
 
 HERE = os.path.dirname(os.path.abspath(__file__))
 SCRIPT = os.path.join(HERE, "noise_in_window.py")
 
 
-@pytest.mark.skipif(
-    blender_binary() is None or shutil.which("xvfb-run") is None,
-    reason="needs a blender binary and xvfb-run (apt-get install xvfb)",
-)
+@needs_window
 def test_the_noisy_copy_lands_in_view_beside_the_original(tmp_path):
     result = tmp_path / "noise.json"
     cmd = windowed_blender(SCRIPT, "--result", str(result), "--output", str(tmp_path / "noise.png"))

@@ -6,19 +6,15 @@ Skipped without a blender binary or xvfb-run."""
 
 import json
 import os
-import shutil
 
 import pytest
-from test_blender_binary import blender_binary, run, windowed_blender
+from test_blender_binary import needs_window, run, windowed_blender
 
 HERE = os.path.dirname(os.path.abspath(__file__))
 SCRIPT = os.path.join(HERE, "params_in_window.py")
 
 
-@pytest.mark.skipif(
-    blender_binary() is None or shutil.which("xvfb-run") is None,
-    reason="needs a blender binary and xvfb-run (apt-get install xvfb)",
-)
+@needs_window
 def test_a_70_pixel_drag_moves_epsilon_by_about_one_percent_and_old_classes_go_stale(tmp_path):
     result = tmp_path / "params.json"
     code, log = run(windowed_blender(SCRIPT, "--result", str(result)), str(tmp_path), timeout=300)
