@@ -21,17 +21,16 @@ from __future__ import annotations
 
 import numbers
 import os
-import queue
 import threading
 import time
 import warnings
-from concurrent.futures import ThreadPoolExecutor
 from typing import Callable, Optional
 
 import numpy as np
 
 from . import native
 from .native import MOMENTS, TENSORS, UMBRELLA, VALUES
+from .native.workers import run_blocks
 from .windows import edge_point_values, iter_local_windows
 from .zorder import morton_order
 
@@ -180,41 +179,13 @@ def _native_rows(mode, topology, p, r, data, threads, progress, zordered):
     n = km.n
     out = np.zeros((n, native.width(mode, k)))
     sources = np.arange(n, dtype=np.int64) if zordered else morton_order(p).astype(np.int64)
-    starts = list(range(0, n, BLOCK_SOURCES))
-    threads = max(1, min(threads, len(starts)))
-    scratches = queue.SimpleQueue()
-    for _ in range(threads):
-        scratches.put(_take_scratch(n))
-
     call = native.BlockCall(lib, mode, km, p, values, k, r, out)
 
-    def run(start):
-        scratch = scratches.get()
-        try:
-            call(sources[start : start + BLOCK_SOURCES], scratch)
-        finally:
-            scratches.put(scratch)
+    def work(i, scratch):
+        call(sources[i * BLOCK_SOURCES : (i + 1) * BLOCK_SOURCES], scratch)
 
-    try:
-        if threads == 1:
-            for start in starts:
-                run(start)
-                if progress is not None:
-                    progress(min(start + BLOCK_SOURCES, n) / n)
-        else:
-            pool = ThreadPoolExecutor(max_workers=threads)
-            try:
-                futures = [(start, pool.submit(run, start)) for start in starts]
-                for start, fut in futures:
-                    fut.result()
-                    if progress is not None:
-                        progress(min(start + BLOCK_SOURCES, n) / n)
-            finally:
-                # Cancelled or failed: the blocks not started never run, the running ones end soon.
-                pool.shutdown(wait=True, cancel_futures=True)
-    finally:
-        while not scratches.empty():
-            _give_scratch(scratches.get())
+    n_blocks = -(-n // BLOCK_SOURCES)
+    run_blocks(work, n_blocks, threads, progress, setup=lambda: _take_scratch(n), teardown=_give_scratch)
     return out
 
 

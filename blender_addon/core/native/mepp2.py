@@ -8,15 +8,14 @@ the numpy reference with a warning.
 
 from __future__ import annotations
 
-import queue
 import threading
-from concurrent.futures import ThreadPoolExecutor
 from typing import Tuple
 
 import numpy as np
 
 from ..zorder import morton_order
 from . import NativeUnavailable, checked_positions, kernel_mesh, load
+from .workers import run_blocks
 
 #: Must equal the library's ``mw_version()``.
 MW_VERSION = 1
@@ -76,26 +75,13 @@ class _Scratch:
 
 def _run_blocks(sources, threads, n, nr, call):
     """``call(begin, end, scratch)`` over blocks of ``sources``; each thread has its own scratch."""
-    starts = list(range(0, len(sources), BLOCK))
-    threads = max(1, min(int(threads), len(starts)))
-    scratches = queue.SimpleQueue()
-    for _ in range(threads):
-        scratches.put(_Scratch(n, nr))
-
-    def run(start):
-        scratch = scratches.get()
-        try:
-            call(start, min(start + BLOCK, len(sources)), scratch)
-        finally:
-            scratches.put(scratch)
-
-    if threads == 1:
-        for start in starts:
-            run(start)
-        return
-    with ThreadPoolExecutor(max_workers=threads) as pool:
-        for fut in [pool.submit(run, start) for start in starts]:
-            fut.result()
+    total = len(sources)
+    run_blocks(
+        lambda i, scratch: call(i * BLOCK, min((i + 1) * BLOCK, total), scratch),
+        -(-total // BLOCK),
+        threads,
+        setup=lambda: _Scratch(n, nr),
+    )
 
 
 def _checked_sources(sources, n):

@@ -6,12 +6,11 @@ finite values) and splits its items over threads in contiguous ranges.
 
 from __future__ import annotations
 
-from concurrent.futures import ThreadPoolExecutor
-
 import numpy as np
 
 from .loader import load
 from .window_calls import KernelMesh, checked_positions, kernel_mesh
+from .workers import run_blocks
 
 
 def in_ranges(fn, total: int, threads: int) -> None:
@@ -23,15 +22,11 @@ def in_ranges(fn, total: int, threads: int) -> None:
     # Read from the package at each call, so that setting native._MIN_PER_THREAD reaches here.
     from . import _MIN_PER_THREAD
 
-    parts = max(1, min(int(threads), total // _MIN_PER_THREAD))
-    if parts == 1:
-        if total:
-            fn(0, total)
+    if total <= 0:
         return
+    parts = max(1, min(int(threads), total // _MIN_PER_THREAD))
     bounds = [total * i // parts for i in range(parts + 1)]
-    with ThreadPoolExecutor(max_workers=parts) as pool:
-        for fut in [pool.submit(fn, bounds[i], bounds[i + 1]) for i in range(parts)]:
-            fut.result()
+    run_blocks(lambda i, _: fn(bounds[i], bounds[i + 1]), parts, parts)
 
 
 def curvature_magnitudes(tensors, threads: int = 1) -> np.ndarray:
