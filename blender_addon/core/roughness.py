@@ -12,6 +12,7 @@ drops the salient edges, which survive the smoothing.
 from __future__ import annotations
 
 import numbers
+import threading
 import time
 from dataclasses import dataclass, field, fields, replace
 from typing import Callable, Dict, Optional
@@ -190,25 +191,41 @@ def _unpermute(values, order):
     return out
 
 
-class _Stages:
-    """One smooth progress over the stages, their timings, and the cancel."""
+class _Stopped(ComputationCancelled):
+    """A chain stopped because the other one failed or was cancelled."""
 
-    def __init__(self, progress):
+
+class _Stages:
+    """One smooth progress over the stages ``names`` (of :data:`_STAGE_WEIGHTS`), their timings, and the cancel.
+
+    ``stop()``, where given, is asked at each report too: when it is true
+    the stage raises :class:`ComputationCancelled` (the other chain of the
+    pipeline failed or was cancelled).
+    """
+
+    def __init__(self, progress, names=None, stop=None):
         self.progress = progress
+        self.stop = stop
         self.timings: Dict[str, float] = {}
+        weights = dict(_STAGE_WEIGHTS)
+        names = [name for name, _ in _STAGE_WEIGHTS] if names is None else list(names)
+        total = sum(weights[name] for name in names)
+        self.weights = {name: weights[name] / total for name in names}
         self.offsets = {}
         acc = 0.0
-        for name, w in _STAGE_WEIGHTS:
+        for name in names:
             self.offsets[name] = acc
-            acc += w
+            acc += self.weights[name]
 
     def _reporter(self, name):
-        if self.progress is None:
+        if self.progress is None and self.stop is None:
             return None
-        offset, weight = self.offsets[name], dict(_STAGE_WEIGHTS)[name]
+        offset, weight = self.offsets[name], self.weights[name]
 
         def report(fraction):
-            if cancels(self.progress(offset + weight * fraction, name)):
+            if self.stop is not None and self.stop():
+                raise _Stopped(f"stopped during {name}")
+            if self.progress is not None and cancels(self.progress(offset + weight * fraction, name)):
                 raise ComputationCancelled(f"cancelled during {name}")
 
         report(0.0)
@@ -223,6 +240,22 @@ class _Stages:
     def done(self):
         if self.progress is not None and cancels(self.progress(1.0, "done")):
             raise ComputationCancelled("cancelled at the end")
+
+
+class _Beside(threading.Thread):
+    """A chain of stages run in a thread of its own beside the caller's, its error kept for the caller."""
+
+    def __init__(self, chain, stages):
+        super().__init__(name="roughness-original-mesh", daemon=True)
+        self.chain, self.stages = chain, stages
+        self.result = None
+        self.error: Optional[BaseException] = None
+
+    def run(self):
+        try:
+            self.result = self.chain(self.stages)
+        except BaseException as exc:  # raised again in the caller's thread
+            self.error = exc
 
 
 @dataclass(frozen=True)
@@ -332,7 +365,6 @@ def _pipeline(v, f, run: _Run, topology, cache) -> RoughnessResult:
         n_threads = resolve_threads(run.threads) if which == "native" else 1
     except (ValueError, NativeUnavailable) as exc:
         raise RoughnessError(str(exc)) from None
-    stages = _Stages(run.progress)
     # Our own renumbering is along a Z-order curve: the sources go in index order.
     kernel = dict(backend=which, threads=n_threads, zordered=order is not None)
     # C is made dimensionless with D; with absolute radii D would make it
@@ -340,32 +372,83 @@ def _pipeline(v, f, run: _Run, topology, cache) -> RoughnessResult:
     # measured against one scene unit instead and every rigid motion keeps it.
     scale = 1.0 if run.absolute else d
     dihedral = run.dihedral
-    searched = window_seconds()
-    try:
-        smooth = stages.timed(
+
+    def smoothing(st):
+        return st.timed(
             "smoothing",
             lambda p: adaptive_smoothing(topo, v, eps, run.iterations, TAUBIN_LAMBDA, TAUBIN_MU, p, **kernel),
         )
 
-        def original_curvature(p):
-            return normal_cycle_curvature(topo, v, rho, scale, p, dihedral, **kernel)
-
-        if cache is None:
-            curv = stages.timed("curvature", original_curvature)
-        else:
-            # C of the original mesh does not depend on epsilon nor on the iterations.
-            curv = stages.timed(
-                "curvature",
-                lambda p: cache.curvature(geometry, (rho, scale, dihedral, which), lambda: original_curvature(p)),
-            )
-        curv_s = stages.timed(
+    def smoothed_curvature(st, smooth):
+        return st.timed(
             "curvature_smoothed",
             lambda p: normal_cycle_curvature(
                 topo, smooth, rho, scale, p, dihedral, reference=v, fold_guard=run.fold_guard, **kernel
             ),
         )
-        ac = stages.timed("average", lambda p: average_curvature(topo, v, curv, 2 * eps, p, **kernel))
-        ac_s = stages.timed("average_smoothed", lambda p: average_curvature(topo, smooth, curv_s, 2 * eps, p, **kernel))
+
+    def original_curvature(st, **kernel):
+        def compute(p):
+            return normal_cycle_curvature(topo, v, rho, scale, p, dihedral, **kernel)
+
+        if cache is None:
+            return st.timed("curvature", compute)
+        # C of the original mesh does not depend on epsilon nor on the iterations.
+        return st.timed(
+            "curvature", lambda p: cache.curvature(geometry, (rho, scale, dihedral, which), lambda: compute(p))
+        )
+
+    def average(st, name, positions, curvature, **kernel):
+        return st.timed(name, lambda p: average_curvature(topo, positions, curvature, 2 * eps, p, **kernel))
+
+    def original_chain(st, **kernel):
+        """The input mesh's C and its average: independent of the smoothing."""
+        curv = original_curvature(st, **kernel)
+        return curv, average(st, "average", v, curv, **kernel)
+
+    searched = window_seconds()
+    try:
+        if n_threads == 1:
+            stages = _Stages(run.progress)
+            smooth = smoothing(stages)
+            curv = original_curvature(stages, **kernel)
+            curv_s = smoothed_curvature(stages, smooth)
+            ac = average(stages, "average", v, curv, **kernel)
+            ac_s = average(stages, "average_smoothed", smooth, curv_s, **kernel)
+        else:
+            # The two chains share nothing but the input: the original mesh's
+            # goes on a thread of its own, one kernel thread, beside the
+            # smoothing's, so that its work fills the cores while the other
+            # chain's Python runs between kernel calls (the smoothing's ten
+            # passes and their updates are a third of Armadillo's wall time).
+            beside = None
+            stages = _Stages(
+                run.progress,
+                ("smoothing", "curvature_smoothed", "average_smoothed"),
+                stop=lambda: beside.error is not None,
+            )
+            beside = _Beside(
+                lambda st: original_chain(st, **dict(kernel, threads=1)),
+                _Stages(None, ("curvature", "average"), stop=lambda: failed.is_set()),
+            )
+            failed = threading.Event()
+            beside.start()
+            try:
+                smooth = smoothing(stages)
+                curv_s = smoothed_curvature(stages, smooth)
+                ac_s = average(stages, "average_smoothed", smooth, curv_s, **kernel)
+            except _Stopped:
+                beside.join()
+                raise beside.error from None
+            except BaseException:
+                failed.set()
+                beside.join()
+                raise
+            beside.join()
+            if beside.error is not None:
+                raise beside.error
+            curv, ac = beside.result
+            stages.timings.update(beside.stages.timings)
     finally:
         # The scratches served the 14 searches; a host like Blender keeps running after.
         release_scratches()

@@ -358,7 +358,15 @@ def test_collinear_triangles_only():
 # --------------------------------------------------------------------------- progress
 
 
-def test_progress_fractions_and_stage_names():
+# One kernel thread runs the stages one after the other; on more, the input
+# mesh's C and its average go on a thread of their own beside the smoothing's
+# chain, and the progress follows the caller's chain.
+SERIAL = ["smoothing", "curvature", "curvature_smoothed", "average", "average_smoothed", "done"]
+BESIDE = ["smoothing", "curvature_smoothed", "average_smoothed", "done"]
+
+
+@pytest.mark.parametrize("threads, expected", [(1, SERIAL), (2, BESIDE)])
+def test_progress_fractions_and_stage_names(threads, expected):
     v, f = shapes.icosphere(3)
     calls = []
 
@@ -366,7 +374,7 @@ def test_progress_fractions_and_stage_names():
         calls.append((fraction, stage))
         return None  # None means: go on
 
-    res = compute_roughness(v, f, progress=progress, **K)
+    res = compute_roughness(v, f, progress=progress, threads=threads, **K)
     _sane(res, len(v))
     fractions = [c[0] for c in calls]
     stages = [c[1] for c in calls]
@@ -375,12 +383,14 @@ def test_progress_fractions_and_stage_names():
     assert all(b >= a for a, b in zip(fractions, fractions[1:])), fractions
     assert calls[0] == (0.0, "smoothing")
     assert calls[-1] == (1.0, "done")
-    assert set(stages) == STAGES
-    # Stages come in pipeline order, each in one run.
-    order = [s for i, s in enumerate(stages) if i == 0 or stages[i - 1] != s]
-    assert order == ["smoothing", "curvature", "curvature_smoothed", "average", "average_smoothed", "done"]
-    # The same result as without a callback.
-    np.testing.assert_array_equal(res.roughness, compute_roughness(v, f, **K).roughness)
+    if res.threads == threads:
+        # Stages come in pipeline order, each in one run.
+        order = [s for i, s in enumerate(stages) if i == 0 or stages[i - 1] != s]
+        assert order == expected
+        assert set(stages) == set(expected)
+    # Every stage is timed, whichever thread ran it, and the result is the one without a callback.
+    assert set(res.timings) >= STAGES - {"done"}
+    np.testing.assert_array_equal(res.roughness, compute_roughness(v, f, threads=threads, **K).roughness)
 
 
 @pytest.mark.parametrize("stop_at", ["smoothing", "curvature_smoothed", "average_smoothed", "done"])
@@ -412,6 +422,34 @@ def test_cancel_in_the_middle_of_the_smoothing():
         compute_roughness(v, f, progress=progress, **K)
     assert 0.3 <= calls[-1] < 0.62  # inside the smoothing's share
     assert all(x < 0.3 for x in calls[:-1])
+
+
+@pytest.mark.parametrize("with_progress", [False, True])
+def test_an_error_of_the_chain_beside_is_raised_as_it_is(monkeypatch, with_progress):
+    """On two threads the input mesh's C runs beside the smoothing: its error reaches the caller unchanged."""
+    from blender_addon.core import roughness
+
+    real = roughness.normal_cycle_curvature
+
+    def failing(topology, positions, *args, reference=None, **kwargs):
+        if reference is None:  # the input mesh's C, not the smoothed mesh's
+            raise ArithmeticError("the original mesh's curvature failed")
+        return real(topology, positions, *args, reference=reference, **kwargs)
+
+    monkeypatch.setattr(roughness, "normal_cycle_curvature", failing)
+    v, f = shapes.icosphere(3)
+    progress = (lambda fraction, stage: None) if with_progress else None
+    for threads in (1, 2):
+        with pytest.raises(ArithmeticError, match="original mesh"):
+            compute_roughness(v, f, progress=progress, threads=threads, **K)
+
+
+def test_one_thread_and_two_give_the_same_bits():
+    v, f = shapes.icosphere(3)
+    one = compute_roughness(v, f, threads=1, **K)
+    two = compute_roughness(v, f, threads=2, **K)
+    for name in ("roughness", "curvature", "curvature_smoothed", "average_curvature", "smoothed_vertices"):
+        np.testing.assert_array_equal(getattr(one, name), getattr(two, name))
 
 
 def test_empty_lists_say_the_mesh_is_empty():
