@@ -147,20 +147,25 @@ RK_INLINE int search(int mode, const double *pos, const int64_t *indptr, const i
  * (1e-12 on every output of the pipeline, tested).
  *
  * Branch-light as search(): each level's expansions are appended to two
- * lists by 0/1 flags, its edge points (epq, eph: queue slot, half-edge) and
- * its new vertices (cand, with cexp the expansion's index in the level),
- * while cpos[b] keeps the last expansion that found b; the next frontier is
- * then the new vertices whose entry is that last one, in list order, their
- * offsets computed again. (The version before moved a re-found candidate to
- * the end of a list at a branch per expansion: 1.08 times as long on
- * Armadillo's smoothing windows, bench_kernel_builds.py.)
+ * lists by 0/1 flags, its edge points (epq, epb: queue slot, outside end)
+ * and the half-edges that found a new vertex (cand), while cpos[b] keeps
+ * the last half-edge that met b (written at every expansion, fresh or not:
+ * it is read for the new vertices only, and each expansion that meets one
+ * in this level is fresh); the next frontier is then the candidates that
+ * are their vertex's last, in list order, written without a branch (a
+ * slot overwritten until its winner comes), their offsets computed again.
+ * Against version 6 (a separate expansion-index list, the cpos store and
+ * the candidate test behind branches): 0.75 times the time of a smoothing
+ * pass on Armadillo, the same bits. (The version before that moved a
+ * re-found candidate to the end of a list at a branch per expansion: 1.08
+ * times as long as version 6.)
  */
 static int search_umbrella(const double *pos, const int64_t *indptr, const int32_t *indices, double r, int64_t v,
                            double *row, int32_t gen, rk_scratch *scratch)
 {
     int32_t *const stamp = scratch->stamp, *const cpos = scratch->cpos;
     int32_t *const queue = scratch->queue, *const cand = scratch->cand;
-    int32_t *const epq = scratch->epbuf, *const eph = epq + scratch->capacity, *const cexp = eph + scratch->capacity;
+    int32_t *const epq = scratch->epbuf, *const epb = epq + scratch->capacity;
     double *const qinfo = scratch->qinfo;
     const int64_t capacity = scratch->capacity;
     const double r2 = r * r;
@@ -174,16 +179,15 @@ static int search_umbrella(const double *pos, const int64_t *indptr, const int32
     while (head < tail) {
         const int64_t level_end = tail;
         int64_t ne = 0, nc = 0;
-        int32_t e = 0;
         for (int64_t q = head; q < level_end; q++) {
             const int64_t a = queue[q];
             const int64_t h0 = indptr[a], h1 = indptr[a + 1];
             if (ne + (h1 - h0) > capacity || nc + (h1 - h0) > capacity) return RK_QUEUE_FULL;
-            for (int64_t h = h0; h < h1; h++, e++) {
-                const int64_t b = indices[h];
-                const double dx = pos[3 * b] - sx;
-                const double dy = pos[3 * b + 1] - sy;
-                const double dz = pos[3 * b + 2] - sz;
+            for (int64_t h = h0; h < h1; h++) {
+                const int32_t b = indices[h];
+                const double dx = pos[3 * (int64_t)b] - sx;
+                const double dy = pos[3 * (int64_t)b + 1] - sy;
+                const double dz = pos[3 * (int64_t)b + 2] - sz;
                 double d2 = dx * dx;
                 d2 += dy * dy;
                 d2 += dz * dz;
@@ -191,18 +195,17 @@ static int search_umbrella(const double *pos, const int64_t *indptr, const int32
                 const int32_t in = d2 < r2;
                 const int32_t fresh = in & (stamp[b] != gen);
                 epq[ne] = (int32_t)q;
-                eph[ne] = (int32_t)h;
+                epb[ne] = b;
                 ne += 1 - in;
-                cand[nc] = (int32_t)b;
-                cexp[nc] = e;
+                cand[nc] = (int32_t)h;
                 nc += fresh;
-                if (fresh) cpos[b] = e;
+                cpos[b] = (int32_t)h; /* at every expansion: see above */
             }
         }
         double lacc[3] = {0.0, 0.0, 0.0};
         for (int64_t i = 0; i < ne; i++) {
-            const int64_t q = epq[i], b = indices[eph[i]];
-            const double *ua = qinfo + 4 * q;
+            const int64_t b = epb[i];
+            const double *ua = qinfo + 4 * (int64_t)epq[i];
             const double ux = ua[0], uy = ua[1], uz = ua[2], uu = ua[3];
             const double wx = (pos[3 * b] - sx) - ux, wy = (pos[3 * b + 1] - sy) - uy, wz = (pos[3 * b + 2] - sz) - uz;
             const double t = rk_crossing(ux, uy, uz, wx, wy, wz, uu, r2);
@@ -215,19 +218,19 @@ static int search_umbrella(const double *pos, const int64_t *indptr, const int32
         head = level_end;
         if (tail + nc > capacity) return RK_QUEUE_FULL;
         for (int64_t i = 0; i < nc; i++) {
-            const int32_t b = cand[i];
-            if (cpos[b] != cexp[i]) continue; /* found again later in this level: that entry places it */
+            const int32_t h = cand[i], b = indices[h];
+            /* Written at every entry, kept at the last one that found b: the numpy order of the frontier. */
             stamp[b] = gen;
             queue[tail] = b;
             double *ub = qinfo + 4 * tail;
-            ub[0] = pos[3 * b] - sx;
-            ub[1] = pos[3 * b + 1] - sy;
-            ub[2] = pos[3 * b + 2] - sz;
+            ub[0] = pos[3 * (int64_t)b] - sx;
+            ub[1] = pos[3 * (int64_t)b + 1] - sy;
+            ub[2] = pos[3 * (int64_t)b + 2] - sz;
             double d2 = ub[0] * ub[0];
             d2 += ub[1] * ub[1];
             d2 += ub[2] * ub[2];
             ub[3] = d2;
-            tail++;
+            tail += cpos[b] == h;
         }
     }
     row[0] = acc[0];
