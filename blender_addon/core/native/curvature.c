@@ -5,6 +5,41 @@
 #include "rk_internal.h"
 
 /*
+ * One Jacobi rotation of a symmetric 3x3 in the plane (p, q), o the third
+ * index, given by its entries' addresses: apq to zero, or set to zero where
+ * it is below the round-off of both diagonal entries.
+ */
+RK_INLINE void jacobi_rotate(double *app_, double *aqq_, double *apq_, double *aop_, double *aoq_)
+{
+    const double apq = *apq_;
+    if (apq == 0.0) return;
+    const double app = *app_, aqq = *aqq_;
+    /* Below the round-off of both diagonal entries: it moves no eigenvalue. */
+    if (fabs(app) + 1e3 * fabs(apq) == fabs(app) && fabs(aqq) + 1e3 * fabs(apq) == fabs(aqq)) {
+        *apq_ = 0.0;
+        return;
+    }
+    const double theta = (aqq - app) / (2.0 * apq);
+    double t;
+    if (fabs(theta) > 1e150) {
+        t = 0.5 / theta; /* theta^2 would overflow */
+    } else {
+        t = 1.0 / (fabs(theta) + sqrt(theta * theta + 1.0));
+        if (theta < 0.0) t = -t;
+    }
+    const double c = 1.0 / sqrt(t * t + 1.0), s = t * c;
+    *app_ = app - t * apq;
+    *aqq_ = aqq + t * apq;
+    *apq_ = 0.0;
+    const double aop = *aop_, aoq = *aoq_;
+    *aop_ = c * aop - s * aoq;
+    *aoq_ = s * aop + c * aoq;
+}
+
+/* Tensors diagonalised side by side: see rk_curvature_magnitudes. */
+#define RK_JACOBI_LANES 4
+
+/*
  * C(v) / (D / 2) of tensors [begin, end) (6 upper-triangle entries each): the sum of the
  * two largest eigenvalue magnitudes, i.e. |k1| + |k2| with the normal's
  * eigenvalue (the one nearest zero) dropped (spec §2).
@@ -13,45 +48,36 @@
  * characteristic cubic through acos), whose error grows to sqrt(ulp) near
  * the repeated eigenvalues of a sphere, Jacobi's eigenvalues are exact to a
  * few ulp of the tensor's norm, as LAPACK's, and it needs no library.
+ *
+ * A rotation is a chain of two square roots and three divisions, each
+ * waiting on the one before, and a tensor's rotations wait on each other:
+ * four tensors rotated in turn keep four chains in flight (0.41 times the
+ * time of one at a time on Armadillo's tensors; eight gain nothing more).
+ * A tensor whose off-diagonal entries are all zero is left as it is by
+ * every later sweep, so each result is the one of its own sweeps, bit for
+ * bit, whichever tensors share its group (and the zeros that pad the last).
  */
 RK_EXPORT void rk_curvature_magnitudes(int64_t begin, int64_t end, const double *tensors, double *out)
 {
-    for (int64_t i = begin; i < end; i++) {
-        const double *t6 = tensors + 6 * i;
-        double a[3][3] = {{t6[0], t6[1], t6[2]}, {t6[1], t6[3], t6[4]}, {t6[2], t6[4], t6[5]}};
+    for (int64_t i = begin; i < end; i += RK_JACOBI_LANES) {
+        const int64_t lanes = end - i < RK_JACOBI_LANES ? end - i : RK_JACOBI_LANES;
+        double m[RK_JACOBI_LANES][6]; /* a00 a01 a02 a11 a12 a22 */
+        for (int k = 0; k < RK_JACOBI_LANES; k++)
+            for (int c = 0; c < 6; c++) m[k][c] = k < lanes ? tensors[6 * (i + k) + c] : 0.0;
         for (int sweep = 0; sweep < 64; sweep++) {
-            if (a[0][1] == 0.0 && a[0][2] == 0.0 && a[1][2] == 0.0) break;
-            for (int pq = 0; pq < 3; pq++) {
-                const int p = pq == 2 ? 1 : 0, q = pq == 0 ? 1 : 2, o = 3 - p - q;
-                const double apq = a[p][q];
-                if (apq == 0.0) continue;
-                const double app = a[p][p], aqq = a[q][q];
-                /* Below the round-off of both diagonal entries: it moves no eigenvalue. */
-                if (fabs(app) + 1e3 * fabs(apq) == fabs(app) && fabs(aqq) + 1e3 * fabs(apq) == fabs(aqq)) {
-                    a[p][q] = a[q][p] = 0.0;
-                    continue;
-                }
-                const double theta = (aqq - app) / (2.0 * apq);
-                double t;
-                if (fabs(theta) > 1e150) {
-                    t = 0.5 / theta; /* theta^2 would overflow */
-                } else {
-                    t = 1.0 / (fabs(theta) + sqrt(theta * theta + 1.0));
-                    if (theta < 0.0) t = -t;
-                }
-                const double c = 1.0 / sqrt(t * t + 1.0), s = t * c;
-                a[p][p] = app - t * apq;
-                a[q][q] = aqq + t * apq;
-                a[p][q] = a[q][p] = 0.0;
-                const double aop = a[o][p], aoq = a[o][q];
-                a[o][p] = a[p][o] = c * aop - s * aoq;
-                a[o][q] = a[q][o] = s * aop + c * aoq;
-            }
+            int done = 1;
+            for (int k = 0; k < RK_JACOBI_LANES; k++) done &= m[k][1] == 0.0 && m[k][2] == 0.0 && m[k][4] == 0.0;
+            if (done) break;
+            for (int k = 0; k < RK_JACOBI_LANES; k++) jacobi_rotate(&m[k][0], &m[k][3], &m[k][1], &m[k][2], &m[k][4]);
+            for (int k = 0; k < RK_JACOBI_LANES; k++) jacobi_rotate(&m[k][0], &m[k][5], &m[k][2], &m[k][1], &m[k][4]);
+            for (int k = 0; k < RK_JACOBI_LANES; k++) jacobi_rotate(&m[k][3], &m[k][5], &m[k][4], &m[k][1], &m[k][2]);
         }
-        const double e0 = fabs(a[0][0]), e1 = fabs(a[1][1]), e2 = fabs(a[2][2]);
-        const double lo = e0 < e1 ? (e0 < e2 ? e0 : e2) : (e1 < e2 ? e1 : e2);
-        /* The two largest of three: the total less the smallest, summed without it. */
-        out[i] = lo == e0 ? e1 + e2 : (lo == e1 ? e0 + e2 : e0 + e1);
+        for (int k = 0; k < lanes; k++) {
+            const double e0 = fabs(m[k][0]), e1 = fabs(m[k][3]), e2 = fabs(m[k][5]);
+            const double lo = e0 < e1 ? (e0 < e2 ? e0 : e2) : (e1 < e2 ? e1 : e2);
+            /* The two largest of three: the total less the smallest, summed without it. */
+            out[i + k] = lo == e0 ? e1 + e2 : (lo == e1 ? e0 + e2 : e0 + e1);
+        }
     }
 }
 
