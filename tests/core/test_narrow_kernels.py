@@ -3,12 +3,17 @@
 - ``rk_curvature_magnitudes`` diagonalises several tensors side by side:
   each result is the one of its own Jacobi sweeps, bit for bit, whatever
   tensors share its group and wherever a range begins or ends.
+- ``rk_edge_tensors`` takes mepp2's ``asin(sin theta)`` as ``atan(sn / |cos|)``
+  below 0.98 rad: equal to numpy's edge by edge to a few ulp, on hinges of
+  every opening from flat to folded, convex and concave, in both
+  conventions, the threshold included.
 """
 
 import numpy as np
 import pytest
 
-from blender_addon.core import native
+from blender_addon.core import MeshTopology, native
+from blender_addon.core.curvature import edge_tensors
 
 ok, why = native.available()
 pytestmark = pytest.mark.skipif(not ok, reason=f"the native kernel is unavailable: {why}")
@@ -68,3 +73,49 @@ def test_curvature_magnitudes_write_their_range_only():
     _magnitudes(t, 5, 11, inner)
     assert np.all(inner[:5] == -7.0) and np.all(inner[11:] == -7.0) and out[0] == -7.0 and out[-1] == -7.0
     assert np.all(inner[5:11] >= 0.0)
+
+
+def _hinges(openings):
+    """Two two-triangle hinges per dihedral angle, convex and concave, each turned and moved its own way.
+
+    Returns the positions, the topology and the hinge edges, in the order of ``openings`` (each twice).
+    """
+    rng = np.random.default_rng(7)
+    verts, faces = [], []
+    for i, phi in enumerate(np.repeat(openings, 2)):
+        # Shared edge along x; the second face turned by phi about it, from flat (0) to folded back (pi).
+        side = 1.0 if i % 2 else -1.0
+        local = np.array([[0.0, 0.0, 0.0], [1.0, 0.0, 0.0], [0.4, 1.0, 0.0], [0.6, -np.cos(phi), side * np.sin(phi)]])
+        q = np.linalg.qr(rng.normal(size=(3, 3)))[0]
+        verts.append(local @ q.T * rng.uniform(0.5, 2.0) + rng.normal(size=3) * 5)
+        faces.append(np.array([[0, 1, 2], [1, 0, 3]]) + 4 * i)
+    v, f = np.concatenate(verts), np.concatenate(faces)
+    topo = MeshTopology.build(len(v), f)
+    inner = np.flatnonzero(topo.edge_faces[:, 0] >= 0)
+    assert len(inner) == 2 * len(openings)
+    return v, topo, inner
+
+
+def test_edge_tensors_fast_angles_equal_numpy_edge_by_edge():
+    # The fast path ends where sn = 1.5 |cos|: theta = atan(1.5) or pi - atan(1.5).
+    edge = float(np.arctan(1.5))
+    openings = np.concatenate(
+        [
+            [0.0, 1e-9, 1e-4, 0.01, 0.3, 0.9, edge - 1e-9, edge, edge + 1e-9, 1.2, np.pi / 2 - 1e-3],
+            np.pi - np.array([0.0, 1e-9, 1e-4, 0.01, 0.3, 0.9, edge - 1e-9, edge, edge + 1e-9, 1.2, np.pi / 2 - 1e-3]),
+            np.linspace(0.0, np.pi, 61),
+        ]
+    )
+    v, topo, inner = _hinges(openings)
+    for dihedral in ("mepp2", "angle"):
+        got = edge_tensors(topo, v, dihedral, backend="native")[inner]
+        want = edge_tensors(topo, v, dihedral)[inner]
+        size = np.abs(want).max(axis=1)
+        err = np.abs(got - want).max(axis=1)
+        # Opening phi is theta; where mepp2 reduces pi - theta, numpy's sin(pi - x) rounds x to an ulp of pi.
+        folded = np.repeat(openings, 2) > np.pi / 2
+        lengths = np.linalg.norm(v[topo.edges[inner, 1]] - v[topo.edges[inner, 0]], axis=1)
+        assert np.any(got.sum(axis=1) > 0) and np.any(got.sum(axis=1) < 0)  # convex and concave
+        assert np.all(err[~folded] <= 8 * np.finfo(float).eps * size[~folded] + 1e-300)
+        assert np.all(err[folded] <= 8 * np.finfo(float).eps * (size[folded] + np.pi * lengths[folded]))
+        assert np.array_equal(got == 0, want == 0)

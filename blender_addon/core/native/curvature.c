@@ -167,13 +167,30 @@ RK_EXPORT void rk_edge_tensors(int64_t e_begin, int64_t e_end, const double *pos
             double ss = cx * cx;
             ss += cy * cy;
             ss += cz * cz;
-            const double angle = atan2(sqrt(ss), cosv);
+            const double sn = sqrt(ss);
+            /*
+             * theta = atan2(sn, cos) in [0, pi]; mepp2's asin(sin theta) is
+             * atan2(sn, |cos|). Below 0.98 (sn < 1.5 |cos|: nearly every edge
+             * of a smooth mesh) atan(sn / |cos|) is either to round-off (asin's
+             * condition number is at most 1.8 there) at a third of the cost of
+             * atan2, sin and asin; nearer pi / 2 asin(sin theta) loses digits,
+             * and numpy's very operations are kept.
+             */
+            const double ac = fabs(cosv);
+            int reduced = 0; /* angle is already asin(sin theta) */
+            double angle;
+            if (sn < 1.5 * ac && (cosv > 0.0 || mepp2)) {
+                angle = atan(sn / ac);
+                reduced = mepp2;
+            } else {
+                angle = atan2(sn, cosv);
+            }
             const int64_t far = faces[3 * f1] + faces[3 * f1 + 1] + faces[3 * f1 + 2] - a - b;
             double side = n0[0] * (pos[3 * far] - pos[3 * a]);
             side += n0[1] * (pos[3 * far + 1] - pos[3 * a + 1]);
             side += n0[2] * (pos[3 * far + 2] - pos[3 * a + 2]);
             beta = side > 0 ? -angle : angle; /* convex: the far vertex below the first face */
-            if (mepp2) beta = asin(sin(beta));
+            if (mepp2 && !reduced) beta = asin(sin(beta));
         }
         const double vx = pos[3 * b] - pos[3 * a], vy = pos[3 * b + 1] - pos[3 * a + 1],
                      vz = pos[3 * b + 2] - pos[3 * a + 2];
