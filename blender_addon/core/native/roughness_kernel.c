@@ -192,11 +192,11 @@ static int search_umbrella(const double *pos, const int64_t *indptr, const int32
                 d2 += dy * dy;
                 d2 += dz * dz;
                 /* A stamped vertex passed d2 < r2 with these very operations: out of the ball is never stamped. */
-                const int32_t in = d2 < r2;
-                const int32_t fresh = in & (stamp[b] != gen);
+                const int64_t in = d2 < r2;
+                const int64_t fresh = in & (stamp[b] != gen);
                 epq[ne] = (int32_t)q;
                 epb[ne] = b;
-                ne += 1 - in;
+                ne += in ^ 1;
                 cand[nc] = (int32_t)h;
                 nc += fresh;
                 cpos[b] = (int32_t)h; /* at every expansion: see above */
