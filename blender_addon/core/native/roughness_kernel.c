@@ -160,6 +160,24 @@ RK_INLINE int search(int mode, const double *pos, const int64_t *indptr, const i
  * re-found candidate to the end of a list at a branch per expansion: 1.08
  * times as long as version 6.)
  */
+/* acc (3) += the sum of one level's edge points ep (queue slot, outside end) [0, ne), summed on their own first. */
+RK_INLINE void add_level_edge_points(double *acc, const double *pos, const double *qinfo, const int32_t *epq,
+                                     const int32_t *epb, int64_t ne, double sx, double sy, double sz, double r2)
+{
+    double lacc[3] = {0.0, 0.0, 0.0};
+    for (int64_t i = 0; i < ne; i++) {
+        const int64_t b = epb[i];
+        const double *ua = qinfo + 4 * (int64_t)epq[i];
+        const double ux = ua[0], uy = ua[1], uz = ua[2], uu = ua[3];
+        const double wx = (pos[3 * b] - sx) - ux, wy = (pos[3 * b + 1] - sy) - uy, wz = (pos[3 * b + 2] - sz) - uz;
+        const double t = rk_crossing(ux, uy, uz, wx, wy, wz, uu, r2);
+        rk_add_edge_vector(lacc, ux, uy, uz, wx, wy, wz, t);
+    }
+    acc[0] += lacc[0];
+    acc[1] += lacc[1];
+    acc[2] += lacc[2];
+}
+
 static int search_umbrella(const double *pos, const int64_t *indptr, const int32_t *indices, double r, int64_t v,
                            double *row, int32_t gen, rk_scratch *scratch)
 {
@@ -171,11 +189,47 @@ static int search_umbrella(const double *pos, const int64_t *indptr, const int32
     const double r2 = r * r;
     const double sx = pos[3 * v], sy = pos[3 * v + 1], sz = pos[3 * v + 2];
     double acc[3] = {0.0, 0.0, 0.0};
-    int64_t count = 0, head = 0, tail = 1;
+    int64_t count = 0, head = 1, tail = 1;
 
     stamp[v] = gen;
     queue[0] = (int32_t)v;
     qinfo[0] = qinfo[1] = qinfo[2] = qinfo[3] = 0.0;
+    /*
+     * The first level, the source's one-ring: each neighbour is met once, so
+     * the next frontier is the ring's vertices in the ball in CSR order, and
+     * their offsets are the ones just computed: written slot by slot, with no
+     * candidate list.
+     */
+    {
+        const int64_t h0 = indptr[v], h1 = indptr[v + 1];
+        if (1 + (h1 - h0) > capacity) return RK_QUEUE_FULL;
+        int64_t ne = 0;
+        for (int64_t h = h0; h < h1; h++) {
+            const int32_t b = indices[h];
+            const double dx = pos[3 * (int64_t)b] - sx;
+            const double dy = pos[3 * (int64_t)b + 1] - sy;
+            const double dz = pos[3 * (int64_t)b + 2] - sz;
+            double d2 = dx * dx;
+            d2 += dy * dy;
+            d2 += dz * dz;
+            const int64_t in = d2 < r2;
+            const int32_t old = stamp[b];
+            const int64_t fresh = in & (old != gen);
+            stamp[b] = fresh ? gen : old;
+            queue[tail] = b;
+            double *ub = qinfo + 4 * tail;
+            ub[0] = dx;
+            ub[1] = dy;
+            ub[2] = dz;
+            ub[3] = d2;
+            tail += fresh;
+            epq[ne] = 0;
+            epb[ne] = b;
+            ne += in ^ 1;
+        }
+        add_level_edge_points(acc, pos, qinfo, epq, epb, ne, sx, sy, sz, r2);
+        count += ne;
+    }
     while (head < tail) {
         const int64_t level_end = tail;
         int64_t ne = 0, nc = 0;
@@ -202,19 +256,8 @@ static int search_umbrella(const double *pos, const int64_t *indptr, const int32
                 cpos[b] = (int32_t)h; /* at every expansion: see above */
             }
         }
-        double lacc[3] = {0.0, 0.0, 0.0};
-        for (int64_t i = 0; i < ne; i++) {
-            const int64_t b = epb[i];
-            const double *ua = qinfo + 4 * (int64_t)epq[i];
-            const double ux = ua[0], uy = ua[1], uz = ua[2], uu = ua[3];
-            const double wx = (pos[3 * b] - sx) - ux, wy = (pos[3 * b + 1] - sy) - uy, wz = (pos[3 * b + 2] - sz) - uz;
-            const double t = rk_crossing(ux, uy, uz, wx, wy, wz, uu, r2);
-            rk_add_edge_vector(lacc, ux, uy, uz, wx, wy, wz, t);
-        }
+        add_level_edge_points(acc, pos, qinfo, epq, epb, ne, sx, sy, sz, r2);
         count += ne;
-        acc[0] += lacc[0];
-        acc[1] += lacc[1];
-        acc[2] += lacc[2];
         head = level_end;
         if (tail + nc > capacity) return RK_QUEUE_FULL;
         for (int64_t i = 0; i < nc; i++) {
