@@ -3,6 +3,8 @@
 - ``rk_curvature_magnitudes`` diagonalises several tensors side by side:
   each result is the one of its own Jacobi sweeps, bit for bit, whatever
   tensors share its group and wherever a range begins or ends.
+- The smoothing's search keeps numpy's order bit for bit where a source's
+  one-ring alone outgrows the queue (a fan of 40 triangles, a queue of 16).
 - ``rk_edge_tensors`` takes mepp2's ``asin(sin theta)`` as ``atan(sn / |cos|)``
   below 0.98 rad: equal to numpy's edge by edge to a few ulp, on hinges of
   every opening from flat to folded, convex and concave, in both
@@ -12,8 +14,9 @@
 import numpy as np
 import pytest
 
-from blender_addon.core import MeshTopology, native
+from blender_addon.core import MeshTopology, native, window_sums
 from blender_addon.core.curvature import edge_tensors
+from blender_addon.core.smoothing import adaptive_smoothing
 
 ok, why = native.available()
 pytestmark = pytest.mark.skipif(not ok, reason=f"the native kernel is unavailable: {why}")
@@ -119,3 +122,30 @@ def test_edge_tensors_fast_angles_equal_numpy_edge_by_edge():
         assert np.all(err[~folded] <= 8 * np.finfo(float).eps * size[~folded] + 1e-300)
         assert np.all(err[folded] <= 8 * np.finfo(float).eps * (size[folded] + np.pi * lengths[folded]))
         assert np.array_equal(got == 0, want == 0)
+
+
+def _double_fan(k=40):
+    """Two rings of k vertices about an apex, bumped: the apex has k neighbours."""
+    ang = 2 * np.pi * np.arange(k) / k
+    rng = np.random.default_rng(11)
+    ring1 = np.stack([np.cos(ang), np.sin(ang), 0.1 * rng.normal(size=k)], axis=1) * 0.3
+    ring2 = np.stack([np.cos(ang + np.pi / k), np.sin(ang + np.pi / k), 0.1 * rng.normal(size=k)], axis=1) * 0.7
+    v = np.concatenate([[[0.0, 0.0, 0.2]], ring1, ring2])
+    i = np.arange(k)
+    j = (i + 1) % k
+    fan = np.stack([np.zeros(k, dtype=int), 1 + i, 1 + j], axis=1)
+    outer = np.stack([1 + i, 1 + k + i, 1 + j], axis=1)
+    inner = np.stack([1 + j, 1 + k + i, 1 + k + j], axis=1)
+    band = np.concatenate([outer, inner])
+    return v, np.concatenate([fan, band])
+
+
+def test_smoothing_with_a_one_ring_over_the_queue_equals_numpy(monkeypatch):
+    v, f = _double_fan()
+    topo = MeshTopology.build(len(v), f)
+    assert np.diff(topo.indptr).max() >= 40
+    monkeypatch.setattr(native, "GANG_RADIUS", np.inf)  # the one-source search, whatever the radius
+    want = adaptive_smoothing(topo, v, 0.5, 2, backend="numpy")
+    assert np.array_equal(adaptive_smoothing(topo, v, 0.5, 2, backend="native"), want)
+    monkeypatch.setattr(window_sums, "_take_scratch", lambda n: native.Scratch(n, capacity=1))
+    assert np.array_equal(adaptive_smoothing(topo, v, 0.5, 2, backend="native"), want)
