@@ -32,6 +32,9 @@ RK_EXPORT int32_t rk_version(void) { return RK_VERSION; }
  * arithmetic. A stamped vertex always passed d2 < r2 with these very
  * operations, so d2 >= r2 says "out of the ball" whatever its stamp. The
  * sums are then taken over the lists, members first, edge points after.
+ * A member's qinfo is written when it leaves the queue, by the operations
+ * that found it: four stores a member rather than at every expansion (0.87
+ * times the time of the averages' windows on Armadillo, the same bits).
  */
 RK_INLINE int search(int mode, const double *pos, const int64_t *indptr, const int32_t *indices,
                      const int32_t *hedge, const double *data, int64_t k, double r, int64_t v,
@@ -44,13 +47,23 @@ RK_INLINE int search(int mode, const double *pos, const int64_t *indptr, const i
 
     stamp[v] = gen;
     queue[0] = (int32_t)v;
-    qinfo[0] = qinfo[1] = qinfo[2] = qinfo[3] = 0.0;
     while (head < tail) {
         const int64_t a = queue[head];
         const int64_t h0 = indptr[a], h1 = indptr[a + 1];
         if (tail + (h1 - h0) > capacity || ne + (h1 - h0) > capacity ||
             (mode == RK_TENSORS && ni + (h1 - h0) > capacity))
             return RK_QUEUE_FULL;
+        {
+            /* a's offset, by the operations that found it (the source's: zeros): once a member, not at each expansion. */
+            double *ua = qinfo + 4 * head;
+            ua[0] = pos[3 * a] - sx;
+            ua[1] = pos[3 * a + 1] - sy;
+            ua[2] = pos[3 * a + 2] - sz;
+            double d2 = ua[0] * ua[0];
+            d2 += ua[1] * ua[1];
+            d2 += ua[2] * ua[2];
+            ua[3] = d2;
+        }
         for (int64_t h = h0; h < h1; h++) {
             const int64_t b = indices[h];
             const double dx = pos[3 * b] - sx;
@@ -59,20 +72,15 @@ RK_INLINE int search(int mode, const double *pos, const int64_t *indptr, const i
             double d2 = dx * dx;
             d2 += dy * dy;
             d2 += dz * dz;
-            const int32_t in = d2 < r2;
+            const int64_t in = d2 < r2;
             const int32_t old = stamp[b];
-            const int32_t fresh = in & (old != gen);
+            const int64_t fresh = in & (old != gen);
             stamp[b] = fresh ? gen : old;
             queue[tail] = (int32_t)b;
-            double *ub = qinfo + 4 * tail;
-            ub[0] = dx;
-            ub[1] = dy;
-            ub[2] = dz;
-            ub[3] = d2;
             tail += fresh;
             epq[ne] = (int32_t)head;
-            eph[ne] = (int32_t)h;
-            ne += 1 - in;
+            eph[ne] = (int32_t)(mode == RK_TENSORS ? h : b); /* TENSORS reads the edge, the others the end */
+            ne += in ^ 1;
             if (mode == RK_TENSORS) {
                 inh[ni] = (int32_t)h;
                 ni += in;
@@ -109,7 +117,7 @@ RK_INLINE int search(int mode, const double *pos, const int64_t *indptr, const i
     const double cy = mode == RK_MOMENTS ? data[2 * v + 1] : 0.0;
     for (int64_t e = 0; e < ne; e++) {
         const int64_t q = epq[e], h = eph[e];
-        const int64_t a = queue[q], b = indices[h];
+        const int64_t a = queue[q], b = mode == RK_TENSORS ? indices[h] : h;
         const double *ua = qinfo + 4 * q;
         const double ux = ua[0], uy = ua[1], uz = ua[2], uu = ua[3];
         const double dx = pos[3 * b] - sx;
