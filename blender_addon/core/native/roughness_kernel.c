@@ -310,8 +310,15 @@ RK_EXPORT int32_t rk_windows(int32_t mode, int64_t n, const double *pos, const i
             status = search_umbrella(pos, indptr, indices, radius, v, row, gen, scratch);
             break;
         case RK_VALUES:
-            status = search(RK_VALUES, pos, indptr, indices, hedge, data, k, radius, v, row, scratch->stamp, gen,
-                            scratch->queue, scratch->qinfo, epbuf, epbuf + capacity, epbuf + 2 * capacity, capacity);
+            /* One value (the averages' curvature) a copy of its own: the sums in registers, no loop over k. */
+            if (k == 1)
+                status = search(RK_VALUES, pos, indptr, indices, hedge, data, 1, radius, v, row, scratch->stamp, gen,
+                                scratch->queue, scratch->qinfo, epbuf, epbuf + capacity, epbuf + 2 * capacity,
+                                capacity);
+            else
+                status = search(RK_VALUES, pos, indptr, indices, hedge, data, k, radius, v, row, scratch->stamp, gen,
+                                scratch->queue, scratch->qinfo, epbuf, epbuf + capacity, epbuf + 2 * capacity,
+                                capacity);
             break;
         case RK_TENSORS:
             status = search(RK_TENSORS, pos, indptr, indices, hedge, data, k, radius, v, row, scratch->stamp, gen,
