@@ -144,30 +144,6 @@ RK_INLINE int search(int mode, const double *pos, const int64_t *indptr, const i
     return RK_OK;
 }
 
-/*
- * The smoothing's sum, in exactly the numpy backend's order of additions:
- * one BFS level at a time, each level's edge points summed on their own and
- * then added to the total, the next frontier ordered by the last expansion
- * that reached each new vertex. The smoothed positions feed back into ten
- * searches and the curvature of the smoothed mesh; in this order they are
- * bit for bit numpy's. Wide windows (radius >= 3 mean edges) go to
- * rk_gang_windows instead, 2 to 3 times faster, equal to numpy to round-off
- * (1e-12 on every output of the pipeline, tested).
- *
- * Branch-light as search(): each level's expansions are appended to two
- * lists by 0/1 flags, its edge points (epq, epb: queue slot, outside end)
- * and the half-edges that found a new vertex (cand), while cpos[b] keeps
- * the last half-edge that met b (written at every expansion, fresh or not:
- * it is read for the new vertices only, and each expansion that meets one
- * in this level is fresh); the next frontier is then the candidates that
- * are their vertex's last, in list order, written without a branch (a
- * slot overwritten until its winner comes), their offsets computed again.
- * Against version 6 (a separate expansion-index list, the cpos store and
- * the candidate test behind branches): 0.75 times the time of a smoothing
- * pass on Armadillo, the same bits. (The version before that moved a
- * re-found candidate to the end of a list at a branch per expansion: 1.08
- * times as long as version 6.)
- */
 /* acc (3) += the sum of one level's edge points ep (queue slot, outside end) [0, ne), summed on their own first. */
 RK_INLINE void add_level_edge_points(double *acc, const double *pos, const double *qinfo, const int32_t *epq,
                                      const int32_t *epb, int64_t ne, double sx, double sy, double sz, double r2)
@@ -186,6 +162,31 @@ RK_INLINE void add_level_edge_points(double *acc, const double *pos, const doubl
     acc[2] += lacc[2];
 }
 
+/*
+ * The smoothing's sum, in exactly the numpy backend's order of additions:
+ * one BFS level at a time, each level's edge points summed on their own and
+ * then added to the total, the next frontier ordered by the last expansion
+ * that reached each new vertex. The smoothed positions feed back into ten
+ * searches and the curvature of the smoothed mesh; in this order they are
+ * bit for bit numpy's. Wide windows (radius >= native.GANG_RADIUS mean
+ * edges) go to rk_gang_windows instead, equal to numpy to round-off (1e-12
+ * on every output of the pipeline, tested).
+ *
+ * Branch-light as search(): each level's expansions are appended to two
+ * lists by 0/1 flags, its edge points (epq, epb: queue slot, outside end)
+ * and the half-edges that found a new vertex (cand), while cpos[b] keeps
+ * the last half-edge that met b (written at every expansion, fresh or not:
+ * it is read for the new vertices only, and each expansion that meets one
+ * in this level is fresh); the next frontier is then the candidates that
+ * are their vertex's last, in list order, written without a branch (a
+ * slot overwritten until its winner comes), their offsets computed again.
+ * The first level needs no candidates (below). Against version 6 (a
+ * separate expansion-index list, the cpos store and the candidate test
+ * behind branches, the first level as the others): 0.70 times the time of
+ * a smoothing pass on Armadillo, the same bits. (The version before that
+ * moved a re-found candidate to the end of a list at a branch per
+ * expansion: 1.08 times as long as version 6.)
+ */
 static int search_umbrella(const double *pos, const int64_t *indptr, const int32_t *indices, double r, int64_t v,
                            double *row, int32_t gen, rk_scratch *scratch)
 {
