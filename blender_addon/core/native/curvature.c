@@ -189,7 +189,11 @@ RK_EXPORT void rk_edge_tensors(int64_t e_begin, int64_t e_end, const double *pos
             double side = n0[0] * (pos[3 * far] - pos[3 * a]);
             side += n0[1] * (pos[3 * far + 1] - pos[3 * a + 1]);
             side += n0[2] * (pos[3 * far + 2] - pos[3 * a + 2]);
-            beta = side > 0 ? -angle : angle; /* convex: the far vertex below the first face */
+            /* Convex: the far vertex below the first face. -angle by its sign bit: a branch here is a coin toss. */
+            uint64_t bits;
+            memcpy(&bits, &angle, sizeof bits);
+            bits ^= (uint64_t)(side > 0) << 63;
+            memcpy(&beta, &bits, sizeof beta);
             if (mepp2 && !reduced) beta = asin(sin(beta));
         }
         const double vx = pos[3 * b] - pos[3 * a], vy = pos[3 * b + 1] - pos[3 * a + 1],
