@@ -25,7 +25,11 @@ RK_INLINE void jacobi_rotate(double *app_, double *aqq_, double *apq_, double *a
         t = 0.5 / theta; /* theta^2 would overflow */
     } else {
         t = 1.0 / (fabs(theta) + sqrt(theta * theta + 1.0));
-        if (theta < 0.0) t = -t;
+        /* -t where theta < 0, by the sign bit: a branch on theta's sign is a coin toss. */
+        uint64_t bits;
+        memcpy(&bits, &t, sizeof bits);
+        bits ^= (uint64_t)(theta < 0.0) << 63;
+        memcpy(&t, &bits, sizeof t);
     }
     const double c = 1.0 / sqrt(t * t + 1.0), s = t * c;
     *app_ = app - t * apq;
