@@ -32,6 +32,9 @@ RK_EXPORT int32_t rk_version(void) { return RK_VERSION; }
  * arithmetic. A stamped vertex always passed d2 < r2 with these very
  * operations, so d2 >= r2 says "out of the ball" whatever its stamp. The
  * sums are then taken over the lists, members first, edge points after.
+ * A member's qinfo is written when it leaves the queue, by the operations
+ * that found it: four stores a member rather than at every expansion (0.87
+ * times the time of the averages' windows on Armadillo, the same bits).
  */
 RK_INLINE int search(int mode, const double *pos, const int64_t *indptr, const int32_t *indices,
                      const int32_t *hedge, const double *data, int64_t k, double r, int64_t v,
@@ -44,13 +47,23 @@ RK_INLINE int search(int mode, const double *pos, const int64_t *indptr, const i
 
     stamp[v] = gen;
     queue[0] = (int32_t)v;
-    qinfo[0] = qinfo[1] = qinfo[2] = qinfo[3] = 0.0;
     while (head < tail) {
         const int64_t a = queue[head];
         const int64_t h0 = indptr[a], h1 = indptr[a + 1];
         if (tail + (h1 - h0) > capacity || ne + (h1 - h0) > capacity ||
             (mode == RK_TENSORS && ni + (h1 - h0) > capacity))
             return RK_QUEUE_FULL;
+        {
+            /* a's offset, by the operations that found it (the source's: zeros): once a member, not at each expansion. */
+            double *ua = qinfo + 4 * head;
+            ua[0] = pos[3 * a] - sx;
+            ua[1] = pos[3 * a + 1] - sy;
+            ua[2] = pos[3 * a + 2] - sz;
+            double d2 = ua[0] * ua[0];
+            d2 += ua[1] * ua[1];
+            d2 += ua[2] * ua[2];
+            ua[3] = d2;
+        }
         for (int64_t h = h0; h < h1; h++) {
             const int64_t b = indices[h];
             const double dx = pos[3 * b] - sx;
@@ -59,20 +72,15 @@ RK_INLINE int search(int mode, const double *pos, const int64_t *indptr, const i
             double d2 = dx * dx;
             d2 += dy * dy;
             d2 += dz * dz;
-            const int32_t in = d2 < r2;
+            const int64_t in = d2 < r2;
             const int32_t old = stamp[b];
-            const int32_t fresh = in & (old != gen);
+            const int64_t fresh = in & (old != gen);
             stamp[b] = fresh ? gen : old;
             queue[tail] = (int32_t)b;
-            double *ub = qinfo + 4 * tail;
-            ub[0] = dx;
-            ub[1] = dy;
-            ub[2] = dz;
-            ub[3] = d2;
             tail += fresh;
             epq[ne] = (int32_t)head;
-            eph[ne] = (int32_t)h;
-            ne += 1 - in;
+            eph[ne] = (int32_t)(mode == RK_TENSORS ? h : b); /* TENSORS reads the edge, the others the end */
+            ne += in ^ 1;
             if (mode == RK_TENSORS) {
                 inh[ni] = (int32_t)h;
                 ni += in;
@@ -109,7 +117,7 @@ RK_INLINE int search(int mode, const double *pos, const int64_t *indptr, const i
     const double cy = mode == RK_MOMENTS ? data[2 * v + 1] : 0.0;
     for (int64_t e = 0; e < ne; e++) {
         const int64_t q = epq[e], h = eph[e];
-        const int64_t a = queue[q], b = indices[h];
+        const int64_t a = queue[q], b = mode == RK_TENSORS ? indices[h] : h;
         const double *ua = qinfo + 4 * q;
         const double ux = ua[0], uy = ua[1], uz = ua[2], uu = ua[3];
         const double dx = pos[3 * b] - sx;
@@ -136,98 +144,145 @@ RK_INLINE int search(int mode, const double *pos, const int64_t *indptr, const i
     return RK_OK;
 }
 
+/* acc (3) += the sum of one level's edge points ep (queue slot, outside end) [0, ne), summed on their own first. */
+RK_INLINE void add_level_edge_points(double *acc, const double *pos, const double *qinfo, const int32_t *epq,
+                                     const int32_t *epb, int64_t ne, double sx, double sy, double sz, double r2)
+{
+    double lacc[3] = {0.0, 0.0, 0.0};
+    for (int64_t i = 0; i < ne; i++) {
+        const int64_t b = epb[i];
+        const double *ua = qinfo + 4 * (int64_t)epq[i];
+        const double ux = ua[0], uy = ua[1], uz = ua[2], uu = ua[3];
+        const double wx = (pos[3 * b] - sx) - ux, wy = (pos[3 * b + 1] - sy) - uy, wz = (pos[3 * b + 2] - sz) - uz;
+        const double t = rk_crossing(ux, uy, uz, wx, wy, wz, uu, r2);
+        rk_add_edge_vector(lacc, ux, uy, uz, wx, wy, wz, t);
+    }
+    acc[0] += lacc[0];
+    acc[1] += lacc[1];
+    acc[2] += lacc[2];
+}
+
 /*
  * The smoothing's sum, in exactly the numpy backend's order of additions:
  * one BFS level at a time, each level's edge points summed on their own and
  * then added to the total, the next frontier ordered by the last expansion
  * that reached each new vertex. The smoothed positions feed back into ten
  * searches and the curvature of the smoothed mesh; in this order they are
- * bit for bit numpy's. Wide windows (radius >= 3 mean edges) go to
- * rk_gang_windows instead, 2 to 3 times faster, equal to numpy to round-off
- * (1e-12 on every output of the pipeline, tested).
+ * bit for bit numpy's. Wide windows (radius >= native.GANG_RADIUS mean
+ * edges) go to rk_gang_windows instead, equal to numpy to round-off (1e-12
+ * on every output of the pipeline, tested).
  *
  * Branch-light as search(): each level's expansions are appended to two
- * lists by 0/1 flags, its edge points (epq, eph: queue slot, half-edge) and
- * its new vertices (cand, with cexp the expansion's index in the level),
- * while cpos[b] keeps the last expansion that found b; the next frontier is
- * then the new vertices whose entry is that last one, in list order, their
- * offsets computed again. (The version before moved a re-found candidate to
- * the end of a list at a branch per expansion: 1.08 times as long on
- * Armadillo's smoothing windows, bench_kernel_builds.py.)
+ * lists by 0/1 flags, its edge points (epq, epb: queue slot, outside end)
+ * and the half-edges that found a new vertex (cand), while cpos[b] keeps
+ * the last half-edge that met b (written at every expansion, fresh or not:
+ * it is read for the new vertices only, and each expansion that meets one
+ * in this level is fresh); the next frontier is then the candidates that
+ * are their vertex's last, in list order, written without a branch (a
+ * slot overwritten until its winner comes), their offsets computed again.
+ * The first level needs no candidates (below). Against version 6 (a
+ * separate expansion-index list, the cpos store and the candidate test
+ * behind branches, the first level as the others): 0.70 times the time of
+ * a smoothing pass on Armadillo, the same bits. (The version before that
+ * moved a re-found candidate to the end of a list at a branch per
+ * expansion: 1.08 times as long as version 6.)
  */
 static int search_umbrella(const double *pos, const int64_t *indptr, const int32_t *indices, double r, int64_t v,
                            double *row, int32_t gen, rk_scratch *scratch)
 {
     int32_t *const stamp = scratch->stamp, *const cpos = scratch->cpos;
     int32_t *const queue = scratch->queue, *const cand = scratch->cand;
-    int32_t *const epq = scratch->epbuf, *const eph = epq + scratch->capacity, *const cexp = eph + scratch->capacity;
+    int32_t *const epq = scratch->epbuf, *const epb = epq + scratch->capacity;
     double *const qinfo = scratch->qinfo;
     const int64_t capacity = scratch->capacity;
     const double r2 = r * r;
     const double sx = pos[3 * v], sy = pos[3 * v + 1], sz = pos[3 * v + 2];
     double acc[3] = {0.0, 0.0, 0.0};
-    int64_t count = 0, head = 0, tail = 1;
+    int64_t count = 0, head = 1, tail = 1;
 
     stamp[v] = gen;
     queue[0] = (int32_t)v;
     qinfo[0] = qinfo[1] = qinfo[2] = qinfo[3] = 0.0;
+    /*
+     * The first level, the source's one-ring: each neighbour is met once, so
+     * the next frontier is the ring's vertices in the ball in CSR order, and
+     * their offsets are the ones just computed: written slot by slot, with no
+     * candidate list.
+     */
+    {
+        const int64_t h0 = indptr[v], h1 = indptr[v + 1];
+        if (1 + (h1 - h0) > capacity) return RK_QUEUE_FULL;
+        int64_t ne = 0;
+        for (int64_t h = h0; h < h1; h++) {
+            const int32_t b = indices[h];
+            const double dx = pos[3 * (int64_t)b] - sx;
+            const double dy = pos[3 * (int64_t)b + 1] - sy;
+            const double dz = pos[3 * (int64_t)b + 2] - sz;
+            double d2 = dx * dx;
+            d2 += dy * dy;
+            d2 += dz * dz;
+            const int64_t in = d2 < r2;
+            const int32_t old = stamp[b];
+            const int64_t fresh = in & (old != gen);
+            stamp[b] = fresh ? gen : old;
+            queue[tail] = b;
+            double *ub = qinfo + 4 * tail;
+            ub[0] = dx;
+            ub[1] = dy;
+            ub[2] = dz;
+            ub[3] = d2;
+            tail += fresh;
+            epq[ne] = 0;
+            epb[ne] = b;
+            ne += in ^ 1;
+        }
+        add_level_edge_points(acc, pos, qinfo, epq, epb, ne, sx, sy, sz, r2);
+        count += ne;
+    }
     while (head < tail) {
         const int64_t level_end = tail;
         int64_t ne = 0, nc = 0;
-        int32_t e = 0;
         for (int64_t q = head; q < level_end; q++) {
             const int64_t a = queue[q];
             const int64_t h0 = indptr[a], h1 = indptr[a + 1];
             if (ne + (h1 - h0) > capacity || nc + (h1 - h0) > capacity) return RK_QUEUE_FULL;
-            for (int64_t h = h0; h < h1; h++, e++) {
-                const int64_t b = indices[h];
-                const double dx = pos[3 * b] - sx;
-                const double dy = pos[3 * b + 1] - sy;
-                const double dz = pos[3 * b + 2] - sz;
+            for (int64_t h = h0; h < h1; h++) {
+                const int32_t b = indices[h];
+                const double dx = pos[3 * (int64_t)b] - sx;
+                const double dy = pos[3 * (int64_t)b + 1] - sy;
+                const double dz = pos[3 * (int64_t)b + 2] - sz;
                 double d2 = dx * dx;
                 d2 += dy * dy;
                 d2 += dz * dz;
                 /* A stamped vertex passed d2 < r2 with these very operations: out of the ball is never stamped. */
-                const int32_t in = d2 < r2;
-                const int32_t fresh = in & (stamp[b] != gen);
+                const int64_t in = d2 < r2;
+                const int64_t fresh = in & (stamp[b] != gen);
                 epq[ne] = (int32_t)q;
-                eph[ne] = (int32_t)h;
-                ne += 1 - in;
-                cand[nc] = (int32_t)b;
-                cexp[nc] = e;
+                epb[ne] = b;
+                ne += in ^ 1;
+                cand[nc] = (int32_t)h;
                 nc += fresh;
-                if (fresh) cpos[b] = e;
+                cpos[b] = (int32_t)h; /* at every expansion: see above */
             }
         }
-        double lacc[3] = {0.0, 0.0, 0.0};
-        for (int64_t i = 0; i < ne; i++) {
-            const int64_t q = epq[i], b = indices[eph[i]];
-            const double *ua = qinfo + 4 * q;
-            const double ux = ua[0], uy = ua[1], uz = ua[2], uu = ua[3];
-            const double wx = (pos[3 * b] - sx) - ux, wy = (pos[3 * b + 1] - sy) - uy, wz = (pos[3 * b + 2] - sz) - uz;
-            const double t = rk_crossing(ux, uy, uz, wx, wy, wz, uu, r2);
-            rk_add_edge_vector(lacc, ux, uy, uz, wx, wy, wz, t);
-        }
+        add_level_edge_points(acc, pos, qinfo, epq, epb, ne, sx, sy, sz, r2);
         count += ne;
-        acc[0] += lacc[0];
-        acc[1] += lacc[1];
-        acc[2] += lacc[2];
         head = level_end;
         if (tail + nc > capacity) return RK_QUEUE_FULL;
         for (int64_t i = 0; i < nc; i++) {
-            const int32_t b = cand[i];
-            if (cpos[b] != cexp[i]) continue; /* found again later in this level: that entry places it */
+            const int32_t h = cand[i], b = indices[h];
+            /* Written at every entry, kept at the last one that found b: the numpy order of the frontier. */
             stamp[b] = gen;
             queue[tail] = b;
             double *ub = qinfo + 4 * tail;
-            ub[0] = pos[3 * b] - sx;
-            ub[1] = pos[3 * b + 1] - sy;
-            ub[2] = pos[3 * b + 2] - sz;
+            ub[0] = pos[3 * (int64_t)b] - sx;
+            ub[1] = pos[3 * (int64_t)b + 1] - sy;
+            ub[2] = pos[3 * (int64_t)b + 2] - sz;
             double d2 = ub[0] * ub[0];
             d2 += ub[1] * ub[1];
             d2 += ub[2] * ub[2];
             ub[3] = d2;
-            tail++;
+            tail += cpos[b] == h;
         }
     }
     row[0] = acc[0];
@@ -256,8 +311,15 @@ RK_EXPORT int32_t rk_windows(int32_t mode, int64_t n, const double *pos, const i
             status = search_umbrella(pos, indptr, indices, radius, v, row, gen, scratch);
             break;
         case RK_VALUES:
-            status = search(RK_VALUES, pos, indptr, indices, hedge, data, k, radius, v, row, scratch->stamp, gen,
-                            scratch->queue, scratch->qinfo, epbuf, epbuf + capacity, epbuf + 2 * capacity, capacity);
+            /* One value (the averages' curvature) a copy of its own: the sums in registers, no loop over k. */
+            if (k == 1)
+                status = search(RK_VALUES, pos, indptr, indices, hedge, data, 1, radius, v, row, scratch->stamp, gen,
+                                scratch->queue, scratch->qinfo, epbuf, epbuf + capacity, epbuf + 2 * capacity,
+                                capacity);
+            else
+                status = search(RK_VALUES, pos, indptr, indices, hedge, data, k, radius, v, row, scratch->stamp, gen,
+                                scratch->queue, scratch->qinfo, epbuf, epbuf + capacity, epbuf + 2 * capacity,
+                                capacity);
             break;
         case RK_TENSORS:
             status = search(RK_TENSORS, pos, indptr, indices, hedge, data, k, radius, v, row, scratch->stamp, gen,
