@@ -42,10 +42,10 @@ def edge_point_umbrella(
     rows = window_rows(
         UMBRELLA, topology, positions, epsilon, backend=backend, threads=threads, progress=progress, zordered=zordered
     )
-    total = np.ascontiguousarray(rows[:, :3])
     count = rows[:, 3:]
-    np.divide(total, count, out=total, where=count > 0)
-    return total
+    # Where there is no edge point the sums are 0, and 0 / 1 keeps them 0: the
+    # same quotients as a masked divide, without its slow masked loop.
+    return rows[:, :3] / np.where(count > 0, count, 1.0)
 
 
 def adaptive_smoothing(
@@ -74,7 +74,8 @@ def adaptive_smoothing(
         sub = None
         if progress is not None:
             sub = lambda f, k=k: progress((k + f) / steps)  # noqa: E731
-        p += factor * edge_point_umbrella(topology, p, epsilon, sub, backend, threads, zordered)
+        step = edge_point_umbrella(topology, p, epsilon, sub, backend, threads, zordered)
+        p += np.multiply(step, factor, out=step)
     return p
 
 
