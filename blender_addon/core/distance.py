@@ -23,9 +23,9 @@ from typing import Iterator, Optional, Tuple
 import numpy as np
 
 from .bvh import ClosestPoints, TriangleBVH, closest_point_on_triangles
+from .mesh import bounds, validate_mesh
 from .mesh import maxdim as bbox_maxdim
 from .mesh import referenced_vertices as referenced
-from .mesh import validate_mesh
 
 __all__ = [
     "ClosestPoints",
@@ -127,8 +127,8 @@ class _ColumnGrid:
     """
 
     def __init__(self, pts, r):
-        lo = pts.min(axis=0)
-        z_axis = int(np.argmax(pts.max(axis=0) - lo))
+        lo, hi = bounds(pts)
+        z_axis = int(np.argmax(hi - lo))
         xy_axes = [k for k in range(3) if k != z_axis]
         self.side = side = 0.5 * r
         xy = pts[:, xy_axes] - lo[xy_axes]

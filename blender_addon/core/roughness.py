@@ -22,7 +22,7 @@ import numpy as np
 from .averaging import average_curvature
 from .cache import GeometryCache
 from .curvature import normal_cycle_curvature
-from .mesh import MeshError, MeshTopology, mean_edge_length, referenced_vertices, validate_mesh
+from .mesh import MeshError, MeshTopology, bounds, mean_edge_length, referenced_vertices, validate_mesh
 from .mesh import maxdim as bbox_maxdim
 from .native import NativeUnavailable
 from .params import (
@@ -143,7 +143,7 @@ class _Frame:
 def _normalise(v, f):
     """The positions in the computation's frame and the frame, or ``(v, None)`` if ``v`` is in range."""
     used = referenced_vertices(len(v), f)
-    lo, hi = v[used].min(axis=0), v[used].max(axis=0)
+    lo, hi = bounds(v if used.all() else v[used])
     # Halves first: hi - lo itself overflows for a box near the float's limit.
     half = (hi / 2 - lo / 2).max()
     if not half > 0:

@@ -6,6 +6,8 @@ search) and orders the triangles of the closest-point tree (distance).
 
 import numpy as np
 
+from .mesh import bounds
+
 
 def _spread_bits(x):
     """Insert two zero bits between the low 21 bits of ``x`` (Morton encoding)."""
@@ -25,8 +27,8 @@ class ZOrder:
     """Morton (Z-order) codes on a 2^21 grid over the bounding cube of some points."""
 
     def __init__(self, points):
-        self.lo = points.min(axis=0)
-        span = float((points.max(axis=0) - self.lo).max())
+        self.lo, hi = bounds(points)
+        span = float((hi - self.lo).max())
         self.scale = (2**21 - 1) / span if span > 0 else 0.0
 
     def codes(self, points):

@@ -8,6 +8,7 @@ from __future__ import annotations
 
 import numpy as np
 
+from ..mesh import maxdim
 from .loader import load
 from .window_calls import KernelMesh, checked_positions, kernel_mesh
 from .workers import run_blocks
@@ -78,7 +79,7 @@ def _face_arrays(km: KernelMesh):
 def _tiny_double_area(topology, positions) -> float:
     """mesh.face_normals' threshold: 1e-12 D^2, D the box side of the faces' vertices."""
     used = positions if topology.referenced.all() else positions[topology.referenced]
-    scale = float((used.max(axis=0) - used.min(axis=0)).max()) if len(used) else 0.0
+    scale = maxdim(used)
     return 1e-12 * scale * scale
 
 
