@@ -51,6 +51,7 @@ class GeometryCache:
         self._order: Optional[np.ndarray] = None
         self._topology: Optional[MeshTopology] = None
         self._curvatures: "OrderedDict[Hashable, np.ndarray]" = OrderedDict()
+        self._edge_length: Optional[float] = None
         # What was reused: the tests and the benchmark read these.
         self.geometry_hits = 0
         self.curvature_hits = 0
@@ -60,6 +61,7 @@ class GeometryCache:
             self.key = None
             self._order = self._topology = None
             self._curvatures.clear()
+            self._edge_length = None
 
     def geometry(self, vertices: np.ndarray, faces: np.ndarray, backend: str = "numpy"):
         """``(key, order, topology)``: the geometry's key, the Z-order of
@@ -79,7 +81,19 @@ class GeometryCache:
             self.key = key
             self._order, self._topology = order, topology
             self._curvatures.clear()
+            self._edge_length = None
         return key, order, topology
+
+    def mean_edge_length(self, geometry: Tuple[int, int, str], compute: Callable[[], float]) -> float:
+        """The mean edge length of the original mesh ``geometry``, computed by ``compute()`` once."""
+        with self._lock:
+            if self.key == geometry and self._edge_length is not None:
+                return self._edge_length
+        value = compute()
+        with self._lock:
+            if self.key == geometry:
+                self._edge_length = value
+        return value
 
     def curvature(self, geometry: Tuple[int, int, str], key: Hashable, compute: Callable[[], np.ndarray]) -> np.ndarray:
         """The curvature of the original mesh ``geometry`` (a key from

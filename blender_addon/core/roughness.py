@@ -462,4 +462,9 @@ def _pipeline(v, f, run: _Run, topology, cache) -> RoughnessResult:
         arrays = {name: _unpermute(a, order) for name, a in arrays.items()}
     lengths = dict(maxdim=d, curvature_scale=scale, epsilon=eps, curvature_radius=rho)
     run_info = dict(iterations=run.iterations, timings=stages.timings, backend=which, threads=n_threads)
-    return RoughnessResult(**arrays, **lengths, **run_info, mean_edge_length=mean_edge_length(topo, v) / d)
+    edge = (
+        mean_edge_length(topo, v)
+        if cache is None
+        else cache.mean_edge_length(geometry, lambda: mean_edge_length(topo, v))
+    )
+    return RoughnessResult(**arrays, **lengths, **run_info, mean_edge_length=edge / d)

@@ -42,10 +42,15 @@ def edge_point_umbrella(
     rows = window_rows(
         UMBRELLA, topology, positions, epsilon, backend=backend, threads=threads, progress=progress, zordered=zordered
     )
-    count = rows[:, 3:]
+    count = rows[:, 3]
     # Where there is no edge point the sums are 0, and 0 / 1 keeps them 0: the
-    # same quotients as a masked divide, without its slow masked loop.
-    return rows[:, :3] / np.where(count > 0, count, 1.0)
+    # same quotients as a masked divide, without its slow masked loop; column
+    # by column, since numpy's broadcast of (N, 3) by (N, 1) runs loops of 3.
+    count = np.where(count > 0, count, 1.0)
+    mean = np.empty((len(rows), 3))
+    for c in range(3):
+        np.divide(rows[:, c], count, out=mean[:, c])
+    return mean
 
 
 def adaptive_smoothing(
