@@ -175,6 +175,11 @@ def _in_caller_frame(result: RoughnessResult, frame: _Frame, absolute: bool) -> 
     )
 
 
+#: On more than one kernel thread, the input mesh's curvature and its average
+#: run on a thread of their own beside the smoothing's chain (False: one stage
+#: after the other whatever the thread count; the benchmarks compare both).
+BESIDE_CHAINS = True
+
 # Share of the total time each stage takes, to report one smooth progress.
 _STAGE_WEIGHTS = (
     ("smoothing", 0.62),
@@ -408,7 +413,7 @@ def _pipeline(v, f, run: _Run, topology, cache) -> RoughnessResult:
 
     searched = window_seconds()
     try:
-        if n_threads == 1:
+        if n_threads == 1 or not BESIDE_CHAINS:
             stages = _Stages(run.progress)
             smooth = smoothing(stages)
             curv = original_curvature(stages, **kernel)
