@@ -31,21 +31,34 @@ static int RK_CTZ(uint64_t x)
  * ball tests of all 64 sources run as one straight loop, where one search
  * per source pays a data-dependent branch per expansion.
  *
+ * Two phases, so that the propagation never goes back to the mesh's arrays:
+ * a plain search of the union meets each vertex once (its ball tests, and the
+ * local indices of its neighbours, a local CSR, where it is in some ball: no
+ * vertex in none can be reached), then the masks grow to the fixed point by
+ * sweeps over those compact local arrays, forward and backward until nothing
+ * changes. Each sweep only adds bits that a neighbour's reach and the
+ * vertex's own ball justify, starting from the sources' own bits, so the
+ * sweeps end at the least fixed point: exactly the connected windows. (They
+ * pull from the neighbours, which equals pushing to them: a mesh's adjacency
+ * is symmetric.)
+ *
  * Each source's edge points are then summed in the order of their inside
  * vertex's index and its CSR slot, the same whatever the gang, block or
  * thread: a row depends on its own window only. (Not numpy's order of
  * additions: equal to it to round-off.)
  *
- * Scratch: stamp (n) marks the vertices met by this gang with gen, lidx (n)
- * their local slot; lvert (capacity) their indices; bits (2 * capacity)
- * reach and inball; ring (capacity) the work queue, queued (capacity) its
- * flags, order and tmp (capacity each) the sort.
+ * Scratch: stamp (n) marks the vertices met by this gang with their local
+ * slot (base + 1 + slot; *used says the slots taken); lvert (capacity) their
+ * indices; reach and inball (capacity each) the masks; lend (capacity) the
+ * end of each one's range in lnbr (lnbr_cap), the local CSR; order and tmp
+ * (capacity each) the sort.
  */
 RK_INLINE int gang_rows(int mode, const double *pos, const int64_t *indptr, const int32_t *indices,
                          const double *data, int64_t k, double r,
                          const int64_t *src, int64_t ns, double *out, int64_t width, int32_t *stamp,
-                         int32_t gen, int32_t *lidx, int32_t *lvert, uint64_t *bits, int32_t *ring,
-                         int32_t *queued, int32_t *order, int32_t *tmp, int64_t capacity)
+                         int32_t base, int64_t *used, int32_t *lvert, uint64_t *reach, uint64_t *inball,
+                         int32_t *lend, int32_t *lnbr, int64_t lnbr_cap, int32_t *order, int32_t *tmp,
+                         int64_t capacity)
 {
     const double r2 = r * r;
     double sx[RK_GANG], sy[RK_GANG], sz[RK_GANG];
@@ -82,82 +95,100 @@ RK_INLINE int gang_rows(int mode, const double *pos, const int64_t *indptr, cons
         if (radius < r) g_in2[g] = (r - radius) * (r - radius) * (1.0 - 1e-9);
         for (int64_t i = i0; i < i1; i++) g_all[g] |= (uint64_t)1 << i;
     }
-    int64_t nl = 0, head = 0, count = 0;
-
-#define RK_TOUCH(b, slot)                                                                  \
-    do {                                                                                   \
-        if (stamp[b] == gen) {                                                             \
-            slot = lidx[b];                                                                \
-        } else {                                                                           \
-            if (nl >= capacity) return RK_QUEUE_FULL;                                      \
-            stamp[b] = gen;                                                                \
-            lidx[b] = (int32_t)nl;                                                         \
-            lvert[nl] = (int32_t)(b);                                                      \
-            const double px = pos[3 * (b)], py = pos[3 * (b) + 1], pz = pos[3 * (b) + 2]; \
-            uint64_t m = 0;                                                                \
-            for (int g = 0; g < RK_GROUPS; g++) {                                          \
-                const double ex = px - gx[g], ey = py - gy[g], ez = pz - gz[g];            \
-                const double e2 = ex * ex + ey * ey + ez * ez;                             \
-                if (e2 >= g_out2[g]) continue;                                             \
-                if (e2 <= g_in2[g]) {                                                      \
-                    m |= g_all[g];                                                         \
-                    continue;                                                              \
-                }                                                                          \
-                for (int i = RK_GROUP * g; i < RK_GROUP * (g + 1); i++) {                  \
-                    const double dx = px - sx[i], dy = py - sy[i], dz = pz - sz[i];        \
-                    double d2 = dx * dx;                                                   \
-                    d2 += dy * dy;                                                         \
-                    d2 += dz * dz;                                                         \
-                    m |= (uint64_t)(d2 < r2) << i;                                         \
-                }                                                                          \
-            }                                                                              \
-            bits[2 * nl] = 0;                                                              \
-            bits[2 * nl + 1] = m;                                                          \
-            queued[nl] = 0;                                                                \
-            slot = (int32_t)nl++;                                                          \
-        }                                                                                  \
+    /*
+     * Local slot l of this gang is marked base + 1 + l in stamp: every older
+     * mark is at most base, so one load says whether a vertex was met and
+     * where (and a mark out of the slots taken, whatever wrote it, is not
+     * taken for one). A new vertex gets the next slot without a branch (the slot's
+     * entries are written whether it is new or not; nl advances only if it
+     * is); its ball tests wait for its turn in the search.
+     */
+#define RK_TOUCH(b, slot)                                       \
+    do {                                                        \
+        const int32_t seen = stamp[b] - base - 1;               \
+        const int32_t fresh = (uint32_t)seen >= (uint32_t)nl;   \
+        slot = fresh ? (int32_t)nl : seen;                      \
+        stamp[b] = base + 1 + slot;                             \
+        lvert[nl] = (int32_t)(b);                               \
+        reach[nl] = 0;                                          \
+        nl += fresh;                                            \
     } while (0)
 
+    int64_t nl = 0;
+    if (ns > capacity) return RK_QUEUE_FULL;
     for (int64_t i = 0; i < ns; i++) {
         int32_t l;
         const int64_t v = src[i];
         RK_TOUCH(v, l);
-        bits[2 * l] |= (uint64_t)1 << i;
-        if (!queued[l]) {
-            queued[l] = 1;
-            ring[head + count] = l; /* head is 0 here */
-            count++;
-        }
+        reach[l] |= (uint64_t)1 << i;
     }
-    while (count > 0) {
-        const int32_t l = ring[head];
-        if (++head == capacity) head = 0;
-        count--;
-        queued[l] = 0;
+    /* The sources are the first slots: they expand even outside their own ball (r tiny), as reach says. */
+    const int64_t n_seeds = nl;
+    int64_t ne = 0;
+    for (int64_t l = 0; l < nl; l++) {
         const int64_t a = lvert[l];
-        for (int64_t h = indptr[a]; h < indptr[a + 1]; h++) {
-            const int64_t b = indices[h];
-            int32_t lb;
-            RK_TOUCH(b, lb);
-            const uint64_t grow = bits[2 * l] & bits[2 * lb + 1] & ~bits[2 * lb];
-            if (grow) {
-                bits[2 * lb] |= grow;
-                if (!queued[lb]) {
-                    queued[lb] = 1;
-                    const int64_t at = head + count;
-                    ring[at < capacity ? at : at - capacity] = lb;
-                    count++;
-                }
+        const double px = pos[3 * a], py = pos[3 * a + 1], pz = pos[3 * a + 2];
+        uint64_t m = 0;
+        unsigned cut = 0;
+        for (int g = 0; g < RK_GROUPS; g++) {
+            const double ex = px - gx[g], ey = py - gy[g], ez = pz - gz[g];
+            const double e2 = ex * ex + ey * ey + ez * ez;
+            m |= g_all[g] & -(uint64_t)(e2 <= g_in2[g]);
+            cut |= (unsigned)((e2 < g_out2[g]) & (e2 > g_in2[g])) << g;
+        }
+        while (cut) {
+            const int g = RK_CTZ(cut);
+            cut &= cut - 1;
+            for (int i = RK_GROUP * g; i < RK_GROUP * (g + 1); i++) {
+                const double dx = px - sx[i], dy = py - sy[i], dz = pz - sz[i];
+                double d2 = dx * dx;
+                d2 += dy * dy;
+                d2 += dz * dz;
+                m |= (uint64_t)(d2 < r2) << i;
             }
         }
+        inball[l] = m;
+        if (m || l < n_seeds) {
+            const int64_t h0 = indptr[a], h1 = indptr[a + 1];
+            if (ne + (h1 - h0) > lnbr_cap || nl + (h1 - h0) > capacity) return RK_QUEUE_FULL;
+            for (int64_t h = h0; h < h1; h++) {
+                const int64_t b = indices[h];
+                int32_t lb;
+                RK_TOUCH(b, lb);
+                lnbr[ne++] = lb;
+            }
+        }
+        lend[l] = (int32_t)ne;
     }
 #undef RK_TOUCH
+    *used = nl;
 
-    /* The reached vertices by index: an LSD radix sort, 11 bits a pass. */
+    for (;;) {
+        uint64_t changed = 0;
+        for (int64_t l = 0, e = 0; l < nl; l++) {
+            uint64_t m = 0;
+            for (const int64_t e1 = lend[l]; e < e1; e++) m |= reach[lnbr[e]];
+            const uint64_t grown = reach[l] | (m & inball[l]);
+            changed |= grown ^ reach[l];
+            reach[l] = grown;
+        }
+        if (!changed) break;
+        changed = 0;
+        for (int64_t l = nl - 1; l >= 0; l--) {
+            uint64_t m = 0;
+            for (int64_t e = l ? lend[l - 1] : 0; e < lend[l]; e++) m |= reach[lnbr[e]];
+            const uint64_t grown = reach[l] | (m & inball[l]);
+            changed |= grown ^ reach[l];
+            reach[l] = grown;
+        }
+        if (!changed) break;
+    }
+
+    /* The reached vertices by index: an LSD radix sort, 8 bits a pass. */
     int64_t nr = 0;
     int32_t top = 0;
     for (int64_t l = 0; l < nl; l++) {
-        if (bits[2 * l]) {
+        if (reach[l]) {
             order[nr++] = (int32_t)l;
             if (lvert[l] > top) top = lvert[l];
         }
@@ -185,10 +216,10 @@ RK_INLINE int gang_rows(int mode, const double *pos, const int64_t *indptr, cons
         for (int64_t j = 0; j < nr; j++) {
             const int32_t l = order[j];
             const double *dv = data + (int64_t)lvert[l] * k;
-            uint64_t reach = bits[2 * l];
-            while (reach) {
-                const int i = RK_CTZ(reach);
-                reach &= reach - 1;
+            uint64_t m = reach[l];
+            while (m) {
+                const int i = RK_CTZ(m);
+                m &= m - 1;
                 for (int64_t c = 0; c < k; c++) acc[i][c] += dv[c];
                 cnt[i]++;
             }
@@ -197,10 +228,13 @@ RK_INLINE int gang_rows(int mode, const double *pos, const int64_t *indptr, cons
     for (int64_t j = 0; j < nr; j++) {
         const int32_t l = order[j];
         const int64_t a = lvert[l];
-        const uint64_t reach = bits[2 * l];
-        for (int64_t h = indptr[a]; h < indptr[a + 1]; h++) {
-            const int64_t b = indices[h];
-            uint64_t out_of = reach & ~bits[2 * (int64_t)lidx[b] + 1];
+        const uint64_t m = reach[l];
+        /* A reached vertex expanded: its range holds its neighbours in CSR order. */
+        for (int64_t e = l ? lend[l - 1] : 0; e < lend[l]; e++) {
+            const int32_t lb = lnbr[e];
+            uint64_t out_of = m & ~inball[lb];
+            if (!out_of) continue;
+            const int64_t b = lvert[lb];
             while (out_of) {
                 const int i = RK_CTZ(out_of);
                 out_of &= out_of - 1;
@@ -238,19 +272,39 @@ RK_EXPORT int32_t rk_gang_windows(int32_t mode, int64_t n, const double *pos, co
 {
     (void)hedge; /* the same arguments as rk_windows: the gangs clip no edge tensor */
     if ((mode != RK_UMBRELLA && mode != RK_VALUES) || (mode == RK_VALUES && (k < 1 || k > 7))) return RK_BAD_MODE;
-    int32_t *const epbuf = scratch->epbuf;
+    /*
+     * The scratch's arrays in the gangs' roles: the search's offsets (qinfo,
+     * 4 capacity doubles, which the gangs do not use) hold the local CSR.
+     */
     const int64_t capacity = scratch->capacity;
+    int32_t *const lvert = scratch->queue, *const lend = scratch->cand, *const lnbr = (int32_t *)scratch->qinfo;
+    uint64_t *const reach = scratch->mbuf, *const inball = scratch->mbuf + capacity;
+    int32_t *const order = scratch->epbuf, *const tmp = scratch->epbuf + capacity;
+    const int64_t lnbr_cap = 8 * capacity;
     for (int64_t i = 0; i < n_sources; i += RK_GANG) {
-        const int32_t gen = rk_next_generation(scratch->stamp, n, &scratch->generation);
+        /* This gang's marks are base + 1 ... base + capacity at most (gang_rows). */
+        if (scratch->generation > INT32_MAX - 1 - capacity) {
+            memset(scratch->stamp, 0, (size_t)n * sizeof(int32_t));
+            scratch->generation = 0;
+        }
+        const int32_t base = (int32_t)scratch->generation;
         const int64_t ns = n_sources - i < RK_GANG ? n_sources - i : RK_GANG;
-        const int status =
-            mode == RK_UMBRELLA
-                ? gang_rows(RK_UMBRELLA, pos, indptr, indices, data, k, radius, sources + i, ns, out, width,
-                            scratch->stamp, gen, scratch->cpos, scratch->queue, scratch->mbuf, epbuf, scratch->cand,
-                            epbuf + capacity, epbuf + 2 * capacity, capacity)
-                : gang_rows(RK_VALUES, pos, indptr, indices, data, k, radius, sources + i, ns, out, width,
-                            scratch->stamp, gen, scratch->cpos, scratch->queue, scratch->mbuf, epbuf, scratch->cand,
-                            epbuf + capacity, epbuf + 2 * capacity, capacity);
+        int64_t used = 0;
+        int status;
+        if (mode == RK_UMBRELLA)
+            status = gang_rows(RK_UMBRELLA, pos, indptr, indices, data, 0, radius, sources + i, ns, out, width,
+                               scratch->stamp, base, &used, lvert, reach, inball, lend, lnbr, lnbr_cap, order, tmp,
+                               capacity);
+        else if (k == 1) /* the averages: one value */
+            status = gang_rows(RK_VALUES, pos, indptr, indices, data, 1, radius, sources + i, ns, out, width,
+                               scratch->stamp, base, &used, lvert, reach, inball, lend, lnbr, lnbr_cap, order, tmp,
+                               capacity);
+        else
+            status = gang_rows(RK_VALUES, pos, indptr, indices, data, k, radius, sources + i, ns, out, width,
+                               scratch->stamp, base, &used, lvert, reach, inball, lend, lnbr, lnbr_cap, order, tmp,
+                               capacity);
+        /* A gang cut short may have marked up to capacity slots. */
+        scratch->generation += status == RK_OK ? used : capacity;
         if (status != RK_OK) return status;
     }
     return RK_OK;

@@ -1,0 +1,80 @@
+"""The gangs' marks (gang_windows.c, issue 18): a gang's vertices carry their local slot in the shared stamp.
+
+A gang marks its vertices base + 1 + slot and then moves the scratch's
+counter past the marks it used, so that the next search (a gang or the
+one-source search, on the same scratch) sees none of them as its own; near
+the counter's limit the stamps are cleared first. These tests force each of
+those paths on a small mesh and compare the rows with a fresh scratch's.
+"""
+
+import numpy as np
+import pytest
+
+from blender_addon.core import MeshTopology, native, shapes, window_sums
+from blender_addon.core.native import UMBRELLA, VALUES
+
+ok, why = native.available()
+pytestmark = pytest.mark.skipif(not ok, reason=f"the native kernel is unavailable: {why}")
+
+INT32_MAX = 2**31 - 1
+
+
+@pytest.fixture(scope="module")
+def mesh():
+    v, f = shapes.cube_sphere(9)
+    v = shapes.displace(v, f, np.ones(len(v), bool), amplitude=0.05, wavelength=0.6, seed=5)
+    return v, MeshTopology.build(len(v), f)
+
+
+def _rows(topo, v, scratch, monkeypatch, gang_radius=0.0):
+    """UMBRELLA at 0.4 and VALUES at 0.7 (several rings), every block on ``scratch`` if given."""
+    monkeypatch.setattr(native, "GANG_RADIUS", gang_radius)
+    if scratch is not None:
+        monkeypatch.setattr(window_sums, "_take_scratch", lambda n: scratch)
+        monkeypatch.setattr(window_sums, "_give_scratch", lambda s: None)
+    values = np.random.default_rng(2).normal(size=(len(v), 2))
+    return [
+        window_sums.window_rows(UMBRELLA, topo, v, 0.4, backend="native", threads=1),
+        window_sums.window_rows(VALUES, topo, v, 0.7, values, backend="native", threads=1),
+    ]
+
+
+def _assert_same(rows, want):
+    for got, expected in zip(rows, want):
+        assert np.array_equal(got, expected)
+
+
+def test_gangs_near_the_counter_limit_clear_the_stamps_and_give_the_same_rows(mesh, monkeypatch):
+    v, topo = mesh
+    want = _rows(topo, v, None, monkeypatch)
+    scratch = native.Scratch(len(v))
+    # Old marks everywhere, up to the counter, which is a few gangs from its limit.
+    scratch.struct.generation = INT32_MAX - scratch.capacity - 10
+    scratch.stamp[:] = scratch.struct.generation - np.arange(len(v)) % 3
+    _assert_same(_rows(topo, v, scratch, monkeypatch), want)
+    assert scratch.struct.generation < INT32_MAX // 2  # the stamps were cleared on the way
+
+
+@pytest.mark.parametrize("capacity", [64, 100])
+def test_a_gang_cut_short_by_the_scratch_leaves_no_mark_behind(mesh, monkeypatch, capacity):
+    # 64 fits the gang's sources but not its union: the gang stops midway, the
+    # scratch grows and the same gang runs again with fresh marks.
+    v, topo = mesh
+    want = _rows(topo, v, None, monkeypatch)
+    scratch = native.Scratch(len(v), capacity=capacity)
+    _assert_same(_rows(topo, v, scratch, monkeypatch), want)
+    assert scratch.capacity > capacity
+
+
+def test_gangs_and_one_source_searches_take_turns_on_one_scratch(mesh, monkeypatch):
+    v, topo = mesh
+    gangs = _rows(topo, v, None, monkeypatch)
+    single = _rows(topo, v, None, monkeypatch, gang_radius=np.inf)
+    scratch = native.Scratch(len(v))
+    for _ in range(2):
+        _assert_same(_rows(topo, v, scratch, monkeypatch), gangs)
+        _assert_same(_rows(topo, v, scratch, monkeypatch, gang_radius=np.inf), single)
+    # Both searches give the same windows: exactly the same counts.
+    for g, s in zip(gangs, single):
+        assert np.array_equal(g[:, -1], s[:, -1])
+        np.testing.assert_allclose(g[:, :-1], s[:, :-1], rtol=0, atol=1e-12 * np.abs(s[:, :-1]).max())
