@@ -9,6 +9,9 @@
 #define RK_GANG 64
 #define RK_GROUP 8
 #define RK_GROUPS (RK_GANG / RK_GROUP)
+#if RK_GROUP != 8 || RK_GROUPS % 2
+#error "the ball tests spread a group's bit over 8 sources and take the groups two at a time"
+#endif
 
 #if defined(__GNUC__) || defined(__clang__)
 #define RK_CTZ(x) __builtin_ctzll(x)
@@ -20,6 +23,68 @@ static int RK_CTZ(uint64_t x)
     return i;
 }
 #endif
+
+/*
+ * The ball tests two sources at a time: SSE2 (every x86-64) or NEON (every
+ * aarch64), else plain C. Each lane rounds as the scalar code (no fused
+ * multiply-add: -ffp-contract=off, and none written), so the masks are the
+ * same on every build (RK_PLAIN_PAIRS forces plain C, to check that).
+ */
+#if defined(RK_PLAIN_PAIRS)
+/* the plain C below */
+#elif defined(__SSE2__) || defined(_M_X64) || (defined(_M_IX86_FP) && _M_IX86_FP >= 2)
+#include <emmintrin.h>
+typedef __m128d rk_pair;
+#define RK_PAIR_LOAD(p) _mm_loadu_pd(p)
+#define RK_PAIR_SET(x) _mm_set1_pd(x)
+#define RK_PAIR_SUB(a, b) _mm_sub_pd(a, b)
+#define RK_PAIR_MUL(a, b) _mm_mul_pd(a, b)
+#define RK_PAIR_ADD(a, b) _mm_add_pd(a, b)
+#define RK_PAIR_LT(a, b) ((unsigned)_mm_movemask_pd(_mm_cmplt_pd(a, b)))
+#define RK_PAIR_LE(a, b) ((unsigned)_mm_movemask_pd(_mm_cmple_pd(a, b)))
+#define RK_PAIRS_DONE
+#elif defined(__aarch64__) && defined(__ARM_NEON)
+#include <arm_neon.h>
+typedef float64x2_t rk_pair;
+#define RK_PAIR_LOAD(p) vld1q_f64(p)
+#define RK_PAIR_SET(x) vdupq_n_f64(x)
+#define RK_PAIR_SUB(a, b) vsubq_f64(a, b)
+#define RK_PAIR_MUL(a, b) vmulq_f64(a, b)
+#define RK_PAIR_ADD(a, b) vaddq_f64(a, b)
+RK_INLINE unsigned rk_pair_bits(uint64x2_t c)
+{
+    return (unsigned)(vgetq_lane_u64(c, 0) & 1) | (unsigned)(vgetq_lane_u64(c, 1) & 2);
+}
+#define RK_PAIR_LT(a, b) rk_pair_bits(vcltq_f64(a, b))
+#define RK_PAIR_LE(a, b) rk_pair_bits(vcleq_f64(a, b))
+#define RK_PAIRS_DONE
+#endif
+#ifndef RK_PAIRS_DONE
+typedef struct {
+    double x0, x1;
+} rk_pair;
+RK_INLINE rk_pair rk_pair_of(double x0, double x1)
+{
+    rk_pair v;
+    v.x0 = x0, v.x1 = x1;
+    return v;
+}
+#define RK_PAIR_LOAD(p) rk_pair_of((p)[0], (p)[1])
+#define RK_PAIR_SET(x) rk_pair_of(x, x)
+#define RK_PAIR_SUB(a, b) rk_pair_of((a).x0 - (b).x0, (a).x1 - (b).x1)
+#define RK_PAIR_MUL(a, b) rk_pair_of((a).x0 * (b).x0, (a).x1 * (b).x1)
+#define RK_PAIR_ADD(a, b) rk_pair_of((a).x0 + (b).x0, (a).x1 + (b).x1)
+#define RK_PAIR_LT(a, b) ((unsigned)((a).x0 < (b).x0) | (unsigned)((a).x1 < (b).x1) << 1)
+#define RK_PAIR_LE(a, b) ((unsigned)((a).x0 <= (b).x0) | (unsigned)((a).x1 <= (b).x1) << 1)
+#endif
+
+/* |p - c|^2 of two centres c (x, y, z: two each) as the scalar code adds it: (dx dx + dy dy) + dz dz. */
+RK_INLINE rk_pair rk_pair_d2(rk_pair px, rk_pair py, rk_pair pz, const double *x, const double *y, const double *z)
+{
+    const rk_pair dx = RK_PAIR_SUB(px, RK_PAIR_LOAD(x)), dy = RK_PAIR_SUB(py, RK_PAIR_LOAD(y));
+    const rk_pair dz = RK_PAIR_SUB(pz, RK_PAIR_LOAD(z));
+    return RK_PAIR_ADD(RK_PAIR_ADD(RK_PAIR_MUL(dx, dx), RK_PAIR_MUL(dy, dy)), RK_PAIR_MUL(dz, dz));
+}
 
 /*
  * The umbrella rows of up to 64 sources at once (a "gang", neighbours in
@@ -76,11 +141,10 @@ RK_INLINE int gang_rows(int mode, const double *pos, const int64_t *indptr, cons
      * decide exactly as the test d2 < r2 itself.
      */
     double gx[RK_GROUPS], gy[RK_GROUPS], gz[RK_GROUPS], g_out2[RK_GROUPS], g_in2[RK_GROUPS];
-    uint64_t g_all[RK_GROUPS];
     for (int g = 0; g < RK_GROUPS; g++) {
         const int64_t i0 = RK_GROUP * g, i1 = ns < i0 + RK_GROUP ? ns : i0 + RK_GROUP;
         gx[g] = gy[g] = gz[g] = 0.0;
-        g_out2[g] = -1.0, g_in2[g] = -1.0, g_all[g] = 0;
+        g_out2[g] = -1.0, g_in2[g] = -1.0;
         if (i1 <= i0) continue; /* no source here: every vertex skips it */
         for (int64_t i = i0; i < i1; i++) gx[g] += sx[i], gy[g] += sy[i], gz[g] += sz[i];
         gx[g] /= (double)(i1 - i0), gy[g] /= (double)(i1 - i0), gz[g] /= (double)(i1 - i0);
@@ -93,8 +157,9 @@ RK_INLINE int gang_rows(int mode, const double *pos, const int64_t *indptr, cons
         radius = radius * (1.0 + 1e-9) + 1e-300;
         g_out2[g] = (r + radius) * (r + radius) * (1.0 + 1e-9);
         if (radius < r) g_in2[g] = (r - radius) * (r - radius) * (1.0 - 1e-9);
-        for (int64_t i = i0; i < i1; i++) g_all[g] |= (uint64_t)1 << i;
     }
+    const uint64_t all = ns < RK_GANG ? ((uint64_t)1 << ns) - 1 : ~(uint64_t)0;
+    const rk_pair R2 = RK_PAIR_SET(r2);
     /*
      * Local slot l of this gang is marked base + 1 + l in stamp: every older
      * mark is at most base, so one load says whether a vertex was met and
@@ -128,24 +193,25 @@ RK_INLINE int gang_rows(int mode, const double *pos, const int64_t *indptr, cons
     for (int64_t l = 0; l < nl; l++) {
         const int64_t a = lvert[l];
         const double px = pos[3 * a], py = pos[3 * a + 1], pz = pos[3 * a + 2];
-        uint64_t m = 0;
-        unsigned cut = 0;
-        for (int g = 0; g < RK_GROUPS; g++) {
-            const double ex = px - gx[g], ey = py - gy[g], ez = pz - gz[g];
-            const double e2 = ex * ex + ey * ey + ez * ez;
-            m |= g_all[g] & -(uint64_t)(e2 <= g_in2[g]);
-            cut |= (unsigned)((e2 < g_out2[g]) & (e2 > g_in2[g])) << g;
+        const rk_pair qx = RK_PAIR_SET(px), qy = RK_PAIR_SET(py), qz = RK_PAIR_SET(pz);
+        unsigned in = 0, cut = 0;
+        for (int g = 0; g < RK_GROUPS; g += 2) {
+            const rk_pair e2 = rk_pair_d2(qx, qy, qz, gx + g, gy + g, gz + g);
+            const unsigned inside = RK_PAIR_LE(e2, RK_PAIR_LOAD(g_in2 + g));
+            in |= inside << g;
+            cut |= (RK_PAIR_LT(e2, RK_PAIR_LOAD(g_out2 + g)) & ~inside) << g;
         }
+        /* Each group's bit spread over its 8 sources' (RK_GROUP 8). */
+        uint64_t m = in;
+        m = (m | m << 28) & 0x0000000F0000000Full;
+        m = (m | m << 14) & 0x0003000300030003ull;
+        m = (m | m << 7) & 0x0101010101010101ull;
+        m = (m * 0xFF) & all;
         while (cut) {
             const int g = RK_CTZ(cut);
             cut &= cut - 1;
-            for (int i = RK_GROUP * g; i < RK_GROUP * (g + 1); i++) {
-                const double dx = px - sx[i], dy = py - sy[i], dz = pz - sz[i];
-                double d2 = dx * dx;
-                d2 += dy * dy;
-                d2 += dz * dz;
-                m |= (uint64_t)(d2 < r2) << i;
-            }
+            for (int i = RK_GROUP * g; i < RK_GROUP * (g + 1); i += 2)
+                m |= (uint64_t)RK_PAIR_LT(rk_pair_d2(qx, qy, qz, sx + i, sy + i, sz + i), R2) << i;
         }
         inball[l] = m;
         if (m || l < n_seeds) {
