@@ -42,6 +42,13 @@ typedef __m128d rk_pair;
 #define RK_PAIR_ADD(a, b) _mm_add_pd(a, b)
 #define RK_PAIR_LT(a, b) ((unsigned)_mm_movemask_pd(_mm_cmplt_pd(a, b)))
 #define RK_PAIR_LE(a, b) ((unsigned)_mm_movemask_pd(_mm_cmple_pd(a, b)))
+#define RK_PAIR_MAKE(lo, hi) _mm_set_pd(hi, lo)
+#define RK_PAIR_DIV(a, b) _mm_div_pd(a, b)
+#define RK_PAIR_SQRT(a) _mm_sqrt_pd(a)
+/* max(t, tiny) is tiny where t is NaN or below it (maxpd returns its second operand then); min(t, 1). */
+#define RK_PAIR_CLIP(t, lo, hi) _mm_min_pd(_mm_max_pd(t, lo), hi)
+#define RK_PAIR_LO(a) _mm_cvtsd_f64(a)
+#define RK_PAIR_HI(a) _mm_cvtsd_f64(_mm_unpackhi_pd(a, a))
 #define RK_PAIRS_DONE
 #elif defined(__aarch64__) && defined(__ARM_NEON)
 #include <arm_neon.h>
@@ -57,6 +64,18 @@ RK_INLINE unsigned rk_pair_bits(uint64x2_t c)
 }
 #define RK_PAIR_LT(a, b) rk_pair_bits(vcltq_f64(a, b))
 #define RK_PAIR_LE(a, b) rk_pair_bits(vcleq_f64(a, b))
+#define RK_PAIR_MAKE(lo, hi) vcombine_f64(vdup_n_f64(lo), vdup_n_f64(hi))
+#define RK_PAIR_DIV(a, b) vdivq_f64(a, b)
+#define RK_PAIR_SQRT(a) vsqrtq_f64(a)
+/* NEON's max keeps a NaN: a select, tiny where not t >= tiny (NaN too), then 1 where t > 1. */
+RK_INLINE float64x2_t rk_pair_clip(float64x2_t t, float64x2_t lo, float64x2_t hi)
+{
+    t = vbslq_f64(vcgeq_f64(t, lo), t, lo);
+    return vbslq_f64(vcgtq_f64(t, hi), hi, t);
+}
+#define RK_PAIR_CLIP(t, lo, hi) rk_pair_clip(t, lo, hi)
+#define RK_PAIR_LO(a) vgetq_lane_f64(a, 0)
+#define RK_PAIR_HI(a) vgetq_lane_f64(a, 1)
 #define RK_PAIRS_DONE
 #endif
 #ifndef RK_PAIRS_DONE
@@ -76,6 +95,17 @@ RK_INLINE rk_pair rk_pair_of(double x0, double x1)
 #define RK_PAIR_ADD(a, b) rk_pair_of((a).x0 + (b).x0, (a).x1 + (b).x1)
 #define RK_PAIR_LT(a, b) ((unsigned)((a).x0 < (b).x0) | (unsigned)((a).x1 < (b).x1) << 1)
 #define RK_PAIR_LE(a, b) ((unsigned)((a).x0 <= (b).x0) | (unsigned)((a).x1 <= (b).x1) << 1)
+#define RK_PAIR_MAKE(lo, hi) rk_pair_of(lo, hi)
+#define RK_PAIR_DIV(a, b) rk_pair_of((a).x0 / (b).x0, (a).x1 / (b).x1)
+#define RK_PAIR_SQRT(a) rk_pair_of(sqrt((a).x0), sqrt((a).x1))
+RK_INLINE double rk_clip(double t, double lo, double hi)
+{
+    t = t >= lo ? t : lo;
+    return t > hi ? hi : t;
+}
+#define RK_PAIR_CLIP(t, lo, hi) rk_pair_of(rk_clip((t).x0, (lo).x0, (hi).x0), rk_clip((t).x1, (lo).x1, (hi).x1))
+#define RK_PAIR_LO(a) ((a).x0)
+#define RK_PAIR_HI(a) ((a).x1)
 #endif
 
 /* |p - c|^2 of two centres c (x, y, z: two each) as the scalar code adds it: (dx dx + dy dy) + dz dz. */
@@ -159,7 +189,7 @@ RK_INLINE int gang_rows(int mode, const double *pos, const int64_t *indptr, cons
         if (radius < r) g_in2[g] = (r - radius) * (r - radius) * (1.0 - 1e-9);
     }
     const uint64_t all = ns < RK_GANG ? ((uint64_t)1 << ns) - 1 : ~(uint64_t)0;
-    const rk_pair R2 = RK_PAIR_SET(r2);
+    const rk_pair R2 = RK_PAIR_SET(r2), TINY = RK_PAIR_SET(2.2250738585072014e-308), ONE = RK_PAIR_SET(1.0);
     /*
      * Local slot l of this gang is marked base + 1 + l in stamp: every older
      * mark is at most base, so one load says whether a vertex was met and
@@ -301,22 +331,45 @@ RK_INLINE int gang_rows(int mode, const double *pos, const int64_t *indptr, cons
             uint64_t out_of = m & ~inball[lb];
             if (!out_of) continue;
             const int64_t b = lvert[lb];
+            const rk_pair ax = RK_PAIR_SET(pos[3 * a]), ay = RK_PAIR_SET(pos[3 * a + 1]);
+            const rk_pair az = RK_PAIR_SET(pos[3 * a + 2]), bx = RK_PAIR_SET(pos[3 * b]);
+            const rk_pair by = RK_PAIR_SET(pos[3 * b + 1]), bz = RK_PAIR_SET(pos[3 * b + 2]);
+            /* Two sources at a time (a lone last one twice, its copy dropped). */
             while (out_of) {
-                const int i = RK_CTZ(out_of);
+                const int i0 = RK_CTZ(out_of);
                 out_of &= out_of - 1;
-                /* As the one-source search: u = p_a - p_s, the edge a + t (b - a). */
-                const double ux = pos[3 * a] - sx[i], uy = pos[3 * a + 1] - sy[i], uz = pos[3 * a + 2] - sz[i];
-                double uu = ux * ux;
-                uu += uy * uy;
-                uu += uz * uz;
-                const double dx = pos[3 * b] - sx[i], dy = pos[3 * b + 1] - sy[i], dz = pos[3 * b + 2] - sz[i];
-                const double wx = dx - ux, wy = dy - uy, wz = dz - uz;
-                const double t = rk_crossing(ux, uy, uz, wx, wy, wz, uu, r2);
-                if (mode == RK_VALUES)
-                    rk_add_edge_values(acc[i], data, k, a, b, t);
-                else
-                    rk_add_edge_vector(acc[i], ux, uy, uz, wx, wy, wz, t);
-                cnt[i]++;
+                const int two = out_of != 0, i1 = two ? RK_CTZ(out_of) : i0;
+                out_of &= out_of - 1;
+                /* As rk_crossing, lane by lane: u = p_a - p_s, w = (p_b - p_s) - u, the edge point u + t w. */
+                const rk_pair qx = RK_PAIR_MAKE(sx[i0], sx[i1]), qy = RK_PAIR_MAKE(sy[i0], sy[i1]);
+                const rk_pair qz = RK_PAIR_MAKE(sz[i0], sz[i1]);
+                const rk_pair ux = RK_PAIR_SUB(ax, qx), uy = RK_PAIR_SUB(ay, qy), uz = RK_PAIR_SUB(az, qz);
+                const rk_pair wx = RK_PAIR_SUB(RK_PAIR_SUB(bx, qx), ux), wy = RK_PAIR_SUB(RK_PAIR_SUB(by, qy), uy);
+                const rk_pair wz = RK_PAIR_SUB(RK_PAIR_SUB(bz, qz), uz);
+                const rk_pair uu = RK_PAIR_ADD(RK_PAIR_ADD(RK_PAIR_MUL(ux, ux), RK_PAIR_MUL(uy, uy)), RK_PAIR_MUL(uz, uz));
+                const rk_pair ww = RK_PAIR_ADD(RK_PAIR_ADD(RK_PAIR_MUL(wx, wx), RK_PAIR_MUL(wy, wy)), RK_PAIR_MUL(wz, wz));
+                const rk_pair uw = RK_PAIR_ADD(RK_PAIR_ADD(RK_PAIR_MUL(ux, wx), RK_PAIR_MUL(uy, wy)), RK_PAIR_MUL(uz, wz));
+                const rk_pair disc = RK_PAIR_SUB(RK_PAIR_MUL(uw, uw), RK_PAIR_MUL(ww, RK_PAIR_SUB(uu, R2)));
+                const rk_pair t =
+                    RK_PAIR_CLIP(RK_PAIR_DIV(RK_PAIR_SUB(RK_PAIR_SQRT(disc), uw), ww), TINY, ONE);
+                if (mode == RK_VALUES) {
+                    /* As rk_add_edge_values: (1 - t) v_a + t v_b. */
+                    const rk_pair s = RK_PAIR_SUB(ONE, t);
+                    for (int64_t c = 0; c < k; c++) {
+                        const rk_pair v = RK_PAIR_ADD(RK_PAIR_MUL(s, RK_PAIR_SET(data[a * k + c])),
+                                                      RK_PAIR_MUL(t, RK_PAIR_SET(data[b * k + c])));
+                        acc[i0][c] += RK_PAIR_LO(v);
+                        if (two) acc[i1][c] += RK_PAIR_HI(v);
+                    }
+                } else {
+                    /* As rk_add_edge_vector: w t + u. */
+                    const rk_pair ex = RK_PAIR_ADD(RK_PAIR_MUL(wx, t), ux), ey = RK_PAIR_ADD(RK_PAIR_MUL(wy, t), uy);
+                    const rk_pair ez = RK_PAIR_ADD(RK_PAIR_MUL(wz, t), uz);
+                    acc[i0][0] += RK_PAIR_LO(ex), acc[i0][1] += RK_PAIR_LO(ey), acc[i0][2] += RK_PAIR_LO(ez);
+                    if (two) acc[i1][0] += RK_PAIR_HI(ex), acc[i1][1] += RK_PAIR_HI(ey), acc[i1][2] += RK_PAIR_HI(ez);
+                }
+                cnt[i0]++;
+                cnt[i1] += two;
             }
         }
     }
