@@ -247,32 +247,37 @@ RK_INLINE int gang_rows(int mode, const double *pos, const int64_t *indptr, cons
         if (m || l < n_seeds) {
             const int64_t h0 = indptr[a], h1 = indptr[a + 1];
             if (ne + (h1 - h0) > lnbr_cap || nl + (h1 - h0) > capacity) return RK_QUEUE_FULL;
+            /* The first forward sweep (below) at the same time: a vertex new here has reach 0. */
+            uint64_t pulled = 0;
             for (int64_t h = h0; h < h1; h++) {
                 const int64_t b = indices[h];
                 int32_t lb;
                 RK_TOUCH(b, lb);
                 lnbr[ne++] = lb;
+                pulled |= reach[lb];
             }
+            reach[l] |= pulled & m;
         }
         lend[l] = (int32_t)ne;
     }
 #undef RK_TOUCH
     *used = nl;
 
+    /* Sweeps backward and forward (the search above was the first forward one) until nothing changes. */
     for (;;) {
         uint64_t changed = 0;
-        for (int64_t l = 0, e = 0; l < nl; l++) {
+        for (int64_t l = nl - 1; l >= 0; l--) {
             uint64_t m = 0;
-            for (const int64_t e1 = lend[l]; e < e1; e++) m |= reach[lnbr[e]];
+            for (int64_t e = l ? lend[l - 1] : 0; e < lend[l]; e++) m |= reach[lnbr[e]];
             const uint64_t grown = reach[l] | (m & inball[l]);
             changed |= grown ^ reach[l];
             reach[l] = grown;
         }
         if (!changed) break;
         changed = 0;
-        for (int64_t l = nl - 1; l >= 0; l--) {
+        for (int64_t l = 0, e = 0; l < nl; l++) {
             uint64_t m = 0;
-            for (int64_t e = l ? lend[l - 1] : 0; e < lend[l]; e++) m |= reach[lnbr[e]];
+            for (const int64_t e1 = lend[l]; e < e1; e++) m |= reach[lnbr[e]];
             const uint64_t grown = reach[l] | (m & inball[l]);
             changed |= grown ^ reach[l];
             reach[l] = grown;
