@@ -12,10 +12,13 @@ trusts its inputs.
 from __future__ import annotations
 
 #: Gangs where the window radius is at least this many mean edge lengths:
-#: below it, the 64 windows of a gang overlap too little to share the work
-#: (one pass, CPU: 3.7x slower at 0.5 mean edges, 1.1x slower at 2.7 on
-#: Armadillo, 1.1x faster at 2 on a regular sphere, 2.6x faster at 4.5 on the dragon).
-GANG_RADIUS = 3.0
+#: below it, the 64 windows of a gang overlap too little to share the work.
+#: One pass on Armadillo, one thread CPU, gangs against one source (zig build,
+#: two-phase gangs): the averages 1.16x the time at 1.35 mean edges, 1.02x at
+#: 1.75, 0.92x at 2, 0.76x at 2.7; the smoothing 0.88x at 1.35, 0.55x at 2.
+#: Kept above the smoothing's 1.35 edges on Armadillo (epsilon 1%), which
+#: stays numpy's bit for bit there.
+GANG_RADIUS = 2.0
 #: The cluster search (cluster_windows.c) where the radius is at least this many mean edge lengths
 #: (before the gangs' test); infinite: off until measured faster.
 CLUSTER_RADIUS = float("inf")

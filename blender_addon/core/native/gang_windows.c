@@ -1,7 +1,7 @@
 /*
  * The window sums of UMBRELLA and VALUES for 64 sources at once:
  * rk_gang_windows (roughness_kernel.h). The smoothing's wide windows
- * (radius >= 3 mean edges) and the averages come here.
+ * (radius >= native.GANG_RADIUS mean edges) and the averages come here.
  */
 
 #include "rk_internal.h"
