@@ -263,24 +263,44 @@ RK_INLINE int gang_rows(int mode, const double *pos, const int64_t *indptr, cons
 #undef RK_TOUCH
     *used = nl;
 
-    /* Sweeps backward and forward (the search above was the first forward one) until nothing changes. */
-    for (;;) {
+    /*
+     * Sweeps backward and forward (the search above was the first forward
+     * one) until nothing changes, each over the vertices that can still grow
+     * only (in some ball whose bit they lack: most are full after the first
+     * sweep), kept in ascending slots, order and tmp in turn.
+     */
+    int32_t *const todo = order, *const left = tmp;
+    int64_t n_todo = 0;
+    for (int64_t l = 0; l < nl; l++) {
+        todo[n_todo] = (int32_t)l;
+        n_todo += (inball[l] & ~reach[l]) != 0;
+    }
+    while (n_todo) {
         uint64_t changed = 0;
-        for (int64_t l = nl - 1; l >= 0; l--) {
+        int64_t w = n_todo; /* left[w ...] holds those still open, ascending */
+        for (int64_t j = n_todo - 1; j >= 0; j--) {
+            const int32_t l = todo[j];
             uint64_t m = 0;
             for (int64_t e = l ? lend[l - 1] : 0; e < lend[l]; e++) m |= reach[lnbr[e]];
             const uint64_t grown = reach[l] | (m & inball[l]);
             changed |= grown ^ reach[l];
             reach[l] = grown;
+            left[w - 1] = l;
+            w -= (inball[l] & ~grown) != 0;
         }
         if (!changed) break;
         changed = 0;
-        for (int64_t l = 0, e = 0; l < nl; l++) {
+        const int64_t n_left = n_todo - w;
+        n_todo = 0;
+        for (int64_t j = 0; j < n_left; j++) {
+            const int32_t l = left[w + j];
             uint64_t m = 0;
-            for (const int64_t e1 = lend[l]; e < e1; e++) m |= reach[lnbr[e]];
+            for (int64_t e = l ? lend[l - 1] : 0; e < lend[l]; e++) m |= reach[lnbr[e]];
             const uint64_t grown = reach[l] | (m & inball[l]);
             changed |= grown ^ reach[l];
             reach[l] = grown;
+            todo[n_todo] = l;
+            n_todo += (inball[l] & ~grown) != 0;
         }
         if (!changed) break;
     }
