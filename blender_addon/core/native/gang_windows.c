@@ -305,26 +305,31 @@ RK_INLINE int gang_rows(int mode, const double *pos, const int64_t *indptr, cons
         if (!changed) break;
     }
 
-    /* The reached vertices by index: an LSD radix sort, 8 bits a pass. */
+    /*
+     * The reached vertices by index: an LSD radix sort, 8 bits a pass, of
+     * the index less the least (Z-order keeps a gang's indices near each
+     * other: mostly two passes, not three).
+     */
     int64_t nr = 0;
-    int32_t top = 0;
+    int32_t lo = INT32_MAX, hi = 0;
     for (int64_t l = 0; l < nl; l++) {
-        if (reach[l]) {
-            order[nr++] = (int32_t)l;
-            if (lvert[l] > top) top = lvert[l];
-        }
+        const int32_t v = lvert[l], in = reach[l] != 0;
+        order[nr] = (int32_t)l;
+        nr += in;
+        lo = in && v < lo ? v : lo;
+        hi = in && v > hi ? v : hi;
     }
-    for (int shift = 0; shift < 32 && (top >> shift) > 0; shift += 8) {
+    for (int shift = 0; shift < 32 && ((hi - lo) >> shift) > 0; shift += 8) {
         int32_t hist[256];
         memset(hist, 0, sizeof hist);
-        for (int64_t j = 0; j < nr; j++) hist[(lvert[order[j]] >> shift) & 255]++;
+        for (int64_t j = 0; j < nr; j++) hist[((lvert[order[j]] - lo) >> shift) & 255]++;
         int32_t sum = 0;
         for (int d = 0; d < 256; d++) {
             const int32_t c = hist[d];
             hist[d] = sum;
             sum += c;
         }
-        for (int64_t j = 0; j < nr; j++) tmp[hist[(lvert[order[j]] >> shift) & 255]++] = order[j];
+        for (int64_t j = 0; j < nr; j++) tmp[hist[((lvert[order[j]] - lo) >> shift) & 255]++] = order[j];
         memcpy(order, tmp, (size_t)nr * sizeof(int32_t));
     }
 
