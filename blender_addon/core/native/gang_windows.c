@@ -130,8 +130,8 @@ RK_INLINE rk_pair rk_pair_d2(rk_pair px, rk_pair py, rk_pair pz, const double *x
  * a plain search of the union meets each vertex once (its ball tests, and the
  * local indices of its neighbours, a local CSR, where it is in some ball: no
  * vertex in none can be reached), then the masks grow to the fixed point by
- * sweeps over those compact local arrays, forward and backward until nothing
- * changes. Each sweep only adds bits that a neighbour's reach and the
+ * sweeps over those compact local arrays, backward and forward until nothing
+ * changes (the search itself is the first forward sweep). Each sweep only adds bits that a neighbour's reach and the
  * vertex's own ball justify, starting from the sources' own bits, so the
  * sweeps end at the least fixed point: exactly the connected windows. (They
  * pull from the neighbours, which equals pushing to them: a mesh's adjacency
@@ -146,7 +146,7 @@ RK_INLINE rk_pair rk_pair_d2(rk_pair px, rk_pair py, rk_pair pz, const double *x
  * slot (base + 1 + slot; *used says the slots taken); lvert (capacity) their
  * indices; reach and inball (capacity each) the masks; lend (capacity) the
  * end of each one's range in lnbr (lnbr_cap), the local CSR; order and tmp
- * (capacity each) the sort.
+ * (capacity each) the sweeps' lists, then the sort.
  */
 RK_INLINE int gang_rows(int mode, const double *pos, const int64_t *indptr, const int32_t *indices,
                          const double *data, int64_t k, double r,
@@ -193,8 +193,8 @@ RK_INLINE int gang_rows(int mode, const double *pos, const int64_t *indptr, cons
     /*
      * Local slot l of this gang is marked base + 1 + l in stamp: every older
      * mark is at most base, so one load says whether a vertex was met and
-     * where (and a mark out of the slots taken, whatever wrote it, is not
-     * taken for one). A new vertex gets the next slot without a branch (the slot's
+     * where (a mark beyond the slots taken, whatever wrote it, is not taken
+     * for one). A new vertex gets the next slot without a branch (the slot's
      * entries are written whether it is new or not; nl advances only if it
      * is); its ball tests wait for its turn in the search.
      */
