@@ -1,7 +1,7 @@
 /*
  * The window sums of UMBRELLA and VALUES for 64 sources at once:
  * rk_gang_windows (roughness_kernel.h). The smoothing's wide windows
- * (radius >= 3 mean edges) and the averages come here.
+ * (radius >= native.GANG_RADIUS mean edges) and the averages come here.
  */
 
 #include "rk_internal.h"
@@ -9,6 +9,9 @@
 #define RK_GANG 64
 #define RK_GROUP 8
 #define RK_GROUPS (RK_GANG / RK_GROUP)
+#if RK_GROUP != 8 || RK_GROUPS % 2
+#error "the ball tests spread a group's bit over 8 sources and take the groups two at a time"
+#endif
 
 #if defined(__GNUC__) || defined(__clang__)
 #define RK_CTZ(x) __builtin_ctzll(x)
@@ -22,6 +25,98 @@ static int RK_CTZ(uint64_t x)
 #endif
 
 /*
+ * The ball tests two sources at a time: SSE2 (every x86-64) or NEON (every
+ * aarch64), else plain C. Each lane rounds as the scalar code (no fused
+ * multiply-add: -ffp-contract=off, and none written), so the masks are the
+ * same on every build (RK_PLAIN_PAIRS forces plain C, to check that).
+ */
+#if defined(RK_PLAIN_PAIRS)
+/* the plain C below */
+#elif defined(__SSE2__) || defined(_M_X64) || (defined(_M_IX86_FP) && _M_IX86_FP >= 2)
+#include <emmintrin.h>
+typedef __m128d rk_pair;
+#define RK_PAIR_LOAD(p) _mm_loadu_pd(p)
+#define RK_PAIR_SET(x) _mm_set1_pd(x)
+#define RK_PAIR_SUB(a, b) _mm_sub_pd(a, b)
+#define RK_PAIR_MUL(a, b) _mm_mul_pd(a, b)
+#define RK_PAIR_ADD(a, b) _mm_add_pd(a, b)
+#define RK_PAIR_LT(a, b) ((unsigned)_mm_movemask_pd(_mm_cmplt_pd(a, b)))
+#define RK_PAIR_LE(a, b) ((unsigned)_mm_movemask_pd(_mm_cmple_pd(a, b)))
+#define RK_PAIR_MAKE(lo, hi) _mm_set_pd(hi, lo)
+#define RK_PAIR_DIV(a, b) _mm_div_pd(a, b)
+#define RK_PAIR_SQRT(a) _mm_sqrt_pd(a)
+/* max(t, tiny) is tiny where t is NaN or below it (maxpd returns its second operand then); min(t, 1). */
+#define RK_PAIR_CLIP(t, lo, hi) _mm_min_pd(_mm_max_pd(t, lo), hi)
+#define RK_PAIR_LO(a) _mm_cvtsd_f64(a)
+#define RK_PAIR_HI(a) _mm_cvtsd_f64(_mm_unpackhi_pd(a, a))
+#define RK_PAIRS_DONE
+#elif defined(__aarch64__) && defined(__ARM_NEON)
+#include <arm_neon.h>
+typedef float64x2_t rk_pair;
+#define RK_PAIR_LOAD(p) vld1q_f64(p)
+#define RK_PAIR_SET(x) vdupq_n_f64(x)
+#define RK_PAIR_SUB(a, b) vsubq_f64(a, b)
+#define RK_PAIR_MUL(a, b) vmulq_f64(a, b)
+#define RK_PAIR_ADD(a, b) vaddq_f64(a, b)
+RK_INLINE unsigned rk_pair_bits(uint64x2_t c)
+{
+    return (unsigned)(vgetq_lane_u64(c, 0) & 1) | (unsigned)(vgetq_lane_u64(c, 1) & 2);
+}
+#define RK_PAIR_LT(a, b) rk_pair_bits(vcltq_f64(a, b))
+#define RK_PAIR_LE(a, b) rk_pair_bits(vcleq_f64(a, b))
+#define RK_PAIR_MAKE(lo, hi) vcombine_f64(vdup_n_f64(lo), vdup_n_f64(hi))
+#define RK_PAIR_DIV(a, b) vdivq_f64(a, b)
+#define RK_PAIR_SQRT(a) vsqrtq_f64(a)
+/* NEON's max keeps a NaN: a select, tiny where not t >= tiny (NaN too), then 1 where t > 1. */
+RK_INLINE float64x2_t rk_pair_clip(float64x2_t t, float64x2_t lo, float64x2_t hi)
+{
+    t = vbslq_f64(vcgeq_f64(t, lo), t, lo);
+    return vbslq_f64(vcgtq_f64(t, hi), hi, t);
+}
+#define RK_PAIR_CLIP(t, lo, hi) rk_pair_clip(t, lo, hi)
+#define RK_PAIR_LO(a) vgetq_lane_f64(a, 0)
+#define RK_PAIR_HI(a) vgetq_lane_f64(a, 1)
+#define RK_PAIRS_DONE
+#endif
+#ifndef RK_PAIRS_DONE
+typedef struct {
+    double x0, x1;
+} rk_pair;
+RK_INLINE rk_pair rk_pair_of(double x0, double x1)
+{
+    rk_pair v;
+    v.x0 = x0, v.x1 = x1;
+    return v;
+}
+#define RK_PAIR_LOAD(p) rk_pair_of((p)[0], (p)[1])
+#define RK_PAIR_SET(x) rk_pair_of(x, x)
+#define RK_PAIR_SUB(a, b) rk_pair_of((a).x0 - (b).x0, (a).x1 - (b).x1)
+#define RK_PAIR_MUL(a, b) rk_pair_of((a).x0 * (b).x0, (a).x1 * (b).x1)
+#define RK_PAIR_ADD(a, b) rk_pair_of((a).x0 + (b).x0, (a).x1 + (b).x1)
+#define RK_PAIR_LT(a, b) ((unsigned)((a).x0 < (b).x0) | (unsigned)((a).x1 < (b).x1) << 1)
+#define RK_PAIR_LE(a, b) ((unsigned)((a).x0 <= (b).x0) | (unsigned)((a).x1 <= (b).x1) << 1)
+#define RK_PAIR_MAKE(lo, hi) rk_pair_of(lo, hi)
+#define RK_PAIR_DIV(a, b) rk_pair_of((a).x0 / (b).x0, (a).x1 / (b).x1)
+#define RK_PAIR_SQRT(a) rk_pair_of(sqrt((a).x0), sqrt((a).x1))
+RK_INLINE double rk_clip(double t, double lo, double hi)
+{
+    t = t >= lo ? t : lo;
+    return t > hi ? hi : t;
+}
+#define RK_PAIR_CLIP(t, lo, hi) rk_pair_of(rk_clip((t).x0, (lo).x0, (hi).x0), rk_clip((t).x1, (lo).x1, (hi).x1))
+#define RK_PAIR_LO(a) ((a).x0)
+#define RK_PAIR_HI(a) ((a).x1)
+#endif
+
+/* |p - c|^2 of two centres c (x, y, z: two each) as the scalar code adds it: (dx dx + dy dy) + dz dz. */
+RK_INLINE rk_pair rk_pair_d2(rk_pair px, rk_pair py, rk_pair pz, const double *x, const double *y, const double *z)
+{
+    const rk_pair dx = RK_PAIR_SUB(px, RK_PAIR_LOAD(x)), dy = RK_PAIR_SUB(py, RK_PAIR_LOAD(y));
+    const rk_pair dz = RK_PAIR_SUB(pz, RK_PAIR_LOAD(z));
+    return RK_PAIR_ADD(RK_PAIR_ADD(RK_PAIR_MUL(dx, dx), RK_PAIR_MUL(dy, dy)), RK_PAIR_MUL(dz, dz));
+}
+
+/*
  * The umbrella rows of up to 64 sources at once (a "gang", neighbours in
  * Z-order, so their windows overlap nearly whole). Each vertex met gets
  * inball, the sources whose open ball holds it, and reach, the sources whose
@@ -31,21 +126,34 @@ static int RK_CTZ(uint64_t x)
  * ball tests of all 64 sources run as one straight loop, where one search
  * per source pays a data-dependent branch per expansion.
  *
+ * Two phases, so that the propagation never goes back to the mesh's arrays:
+ * a plain search of the union meets each vertex once (its ball tests, and the
+ * local indices of its neighbours, a local CSR, where it is in some ball: no
+ * vertex in none can be reached), then the masks grow to the fixed point by
+ * sweeps over those compact local arrays, backward and forward until nothing
+ * changes (the search itself is the first forward sweep). Each sweep only adds bits that a neighbour's reach and the
+ * vertex's own ball justify, starting from the sources' own bits, so the
+ * sweeps end at the least fixed point: exactly the connected windows. (They
+ * pull from the neighbours, which equals pushing to them: a mesh's adjacency
+ * is symmetric.)
+ *
  * Each source's edge points are then summed in the order of their inside
  * vertex's index and its CSR slot, the same whatever the gang, block or
  * thread: a row depends on its own window only. (Not numpy's order of
  * additions: equal to it to round-off.)
  *
- * Scratch: stamp (n) marks the vertices met by this gang with gen, lidx (n)
- * their local slot; lvert (capacity) their indices; bits (2 * capacity)
- * reach and inball; ring (capacity) the work queue, queued (capacity) its
- * flags, order and tmp (capacity each) the sort.
+ * Scratch: stamp (n) marks the vertices met by this gang with their local
+ * slot (base + 1 + slot; *used says the slots taken); lvert (capacity) their
+ * indices; reach and inball (capacity each) the masks; lend (capacity) the
+ * end of each one's range in lnbr (lnbr_cap), the local CSR; order and tmp
+ * (capacity each) the sweeps' lists, then the sort.
  */
 RK_INLINE int gang_rows(int mode, const double *pos, const int64_t *indptr, const int32_t *indices,
                          const double *data, int64_t k, double r,
                          const int64_t *src, int64_t ns, double *out, int64_t width, int32_t *stamp,
-                         int32_t gen, int32_t *lidx, int32_t *lvert, uint64_t *bits, int32_t *ring,
-                         int32_t *queued, int32_t *order, int32_t *tmp, int64_t capacity)
+                         int32_t base, int64_t *used, int32_t *lvert, uint64_t *reach, uint64_t *inball,
+                         int32_t *lend, int32_t *lnbr, int64_t lnbr_cap, int32_t *order, int32_t *tmp,
+                         int64_t capacity)
 {
     const double r2 = r * r;
     double sx[RK_GANG], sy[RK_GANG], sz[RK_GANG];
@@ -63,11 +171,10 @@ RK_INLINE int gang_rows(int mode, const double *pos, const int64_t *indptr, cons
      * decide exactly as the test d2 < r2 itself.
      */
     double gx[RK_GROUPS], gy[RK_GROUPS], gz[RK_GROUPS], g_out2[RK_GROUPS], g_in2[RK_GROUPS];
-    uint64_t g_all[RK_GROUPS];
     for (int g = 0; g < RK_GROUPS; g++) {
         const int64_t i0 = RK_GROUP * g, i1 = ns < i0 + RK_GROUP ? ns : i0 + RK_GROUP;
         gx[g] = gy[g] = gz[g] = 0.0;
-        g_out2[g] = -1.0, g_in2[g] = -1.0, g_all[g] = 0;
+        g_out2[g] = -1.0, g_in2[g] = -1.0;
         if (i1 <= i0) continue; /* no source here: every vertex skips it */
         for (int64_t i = i0; i < i1; i++) gx[g] += sx[i], gy[g] += sy[i], gz[g] += sz[i];
         gx[g] /= (double)(i1 - i0), gy[g] /= (double)(i1 - i0), gz[g] /= (double)(i1 - i0);
@@ -80,99 +187,149 @@ RK_INLINE int gang_rows(int mode, const double *pos, const int64_t *indptr, cons
         radius = radius * (1.0 + 1e-9) + 1e-300;
         g_out2[g] = (r + radius) * (r + radius) * (1.0 + 1e-9);
         if (radius < r) g_in2[g] = (r - radius) * (r - radius) * (1.0 - 1e-9);
-        for (int64_t i = i0; i < i1; i++) g_all[g] |= (uint64_t)1 << i;
     }
-    int64_t nl = 0, head = 0, count = 0;
-
-#define RK_TOUCH(b, slot)                                                                  \
-    do {                                                                                   \
-        if (stamp[b] == gen) {                                                             \
-            slot = lidx[b];                                                                \
-        } else {                                                                           \
-            if (nl >= capacity) return RK_QUEUE_FULL;                                      \
-            stamp[b] = gen;                                                                \
-            lidx[b] = (int32_t)nl;                                                         \
-            lvert[nl] = (int32_t)(b);                                                      \
-            const double px = pos[3 * (b)], py = pos[3 * (b) + 1], pz = pos[3 * (b) + 2]; \
-            uint64_t m = 0;                                                                \
-            for (int g = 0; g < RK_GROUPS; g++) {                                          \
-                const double ex = px - gx[g], ey = py - gy[g], ez = pz - gz[g];            \
-                const double e2 = ex * ex + ey * ey + ez * ez;                             \
-                if (e2 >= g_out2[g]) continue;                                             \
-                if (e2 <= g_in2[g]) {                                                      \
-                    m |= g_all[g];                                                         \
-                    continue;                                                              \
-                }                                                                          \
-                for (int i = RK_GROUP * g; i < RK_GROUP * (g + 1); i++) {                  \
-                    const double dx = px - sx[i], dy = py - sy[i], dz = pz - sz[i];        \
-                    double d2 = dx * dx;                                                   \
-                    d2 += dy * dy;                                                         \
-                    d2 += dz * dz;                                                         \
-                    m |= (uint64_t)(d2 < r2) << i;                                         \
-                }                                                                          \
-            }                                                                              \
-            bits[2 * nl] = 0;                                                              \
-            bits[2 * nl + 1] = m;                                                          \
-            queued[nl] = 0;                                                                \
-            slot = (int32_t)nl++;                                                          \
-        }                                                                                  \
+    const uint64_t all = ns < RK_GANG ? ((uint64_t)1 << ns) - 1 : ~(uint64_t)0;
+    const rk_pair R2 = RK_PAIR_SET(r2), TINY = RK_PAIR_SET(2.2250738585072014e-308), ONE = RK_PAIR_SET(1.0);
+    /*
+     * Local slot l of this gang is marked base + 1 + l in stamp: every older
+     * mark is at most base, so one load says whether a vertex was met and
+     * where (a mark beyond the slots taken, whatever wrote it, is not taken
+     * for one). A new vertex gets the next slot without a branch (the slot's
+     * entries are written whether it is new or not; nl advances only if it
+     * is); its ball tests wait for its turn in the search.
+     */
+#define RK_TOUCH(b, slot)                                       \
+    do {                                                        \
+        const int32_t seen = stamp[b] - base - 1;               \
+        const int32_t fresh = (uint32_t)seen >= (uint32_t)nl;   \
+        slot = fresh ? (int32_t)nl : seen;                      \
+        stamp[b] = base + 1 + slot;                             \
+        lvert[nl] = (int32_t)(b);                               \
+        reach[nl] = 0;                                          \
+        nl += fresh;                                            \
     } while (0)
 
+    int64_t nl = 0;
+    if (ns > capacity) return RK_QUEUE_FULL;
     for (int64_t i = 0; i < ns; i++) {
         int32_t l;
         const int64_t v = src[i];
         RK_TOUCH(v, l);
-        bits[2 * l] |= (uint64_t)1 << i;
-        if (!queued[l]) {
-            queued[l] = 1;
-            ring[head + count] = l; /* head is 0 here */
-            count++;
-        }
+        reach[l] |= (uint64_t)1 << i;
     }
-    while (count > 0) {
-        const int32_t l = ring[head];
-        if (++head == capacity) head = 0;
-        count--;
-        queued[l] = 0;
+    /* The sources are the first slots: they expand even outside their own ball (r tiny), as reach says. */
+    const int64_t n_seeds = nl;
+    int64_t ne = 0;
+    for (int64_t l = 0; l < nl; l++) {
         const int64_t a = lvert[l];
-        for (int64_t h = indptr[a]; h < indptr[a + 1]; h++) {
-            const int64_t b = indices[h];
-            int32_t lb;
-            RK_TOUCH(b, lb);
-            const uint64_t grow = bits[2 * l] & bits[2 * lb + 1] & ~bits[2 * lb];
-            if (grow) {
-                bits[2 * lb] |= grow;
-                if (!queued[lb]) {
-                    queued[lb] = 1;
-                    const int64_t at = head + count;
-                    ring[at < capacity ? at : at - capacity] = lb;
-                    count++;
-                }
-            }
+        const double px = pos[3 * a], py = pos[3 * a + 1], pz = pos[3 * a + 2];
+        const rk_pair qx = RK_PAIR_SET(px), qy = RK_PAIR_SET(py), qz = RK_PAIR_SET(pz);
+        unsigned in = 0, cut = 0;
+        for (int g = 0; g < RK_GROUPS; g += 2) {
+            const rk_pair e2 = rk_pair_d2(qx, qy, qz, gx + g, gy + g, gz + g);
+            const unsigned inside = RK_PAIR_LE(e2, RK_PAIR_LOAD(g_in2 + g));
+            in |= inside << g;
+            cut |= (RK_PAIR_LT(e2, RK_PAIR_LOAD(g_out2 + g)) & ~inside) << g;
         }
+        /* Each group's bit spread over its 8 sources' (RK_GROUP 8). */
+        uint64_t m = in;
+        m = (m | m << 28) & 0x0000000F0000000Full;
+        m = (m | m << 14) & 0x0003000300030003ull;
+        m = (m | m << 7) & 0x0101010101010101ull;
+        m = (m * 0xFF) & all;
+        while (cut) {
+            const int g = RK_CTZ(cut);
+            cut &= cut - 1;
+            for (int i = RK_GROUP * g; i < RK_GROUP * (g + 1); i += 2)
+                m |= (uint64_t)RK_PAIR_LT(rk_pair_d2(qx, qy, qz, sx + i, sy + i, sz + i), R2) << i;
+        }
+        inball[l] = m;
+        if (m || l < n_seeds) {
+            const int64_t h0 = indptr[a], h1 = indptr[a + 1];
+            if (ne + (h1 - h0) > lnbr_cap || nl + (h1 - h0) > capacity) return RK_QUEUE_FULL;
+            /* The first forward sweep (below) at the same time: a vertex new here has reach 0. */
+            uint64_t pulled = 0;
+            for (int64_t h = h0; h < h1; h++) {
+                const int64_t b = indices[h];
+                int32_t lb;
+                RK_TOUCH(b, lb);
+                lnbr[ne++] = lb;
+                pulled |= reach[lb];
+            }
+            reach[l] |= pulled & m;
+        }
+        lend[l] = (int32_t)ne;
     }
 #undef RK_TOUCH
+    *used = nl;
 
-    /* The reached vertices by index: an LSD radix sort, 11 bits a pass. */
-    int64_t nr = 0;
-    int32_t top = 0;
+    /*
+     * Sweeps backward and forward (the search above was the first forward
+     * one) until nothing changes, each over the vertices that can still grow
+     * only (in some ball whose bit they lack: most are full after the first
+     * sweep), kept in ascending slots, order and tmp in turn.
+     */
+    int32_t *const todo = order, *const left = tmp;
+    int64_t n_todo = 0;
     for (int64_t l = 0; l < nl; l++) {
-        if (bits[2 * l]) {
-            order[nr++] = (int32_t)l;
-            if (lvert[l] > top) top = lvert[l];
-        }
+        todo[n_todo] = (int32_t)l;
+        n_todo += (inball[l] & ~reach[l]) != 0;
     }
-    for (int shift = 0; shift < 32 && (top >> shift) > 0; shift += 8) {
+    while (n_todo) {
+        uint64_t changed = 0;
+        int64_t w = n_todo; /* left[w ...] holds those still open, ascending */
+        for (int64_t j = n_todo - 1; j >= 0; j--) {
+            const int32_t l = todo[j];
+            uint64_t m = 0;
+            for (int64_t e = l ? lend[l - 1] : 0; e < lend[l]; e++) m |= reach[lnbr[e]];
+            const uint64_t grown = reach[l] | (m & inball[l]);
+            changed |= grown ^ reach[l];
+            reach[l] = grown;
+            left[w - 1] = l;
+            w -= (inball[l] & ~grown) != 0;
+        }
+        if (!changed) break;
+        changed = 0;
+        const int64_t n_left = n_todo - w;
+        n_todo = 0;
+        for (int64_t j = 0; j < n_left; j++) {
+            const int32_t l = left[w + j];
+            uint64_t m = 0;
+            for (int64_t e = l ? lend[l - 1] : 0; e < lend[l]; e++) m |= reach[lnbr[e]];
+            const uint64_t grown = reach[l] | (m & inball[l]);
+            changed |= grown ^ reach[l];
+            reach[l] = grown;
+            todo[n_todo] = l;
+            n_todo += (inball[l] & ~grown) != 0;
+        }
+        if (!changed) break;
+    }
+
+    /*
+     * The reached vertices by index: an LSD radix sort, 8 bits a pass, of
+     * the index less the least (Z-order keeps a gang's indices near each
+     * other: mostly two passes, not three).
+     */
+    int64_t nr = 0;
+    int32_t lo = INT32_MAX, hi = 0;
+    for (int64_t l = 0; l < nl; l++) {
+        const int32_t v = lvert[l], in = reach[l] != 0;
+        order[nr] = (int32_t)l;
+        nr += in;
+        lo = in && v < lo ? v : lo;
+        hi = in && v > hi ? v : hi;
+    }
+    for (int shift = 0; shift < 32 && ((hi - lo) >> shift) > 0; shift += 8) {
         int32_t hist[256];
         memset(hist, 0, sizeof hist);
-        for (int64_t j = 0; j < nr; j++) hist[(lvert[order[j]] >> shift) & 255]++;
+        for (int64_t j = 0; j < nr; j++) hist[((lvert[order[j]] - lo) >> shift) & 255]++;
         int32_t sum = 0;
         for (int d = 0; d < 256; d++) {
             const int32_t c = hist[d];
             hist[d] = sum;
             sum += c;
         }
-        for (int64_t j = 0; j < nr; j++) tmp[hist[(lvert[order[j]] >> shift) & 255]++] = order[j];
+        for (int64_t j = 0; j < nr; j++) tmp[hist[((lvert[order[j]] - lo) >> shift) & 255]++] = order[j];
         memcpy(order, tmp, (size_t)nr * sizeof(int32_t));
     }
 
@@ -185,10 +342,10 @@ RK_INLINE int gang_rows(int mode, const double *pos, const int64_t *indptr, cons
         for (int64_t j = 0; j < nr; j++) {
             const int32_t l = order[j];
             const double *dv = data + (int64_t)lvert[l] * k;
-            uint64_t reach = bits[2 * l];
-            while (reach) {
-                const int i = RK_CTZ(reach);
-                reach &= reach - 1;
+            uint64_t m = reach[l];
+            while (m) {
+                const int i = RK_CTZ(m);
+                m &= m - 1;
                 for (int64_t c = 0; c < k; c++) acc[i][c] += dv[c];
                 cnt[i]++;
             }
@@ -197,26 +354,52 @@ RK_INLINE int gang_rows(int mode, const double *pos, const int64_t *indptr, cons
     for (int64_t j = 0; j < nr; j++) {
         const int32_t l = order[j];
         const int64_t a = lvert[l];
-        const uint64_t reach = bits[2 * l];
-        for (int64_t h = indptr[a]; h < indptr[a + 1]; h++) {
-            const int64_t b = indices[h];
-            uint64_t out_of = reach & ~bits[2 * (int64_t)lidx[b] + 1];
+        const uint64_t m = reach[l];
+        /* A reached vertex expanded: its range holds its neighbours in CSR order. */
+        for (int64_t e = l ? lend[l - 1] : 0; e < lend[l]; e++) {
+            const int32_t lb = lnbr[e];
+            uint64_t out_of = m & ~inball[lb];
+            if (!out_of) continue;
+            const int64_t b = lvert[lb];
+            const rk_pair ax = RK_PAIR_SET(pos[3 * a]), ay = RK_PAIR_SET(pos[3 * a + 1]);
+            const rk_pair az = RK_PAIR_SET(pos[3 * a + 2]), bx = RK_PAIR_SET(pos[3 * b]);
+            const rk_pair by = RK_PAIR_SET(pos[3 * b + 1]), bz = RK_PAIR_SET(pos[3 * b + 2]);
+            /* Two sources at a time (a lone last one twice, its copy dropped). */
             while (out_of) {
-                const int i = RK_CTZ(out_of);
+                const int i0 = RK_CTZ(out_of);
                 out_of &= out_of - 1;
-                /* As the one-source search: u = p_a - p_s, the edge a + t (b - a). */
-                const double ux = pos[3 * a] - sx[i], uy = pos[3 * a + 1] - sy[i], uz = pos[3 * a + 2] - sz[i];
-                double uu = ux * ux;
-                uu += uy * uy;
-                uu += uz * uz;
-                const double dx = pos[3 * b] - sx[i], dy = pos[3 * b + 1] - sy[i], dz = pos[3 * b + 2] - sz[i];
-                const double wx = dx - ux, wy = dy - uy, wz = dz - uz;
-                const double t = rk_crossing(ux, uy, uz, wx, wy, wz, uu, r2);
-                if (mode == RK_VALUES)
-                    rk_add_edge_values(acc[i], data, k, a, b, t);
-                else
-                    rk_add_edge_vector(acc[i], ux, uy, uz, wx, wy, wz, t);
-                cnt[i]++;
+                const int two = out_of != 0, i1 = two ? RK_CTZ(out_of) : i0;
+                out_of &= out_of - 1;
+                /* As rk_crossing, lane by lane: u = p_a - p_s, w = (p_b - p_s) - u, the edge point u + t w. */
+                const rk_pair qx = RK_PAIR_MAKE(sx[i0], sx[i1]), qy = RK_PAIR_MAKE(sy[i0], sy[i1]);
+                const rk_pair qz = RK_PAIR_MAKE(sz[i0], sz[i1]);
+                const rk_pair ux = RK_PAIR_SUB(ax, qx), uy = RK_PAIR_SUB(ay, qy), uz = RK_PAIR_SUB(az, qz);
+                const rk_pair wx = RK_PAIR_SUB(RK_PAIR_SUB(bx, qx), ux), wy = RK_PAIR_SUB(RK_PAIR_SUB(by, qy), uy);
+                const rk_pair wz = RK_PAIR_SUB(RK_PAIR_SUB(bz, qz), uz);
+                const rk_pair uu = RK_PAIR_ADD(RK_PAIR_ADD(RK_PAIR_MUL(ux, ux), RK_PAIR_MUL(uy, uy)), RK_PAIR_MUL(uz, uz));
+                const rk_pair ww = RK_PAIR_ADD(RK_PAIR_ADD(RK_PAIR_MUL(wx, wx), RK_PAIR_MUL(wy, wy)), RK_PAIR_MUL(wz, wz));
+                const rk_pair uw = RK_PAIR_ADD(RK_PAIR_ADD(RK_PAIR_MUL(ux, wx), RK_PAIR_MUL(uy, wy)), RK_PAIR_MUL(uz, wz));
+                const rk_pair disc = RK_PAIR_SUB(RK_PAIR_MUL(uw, uw), RK_PAIR_MUL(ww, RK_PAIR_SUB(uu, R2)));
+                const rk_pair t =
+                    RK_PAIR_CLIP(RK_PAIR_DIV(RK_PAIR_SUB(RK_PAIR_SQRT(disc), uw), ww), TINY, ONE);
+                if (mode == RK_VALUES) {
+                    /* As rk_add_edge_values: (1 - t) v_a + t v_b. */
+                    const rk_pair s = RK_PAIR_SUB(ONE, t);
+                    for (int64_t c = 0; c < k; c++) {
+                        const rk_pair v = RK_PAIR_ADD(RK_PAIR_MUL(s, RK_PAIR_SET(data[a * k + c])),
+                                                      RK_PAIR_MUL(t, RK_PAIR_SET(data[b * k + c])));
+                        acc[i0][c] += RK_PAIR_LO(v);
+                        if (two) acc[i1][c] += RK_PAIR_HI(v);
+                    }
+                } else {
+                    /* As rk_add_edge_vector: w t + u. */
+                    const rk_pair ex = RK_PAIR_ADD(RK_PAIR_MUL(wx, t), ux), ey = RK_PAIR_ADD(RK_PAIR_MUL(wy, t), uy);
+                    const rk_pair ez = RK_PAIR_ADD(RK_PAIR_MUL(wz, t), uz);
+                    acc[i0][0] += RK_PAIR_LO(ex), acc[i0][1] += RK_PAIR_LO(ey), acc[i0][2] += RK_PAIR_LO(ez);
+                    if (two) acc[i1][0] += RK_PAIR_HI(ex), acc[i1][1] += RK_PAIR_HI(ey), acc[i1][2] += RK_PAIR_HI(ez);
+                }
+                cnt[i0]++;
+                cnt[i1] += two;
             }
         }
     }
@@ -238,19 +421,39 @@ RK_EXPORT int32_t rk_gang_windows(int32_t mode, int64_t n, const double *pos, co
 {
     (void)hedge; /* the same arguments as rk_windows: the gangs clip no edge tensor */
     if ((mode != RK_UMBRELLA && mode != RK_VALUES) || (mode == RK_VALUES && (k < 1 || k > 7))) return RK_BAD_MODE;
-    int32_t *const epbuf = scratch->epbuf;
+    /*
+     * The scratch's arrays in the gangs' roles: the search's offsets (qinfo,
+     * 4 capacity doubles, which the gangs do not use) hold the local CSR.
+     */
     const int64_t capacity = scratch->capacity;
+    int32_t *const lvert = scratch->queue, *const lend = scratch->cand, *const lnbr = (int32_t *)scratch->qinfo;
+    uint64_t *const reach = scratch->mbuf, *const inball = scratch->mbuf + capacity;
+    int32_t *const order = scratch->epbuf, *const tmp = scratch->epbuf + capacity;
+    const int64_t lnbr_cap = 8 * capacity;
     for (int64_t i = 0; i < n_sources; i += RK_GANG) {
-        const int32_t gen = rk_next_generation(scratch->stamp, n, &scratch->generation);
+        /* This gang's marks are base + 1 ... base + capacity at most (gang_rows). */
+        if (scratch->generation > INT32_MAX - 1 - capacity) {
+            memset(scratch->stamp, 0, (size_t)n * sizeof(int32_t));
+            scratch->generation = 0;
+        }
+        const int32_t base = (int32_t)scratch->generation;
         const int64_t ns = n_sources - i < RK_GANG ? n_sources - i : RK_GANG;
-        const int status =
-            mode == RK_UMBRELLA
-                ? gang_rows(RK_UMBRELLA, pos, indptr, indices, data, k, radius, sources + i, ns, out, width,
-                            scratch->stamp, gen, scratch->cpos, scratch->queue, scratch->mbuf, epbuf, scratch->cand,
-                            epbuf + capacity, epbuf + 2 * capacity, capacity)
-                : gang_rows(RK_VALUES, pos, indptr, indices, data, k, radius, sources + i, ns, out, width,
-                            scratch->stamp, gen, scratch->cpos, scratch->queue, scratch->mbuf, epbuf, scratch->cand,
-                            epbuf + capacity, epbuf + 2 * capacity, capacity);
+        int64_t used = 0;
+        int status;
+        if (mode == RK_UMBRELLA)
+            status = gang_rows(RK_UMBRELLA, pos, indptr, indices, data, 0, radius, sources + i, ns, out, width,
+                               scratch->stamp, base, &used, lvert, reach, inball, lend, lnbr, lnbr_cap, order, tmp,
+                               capacity);
+        else if (k == 1) /* the averages: one value */
+            status = gang_rows(RK_VALUES, pos, indptr, indices, data, 1, radius, sources + i, ns, out, width,
+                               scratch->stamp, base, &used, lvert, reach, inball, lend, lnbr, lnbr_cap, order, tmp,
+                               capacity);
+        else
+            status = gang_rows(RK_VALUES, pos, indptr, indices, data, k, radius, sources + i, ns, out, width,
+                               scratch->stamp, base, &used, lvert, reach, inball, lend, lnbr, lnbr_cap, order, tmp,
+                               capacity);
+        /* A gang cut short may have marked up to capacity slots. */
+        scratch->generation += status == RK_OK ? used : capacity;
         if (status != RK_OK) return status;
     }
     return RK_OK;
