@@ -50,14 +50,15 @@ enum { RK_OK = 0, RK_QUEUE_FULL = 1, RK_BAD_MODE = 2 };
 typedef struct rk_scratch {
     int64_t capacity;   /* entries of queue and of each third of epbuf; the searches ask for more with RK_QUEUE_FULL */
     int64_t generation; /* the last mark written in stamp */
-    int32_t *stamp;     /* n: the window (or gang) of the current search, zero at first */
-    int32_t *cpos;      /* n: the last expansion that found a vertex (the umbrella's order); the gangs' local index */
-    int32_t *queue;     /* capacity: the window's vertices in the order found */
-    double *qinfo;      /* 4 capacity: their offset from the source and squared distance */
-    int32_t *cand;      /* capacity: the new vertices of a level (the umbrella); the gangs' queued flags */
-    int32_t *epbuf;     /* 3 capacity: edge points (queue slot, half-edge), inside half-edges or the umbrella's
-                           expansion indices; the gangs' queue and sort */
-    uint64_t *mbuf;     /* 2 capacity: the gangs' two 64-bit masks per vertex met */
+    int32_t *stamp;     /* n: the window of the current search, or a gang's base + 1 + local slot; zero at first */
+    int32_t *cpos;      /* n: the last half-edge that met a vertex (the umbrella's order); unused by the gangs */
+    int32_t *queue;     /* capacity: the window's vertices in the order found; the gangs' vertices met */
+    double *qinfo;      /* 4 capacity: their offset from the source and squared distance; the gangs' local CSR
+                           (8 capacity int32) */
+    int32_t *cand;      /* capacity: the new vertices of a level (the umbrella); the gangs' local CSR ends */
+    int32_t *epbuf;     /* 3 capacity: edge points (queue slot, half-edge) and inside half-edges; the gangs'
+                           sweep lists and sort */
+    uint64_t *mbuf;     /* 2 capacity: the gangs' reach and in-ball masks, a 64-bit mask each per vertex met */
 } rk_scratch;
 
 /*
