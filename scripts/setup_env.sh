@@ -99,15 +99,16 @@ for w in $want; do
         core)  venv .venv-core "the numpy core on numpy 2, without Blender" \
                    "numpy>=2" "${TEST_TOOLS[@]}" "${EXTRA_TOOLS[@]}" ;;
         blender)
-            pkgs=(blender python3-numpy python3-pytest xvfb xauth)
+            pkgs=(blender python3-numpy python3-pytest xvfb xauth qemu-user)
             if command -v blender >/dev/null 2>&1 && /usr/bin/python3 -c "import numpy, pytest" 2>/dev/null \
-               && command -v xvfb-run >/dev/null 2>&1; then
+               && command -v xvfb-run >/dev/null 2>&1 && command -v qemu-aarch64 >/dev/null 2>&1; then
                 :
             elif [ "$(id -u)" = 0 ] && command -v apt-get >/dev/null 2>&1; then
                 echo "== installing Debian packages: ${pkgs[*]}"
                 echo "   blender: the real Blender 3.4 binary (the add-on installed as a user would);"
                 echo "   python3-numpy, python3-pytest: its Python's numpy, and pytest to run the tests in it;"
-                echo "   xvfb, xauth: a virtual screen for the tests that need a Blender window."
+                echo "   xvfb, xauth: a virtual screen for the tests that need a Blender window;"
+                echo "   qemu-user: runs the kernel's arm64 build here, to check its NEON code against x86's."
                 echo "   apt pulls in about 200 dependencies (libraries, fonts) and may upgrade"
                 echo "   installed Mesa packages; the list follows."
                 apt-get update -qq
