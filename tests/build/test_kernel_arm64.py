@@ -5,7 +5,8 @@ and plain C elsewhere (``RK_PLAIN_PAIRS`` forces it); each lane rounds as
 the scalar code, so the three must agree bit for bit. Only x86 runs the
 rest of the suite, so this is where the NEON code (Apple silicon, arm64
 Linux and Windows) meets a test: ``tests/native_fixture/rows_harness.c``
-computes the rows of a bumpy sphere at several radii, built for arm64 by
+computes the rows of a bumpy sphere at several radii (the gangs' and the
+one-source search's, every mode but MSDM2's), built for arm64 by
 zig and run by qemu's user mode, against the host's two builds.
 """
 
@@ -57,6 +58,7 @@ def _dump(folder):
         "indices": topo.indices.astype(np.int32),
         "hedge": topo.halfedge_edge.astype(np.int32),
         "values": values,
+        "etens": np.random.default_rng(8).normal(size=(len(topo.edges), 6)),
         # Below, at and above GANG_RADIUS, and wide: every path of the gangs.
         "radii": np.array([0.7, 1.5, 2.5, 4.5, 9.0]) * edge,
     }

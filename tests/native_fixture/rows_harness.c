@@ -5,9 +5,10 @@
  * and plain C paths are checked against each other where only x86 runs.
  *
  * Reads head.bin (n, half-edges, k: int64), pos.bin (n, 3), indptr.bin,
- * indices.bin and hedge.bin (int32), values.bin (n, k), radii.bin; writes
- * out.bin: per radius the gang UMBRELLA and VALUES rows and the one-source
- * UMBRELLA rows, then the curvature magnitudes of n made-up tensors.
+ * indices.bin and hedge.bin (int32), values.bin (n, k), etens.bin (half-edges / 2, 6),
+ * radii.bin; writes out.bin: per radius the gang UMBRELLA, VALUES and TENSORS
+ * rows (TENSORS where the gangs take it) and the one-source UMBRELLA, VALUES
+ * and TENSORS rows, then the curvature magnitudes of n made-up tensors.
  */
 #include <stdio.h>
 #include <stdlib.h>
@@ -48,6 +49,7 @@ int main(void)
     const int32_t *indices = slurp("indices.bin", &size);
     const int32_t *hedge = slurp("hedge.bin", &size);
     const double *values = slurp("values.bin", &size);
+    const double *etens = slurp("etens.bin", &size);
     const double *radii = slurp("radii.bin", &size);
     const long n_radii = size / 8;
     const int64_t cap = n + m + 16; /* a window's vertices, a level's edge points: never full */
@@ -70,8 +72,15 @@ int main(void)
         fwrite(rows, 8, (size_t)n * 4, out);
         check(rk_gang_windows(RK_VALUES, n, pos, indptr, indices, hedge, values, k, radii[j], src, n, rows, k + 1, &sc));
         fwrite(rows, 8, (size_t)(n * (k + 1)), out);
+        const int32_t st = rk_gang_windows(RK_TENSORS, n, pos, indptr, indices, hedge, etens, 0, radii[j], src, n,
+                                           rows, 6, &sc);
+        if (st == RK_OK) fwrite(rows, 8, (size_t)n * 6, out);
         check(rk_windows(RK_UMBRELLA, n, pos, indptr, indices, hedge, values, 0, radii[j], src, n, rows, 4, &sc));
         fwrite(rows, 8, (size_t)n * 4, out);
+        check(rk_windows(RK_VALUES, n, pos, indptr, indices, hedge, values, k, radii[j], src, n, rows, k + 1, &sc));
+        fwrite(rows, 8, (size_t)(n * (k + 1)), out);
+        check(rk_windows(RK_TENSORS, n, pos, indptr, indices, hedge, etens, 0, radii[j], src, n, rows, 6, &sc));
+        fwrite(rows, 8, (size_t)n * 6, out);
     }
     double *t6 = malloc((size_t)n * 48), *mag = malloc((size_t)n * 8);
     for (int64_t i = 0; i < 6 * n; i++) t6[i] = pos[(i * 7) % (3 * n)] * (double)(1 + i % 5);
