@@ -188,7 +188,7 @@ def test_the_cluster_search_is_chosen_by_the_radius(bumpy, monkeypatch):
     assert km.mode_for(VALUES, v, 6.0 * edge) == VALUES | native.CLUSTERS
     assert km.mode_for(UMBRELLA, v, 6.0 * edge) == UMBRELLA | native.CLUSTERS
     assert km.mode_for(VALUES, v, 5.0 * edge) == VALUES | native.GANGS
-    assert km.mode_for(native.TENSORS, v, 6.0 * edge) == native.TENSORS
+    assert km.mode_for(native.TENSORS, v, 6.0 * edge) == native.TENSORS | native.GANGS  # never the clusters
     monkeypatch.setattr(native, "CLUSTER_RADIUS", np.inf)
     assert not km.mode_for(VALUES, v, 1e9 * edge) & native.CLUSTERS
 

@@ -205,7 +205,8 @@ def test_gangs_are_chosen_by_the_radius_in_edge_lengths(random_mesh):
     assert km.mode_for(UMBRELLA, v, 0.5 * native.GANG_RADIUS * edge) == UMBRELLA
     assert km.mode_for(UMBRELLA, v, native.GANG_RADIUS * edge) == UMBRELLA | native.GANGS
     assert km.mode_for(VALUES, v, 10 * edge) == VALUES | native.GANGS
-    assert km.mode_for(TENSORS, v, 10 * edge) == TENSORS  # one source at a time only
+    assert km.mode_for(TENSORS, v, 10 * edge) == TENSORS | native.GANGS
+    assert km.mode_for(MOMENTS, v, 10 * edge) == MOMENTS  # one source at a time only
 
 
 def test_stages_agree_on_both_backends(random_mesh):

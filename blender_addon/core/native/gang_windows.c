@@ -1,7 +1,7 @@
 /*
- * The window sums of UMBRELLA and VALUES for 64 sources at once:
- * rk_gang_windows (roughness_kernel.h). The smoothing's wide windows
- * (radius >= native.GANG_RADIUS mean edges) and the averages come here.
+ * The window sums of UMBRELLA, VALUES and TENSORS for 64 sources at once:
+ * rk_gang_windows (roughness_kernel.h). The smoothing's, the averages' and
+ * the curvatures' windows of radius >= native.GANG_RADIUS mean edges come here.
  */
 
 #include "rk_internal.h"
@@ -149,7 +149,7 @@ RK_INLINE rk_pair rk_pair_d2(rk_pair px, rk_pair py, rk_pair pz, const double *x
  * (capacity each) the sweeps' lists, then the sort.
  */
 RK_INLINE int gang_rows(int mode, const double *pos, const int64_t *indptr, const int32_t *indices,
-                         const double *data, int64_t k, double r,
+                         const int32_t *hedge, const double *data, int64_t k, double r,
                          const int64_t *src, int64_t ns, double *out, int64_t width, int32_t *stamp,
                          int32_t base, int64_t *used, int32_t *lvert, uint64_t *reach, uint64_t *inball,
                          int32_t *lend, int32_t *lnbr, int64_t lnbr_cap, int32_t *order, int32_t *tmp,
@@ -333,7 +333,7 @@ RK_INLINE int gang_rows(int mode, const double *pos, const int64_t *indptr, cons
         memcpy(order, tmp, (size_t)nr * sizeof(int32_t));
     }
 
-    /* UMBRELLA: the edge-point vectors (3); VALUES: the k value sums. */
+    /* UMBRELLA: the edge-point vectors (3); VALUES: the k value sums; TENSORS: the clipped edge tensors (6). */
     double acc[RK_GANG][8];
     int64_t cnt[RK_GANG];
     memset(acc, 0, sizeof acc);
@@ -355,9 +355,24 @@ RK_INLINE int gang_rows(int mode, const double *pos, const int64_t *indptr, cons
         const int32_t l = order[j];
         const int64_t a = lvert[l];
         const uint64_t m = reach[l];
-        /* A reached vertex expanded: its range holds its neighbours in CSR order. */
-        for (int64_t e = l ? lend[l - 1] : 0; e < lend[l]; e++) {
+        /* A reached vertex expanded: its range holds its neighbours in CSR order, half-edges indptr[a] on. */
+        const int64_t e0 = l ? lend[l - 1] : 0;
+        for (int64_t e = e0; e < lend[l]; e++) {
             const int32_t lb = lnbr[e];
+            const double *et = mode == RK_TENSORS ? data + 6 * (int64_t)hedge[indptr[a] + (e - e0)] : data;
+            if (mode == RK_TENSORS) {
+                /* b in the ball of a source whose window holds a is in that window: half the edge from each end. */
+                uint64_t both = m & inball[lb];
+                if (both) {
+                    double half[6];
+                    for (int c = 0; c < 6; c++) half[c] = 0.5 * et[c];
+                    while (both) {
+                        const int i = RK_CTZ(both);
+                        both &= both - 1;
+                        for (int c = 0; c < 6; c++) acc[i][c] += half[c];
+                    }
+                }
+            }
             uint64_t out_of = m & ~inball[lb];
             if (!out_of) continue;
             const int64_t b = lvert[lb];
@@ -382,7 +397,14 @@ RK_INLINE int gang_rows(int mode, const double *pos, const int64_t *indptr, cons
                 const rk_pair disc = RK_PAIR_SUB(RK_PAIR_MUL(uw, uw), RK_PAIR_MUL(ww, RK_PAIR_SUB(uu, R2)));
                 const rk_pair t =
                     RK_PAIR_CLIP(RK_PAIR_DIV(RK_PAIR_SUB(RK_PAIR_SQRT(disc), uw), ww), TINY, ONE);
-                if (mode == RK_VALUES) {
+                if (mode == RK_TENSORS) {
+                    /* As search(): t T, the edge's part inside the ball. */
+                    for (int c = 0; c < 6; c++) {
+                        const rk_pair v = RK_PAIR_MUL(t, RK_PAIR_SET(et[c]));
+                        acc[i0][c] += RK_PAIR_LO(v);
+                        if (two) acc[i1][c] += RK_PAIR_HI(v);
+                    }
+                } else if (mode == RK_VALUES) {
                     /* As rk_add_edge_values: (1 - t) v_a + t v_b. */
                     const rk_pair s = RK_PAIR_SUB(ONE, t);
                     for (int64_t c = 0; c < k; c++) {
@@ -403,24 +425,24 @@ RK_INLINE int gang_rows(int mode, const double *pos, const int64_t *indptr, cons
             }
         }
     }
-    const int64_t sums = mode == RK_VALUES ? k : 3;
+    const int64_t sums = mode == RK_VALUES ? k : mode == RK_TENSORS ? 6 : 3;
     for (int64_t i = 0; i < ns; i++) {
         double *row = out + src[i] * width;
         for (int64_t c = 0; c < sums; c++) row[c] = acc[i][c];
-        row[sums] = (double)cnt[i];
+        if (mode != RK_TENSORS) row[sums] = (double)cnt[i]; /* TENSORS has no count */
     }
     return RK_OK;
 }
 
 
-/* The gang search of UMBRELLA or VALUES; the arguments as rk_windows' (roughness_kernel.h). */
+/* The gang search of UMBRELLA, VALUES or TENSORS; the arguments as rk_windows' (roughness_kernel.h). */
 RK_EXPORT int32_t rk_gang_windows(int32_t mode, int64_t n, const double *pos, const int64_t *indptr,
                                   const int32_t *indices, const int32_t *hedge, const double *data, int64_t k,
                                   double radius, const int64_t *sources, int64_t n_sources, double *out,
                                   int64_t width, rk_scratch *scratch)
 {
-    (void)hedge; /* the same arguments as rk_windows: the gangs clip no edge tensor */
-    if ((mode != RK_UMBRELLA && mode != RK_VALUES) || (mode == RK_VALUES && (k < 1 || k > 7))) return RK_BAD_MODE;
+    if ((mode != RK_UMBRELLA && mode != RK_VALUES && mode != RK_TENSORS) || (mode == RK_VALUES && (k < 1 || k > 7)))
+        return RK_BAD_MODE;
     /*
      * The scratch's arrays in the gangs' roles: the search's offsets (qinfo,
      * 4 capacity doubles, which the gangs do not use) hold the local CSR.
@@ -441,15 +463,19 @@ RK_EXPORT int32_t rk_gang_windows(int32_t mode, int64_t n, const double *pos, co
         int64_t used = 0;
         int status;
         if (mode == RK_UMBRELLA)
-            status = gang_rows(RK_UMBRELLA, pos, indptr, indices, data, 0, radius, sources + i, ns, out, width,
+            status = gang_rows(RK_UMBRELLA, pos, indptr, indices, hedge, data, 0, radius, sources + i, ns, out, width,
+                               scratch->stamp, base, &used, lvert, reach, inball, lend, lnbr, lnbr_cap, order, tmp,
+                               capacity);
+        else if (mode == RK_TENSORS)
+            status = gang_rows(RK_TENSORS, pos, indptr, indices, hedge, data, 0, radius, sources + i, ns, out, width,
                                scratch->stamp, base, &used, lvert, reach, inball, lend, lnbr, lnbr_cap, order, tmp,
                                capacity);
         else if (k == 1) /* the averages: one value */
-            status = gang_rows(RK_VALUES, pos, indptr, indices, data, 1, radius, sources + i, ns, out, width,
+            status = gang_rows(RK_VALUES, pos, indptr, indices, hedge, data, 1, radius, sources + i, ns, out, width,
                                scratch->stamp, base, &used, lvert, reach, inball, lend, lnbr, lnbr_cap, order, tmp,
                                capacity);
         else
-            status = gang_rows(RK_VALUES, pos, indptr, indices, data, k, radius, sources + i, ns, out, width,
+            status = gang_rows(RK_VALUES, pos, indptr, indices, hedge, data, k, radius, sources + i, ns, out, width,
                                scratch->stamp, base, &used, lvert, reach, inball, lend, lnbr, lnbr_cap, order, tmp,
                                capacity);
         /* A gang cut short may have marked up to capacity slots. */

@@ -124,7 +124,7 @@ RK_EXPORT int32_t rk_windows(int32_t mode, int64_t n, const double *pos, const i
                              int64_t width, rk_scratch *scratch);
 
 /*
- * rk_windows for UMBRELLA or VALUES, 64 sources at a time (a gang: give
+ * rk_windows for UMBRELLA, VALUES or TENSORS, 64 sources at a time (a gang: give
  * them in Z-order, so that their windows overlap): each vertex met is tested
  * against the 64 balls at once. Equal to rk_windows to round-off (the order
  * of the additions differs).

@@ -16,7 +16,7 @@ import numpy as np
 from .loader import RKClusters, RKScratch
 
 UMBRELLA, VALUES, TENSORS, MOMENTS = 0, 1, 2, 3
-#: Or'ed into UMBRELLA or VALUES: 64 sources searched at once (``rk_gang_windows``).
+#: Or'ed into UMBRELLA, VALUES or TENSORS: 64 sources searched at once (``rk_gang_windows``).
 GANGS = 16
 #: Or'ed into UMBRELLA or VALUES: clusters wholly inside the ball taken at once (``rk_cluster_windows``).
 CLUSTERS = 32
@@ -96,10 +96,10 @@ class KernelMesh:
 
     def mode_for(self, mode: int, positions, radius: float) -> int:
         """``mode``, with :data:`CLUSTERS` or :data:`GANGS` where the windows are wide enough for it to pay."""
-        if mode not in (UMBRELLA, VALUES):
+        if mode not in (UMBRELLA, VALUES, TENSORS):
             return mode
         edge = self.mean_edge_length(positions)
-        if radius >= _cluster_radius() * edge:
+        if mode != TENSORS and radius >= _cluster_radius() * edge:  # the clusters have no TENSORS
             return mode | CLUSTERS
         if radius >= _gang_radius() * edge:
             return mode | GANGS
