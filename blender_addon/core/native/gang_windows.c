@@ -9,6 +9,7 @@
 #define RK_GANG 64
 #define RK_GROUP 8
 #define RK_GROUPS (RK_GANG / RK_GROUP)
+#define RK_CHUNK 256 /* the edge points' half-edges collected before their crossings */
 #if RK_GROUP != 8 || RK_GROUPS % 2
 #error "the ball tests spread a group's bit over 8 sources and take the groups two at a time"
 #endif
@@ -116,6 +117,69 @@ RK_INLINE rk_pair rk_pair_d2(rk_pair px, rk_pair py, rk_pair pz, const double *x
     return RK_PAIR_ADD(RK_PAIR_ADD(RK_PAIR_MUL(dx, dx), RK_PAIR_MUL(dy, dy)), RK_PAIR_MUL(dz, dz));
 }
 
+/* acc, cnt += the crossings of np half-edges (local vertex pl, local CSR slot pe) with the balls of sources pm. */
+RK_INLINE void gang_edge_points(int mode, const double *pos, const int64_t *indptr, const int32_t *hedge,
+                                const double *data, int64_t k, const int32_t *lvert, const int32_t *lend,
+                                const int32_t *lnbr, const double *sx, const double *sy, const double *sz,
+                                rk_pair R2, const int32_t *pl, const int32_t *pe, const uint64_t *pm, int np,
+                                double (*acc)[8], int64_t *cnt)
+{
+    const rk_pair TINY = RK_PAIR_SET(2.2250738585072014e-308), ONE = RK_PAIR_SET(1.0);
+    for (int p = 0; p < np; p++) {
+        const int32_t l = pl[p], e = pe[p];
+        uint64_t out_of = pm[p];
+        const int64_t a = lvert[l], b = lvert[lnbr[e]];
+        const double *et = mode == RK_TENSORS ? data + 6 * (int64_t)hedge[indptr[a] + (e - (l ? lend[l - 1] : 0))] : data;
+        const rk_pair ax = RK_PAIR_SET(pos[3 * a]), ay = RK_PAIR_SET(pos[3 * a + 1]);
+        const rk_pair az = RK_PAIR_SET(pos[3 * a + 2]), bx = RK_PAIR_SET(pos[3 * b]);
+        const rk_pair by = RK_PAIR_SET(pos[3 * b + 1]), bz = RK_PAIR_SET(pos[3 * b + 2]);
+        /* Two sources at a time (a lone last one twice, its copy dropped). */
+        while (out_of) {
+            const int i0 = RK_CTZ(out_of);
+            out_of &= out_of - 1;
+            const int two = out_of != 0, i1 = two ? RK_CTZ(out_of) : i0;
+            out_of &= out_of - 1;
+            /* As rk_crossing, lane by lane: u = p_a - p_s, w = (p_b - p_s) - u, the edge point u + t w. */
+            const rk_pair qx = RK_PAIR_MAKE(sx[i0], sx[i1]), qy = RK_PAIR_MAKE(sy[i0], sy[i1]);
+            const rk_pair qz = RK_PAIR_MAKE(sz[i0], sz[i1]);
+            const rk_pair ux = RK_PAIR_SUB(ax, qx), uy = RK_PAIR_SUB(ay, qy), uz = RK_PAIR_SUB(az, qz);
+            const rk_pair wx = RK_PAIR_SUB(RK_PAIR_SUB(bx, qx), ux), wy = RK_PAIR_SUB(RK_PAIR_SUB(by, qy), uy);
+            const rk_pair wz = RK_PAIR_SUB(RK_PAIR_SUB(bz, qz), uz);
+            const rk_pair uu = RK_PAIR_ADD(RK_PAIR_ADD(RK_PAIR_MUL(ux, ux), RK_PAIR_MUL(uy, uy)), RK_PAIR_MUL(uz, uz));
+            const rk_pair ww = RK_PAIR_ADD(RK_PAIR_ADD(RK_PAIR_MUL(wx, wx), RK_PAIR_MUL(wy, wy)), RK_PAIR_MUL(wz, wz));
+            const rk_pair uw = RK_PAIR_ADD(RK_PAIR_ADD(RK_PAIR_MUL(ux, wx), RK_PAIR_MUL(uy, wy)), RK_PAIR_MUL(uz, wz));
+            const rk_pair disc = RK_PAIR_SUB(RK_PAIR_MUL(uw, uw), RK_PAIR_MUL(ww, RK_PAIR_SUB(uu, R2)));
+            const rk_pair t =
+                RK_PAIR_CLIP(RK_PAIR_DIV(RK_PAIR_SUB(RK_PAIR_SQRT(disc), uw), ww), TINY, ONE);
+            if (mode == RK_TENSORS) {
+                /* As search(): t T, the edge's part inside the ball. */
+                for (int c = 0; c < 6; c++) {
+                    const rk_pair v = RK_PAIR_MUL(t, RK_PAIR_SET(et[c]));
+                    acc[i0][c] += RK_PAIR_LO(v);
+                    if (two) acc[i1][c] += RK_PAIR_HI(v);
+                }
+            } else if (mode == RK_VALUES) {
+                /* As rk_add_edge_values: (1 - t) v_a + t v_b. */
+                const rk_pair s = RK_PAIR_SUB(ONE, t);
+                for (int64_t c = 0; c < k; c++) {
+                    const rk_pair v = RK_PAIR_ADD(RK_PAIR_MUL(s, RK_PAIR_SET(data[a * k + c])),
+                                                  RK_PAIR_MUL(t, RK_PAIR_SET(data[b * k + c])));
+                    acc[i0][c] += RK_PAIR_LO(v);
+                    if (two) acc[i1][c] += RK_PAIR_HI(v);
+                }
+            } else {
+                /* As rk_add_edge_vector: w t + u. */
+                const rk_pair ex = RK_PAIR_ADD(RK_PAIR_MUL(wx, t), ux), ey = RK_PAIR_ADD(RK_PAIR_MUL(wy, t), uy);
+                const rk_pair ez = RK_PAIR_ADD(RK_PAIR_MUL(wz, t), uz);
+                acc[i0][0] += RK_PAIR_LO(ex), acc[i0][1] += RK_PAIR_LO(ey), acc[i0][2] += RK_PAIR_LO(ez);
+                if (two) acc[i1][0] += RK_PAIR_HI(ex), acc[i1][1] += RK_PAIR_HI(ey), acc[i1][2] += RK_PAIR_HI(ez);
+            }
+            cnt[i0]++;
+            cnt[i1] += two;
+        }
+    }
+}
+
 /*
  * The umbrella rows of up to 64 sources at once (a "gang", neighbours in
  * Z-order, so their windows overlap nearly whole). Each vertex met gets
@@ -189,7 +253,7 @@ RK_INLINE int gang_rows(int mode, const double *pos, const int64_t *indptr, cons
         if (radius < r) g_in2[g] = (r - radius) * (r - radius) * (1.0 - 1e-9);
     }
     const uint64_t all = ns < RK_GANG ? ((uint64_t)1 << ns) - 1 : ~(uint64_t)0;
-    const rk_pair R2 = RK_PAIR_SET(r2), TINY = RK_PAIR_SET(2.2250738585072014e-308), ONE = RK_PAIR_SET(1.0);
+    const rk_pair R2 = RK_PAIR_SET(r2);
     /*
      * Local slot l of this gang is marked base + 1 + l in stamp: every older
      * mark is at most base, so one load says whether a vertex was met and
@@ -351,80 +415,55 @@ RK_INLINE int gang_rows(int mode, const double *pos, const int64_t *indptr, cons
             }
         }
     }
+    /*
+     * The edge points in two steps: the half-edges that leave the ball of
+     * some source holding their start, each with those sources, appended
+     * without a branch (about half the half-edges leave one: a branch there
+     * was a coin toss), then their crossings, a chunk at a time, in the same
+     * order. TENSORS' inside halves have sums of their own (half), added to
+     * the rims' at the end: each source's order is still its own window's.
+     */
+    double half[RK_GANG][6];
+    if (mode == RK_TENSORS) memset(half, 0, sizeof half);
+    int32_t pl[RK_CHUNK], pe[RK_CHUNK];
+    uint64_t pm[RK_CHUNK];
+    int np = 0;
     for (int64_t j = 0; j < nr; j++) {
         const int32_t l = order[j];
-        const int64_t a = lvert[l];
         const uint64_t m = reach[l];
         /* A reached vertex expanded: its range holds its neighbours in CSR order, half-edges indptr[a] on. */
         const int64_t e0 = l ? lend[l - 1] : 0;
         for (int64_t e = e0; e < lend[l]; e++) {
-            const int32_t lb = lnbr[e];
-            const double *et = mode == RK_TENSORS ? data + 6 * (int64_t)hedge[indptr[a] + (e - e0)] : data;
+            const uint64_t ib = inball[lnbr[e]];
             if (mode == RK_TENSORS) {
                 /* b in the ball of a source whose window holds a is in that window: half the edge from each end. */
-                uint64_t both = m & inball[lb];
+                uint64_t both = m & ib;
                 if (both) {
-                    double half[6];
-                    for (int c = 0; c < 6; c++) half[c] = 0.5 * et[c];
+                    const double *et = data + 6 * (int64_t)hedge[indptr[lvert[l]] + (e - e0)];
+                    double h[6];
+                    for (int c = 0; c < 6; c++) h[c] = 0.5 * et[c];
                     while (both) {
                         const int i = RK_CTZ(both);
                         both &= both - 1;
-                        for (int c = 0; c < 6; c++) acc[i][c] += half[c];
+                        for (int c = 0; c < 6; c++) half[i][c] += h[c];
                     }
                 }
             }
-            uint64_t out_of = m & ~inball[lb];
-            if (!out_of) continue;
-            const int64_t b = lvert[lb];
-            const rk_pair ax = RK_PAIR_SET(pos[3 * a]), ay = RK_PAIR_SET(pos[3 * a + 1]);
-            const rk_pair az = RK_PAIR_SET(pos[3 * a + 2]), bx = RK_PAIR_SET(pos[3 * b]);
-            const rk_pair by = RK_PAIR_SET(pos[3 * b + 1]), bz = RK_PAIR_SET(pos[3 * b + 2]);
-            /* Two sources at a time (a lone last one twice, its copy dropped). */
-            while (out_of) {
-                const int i0 = RK_CTZ(out_of);
-                out_of &= out_of - 1;
-                const int two = out_of != 0, i1 = two ? RK_CTZ(out_of) : i0;
-                out_of &= out_of - 1;
-                /* As rk_crossing, lane by lane: u = p_a - p_s, w = (p_b - p_s) - u, the edge point u + t w. */
-                const rk_pair qx = RK_PAIR_MAKE(sx[i0], sx[i1]), qy = RK_PAIR_MAKE(sy[i0], sy[i1]);
-                const rk_pair qz = RK_PAIR_MAKE(sz[i0], sz[i1]);
-                const rk_pair ux = RK_PAIR_SUB(ax, qx), uy = RK_PAIR_SUB(ay, qy), uz = RK_PAIR_SUB(az, qz);
-                const rk_pair wx = RK_PAIR_SUB(RK_PAIR_SUB(bx, qx), ux), wy = RK_PAIR_SUB(RK_PAIR_SUB(by, qy), uy);
-                const rk_pair wz = RK_PAIR_SUB(RK_PAIR_SUB(bz, qz), uz);
-                const rk_pair uu = RK_PAIR_ADD(RK_PAIR_ADD(RK_PAIR_MUL(ux, ux), RK_PAIR_MUL(uy, uy)), RK_PAIR_MUL(uz, uz));
-                const rk_pair ww = RK_PAIR_ADD(RK_PAIR_ADD(RK_PAIR_MUL(wx, wx), RK_PAIR_MUL(wy, wy)), RK_PAIR_MUL(wz, wz));
-                const rk_pair uw = RK_PAIR_ADD(RK_PAIR_ADD(RK_PAIR_MUL(ux, wx), RK_PAIR_MUL(uy, wy)), RK_PAIR_MUL(uz, wz));
-                const rk_pair disc = RK_PAIR_SUB(RK_PAIR_MUL(uw, uw), RK_PAIR_MUL(ww, RK_PAIR_SUB(uu, R2)));
-                const rk_pair t =
-                    RK_PAIR_CLIP(RK_PAIR_DIV(RK_PAIR_SUB(RK_PAIR_SQRT(disc), uw), ww), TINY, ONE);
-                if (mode == RK_TENSORS) {
-                    /* As search(): t T, the edge's part inside the ball. */
-                    for (int c = 0; c < 6; c++) {
-                        const rk_pair v = RK_PAIR_MUL(t, RK_PAIR_SET(et[c]));
-                        acc[i0][c] += RK_PAIR_LO(v);
-                        if (two) acc[i1][c] += RK_PAIR_HI(v);
-                    }
-                } else if (mode == RK_VALUES) {
-                    /* As rk_add_edge_values: (1 - t) v_a + t v_b. */
-                    const rk_pair s = RK_PAIR_SUB(ONE, t);
-                    for (int64_t c = 0; c < k; c++) {
-                        const rk_pair v = RK_PAIR_ADD(RK_PAIR_MUL(s, RK_PAIR_SET(data[a * k + c])),
-                                                      RK_PAIR_MUL(t, RK_PAIR_SET(data[b * k + c])));
-                        acc[i0][c] += RK_PAIR_LO(v);
-                        if (two) acc[i1][c] += RK_PAIR_HI(v);
-                    }
-                } else {
-                    /* As rk_add_edge_vector: w t + u. */
-                    const rk_pair ex = RK_PAIR_ADD(RK_PAIR_MUL(wx, t), ux), ey = RK_PAIR_ADD(RK_PAIR_MUL(wy, t), uy);
-                    const rk_pair ez = RK_PAIR_ADD(RK_PAIR_MUL(wz, t), uz);
-                    acc[i0][0] += RK_PAIR_LO(ex), acc[i0][1] += RK_PAIR_LO(ey), acc[i0][2] += RK_PAIR_LO(ez);
-                    if (two) acc[i1][0] += RK_PAIR_HI(ex), acc[i1][1] += RK_PAIR_HI(ey), acc[i1][2] += RK_PAIR_HI(ez);
-                }
-                cnt[i0]++;
-                cnt[i1] += two;
+            const uint64_t out_of = m & ~ib;
+            pl[np] = l, pe[np] = (int32_t)e, pm[np] = out_of;
+            np += out_of != 0;
+            if (np == RK_CHUNK) {
+                gang_edge_points(mode, pos, indptr, hedge, data, k, lvert, lend, lnbr, sx, sy, sz, R2, pl, pe, pm,
+                                 np, acc, cnt);
+                np = 0;
             }
         }
     }
+    gang_edge_points(mode, pos, indptr, hedge, data, k, lvert, lend, lnbr, sx, sy, sz, R2, pl, pe, pm, np, acc,
+                     cnt);
+    if (mode == RK_TENSORS)
+        for (int64_t i = 0; i < ns; i++)
+            for (int c = 0; c < 6; c++) acc[i][c] = half[i][c] + acc[i][c];
     const int64_t sums = mode == RK_VALUES ? k : mode == RK_TENSORS ? 6 : 3;
     for (int64_t i = 0; i < ns; i++) {
         double *row = out + src[i] * width;
