@@ -137,11 +137,12 @@ RK_INLINE void gang_edge_points(int mode, const double *pos, const int64_t *indp
         while (out_of) {
             const int i0 = RK_CTZ(out_of);
             out_of &= out_of - 1;
-            const int two = out_of != 0, i1 = two ? RK_CTZ(out_of) : i0;
+            /* A lone last source's copy goes to the spare row RK_GANG, without a branch. */
+            const int two = out_of != 0, j1 = two ? RK_CTZ(out_of) : i0, i1 = two ? j1 : RK_GANG;
             out_of &= out_of - 1;
             /* As rk_crossing, lane by lane: u = p_a - p_s, w = (p_b - p_s) - u, the edge point u + t w. */
-            const rk_pair qx = RK_PAIR_MAKE(sx[i0], sx[i1]), qy = RK_PAIR_MAKE(sy[i0], sy[i1]);
-            const rk_pair qz = RK_PAIR_MAKE(sz[i0], sz[i1]);
+            const rk_pair qx = RK_PAIR_MAKE(sx[i0], sx[j1]), qy = RK_PAIR_MAKE(sy[i0], sy[j1]);
+            const rk_pair qz = RK_PAIR_MAKE(sz[i0], sz[j1]);
             const rk_pair ux = RK_PAIR_SUB(ax, qx), uy = RK_PAIR_SUB(ay, qy), uz = RK_PAIR_SUB(az, qz);
             const rk_pair wx = RK_PAIR_SUB(RK_PAIR_SUB(bx, qx), ux), wy = RK_PAIR_SUB(RK_PAIR_SUB(by, qy), uy);
             const rk_pair wz = RK_PAIR_SUB(RK_PAIR_SUB(bz, qz), uz);
@@ -156,7 +157,7 @@ RK_INLINE void gang_edge_points(int mode, const double *pos, const int64_t *indp
                 for (int c = 0; c < 6; c++) {
                     const rk_pair v = RK_PAIR_MUL(t, RK_PAIR_SET(et[c]));
                     acc[i0][c] += RK_PAIR_LO(v);
-                    if (two) acc[i1][c] += RK_PAIR_HI(v);
+                    acc[i1][c] += RK_PAIR_HI(v);
                 }
             } else if (mode == RK_VALUES) {
                 /* As rk_add_edge_values: (1 - t) v_a + t v_b. */
@@ -165,17 +166,17 @@ RK_INLINE void gang_edge_points(int mode, const double *pos, const int64_t *indp
                     const rk_pair v = RK_PAIR_ADD(RK_PAIR_MUL(s, RK_PAIR_SET(data[a * k + c])),
                                                   RK_PAIR_MUL(t, RK_PAIR_SET(data[b * k + c])));
                     acc[i0][c] += RK_PAIR_LO(v);
-                    if (two) acc[i1][c] += RK_PAIR_HI(v);
+                    acc[i1][c] += RK_PAIR_HI(v);
                 }
             } else {
                 /* As rk_add_edge_vector: w t + u. */
                 const rk_pair ex = RK_PAIR_ADD(RK_PAIR_MUL(wx, t), ux), ey = RK_PAIR_ADD(RK_PAIR_MUL(wy, t), uy);
                 const rk_pair ez = RK_PAIR_ADD(RK_PAIR_MUL(wz, t), uz);
                 acc[i0][0] += RK_PAIR_LO(ex), acc[i0][1] += RK_PAIR_LO(ey), acc[i0][2] += RK_PAIR_LO(ez);
-                if (two) acc[i1][0] += RK_PAIR_HI(ex), acc[i1][1] += RK_PAIR_HI(ey), acc[i1][2] += RK_PAIR_HI(ez);
+                acc[i1][0] += RK_PAIR_HI(ex), acc[i1][1] += RK_PAIR_HI(ey), acc[i1][2] += RK_PAIR_HI(ez);
             }
             cnt[i0]++;
-            cnt[i1] += two;
+            cnt[i1]++;
         }
     }
 }
@@ -304,8 +305,13 @@ RK_INLINE int gang_rows(int mode, const double *pos, const int64_t *indptr, cons
         while (cut) {
             const int g = RK_CTZ(cut);
             cut &= cut - 1;
-            for (int i = RK_GROUP * g; i < RK_GROUP * (g + 1); i += 2)
-                m |= (uint64_t)RK_PAIR_LT(rk_pair_d2(qx, qy, qz, sx + i, sy + i, sz + i), R2) << i;
+            /* The group's four pairs side by side, their bits joined after (no chain through m). */
+            const int i = RK_GROUP * g;
+            const unsigned b0 = RK_PAIR_LT(rk_pair_d2(qx, qy, qz, sx + i, sy + i, sz + i), R2);
+            const unsigned b1 = RK_PAIR_LT(rk_pair_d2(qx, qy, qz, sx + i + 2, sy + i + 2, sz + i + 2), R2);
+            const unsigned b2 = RK_PAIR_LT(rk_pair_d2(qx, qy, qz, sx + i + 4, sy + i + 4, sz + i + 4), R2);
+            const unsigned b3 = RK_PAIR_LT(rk_pair_d2(qx, qy, qz, sx + i + 6, sy + i + 6, sz + i + 6), R2);
+            m |= (uint64_t)(b0 | b1 << 2 | b2 << 4 | b3 << 6) << i;
         }
         inball[l] = m;
         if (m || l < n_seeds) {
@@ -398,8 +404,8 @@ RK_INLINE int gang_rows(int mode, const double *pos, const int64_t *indptr, cons
     }
 
     /* UMBRELLA: the edge-point vectors (3); VALUES: the k value sums; TENSORS: the clipped edge tensors (6). */
-    double acc[RK_GANG][8];
-    int64_t cnt[RK_GANG];
+    double acc[RK_GANG + 1][8]; /* and a spare row */
+    int64_t cnt[RK_GANG + 1];
     memset(acc, 0, sizeof acc);
     memset(cnt, 0, sizeof cnt);
     if (mode == RK_VALUES) {
@@ -416,15 +422,15 @@ RK_INLINE int gang_rows(int mode, const double *pos, const int64_t *indptr, cons
         }
     }
     /*
-     * The edge points in two steps: the half-edges that leave the ball of
-     * some source holding their start, each with those sources, appended
-     * without a branch (about half the half-edges leave one: a branch there
-     * was a coin toss), then their crossings, a chunk at a time, in the same
-     * order. TENSORS' inside halves have sums of their own (half), added to
-     * the rims' at the end: each source's order is still its own window's.
+     * UMBRELLA and VALUES: the edge points in two steps, the half-edges that
+     * leave the ball of some source holding their start, each with those
+     * sources, appended without a branch (about half the half-edges leave
+     * one: a branch there was a coin toss), then their crossings, a chunk at
+     * a time, in the same order. TENSORS adds half of each edge inside the
+     * ball of a source to it on the way, and takes each half-edge's
+     * crossings at once: there the two steps were 1.07 times as long (the
+     * inside halves' branch remains, the edge points are fewer).
      */
-    double half[RK_GANG][6];
-    if (mode == RK_TENSORS) memset(half, 0, sizeof half);
     int32_t pl[RK_CHUNK], pe[RK_CHUNK];
     uint64_t pm[RK_CHUNK];
     int np = 0;
@@ -435,6 +441,7 @@ RK_INLINE int gang_rows(int mode, const double *pos, const int64_t *indptr, cons
         const int64_t e0 = l ? lend[l - 1] : 0;
         for (int64_t e = e0; e < lend[l]; e++) {
             const uint64_t ib = inball[lnbr[e]];
+            pl[np] = l, pe[np] = (int32_t)e, pm[np] = m & ~ib;
             if (mode == RK_TENSORS) {
                 /* b in the ball of a source whose window holds a is in that window: half the edge from each end. */
                 uint64_t both = m & ib;
@@ -445,13 +452,15 @@ RK_INLINE int gang_rows(int mode, const double *pos, const int64_t *indptr, cons
                     while (both) {
                         const int i = RK_CTZ(both);
                         both &= both - 1;
-                        for (int c = 0; c < 6; c++) half[i][c] += h[c];
+                        for (int c = 0; c < 6; c++) acc[i][c] += h[c];
                     }
                 }
+                if (pm[np])
+                    gang_edge_points(mode, pos, indptr, hedge, data, k, lvert, lend, lnbr, sx, sy, sz, R2, pl, pe,
+                                     pm, 1, acc, cnt);
+                continue;
             }
-            const uint64_t out_of = m & ~ib;
-            pl[np] = l, pe[np] = (int32_t)e, pm[np] = out_of;
-            np += out_of != 0;
+            np += pm[np] != 0;
             if (np == RK_CHUNK) {
                 gang_edge_points(mode, pos, indptr, hedge, data, k, lvert, lend, lnbr, sx, sy, sz, R2, pl, pe, pm,
                                  np, acc, cnt);
@@ -461,9 +470,6 @@ RK_INLINE int gang_rows(int mode, const double *pos, const int64_t *indptr, cons
     }
     gang_edge_points(mode, pos, indptr, hedge, data, k, lvert, lend, lnbr, sx, sy, sz, R2, pl, pe, pm, np, acc,
                      cnt);
-    if (mode == RK_TENSORS)
-        for (int64_t i = 0; i < ns; i++)
-            for (int c = 0; c < 6; c++) acc[i][c] = half[i][c] + acc[i][c];
     const int64_t sums = mode == RK_VALUES ? k : mode == RK_TENSORS ? 6 : 3;
     for (int64_t i = 0; i < ns; i++) {
         double *row = out + src[i] * width;
