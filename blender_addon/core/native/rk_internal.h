@@ -45,6 +45,89 @@ RK_INLINE double rk_crossing(double ux, double uy, double uz, double wx, double 
 }
 
 /*
+ * Two doubles at once, each lane rounding as the scalar code (no fused
+ * multiply-add: -ffp-contract=off, and none written): SSE2 (every x86-64)
+ * or NEON (every aarch64), else plain C (RK_PLAIN_PAIRS forces it, to check
+ * that the lanes give the scalar bits). Only operations that IEEE rounds
+ * exactly: + - * / and the square root, and the crossing's clip.
+ */
+#if defined(RK_PLAIN_PAIRS)
+/* the plain C below */
+#elif defined(__SSE2__) || defined(_M_X64) || (defined(_M_IX86_FP) && _M_IX86_FP >= 2)
+#include <emmintrin.h>
+typedef __m128d rk_two;
+#define RK_TWO_SET(x) _mm_set1_pd(x)
+#define RK_TWO_MAKE(lo, hi) _mm_set_pd(hi, lo)
+#define RK_TWO_ADD(a, b) _mm_add_pd(a, b)
+#define RK_TWO_SUB(a, b) _mm_sub_pd(a, b)
+#define RK_TWO_MUL(a, b) _mm_mul_pd(a, b)
+#define RK_TWO_DIV(a, b) _mm_div_pd(a, b)
+#define RK_TWO_SQRT(a) _mm_sqrt_pd(a)
+/* rk_crossing's clip: max(t, tiny) is tiny where t is NaN or below it (maxpd returns its second operand then). */
+#define RK_TWO_CLIP(t, lo, hi) _mm_min_pd(_mm_max_pd(t, lo), hi)
+#define RK_TWO_LO(a) _mm_cvtsd_f64(a)
+#define RK_TWO_HI(a) _mm_cvtsd_f64(_mm_unpackhi_pd(a, a))
+#define RK_TWO_DONE
+#elif defined(__aarch64__) && defined(__ARM_NEON)
+#include <arm_neon.h>
+typedef float64x2_t rk_two;
+#define RK_TWO_SET(x) vdupq_n_f64(x)
+#define RK_TWO_MAKE(lo, hi) vcombine_f64(vdup_n_f64(lo), vdup_n_f64(hi))
+#define RK_TWO_ADD(a, b) vaddq_f64(a, b)
+#define RK_TWO_SUB(a, b) vsubq_f64(a, b)
+#define RK_TWO_MUL(a, b) vmulq_f64(a, b)
+#define RK_TWO_DIV(a, b) vdivq_f64(a, b)
+#define RK_TWO_SQRT(a) vsqrtq_f64(a)
+/* NEON's max keeps a NaN: selects, tiny where not t >= tiny (NaN too), then 1 where t > 1. */
+RK_INLINE float64x2_t rk_two_clip(float64x2_t t, float64x2_t lo, float64x2_t hi)
+{
+    t = vbslq_f64(vcgeq_f64(t, lo), t, lo);
+    return vbslq_f64(vcgtq_f64(t, hi), hi, t);
+}
+#define RK_TWO_CLIP(t, lo, hi) rk_two_clip(t, lo, hi)
+#define RK_TWO_LO(a) vgetq_lane_f64(a, 0)
+#define RK_TWO_HI(a) vgetq_lane_f64(a, 1)
+#define RK_TWO_DONE
+#endif
+#ifndef RK_TWO_DONE
+typedef struct {
+    double x0, x1;
+} rk_two;
+RK_INLINE rk_two rk_two_of(double x0, double x1)
+{
+    rk_two v;
+    v.x0 = x0, v.x1 = x1;
+    return v;
+}
+RK_INLINE double rk_two_clip1(double t, double lo, double hi)
+{
+    t = t >= lo ? t : lo;
+    return t > hi ? hi : t;
+}
+#define RK_TWO_SET(x) rk_two_of(x, x)
+#define RK_TWO_MAKE(lo, hi) rk_two_of(lo, hi)
+#define RK_TWO_ADD(a, b) rk_two_of((a).x0 + (b).x0, (a).x1 + (b).x1)
+#define RK_TWO_SUB(a, b) rk_two_of((a).x0 - (b).x0, (a).x1 - (b).x1)
+#define RK_TWO_MUL(a, b) rk_two_of((a).x0 * (b).x0, (a).x1 * (b).x1)
+#define RK_TWO_DIV(a, b) rk_two_of((a).x0 / (b).x0, (a).x1 / (b).x1)
+#define RK_TWO_SQRT(a) rk_two_of(sqrt((a).x0), sqrt((a).x1))
+#define RK_TWO_CLIP(t, lo, hi) rk_two_of(rk_two_clip1((t).x0, (lo).x0, (hi).x0), rk_two_clip1((t).x1, (lo).x1, (hi).x1))
+#define RK_TWO_LO(a) ((a).x0)
+#define RK_TWO_HI(a) ((a).x1)
+#endif
+
+/* rk_crossing of two edge points at once, lane by lane the same operations (a square root and a division each). */
+RK_INLINE rk_two rk_crossing_two(rk_two ux, rk_two uy, rk_two uz, rk_two wx, rk_two wy, rk_two wz, rk_two uu,
+                                 rk_two r2)
+{
+    const rk_two a = RK_TWO_ADD(RK_TWO_ADD(RK_TWO_MUL(wx, wx), RK_TWO_MUL(wy, wy)), RK_TWO_MUL(wz, wz));
+    const rk_two b = RK_TWO_ADD(RK_TWO_ADD(RK_TWO_MUL(ux, wx), RK_TWO_MUL(uy, wy)), RK_TWO_MUL(uz, wz));
+    const rk_two disc = RK_TWO_SUB(RK_TWO_MUL(b, b), RK_TWO_MUL(a, RK_TWO_SUB(uu, r2)));
+    const rk_two t = RK_TWO_DIV(RK_TWO_SUB(RK_TWO_SQRT(disc), b), a);
+    return RK_TWO_CLIP(t, RK_TWO_SET(2.2250738585072014e-308), RK_TWO_SET(1.0));
+}
+
+/*
  * The next mark of a generation-stamped array (marks of n entries, *counter
  * the last mark used): a new number makes every old mark stale at once, so
  * the array is cleared only when the counter would overflow.
