@@ -57,6 +57,8 @@ RK_INLINE double rk_crossing(double ux, double uy, double uz, double wx, double 
 #include <emmintrin.h>
 typedef __m128d rk_two;
 #define RK_TWO_SET(x) _mm_set1_pd(x)
+#define RK_TWO_LOAD(p) _mm_loadu_pd(p)
+#define RK_TWO_STORE(p, a) _mm_storeu_pd(p, a)
 #define RK_TWO_MAKE(lo, hi) _mm_set_pd(hi, lo)
 #define RK_TWO_ADD(a, b) _mm_add_pd(a, b)
 #define RK_TWO_SUB(a, b) _mm_sub_pd(a, b)
@@ -72,6 +74,8 @@ typedef __m128d rk_two;
 #include <arm_neon.h>
 typedef float64x2_t rk_two;
 #define RK_TWO_SET(x) vdupq_n_f64(x)
+#define RK_TWO_LOAD(p) vld1q_f64(p)
+#define RK_TWO_STORE(p, a) vst1q_f64(p, a)
 #define RK_TWO_MAKE(lo, hi) vcombine_f64(vdup_n_f64(lo), vdup_n_f64(hi))
 #define RK_TWO_ADD(a, b) vaddq_f64(a, b)
 #define RK_TWO_SUB(a, b) vsubq_f64(a, b)
@@ -105,6 +109,8 @@ RK_INLINE double rk_two_clip1(double t, double lo, double hi)
     return t > hi ? hi : t;
 }
 #define RK_TWO_SET(x) rk_two_of(x, x)
+#define RK_TWO_LOAD(p) rk_two_of((p)[0], (p)[1])
+#define RK_TWO_STORE(p, a) ((p)[0] = (a).x0, (p)[1] = (a).x1)
 #define RK_TWO_MAKE(lo, hi) rk_two_of(lo, hi)
 #define RK_TWO_ADD(a, b) rk_two_of((a).x0 + (b).x0, (a).x1 + (b).x1)
 #define RK_TWO_SUB(a, b) rk_two_of((a).x0 - (b).x0, (a).x1 - (b).x1)

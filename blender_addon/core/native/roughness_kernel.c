@@ -105,10 +105,52 @@ RK_INLINE int search(int mode, const double *pos, const int64_t *indptr, const i
             rk_add_moments(acc, w, data[2 * b] - cx, data[2 * b + 1] - cy);
         }
     } else {
+        /* The six sums two by two (lane by lane the scalar additions), and the edge points' crossings two at once. */
+        const rk_two half = RK_TWO_SET(0.5);
+        rk_two s01 = RK_TWO_SET(0.0), s23 = RK_TWO_SET(0.0), s45 = RK_TWO_SET(0.0);
         for (int64_t i = 0; i < ni; i++) {
             const double *et = data + 6 * (int64_t)hedge[inh[i]];
-            for (int c = 0; c < 6; c++) acc[c] += 0.5 * et[c];
+            s01 = RK_TWO_ADD(s01, RK_TWO_MUL(half, RK_TWO_LOAD(et)));
+            s23 = RK_TWO_ADD(s23, RK_TWO_MUL(half, RK_TWO_LOAD(et + 2)));
+            s45 = RK_TWO_ADD(s45, RK_TWO_MUL(half, RK_TWO_LOAD(et + 4)));
         }
+        const rk_two rr = RK_TWO_SET(r2);
+        int64_t e = 0;
+        for (; e + 1 < ne; e += 2) {
+            const int64_t q0 = epq[e], h0 = eph[e], q1 = epq[e + 1], h1 = eph[e + 1];
+            const int64_t b0 = indices[h0], b1 = indices[h1];
+            const double *u0 = qinfo + 4 * q0, *u1 = qinfo + 4 * q1;
+            const rk_two ux = RK_TWO_MAKE(u0[0], u1[0]), uy = RK_TWO_MAKE(u0[1], u1[1]);
+            const rk_two uz = RK_TWO_MAKE(u0[2], u1[2]), uu = RK_TWO_MAKE(u0[3], u1[3]);
+            const rk_two dx = RK_TWO_MAKE(pos[3 * b0] - sx, pos[3 * b1] - sx);
+            const rk_two dy = RK_TWO_MAKE(pos[3 * b0 + 1] - sy, pos[3 * b1 + 1] - sy);
+            const rk_two dz = RK_TWO_MAKE(pos[3 * b0 + 2] - sz, pos[3 * b1 + 2] - sz);
+            const rk_two t = rk_crossing_two(ux, uy, uz, RK_TWO_SUB(dx, ux), RK_TWO_SUB(dy, uy), RK_TWO_SUB(dz, uz),
+                                             uu, rr);
+            const rk_two t0 = RK_TWO_SET(RK_TWO_LO(t)), t1 = RK_TWO_SET(RK_TWO_HI(t));
+            const double *et0 = data + 6 * (int64_t)hedge[h0], *et1 = data + 6 * (int64_t)hedge[h1];
+            s01 = RK_TWO_ADD(s01, RK_TWO_MUL(t0, RK_TWO_LOAD(et0)));
+            s23 = RK_TWO_ADD(s23, RK_TWO_MUL(t0, RK_TWO_LOAD(et0 + 2)));
+            s45 = RK_TWO_ADD(s45, RK_TWO_MUL(t0, RK_TWO_LOAD(et0 + 4)));
+            s01 = RK_TWO_ADD(s01, RK_TWO_MUL(t1, RK_TWO_LOAD(et1)));
+            s23 = RK_TWO_ADD(s23, RK_TWO_MUL(t1, RK_TWO_LOAD(et1 + 2)));
+            s45 = RK_TWO_ADD(s45, RK_TWO_MUL(t1, RK_TWO_LOAD(et1 + 4)));
+        }
+        if (e < ne) {
+            const int64_t q = epq[e], h = eph[e], b = indices[h];
+            const double *ua = qinfo + 4 * q;
+            const double t = rk_crossing(ua[0], ua[1], ua[2], (pos[3 * b] - sx) - ua[0], (pos[3 * b + 1] - sy) - ua[1],
+                                         (pos[3 * b + 2] - sz) - ua[2], ua[3], r2);
+            const double *et = data + 6 * (int64_t)hedge[h];
+            const rk_two tt = RK_TWO_SET(t);
+            s01 = RK_TWO_ADD(s01, RK_TWO_MUL(tt, RK_TWO_LOAD(et)));
+            s23 = RK_TWO_ADD(s23, RK_TWO_MUL(tt, RK_TWO_LOAD(et + 2)));
+            s45 = RK_TWO_ADD(s45, RK_TWO_MUL(tt, RK_TWO_LOAD(et + 4)));
+        }
+        RK_TWO_STORE(row, s01);
+        RK_TWO_STORE(row + 2, s23);
+        RK_TWO_STORE(row + 4, s45);
+        return RK_OK;
     }
 
     /* The edge points: the expansions that left the ball. */
