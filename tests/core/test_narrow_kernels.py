@@ -5,11 +5,15 @@
   tensors share its group and wherever a range begins or ends.
 - The smoothing's search keeps numpy's order bit for bit where a source's
   one-ring alone outgrows the queue (a fan of 40 triangles, a queue of 16).
+- The smoothing's and the tensors' one-source sums in two lanes (SSE2 or
+  NEON) give the bits of the plain C lanes (``RK_PLAIN_PAIRS``).
 - ``rk_edge_tensors`` takes mepp2's ``asin(sin theta)`` as ``atan(sn / |cos|)``
   below 0.98 rad: equal to numpy's edge by edge to a few ulp, on hinges of
   every opening from flat to folded, convex and concave, in both
   conventions, the threshold included.
 """
+
+import os
 
 import numpy as np
 import pytest
@@ -149,3 +153,51 @@ def test_smoothing_with_a_one_ring_over_the_queue_equals_numpy(monkeypatch):
     assert np.array_equal(adaptive_smoothing(topo, v, 0.5, 2, backend="native"), want)
     monkeypatch.setattr(window_sums, "_take_scratch", lambda n: native.Scratch(n, capacity=1))
     assert np.array_equal(adaptive_smoothing(topo, v, 0.5, 2, backend="native"), want)
+
+
+@pytest.fixture(scope="module")
+def plain_pairs_library(tmp_path_factory):
+    """The kernel built with RK_PLAIN_PAIRS: every two-lane operation in plain C, one lane after the other."""
+    import ctypes
+    import shutil
+    import subprocess
+
+    from blender_addon.core.native import loader, platforms
+
+    cc = shutil.which(os.environ.get("CC", "cc"))
+    if cc is None:
+        pytest.skip("no C compiler")
+    path = str(tmp_path_factory.mktemp("plain") / "plain_pairs.so")
+    cmd = [cc, "-DRK_PLAIN_PAIRS", *platforms.CFLAGS, *platforms.LINK_FLAGS, "-fPIC", "-o", path]
+    subprocess.run(cmd + platforms.sources() + ["-lm"], check=True)
+    lib = ctypes.CDLL(path)
+    for name, (restype, argtypes) in loader.SIGNATURES.items():
+        fn = getattr(lib, name)
+        fn.restype, fn.argtypes = restype, argtypes
+    return lib
+
+
+@pytest.mark.parametrize("fraction", [0.03, 0.08, 0.2])
+def test_two_lane_sums_equal_the_plain_c_lanes_bit_for_bit(plain_pairs_library, monkeypatch, fraction):
+    """The smoothing's and the tensors' one-source windows, SSE2 / NEON lanes against plain C: the same rows."""
+    from blender_addon.core import shapes
+    from blender_addon.core.native import loader, window_calls
+
+    v, f = shapes.cube_sphere(6)
+    v = shapes.displace(v, f, v[:, 2] > 0.3, 0.02, 0.1, seed=3)
+    km = window_calls.KernelMesh(MeshTopology.build(len(v), f))
+    v = np.ascontiguousarray(v, dtype=np.float64)
+    monkeypatch.setattr(window_calls, "_gang_radius", lambda: np.inf)
+    tensors = np.random.default_rng(5).normal(size=(km.n_edges, 6))
+    radius = fraction * float(np.ptp(v, axis=0).max())
+    sources = np.arange(len(v), dtype=np.int64)
+    for mode, data in ((window_calls.UMBRELLA, None), (window_calls.TENSORS, tensors)):
+        checked, k = window_calls.checked_data(mode, data, km)
+        rows = []
+        for lib in (loader.load(), plain_pairs_library):
+            out = np.zeros((len(v), window_calls.width(mode, k)))
+            window_calls.BlockCall(lib, mode, km, v, checked, k, radius, out)(sources, window_calls.Scratch(len(v)))
+            rows.append(out)
+        if mode == window_calls.UMBRELLA:
+            assert np.all(rows[0][:, 3] > 2)  # several edge points a window: pairs and a last one alone
+        assert np.array_equal(rows[0], rows[1])
