@@ -159,6 +159,11 @@ RK_EXPORT void rk_edge_tensors(int64_t e_begin, int64_t e_end, const double *pos
         double beta = 0.0;
         if (f0 >= 0 && !bad[f0] && !bad[f1]) {
             const double *n0 = normals + 3 * f0, *n1 = normals + 3 * f1;
+            /* The far vertex first: its loads (faces, then positions) are the loop's slowest, begun before atan. */
+            const int64_t far = faces[3 * f1] + faces[3 * f1 + 1] + faces[3 * f1 + 2] - a - b;
+            double side = n0[0] * (pos[3 * far] - pos[3 * a]);
+            side += n0[1] * (pos[3 * far + 1] - pos[3 * a + 1]);
+            side += n0[2] * (pos[3 * far + 2] - pos[3 * a + 2]);
             double cosv = n0[0] * n1[0];
             cosv += n0[1] * n1[1];
             cosv += n0[2] * n1[2];
@@ -189,10 +194,6 @@ RK_EXPORT void rk_edge_tensors(int64_t e_begin, int64_t e_end, const double *pos
             } else {
                 angle = atan2(sn, cosv);
             }
-            const int64_t far = faces[3 * f1] + faces[3 * f1 + 1] + faces[3 * f1 + 2] - a - b;
-            double side = n0[0] * (pos[3 * far] - pos[3 * a]);
-            side += n0[1] * (pos[3 * far + 1] - pos[3 * a + 1]);
-            side += n0[2] * (pos[3 * far + 2] - pos[3 * a + 2]);
             /* Convex: the far vertex below the first face. -angle by its sign bit: a branch here is a coin toss. */
             uint64_t bits;
             memcpy(&bits, &angle, sizeof bits);
