@@ -5,43 +5,41 @@
 #include "rk_internal.h"
 
 /*
- * One Jacobi rotation of a symmetric 3x3 in the plane (p, q), o the third
- * index, given by its entries' addresses: apq to zero, or set to zero where
- * it is below the round-off of both diagonal entries.
+ * One Jacobi rotation of two symmetric 3x3s at once (a tensor in each lane)
+ * in the plane (p, q), o the third index, given by its entries' addresses:
+ * apq to zero, or set to zero where it is below the round-off of both
+ * diagonal entries (it moves no eigenvalue); a lane whose apq is zero is
+ * left as it is. Both ways of t (0.5 / theta where theta^2 would overflow)
+ * are computed and each lane's taken by a select, so the two square roots
+ * and three divisions of a rotation serve two tensors; every lane's
+ * operations are those of one tensor rotated alone, -t by the sign bit
+ * (a branch on theta's sign is a coin toss).
  */
-RK_INLINE void jacobi_rotate(double *app_, double *aqq_, double *apq_, double *aop_, double *aoq_)
+RK_INLINE void jacobi_rotate_two(rk_two *app_, rk_two *aqq_, rk_two *apq_, rk_two *aop_, rk_two *aoq_)
 {
-    const double apq = *apq_;
-    if (apq == 0.0) return;
-    const double app = *app_, aqq = *aqq_;
-    /* Below the round-off of both diagonal entries: it moves no eigenvalue. */
-    if (fabs(app) + 1e3 * fabs(apq) == fabs(app) && fabs(aqq) + 1e3 * fabs(apq) == fabs(aqq)) {
-        *apq_ = 0.0;
-        return;
-    }
-    const double theta = (aqq - app) / (2.0 * apq);
-    double t;
-    if (fabs(theta) > 1e150) {
-        t = 0.5 / theta; /* theta^2 would overflow */
-    } else {
-        t = 1.0 / (fabs(theta) + sqrt(theta * theta + 1.0));
-        /* -t where theta < 0, by the sign bit: a branch on theta's sign is a coin toss. */
-        uint64_t bits;
-        memcpy(&bits, &t, sizeof bits);
-        bits ^= (uint64_t)(theta < 0.0) << 63;
-        memcpy(&t, &bits, sizeof t);
-    }
-    const double c = 1.0 / sqrt(t * t + 1.0), s = t * c;
-    *app_ = app - t * apq;
-    *aqq_ = aqq + t * apq;
-    *apq_ = 0.0;
-    const double aop = *aop_, aoq = *aoq_;
-    *aop_ = c * aop - s * aoq;
-    *aoq_ = s * aop + c * aoq;
+    const rk_two zero = RK_TWO_SET(0.0), one = RK_TWO_SET(1.0);
+    const rk_two apq = *apq_, app = *app_, aqq = *aqq_;
+    const rk_mask none = RK_TWO_EQ(apq, zero);
+    const rk_two aapp = RK_TWO_ABS(app), aaqq = RK_TWO_ABS(aqq), k = RK_TWO_MUL(RK_TWO_SET(1e3), RK_TWO_ABS(apq));
+    const rk_mask small = RK_MASK_AND(RK_TWO_EQ(RK_TWO_ADD(aapp, k), aapp), RK_TWO_EQ(RK_TWO_ADD(aaqq, k), aaqq));
+    const rk_mask keep = RK_MASK_OR(none, small);
+    const rk_two theta = RK_TWO_DIV(RK_TWO_SUB(aqq, app), RK_TWO_MUL(RK_TWO_SET(2.0), apq));
+    const rk_two at = RK_TWO_ABS(theta);
+    rk_two t = RK_TWO_DIV(one, RK_TWO_ADD(at, RK_TWO_SQRT(RK_TWO_ADD(RK_TWO_MUL(theta, theta), one))));
+    t = RK_TWO_NEG_WHERE(RK_TWO_LT(theta, zero), t);
+    t = RK_TWO_SELECT(RK_TWO_GT(at, RK_TWO_SET(1e150)), RK_TWO_DIV(RK_TWO_SET(0.5), theta), t);
+    const rk_two c = RK_TWO_DIV(one, RK_TWO_SQRT(RK_TWO_ADD(RK_TWO_MUL(t, t), one))), s = RK_TWO_MUL(t, c);
+    const rk_two tapq = RK_TWO_MUL(t, apq);
+    *app_ = RK_TWO_SELECT(keep, app, RK_TWO_SUB(app, tapq));
+    *aqq_ = RK_TWO_SELECT(keep, aqq, RK_TWO_ADD(aqq, tapq));
+    *apq_ = RK_TWO_SELECT(none, apq, zero);
+    const rk_two aop = *aop_, aoq = *aoq_;
+    *aop_ = RK_TWO_SELECT(keep, aop, RK_TWO_SUB(RK_TWO_MUL(c, aop), RK_TWO_MUL(s, aoq)));
+    *aoq_ = RK_TWO_SELECT(keep, aoq, RK_TWO_ADD(RK_TWO_MUL(s, aop), RK_TWO_MUL(c, aoq)));
 }
 
-/* Tensors diagonalised side by side: see rk_curvature_magnitudes. */
-#define RK_JACOBI_LANES 4
+/* Pairs of tensors diagonalised side by side: see rk_curvature_magnitudes. */
+#define RK_JACOBI_PAIRS 4
 
 /*
  * C(v) / (D / 2) of tensors [begin, end) (6 upper-triangle entries each): the sum of the
@@ -55,29 +53,40 @@ RK_INLINE void jacobi_rotate(double *app_, double *aqq_, double *apq_, double *a
  *
  * A rotation is a chain of two square roots and three divisions, each
  * waiting on the one before, and a tensor's rotations wait on each other:
- * four tensors rotated in turn keep four chains in flight (0.41 times the
- * time of one at a time on Armadillo's tensors; eight gain nothing more).
- * A tensor whose off-diagonal entries are all zero is left as it is by
- * every later sweep, so each result is the one of its own sweeps, bit for
- * bit, whichever tensors share its group (and the zeros that pad the last).
+ * several tensors rotated in turn keep several chains in flight, and two
+ * lanes share each instruction. Four pairs (eight tensors): 0.74 times the
+ * time of four tensors one lane each on Armadillo's tensors (two pairs:
+ * 1.1, three 0.87, eight 0.75); four tensors in turn had been 0.41 times
+ * one at a time. A tensor whose off-diagonal
+ * entries are all zero is left as it is by every later sweep, so each
+ * result is the one of its own sweeps, bit for bit, whichever tensors share
+ * its group (and the zeros that pad the last).
  */
 RK_EXPORT void rk_curvature_magnitudes(int64_t begin, int64_t end, const double *tensors, double *out)
 {
-    for (int64_t i = begin; i < end; i += RK_JACOBI_LANES) {
-        const int64_t lanes = end - i < RK_JACOBI_LANES ? end - i : RK_JACOBI_LANES;
-        double m[RK_JACOBI_LANES][6]; /* a00 a01 a02 a11 a12 a22 */
-        for (int k = 0; k < RK_JACOBI_LANES; k++)
-            for (int c = 0; c < 6; c++) m[k][c] = k < lanes ? tensors[6 * (i + k) + c] : 0.0;
+    for (int64_t i = begin; i < end; i += 2 * RK_JACOBI_PAIRS) {
+        const int64_t lanes = end - i < 2 * RK_JACOBI_PAIRS ? end - i : 2 * RK_JACOBI_PAIRS;
+        rk_two m[RK_JACOBI_PAIRS][6]; /* a00 a01 a02 a11 a12 a22, two tensors each */
+        for (int k = 0; k < RK_JACOBI_PAIRS; k++)
+            for (int c = 0; c < 6; c++)
+                m[k][c] = RK_TWO_MAKE(2 * k < lanes ? tensors[6 * (i + 2 * k) + c] : 0.0,
+                                      2 * k + 1 < lanes ? tensors[6 * (i + 2 * k + 1) + c] : 0.0);
         for (int sweep = 0; sweep < 64; sweep++) {
             int done = 1;
-            for (int k = 0; k < RK_JACOBI_LANES; k++) done &= m[k][1] == 0.0 && m[k][2] == 0.0 && m[k][4] == 0.0;
+            for (int k = 0; k < RK_JACOBI_PAIRS; k++) {
+                const rk_two off = RK_TWO_ADD(RK_TWO_ADD(RK_TWO_ABS(m[k][1]), RK_TWO_ABS(m[k][2])), RK_TWO_ABS(m[k][4]));
+                done &= RK_TWO_LO(off) == 0.0 && RK_TWO_HI(off) == 0.0;
+            }
             if (done) break;
-            for (int k = 0; k < RK_JACOBI_LANES; k++) jacobi_rotate(&m[k][0], &m[k][3], &m[k][1], &m[k][2], &m[k][4]);
-            for (int k = 0; k < RK_JACOBI_LANES; k++) jacobi_rotate(&m[k][0], &m[k][5], &m[k][2], &m[k][1], &m[k][4]);
-            for (int k = 0; k < RK_JACOBI_LANES; k++) jacobi_rotate(&m[k][3], &m[k][5], &m[k][4], &m[k][1], &m[k][2]);
+            for (int k = 0; k < RK_JACOBI_PAIRS; k++) jacobi_rotate_two(&m[k][0], &m[k][3], &m[k][1], &m[k][2], &m[k][4]);
+            for (int k = 0; k < RK_JACOBI_PAIRS; k++) jacobi_rotate_two(&m[k][0], &m[k][5], &m[k][2], &m[k][1], &m[k][4]);
+            for (int k = 0; k < RK_JACOBI_PAIRS; k++) jacobi_rotate_two(&m[k][3], &m[k][5], &m[k][4], &m[k][1], &m[k][2]);
         }
         for (int k = 0; k < lanes; k++) {
-            const double e0 = fabs(m[k][0]), e1 = fabs(m[k][3]), e2 = fabs(m[k][5]);
+            const rk_two *mk = m[k / 2];
+            const double e0 = fabs(k % 2 ? RK_TWO_HI(mk[0]) : RK_TWO_LO(mk[0]));
+            const double e1 = fabs(k % 2 ? RK_TWO_HI(mk[3]) : RK_TWO_LO(mk[3]));
+            const double e2 = fabs(k % 2 ? RK_TWO_HI(mk[5]) : RK_TWO_LO(mk[5]));
             const double lo = e0 < e1 ? (e0 < e2 ? e0 : e2) : (e1 < e2 ? e1 : e2);
             /* The two largest of three: the total less the smallest, summed without it. */
             out[i + k] = lo == e0 ? e1 + e2 : (lo == e1 ? e0 + e2 : e0 + e1);

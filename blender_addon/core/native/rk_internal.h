@@ -69,6 +69,16 @@ typedef __m128d rk_two;
 #define RK_TWO_CLIP(t, lo, hi) _mm_min_pd(_mm_max_pd(t, lo), hi)
 #define RK_TWO_LO(a) _mm_cvtsd_f64(a)
 #define RK_TWO_HI(a) _mm_cvtsd_f64(_mm_unpackhi_pd(a, a))
+/* Lane masks (all ones or all zeros), and the selects and sign operations of Jacobi's rotations. */
+typedef __m128d rk_mask;
+#define RK_TWO_EQ(a, b) _mm_cmpeq_pd(a, b)
+#define RK_TWO_LT(a, b) _mm_cmplt_pd(a, b)
+#define RK_TWO_GT(a, b) _mm_cmpgt_pd(a, b)
+#define RK_MASK_AND(m, n) _mm_and_pd(m, n)
+#define RK_MASK_OR(m, n) _mm_or_pd(m, n)
+#define RK_TWO_SELECT(m, a, b) _mm_or_pd(_mm_and_pd(m, a), _mm_andnot_pd(m, b))
+#define RK_TWO_ABS(a) _mm_andnot_pd(_mm_set1_pd(-0.0), a)
+#define RK_TWO_NEG_WHERE(m, a) _mm_xor_pd(a, _mm_and_pd(m, _mm_set1_pd(-0.0)))
 #define RK_TWO_DONE
 #elif defined(__aarch64__) && defined(__ARM_NEON)
 #include <arm_neon.h>
@@ -91,6 +101,16 @@ RK_INLINE float64x2_t rk_two_clip(float64x2_t t, float64x2_t lo, float64x2_t hi)
 #define RK_TWO_CLIP(t, lo, hi) rk_two_clip(t, lo, hi)
 #define RK_TWO_LO(a) vgetq_lane_f64(a, 0)
 #define RK_TWO_HI(a) vgetq_lane_f64(a, 1)
+typedef uint64x2_t rk_mask;
+#define RK_TWO_EQ(a, b) vceqq_f64(a, b)
+#define RK_TWO_LT(a, b) vcltq_f64(a, b)
+#define RK_TWO_GT(a, b) vcgtq_f64(a, b)
+#define RK_MASK_AND(m, n) vandq_u64(m, n)
+#define RK_MASK_OR(m, n) vorrq_u64(m, n)
+#define RK_TWO_SELECT(m, a, b) vbslq_f64(m, a, b)
+#define RK_TWO_ABS(a) vabsq_f64(a)
+#define RK_TWO_NEG_WHERE(m, a) \
+    vreinterpretq_f64_u64(veorq_u64(vreinterpretq_u64_f64(a), vandq_u64(m, vdupq_n_u64(UINT64_C(1) << 63))))
 #define RK_TWO_DONE
 #endif
 #ifndef RK_TWO_DONE
@@ -120,6 +140,23 @@ RK_INLINE double rk_two_clip1(double t, double lo, double hi)
 #define RK_TWO_CLIP(t, lo, hi) rk_two_of(rk_two_clip1((t).x0, (lo).x0, (hi).x0), rk_two_clip1((t).x1, (lo).x1, (hi).x1))
 #define RK_TWO_LO(a) ((a).x0)
 #define RK_TWO_HI(a) ((a).x1)
+typedef struct {
+    int m0, m1;
+} rk_mask;
+RK_INLINE rk_mask rk_mask_of(int m0, int m1)
+{
+    rk_mask m;
+    m.m0 = m0, m.m1 = m1;
+    return m;
+}
+#define RK_TWO_EQ(a, b) rk_mask_of((a).x0 == (b).x0, (a).x1 == (b).x1)
+#define RK_TWO_LT(a, b) rk_mask_of((a).x0 < (b).x0, (a).x1 < (b).x1)
+#define RK_TWO_GT(a, b) rk_mask_of((a).x0 > (b).x0, (a).x1 > (b).x1)
+#define RK_MASK_AND(m, n) rk_mask_of((m).m0 && (n).m0, (m).m1 && (n).m1)
+#define RK_MASK_OR(m, n) rk_mask_of((m).m0 || (n).m0, (m).m1 || (n).m1)
+#define RK_TWO_SELECT(m, a, b) rk_two_of((m).m0 ? (a).x0 : (b).x0, (m).m1 ? (a).x1 : (b).x1)
+#define RK_TWO_ABS(a) rk_two_of(fabs((a).x0), fabs((a).x1))
+#define RK_TWO_NEG_WHERE(m, a) rk_two_of((m).m0 ? -(a).x0 : (a).x0, (m).m1 ? -(a).x1 : (a).x1)
 #endif
 
 /* rk_crossing of two edge points at once, lane by lane the same operations (a square root and a division each). */
