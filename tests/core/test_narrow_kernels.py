@@ -201,3 +201,11 @@ def test_two_lane_sums_equal_the_plain_c_lanes_bit_for_bit(plain_pairs_library, 
         if mode == window_calls.UMBRELLA:
             assert np.all(rows[0][:, 3] > 2)  # several edge points a window: pairs and a last one alone
         assert np.array_equal(rows[0], rows[1])
+
+
+def test_two_lane_jacobi_equals_the_plain_c_lanes_bit_for_bit(plain_pairs_library):
+    t = _mixed_tensors()
+    got, want = np.full(len(t), np.nan), np.full(len(t), np.nan)
+    _magnitudes(t, 0, len(t), got)
+    plain_pairs_library.rk_curvature_magnitudes(0, len(t), t.ctypes.data, want.ctypes.data)
+    assert np.array_equal(got, want)
