@@ -25,114 +25,30 @@ static int RK_CTZ(uint64_t x)
 }
 #endif
 
-/*
- * The ball tests two sources at a time: SSE2 (every x86-64) or NEON (every
- * aarch64), else plain C. Each lane rounds as the scalar code (no fused
- * multiply-add: -ffp-contract=off, and none written), so the masks are the
- * same on every build (RK_PLAIN_PAIRS forces plain C, to check that).
- */
-#if defined(RK_PLAIN_PAIRS)
-/* the plain C below */
-#elif defined(__SSE2__) || defined(_M_X64) || (defined(_M_IX86_FP) && _M_IX86_FP >= 2)
-#include <emmintrin.h>
-typedef __m128d rk_pair;
-#define RK_PAIR_LOAD(p) _mm_loadu_pd(p)
-#define RK_PAIR_SET(x) _mm_set1_pd(x)
-#define RK_PAIR_SUB(a, b) _mm_sub_pd(a, b)
-#define RK_PAIR_MUL(a, b) _mm_mul_pd(a, b)
-#define RK_PAIR_ADD(a, b) _mm_add_pd(a, b)
-#define RK_PAIR_LT(a, b) ((unsigned)_mm_movemask_pd(_mm_cmplt_pd(a, b)))
-#define RK_PAIR_LE(a, b) ((unsigned)_mm_movemask_pd(_mm_cmple_pd(a, b)))
-#define RK_PAIR_MAKE(lo, hi) _mm_set_pd(hi, lo)
-#define RK_PAIR_DIV(a, b) _mm_div_pd(a, b)
-#define RK_PAIR_SQRT(a) _mm_sqrt_pd(a)
-/* max(t, tiny) is tiny where t is NaN or below it (maxpd returns its second operand then); min(t, 1). */
-#define RK_PAIR_CLIP(t, lo, hi) _mm_min_pd(_mm_max_pd(t, lo), hi)
-#define RK_PAIR_LO(a) _mm_cvtsd_f64(a)
-#define RK_PAIR_HI(a) _mm_cvtsd_f64(_mm_unpackhi_pd(a, a))
-#define RK_PAIRS_DONE
-#elif defined(__aarch64__) && defined(__ARM_NEON)
-#include <arm_neon.h>
-typedef float64x2_t rk_pair;
-#define RK_PAIR_LOAD(p) vld1q_f64(p)
-#define RK_PAIR_SET(x) vdupq_n_f64(x)
-#define RK_PAIR_SUB(a, b) vsubq_f64(a, b)
-#define RK_PAIR_MUL(a, b) vmulq_f64(a, b)
-#define RK_PAIR_ADD(a, b) vaddq_f64(a, b)
-RK_INLINE unsigned rk_pair_bits(uint64x2_t c)
-{
-    return (unsigned)(vgetq_lane_u64(c, 0) & 1) | (unsigned)(vgetq_lane_u64(c, 1) & 2);
-}
-#define RK_PAIR_LT(a, b) rk_pair_bits(vcltq_f64(a, b))
-#define RK_PAIR_LE(a, b) rk_pair_bits(vcleq_f64(a, b))
-#define RK_PAIR_MAKE(lo, hi) vcombine_f64(vdup_n_f64(lo), vdup_n_f64(hi))
-#define RK_PAIR_DIV(a, b) vdivq_f64(a, b)
-#define RK_PAIR_SQRT(a) vsqrtq_f64(a)
-/* NEON's max keeps a NaN: a select, tiny where not t >= tiny (NaN too), then 1 where t > 1. */
-RK_INLINE float64x2_t rk_pair_clip(float64x2_t t, float64x2_t lo, float64x2_t hi)
-{
-    t = vbslq_f64(vcgeq_f64(t, lo), t, lo);
-    return vbslq_f64(vcgtq_f64(t, hi), hi, t);
-}
-#define RK_PAIR_CLIP(t, lo, hi) rk_pair_clip(t, lo, hi)
-#define RK_PAIR_LO(a) vgetq_lane_f64(a, 0)
-#define RK_PAIR_HI(a) vgetq_lane_f64(a, 1)
-#define RK_PAIRS_DONE
-#endif
-#ifndef RK_PAIRS_DONE
-typedef struct {
-    double x0, x1;
-} rk_pair;
-RK_INLINE rk_pair rk_pair_of(double x0, double x1)
-{
-    rk_pair v;
-    v.x0 = x0, v.x1 = x1;
-    return v;
-}
-#define RK_PAIR_LOAD(p) rk_pair_of((p)[0], (p)[1])
-#define RK_PAIR_SET(x) rk_pair_of(x, x)
-#define RK_PAIR_SUB(a, b) rk_pair_of((a).x0 - (b).x0, (a).x1 - (b).x1)
-#define RK_PAIR_MUL(a, b) rk_pair_of((a).x0 * (b).x0, (a).x1 * (b).x1)
-#define RK_PAIR_ADD(a, b) rk_pair_of((a).x0 + (b).x0, (a).x1 + (b).x1)
-#define RK_PAIR_LT(a, b) ((unsigned)((a).x0 < (b).x0) | (unsigned)((a).x1 < (b).x1) << 1)
-#define RK_PAIR_LE(a, b) ((unsigned)((a).x0 <= (b).x0) | (unsigned)((a).x1 <= (b).x1) << 1)
-#define RK_PAIR_MAKE(lo, hi) rk_pair_of(lo, hi)
-#define RK_PAIR_DIV(a, b) rk_pair_of((a).x0 / (b).x0, (a).x1 / (b).x1)
-#define RK_PAIR_SQRT(a) rk_pair_of(sqrt((a).x0), sqrt((a).x1))
-RK_INLINE double rk_clip(double t, double lo, double hi)
-{
-    t = t >= lo ? t : lo;
-    return t > hi ? hi : t;
-}
-#define RK_PAIR_CLIP(t, lo, hi) rk_pair_of(rk_clip((t).x0, (lo).x0, (hi).x0), rk_clip((t).x1, (lo).x1, (hi).x1))
-#define RK_PAIR_LO(a) ((a).x0)
-#define RK_PAIR_HI(a) ((a).x1)
-#endif
-
 /* |p - c|^2 of two centres c (x, y, z: two each) as the scalar code adds it: (dx dx + dy dy) + dz dz. */
-RK_INLINE rk_pair rk_pair_d2(rk_pair px, rk_pair py, rk_pair pz, const double *x, const double *y, const double *z)
+RK_INLINE rk_two rk_two_d2(rk_two px, rk_two py, rk_two pz, const double *x, const double *y, const double *z)
 {
-    const rk_pair dx = RK_PAIR_SUB(px, RK_PAIR_LOAD(x)), dy = RK_PAIR_SUB(py, RK_PAIR_LOAD(y));
-    const rk_pair dz = RK_PAIR_SUB(pz, RK_PAIR_LOAD(z));
-    return RK_PAIR_ADD(RK_PAIR_ADD(RK_PAIR_MUL(dx, dx), RK_PAIR_MUL(dy, dy)), RK_PAIR_MUL(dz, dz));
+    const rk_two dx = RK_TWO_SUB(px, RK_TWO_LOAD(x)), dy = RK_TWO_SUB(py, RK_TWO_LOAD(y));
+    const rk_two dz = RK_TWO_SUB(pz, RK_TWO_LOAD(z));
+    return RK_TWO_ADD(RK_TWO_ADD(RK_TWO_MUL(dx, dx), RK_TWO_MUL(dy, dy)), RK_TWO_MUL(dz, dz));
 }
 
 /* acc, cnt += the crossings of np half-edges (local vertex pl, local CSR slot pe) with the balls of sources pm. */
 RK_INLINE void gang_edge_points(int mode, const double *pos, const int64_t *indptr, const int32_t *hedge,
                                 const double *data, int64_t k, const int32_t *lvert, const int32_t *lend,
                                 const int32_t *lnbr, const double *sx, const double *sy, const double *sz,
-                                rk_pair R2, const int32_t *pl, const int32_t *pe, const uint64_t *pm, int np,
+                                rk_two R2, const int32_t *pl, const int32_t *pe, const uint64_t *pm, int np,
                                 double (*acc)[8], int64_t *cnt)
 {
-    const rk_pair TINY = RK_PAIR_SET(2.2250738585072014e-308), ONE = RK_PAIR_SET(1.0);
+    const rk_two ONE = RK_TWO_SET(1.0);
     for (int p = 0; p < np; p++) {
         const int32_t l = pl[p], e = pe[p];
         uint64_t out_of = pm[p];
         const int64_t a = lvert[l], b = lvert[lnbr[e]];
         const double *et = mode == RK_TENSORS ? data + 6 * (int64_t)hedge[indptr[a] + (e - (l ? lend[l - 1] : 0))] : data;
-        const rk_pair ax = RK_PAIR_SET(pos[3 * a]), ay = RK_PAIR_SET(pos[3 * a + 1]);
-        const rk_pair az = RK_PAIR_SET(pos[3 * a + 2]), bx = RK_PAIR_SET(pos[3 * b]);
-        const rk_pair by = RK_PAIR_SET(pos[3 * b + 1]), bz = RK_PAIR_SET(pos[3 * b + 2]);
+        const rk_two ax = RK_TWO_SET(pos[3 * a]), ay = RK_TWO_SET(pos[3 * a + 1]);
+        const rk_two az = RK_TWO_SET(pos[3 * a + 2]), bx = RK_TWO_SET(pos[3 * b]);
+        const rk_two by = RK_TWO_SET(pos[3 * b + 1]), bz = RK_TWO_SET(pos[3 * b + 2]);
         /* Two sources at a time (a lone last one twice, its copy dropped). */
         while (out_of) {
             const int i0 = RK_CTZ(out_of);
@@ -141,39 +57,35 @@ RK_INLINE void gang_edge_points(int mode, const double *pos, const int64_t *indp
             const int two = out_of != 0, j1 = two ? RK_CTZ(out_of) : i0, i1 = two ? j1 : RK_GANG;
             out_of &= out_of - 1;
             /* As rk_crossing, lane by lane: u = p_a - p_s, w = (p_b - p_s) - u, the edge point u + t w. */
-            const rk_pair qx = RK_PAIR_MAKE(sx[i0], sx[j1]), qy = RK_PAIR_MAKE(sy[i0], sy[j1]);
-            const rk_pair qz = RK_PAIR_MAKE(sz[i0], sz[j1]);
-            const rk_pair ux = RK_PAIR_SUB(ax, qx), uy = RK_PAIR_SUB(ay, qy), uz = RK_PAIR_SUB(az, qz);
-            const rk_pair wx = RK_PAIR_SUB(RK_PAIR_SUB(bx, qx), ux), wy = RK_PAIR_SUB(RK_PAIR_SUB(by, qy), uy);
-            const rk_pair wz = RK_PAIR_SUB(RK_PAIR_SUB(bz, qz), uz);
-            const rk_pair uu = RK_PAIR_ADD(RK_PAIR_ADD(RK_PAIR_MUL(ux, ux), RK_PAIR_MUL(uy, uy)), RK_PAIR_MUL(uz, uz));
-            const rk_pair ww = RK_PAIR_ADD(RK_PAIR_ADD(RK_PAIR_MUL(wx, wx), RK_PAIR_MUL(wy, wy)), RK_PAIR_MUL(wz, wz));
-            const rk_pair uw = RK_PAIR_ADD(RK_PAIR_ADD(RK_PAIR_MUL(ux, wx), RK_PAIR_MUL(uy, wy)), RK_PAIR_MUL(uz, wz));
-            const rk_pair disc = RK_PAIR_SUB(RK_PAIR_MUL(uw, uw), RK_PAIR_MUL(ww, RK_PAIR_SUB(uu, R2)));
-            const rk_pair t =
-                RK_PAIR_CLIP(RK_PAIR_DIV(RK_PAIR_SUB(RK_PAIR_SQRT(disc), uw), ww), TINY, ONE);
+            const rk_two qx = RK_TWO_MAKE(sx[i0], sx[j1]), qy = RK_TWO_MAKE(sy[i0], sy[j1]);
+            const rk_two qz = RK_TWO_MAKE(sz[i0], sz[j1]);
+            const rk_two ux = RK_TWO_SUB(ax, qx), uy = RK_TWO_SUB(ay, qy), uz = RK_TWO_SUB(az, qz);
+            const rk_two wx = RK_TWO_SUB(RK_TWO_SUB(bx, qx), ux), wy = RK_TWO_SUB(RK_TWO_SUB(by, qy), uy);
+            const rk_two wz = RK_TWO_SUB(RK_TWO_SUB(bz, qz), uz);
+            const rk_two uu = RK_TWO_ADD(RK_TWO_ADD(RK_TWO_MUL(ux, ux), RK_TWO_MUL(uy, uy)), RK_TWO_MUL(uz, uz));
+            const rk_two t = rk_crossing_two(ux, uy, uz, wx, wy, wz, uu, R2);
             if (mode == RK_TENSORS) {
                 /* As search(): t T, the edge's part inside the ball. */
                 for (int c = 0; c < 6; c++) {
-                    const rk_pair v = RK_PAIR_MUL(t, RK_PAIR_SET(et[c]));
-                    acc[i0][c] += RK_PAIR_LO(v);
-                    acc[i1][c] += RK_PAIR_HI(v);
+                    const rk_two v = RK_TWO_MUL(t, RK_TWO_SET(et[c]));
+                    acc[i0][c] += RK_TWO_LO(v);
+                    acc[i1][c] += RK_TWO_HI(v);
                 }
             } else if (mode == RK_VALUES) {
                 /* As rk_add_edge_values: (1 - t) v_a + t v_b. */
-                const rk_pair s = RK_PAIR_SUB(ONE, t);
+                const rk_two s = RK_TWO_SUB(ONE, t);
                 for (int64_t c = 0; c < k; c++) {
-                    const rk_pair v = RK_PAIR_ADD(RK_PAIR_MUL(s, RK_PAIR_SET(data[a * k + c])),
-                                                  RK_PAIR_MUL(t, RK_PAIR_SET(data[b * k + c])));
-                    acc[i0][c] += RK_PAIR_LO(v);
-                    acc[i1][c] += RK_PAIR_HI(v);
+                    const rk_two v = RK_TWO_ADD(RK_TWO_MUL(s, RK_TWO_SET(data[a * k + c])),
+                                                  RK_TWO_MUL(t, RK_TWO_SET(data[b * k + c])));
+                    acc[i0][c] += RK_TWO_LO(v);
+                    acc[i1][c] += RK_TWO_HI(v);
                 }
             } else {
                 /* As rk_add_edge_vector: w t + u. */
-                const rk_pair ex = RK_PAIR_ADD(RK_PAIR_MUL(wx, t), ux), ey = RK_PAIR_ADD(RK_PAIR_MUL(wy, t), uy);
-                const rk_pair ez = RK_PAIR_ADD(RK_PAIR_MUL(wz, t), uz);
-                acc[i0][0] += RK_PAIR_LO(ex), acc[i0][1] += RK_PAIR_LO(ey), acc[i0][2] += RK_PAIR_LO(ez);
-                acc[i1][0] += RK_PAIR_HI(ex), acc[i1][1] += RK_PAIR_HI(ey), acc[i1][2] += RK_PAIR_HI(ez);
+                const rk_two ex = RK_TWO_ADD(RK_TWO_MUL(wx, t), ux), ey = RK_TWO_ADD(RK_TWO_MUL(wy, t), uy);
+                const rk_two ez = RK_TWO_ADD(RK_TWO_MUL(wz, t), uz);
+                acc[i0][0] += RK_TWO_LO(ex), acc[i0][1] += RK_TWO_LO(ey), acc[i0][2] += RK_TWO_LO(ez);
+                acc[i1][0] += RK_TWO_HI(ex), acc[i1][1] += RK_TWO_HI(ey), acc[i1][2] += RK_TWO_HI(ez);
             }
             cnt[i0]++;
             cnt[i1]++;
@@ -254,7 +166,7 @@ RK_INLINE int gang_rows(int mode, const double *pos, const int64_t *indptr, cons
         if (radius < r) g_in2[g] = (r - radius) * (r - radius) * (1.0 - 1e-9);
     }
     const uint64_t all = ns < RK_GANG ? ((uint64_t)1 << ns) - 1 : ~(uint64_t)0;
-    const rk_pair R2 = RK_PAIR_SET(r2);
+    const rk_two R2 = RK_TWO_SET(r2);
     /*
      * Local slot l of this gang is marked base + 1 + l in stamp: every older
      * mark is at most base, so one load says whether a vertex was met and
@@ -288,13 +200,13 @@ RK_INLINE int gang_rows(int mode, const double *pos, const int64_t *indptr, cons
     for (int64_t l = 0; l < nl; l++) {
         const int64_t a = lvert[l];
         const double px = pos[3 * a], py = pos[3 * a + 1], pz = pos[3 * a + 2];
-        const rk_pair qx = RK_PAIR_SET(px), qy = RK_PAIR_SET(py), qz = RK_PAIR_SET(pz);
+        const rk_two qx = RK_TWO_SET(px), qy = RK_TWO_SET(py), qz = RK_TWO_SET(pz);
         unsigned in = 0, cut = 0;
         for (int g = 0; g < RK_GROUPS; g += 2) {
-            const rk_pair e2 = rk_pair_d2(qx, qy, qz, gx + g, gy + g, gz + g);
-            const unsigned inside = RK_PAIR_LE(e2, RK_PAIR_LOAD(g_in2 + g));
+            const rk_two e2 = rk_two_d2(qx, qy, qz, gx + g, gy + g, gz + g);
+            const unsigned inside = RK_TWO_LE_BITS(e2, RK_TWO_LOAD(g_in2 + g));
             in |= inside << g;
-            cut |= (RK_PAIR_LT(e2, RK_PAIR_LOAD(g_out2 + g)) & ~inside) << g;
+            cut |= (RK_TWO_LT_BITS(e2, RK_TWO_LOAD(g_out2 + g)) & ~inside) << g;
         }
         /* Each group's bit spread over its 8 sources' (RK_GROUP 8). */
         uint64_t m = in;
@@ -307,10 +219,10 @@ RK_INLINE int gang_rows(int mode, const double *pos, const int64_t *indptr, cons
             cut &= cut - 1;
             /* The group's four pairs side by side, their bits joined after (no chain through m). */
             const int i = RK_GROUP * g;
-            const unsigned b0 = RK_PAIR_LT(rk_pair_d2(qx, qy, qz, sx + i, sy + i, sz + i), R2);
-            const unsigned b1 = RK_PAIR_LT(rk_pair_d2(qx, qy, qz, sx + i + 2, sy + i + 2, sz + i + 2), R2);
-            const unsigned b2 = RK_PAIR_LT(rk_pair_d2(qx, qy, qz, sx + i + 4, sy + i + 4, sz + i + 4), R2);
-            const unsigned b3 = RK_PAIR_LT(rk_pair_d2(qx, qy, qz, sx + i + 6, sy + i + 6, sz + i + 6), R2);
+            const unsigned b0 = RK_TWO_LT_BITS(rk_two_d2(qx, qy, qz, sx + i, sy + i, sz + i), R2);
+            const unsigned b1 = RK_TWO_LT_BITS(rk_two_d2(qx, qy, qz, sx + i + 2, sy + i + 2, sz + i + 2), R2);
+            const unsigned b2 = RK_TWO_LT_BITS(rk_two_d2(qx, qy, qz, sx + i + 4, sy + i + 4, sz + i + 4), R2);
+            const unsigned b3 = RK_TWO_LT_BITS(rk_two_d2(qx, qy, qz, sx + i + 6, sy + i + 6, sz + i + 6), R2);
             m |= (uint64_t)(b0 | b1 << 2 | b2 << 4 | b3 << 6) << i;
         }
         inball[l] = m;

@@ -74,6 +74,8 @@ typedef __m128d rk_mask;
 #define RK_TWO_EQ(a, b) _mm_cmpeq_pd(a, b)
 #define RK_TWO_LT(a, b) _mm_cmplt_pd(a, b)
 #define RK_TWO_GT(a, b) _mm_cmpgt_pd(a, b)
+#define RK_TWO_LE(a, b) _mm_cmple_pd(a, b)
+#define RK_MASK_BITS(m) ((unsigned)_mm_movemask_pd(m))
 #define RK_MASK_AND(m, n) _mm_and_pd(m, n)
 #define RK_MASK_OR(m, n) _mm_or_pd(m, n)
 #define RK_TWO_SELECT(m, a, b) _mm_or_pd(_mm_and_pd(m, a), _mm_andnot_pd(m, b))
@@ -105,6 +107,8 @@ typedef uint64x2_t rk_mask;
 #define RK_TWO_EQ(a, b) vceqq_f64(a, b)
 #define RK_TWO_LT(a, b) vcltq_f64(a, b)
 #define RK_TWO_GT(a, b) vcgtq_f64(a, b)
+#define RK_TWO_LE(a, b) vcleq_f64(a, b)
+#define RK_MASK_BITS(m) ((unsigned)(vgetq_lane_u64(m, 0) & 1) | (unsigned)(vgetq_lane_u64(m, 1) & 2))
 #define RK_MASK_AND(m, n) vandq_u64(m, n)
 #define RK_MASK_OR(m, n) vorrq_u64(m, n)
 #define RK_TWO_SELECT(m, a, b) vbslq_f64(m, a, b)
@@ -152,12 +156,18 @@ RK_INLINE rk_mask rk_mask_of(int m0, int m1)
 #define RK_TWO_EQ(a, b) rk_mask_of((a).x0 == (b).x0, (a).x1 == (b).x1)
 #define RK_TWO_LT(a, b) rk_mask_of((a).x0 < (b).x0, (a).x1 < (b).x1)
 #define RK_TWO_GT(a, b) rk_mask_of((a).x0 > (b).x0, (a).x1 > (b).x1)
+#define RK_TWO_LE(a, b) rk_mask_of((a).x0 <= (b).x0, (a).x1 <= (b).x1)
+#define RK_MASK_BITS(m) ((unsigned)((m).m0 != 0) | (unsigned)((m).m1 != 0) << 1)
 #define RK_MASK_AND(m, n) rk_mask_of((m).m0 && (n).m0, (m).m1 && (n).m1)
 #define RK_MASK_OR(m, n) rk_mask_of((m).m0 || (n).m0, (m).m1 || (n).m1)
 #define RK_TWO_SELECT(m, a, b) rk_two_of((m).m0 ? (a).x0 : (b).x0, (m).m1 ? (a).x1 : (b).x1)
 #define RK_TWO_ABS(a) rk_two_of(fabs((a).x0), fabs((a).x1))
 #define RK_TWO_NEG_WHERE(m, a) rk_two_of((m).m0 ? -(a).x0 : (a).x0, (m).m1 ? -(a).x1 : (a).x1)
 #endif
+
+/* The lanes where a < b (a <= b) as the bits 1 and 2 of an unsigned: the gangs' ball tests. */
+#define RK_TWO_LT_BITS(a, b) RK_MASK_BITS(RK_TWO_LT(a, b))
+#define RK_TWO_LE_BITS(a, b) RK_MASK_BITS(RK_TWO_LE(a, b))
 
 /* rk_crossing of two edge points at once, lane by lane the same operations (a square root and a division each). */
 RK_INLINE rk_two rk_crossing_two(rk_two ux, rk_two uy, rk_two uz, rk_two wx, rk_two wy, rk_two wz, rk_two uu,
