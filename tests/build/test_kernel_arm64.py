@@ -4,7 +4,7 @@ The gangs test two sources at a time with SSE2 on x86-64, NEON on arm64
 and plain C elsewhere (``RK_PLAIN_PAIRS`` forces it); each lane rounds as
 the scalar code, so the three must agree bit for bit. Only x86 runs the
 rest of the suite, so this is where the NEON code (Apple silicon, arm64
-Linux and Windows) meets a test: ``tests/native_fixture/rows_harness.c``
+Linux and Windows) meets a test: ``tests/native_harness/rows_harness.c``
 computes the rows of a bumpy sphere at several radii (the gangs' and the
 one-source search's, every mode but MSDM2's), built for arm64 by
 zig and run by qemu's user mode, against the host's two builds.
@@ -24,7 +24,7 @@ import build_native  # noqa: E402  (standard library only)
 
 sys.path.pop(0)
 platforms = build_native.platforms
-HARNESS = os.path.join(ROOT, "tests", "native_fixture", "rows_harness.c")
+HARNESS = os.path.join(ROOT, "tests", "native_harness", "rows_harness.c")
 QEMU = shutil.which("qemu-aarch64") or shutil.which("qemu-aarch64-static")
 CC = shutil.which(os.environ.get("CC", "cc"))
 

@@ -1,5 +1,6 @@
 /*
- * The kernel's window rows from a mesh in files, for tests/build/test_kernel_arm64.py:
+ * The kernel's window rows from a mesh in files, for tests/build/test_kernel_arm64.py (its own
+ * folder: every .c beside the placeholder kernel of tests/native_fixture is built into it):
  * the same program built for this machine and for arm64 (run under
  * qemu-aarch64) must write the same bytes, so that the gangs' SSE2, NEON
  * and plain C paths are checked against each other where only x86 runs.
