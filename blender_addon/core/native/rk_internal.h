@@ -44,6 +44,19 @@ RK_INLINE double rk_crossing(double ux, double uy, double uz, double wx, double 
     return t;
 }
 
+/* The offset (dx, dy, dz) of vertex b from the source s and its squared length, added as numpy adds it. */
+RK_INLINE double rk_offset_d2(const double *pos, int64_t b, double sx, double sy, double sz, double *dx, double *dy,
+                              double *dz)
+{
+    *dx = pos[3 * b] - sx;
+    *dy = pos[3 * b + 1] - sy;
+    *dz = pos[3 * b + 2] - sz;
+    double d2 = *dx * *dx;
+    d2 += *dy * *dy;
+    d2 += *dz * *dz;
+    return d2;
+}
+
 /*
  * Two doubles at once, each lane rounding as the scalar code (no fused
  * multiply-add: -ffp-contract=off, and none written): SSE2 (every x86-64)

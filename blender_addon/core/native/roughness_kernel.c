@@ -66,12 +66,8 @@ RK_INLINE int search(int mode, const double *pos, const int64_t *indptr, const i
         }
         for (int64_t h = h0; h < h1; h++) {
             const int64_t b = indices[h];
-            const double dx = pos[3 * b] - sx;
-            const double dy = pos[3 * b + 1] - sy;
-            const double dz = pos[3 * b + 2] - sz;
-            double d2 = dx * dx;
-            d2 += dy * dy;
-            d2 += dz * dz;
+            double dx, dy, dz;
+            const double d2 = rk_offset_d2(pos, b, sx, sy, sz, &dx, &dy, &dz);
             const int64_t in = d2 < r2;
             const int32_t old = stamp[b];
             const int64_t fresh = in & (old != gen);
@@ -293,12 +289,8 @@ static int search_umbrella(const double *pos, const int64_t *indptr, const int32
         int64_t ne = 0;
         for (int64_t h = h0; h < h1; h++) {
             const int32_t b = indices[h];
-            const double dx = pos[3 * (int64_t)b] - sx;
-            const double dy = pos[3 * (int64_t)b + 1] - sy;
-            const double dz = pos[3 * (int64_t)b + 2] - sz;
-            double d2 = dx * dx;
-            d2 += dy * dy;
-            d2 += dz * dz;
+            double dx, dy, dz;
+            const double d2 = rk_offset_d2(pos, (int64_t)b, sx, sy, sz, &dx, &dy, &dz);
             const int64_t in = d2 < r2;
             const int32_t old = stamp[b];
             const int64_t fresh = in & (old != gen);
@@ -326,12 +318,8 @@ static int search_umbrella(const double *pos, const int64_t *indptr, const int32
             if (ne + (h1 - h0) > capacity || nc + (h1 - h0) > capacity) return RK_QUEUE_FULL;
             for (int64_t h = h0; h < h1; h++) {
                 const int32_t b = indices[h];
-                const double dx = pos[3 * (int64_t)b] - sx;
-                const double dy = pos[3 * (int64_t)b + 1] - sy;
-                const double dz = pos[3 * (int64_t)b + 2] - sz;
-                double d2 = dx * dx;
-                d2 += dy * dy;
-                d2 += dz * dz;
+                double dx, dy, dz;
+                const double d2 = rk_offset_d2(pos, (int64_t)b, sx, sy, sz, &dx, &dy, &dz);
                 /* A stamped vertex passed d2 < r2 with these very operations: out of the ball is never stamped. */
                 const int64_t in = d2 < r2;
                 const int64_t fresh = in & (stamp[b] != gen);
