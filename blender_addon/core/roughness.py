@@ -426,17 +426,16 @@ def _pipeline(v, f, run: _Run, topology, cache) -> RoughnessResult:
             # smoothing's, so that its work fills the cores while the other
             # chain's Python runs between kernel calls (the smoothing's ten
             # passes and their updates are a third of Armadillo's wall time).
-            beside = None
+            failed = threading.Event()  # the caller's chain failed or was cancelled: the other one stops
+            beside = _Beside(
+                lambda st: original_chain(st, **dict(kernel, threads=1)),
+                _Stages(None, ("curvature", "average"), stop=failed.is_set),
+            )
             stages = _Stages(
                 run.progress,
                 ("smoothing", "curvature_smoothed", "average_smoothed"),
                 stop=lambda: beside.error is not None,
             )
-            beside = _Beside(
-                lambda st: original_chain(st, **dict(kernel, threads=1)),
-                _Stages(None, ("curvature", "average"), stop=lambda: failed.is_set()),
-            )
-            failed = threading.Event()
             beside.start()
             try:
                 smooth = smoothing(stages)

@@ -78,8 +78,7 @@ def _face_arrays(km: KernelMesh):
 
 def _tiny_double_area(topology, positions) -> float:
     """mesh.face_normals' threshold: 1e-12 D^2, D the box side of the faces' vertices."""
-    used = positions if topology.referenced.all() else positions[topology.referenced]
-    scale = maxdim(used)
+    scale = maxdim(positions, topology.referenced)
     return 1e-12 * scale * scale
 
 

@@ -60,8 +60,9 @@ static void sort_bucket(int64_t *key, int64_t *sid, int64_t count)
  * the CSR arrays 6m entries.
  *
  * The sides go into one bucket per lo vertex in side order (a stable
- * counting sort), then each bucket is sorted by hi (sort_bucket): one pass over the sides where two counting
- * sorts by hi and by lo took two, each recomputing both ends of every side.
+ * counting sort), then each bucket is sorted by hi (sort_bucket): one pass
+ * over the sides where two counting sorts, by hi and by lo, took two, each
+ * recomputing both ends of every side.
  */
 RK_EXPORT int64_t rk_topology(int64_t n, int64_t m, const int64_t *faces, int64_t *cnt, int64_t *side,
                               int64_t *tmp, int64_t *edges, int64_t *edge_faces, uint8_t *same_way,
