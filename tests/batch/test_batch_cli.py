@@ -6,20 +6,22 @@ does; a few call :func:`blender_addon.cli.main` in-process to reach inside
 (a writer that fails half-way)."""
 
 import csv
+import functools
 import importlib.util
 import json
 import os
 import subprocess
 import sys
 
+import batch_helpers
 import numpy as np
 import pytest
+from batch_helpers import ROOT
 
 from blender_addon import batch, cli
 from blender_addon.core import compute_roughness, shapes
 from blender_addon.core.io import load_mesh, save_obj, save_off, save_ply
 
-ROOT = os.path.dirname(os.path.dirname(os.path.dirname(os.path.abspath(__file__))))
 HAVE_BPY = importlib.util.find_spec("bpy") is not None
 
 GOOD = ["feature.off", "loose.obj", "sphere.ply", "ascii.ply", "sub/deep.obj"]
@@ -62,19 +64,7 @@ def make_inputs(folder):
     return meshes
 
 
-def run_cli(*args, cwd=ROOT, timeout=120):
-    """``python -m blender_addon.cli ARGS``."""
-    args = list(args)
-    env = dict(os.environ, PYTHONPATH=ROOT)
-    proc = subprocess.run(
-        [sys.executable, "-m", "blender_addon.cli", *map(str, args)],
-        cwd=cwd,
-        env=env,
-        capture_output=True,
-        text=True,
-        timeout=timeout,
-    )
-    return proc
+run_cli = functools.partial(batch_helpers.run_cli, text=True)
 
 
 def out_name(name, ext):

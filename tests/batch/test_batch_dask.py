@@ -6,6 +6,7 @@ file; and the message when Dask is not installed.
 Every process a test starts is killed at its end (each in a session of its
 own, killed as a group)."""
 
+import functools
 import importlib.util
 import json
 import os
@@ -15,12 +16,13 @@ import subprocess
 import sys
 import time
 
+import batch_helpers
 import pytest
+from batch_helpers import ROOT, cli_env, summary
 
 from blender_addon.core import shapes
 from blender_addon.core.io import save_obj, save_off, save_ply
 
-ROOT = os.path.dirname(os.path.dirname(os.path.dirname(os.path.abspath(__file__))))
 MESHES = os.path.normpath(os.path.join(ROOT, "..", "shared", "meshes"))
 SHARED = ["bimba_original.off", "fandisk.obj"]
 HAVE_DASK = importlib.util.find_spec("distributed") is not None
@@ -30,24 +32,7 @@ needs_dask = pytest.mark.skipif(not HAVE_DASK, reason="dask[distributed] is not 
 needs_shared = pytest.mark.skipif(not HAVE_SHARED, reason="no ../shared/meshes (Bimba, fandisk)")
 
 
-def _env(**extra):
-    return dict(os.environ, PYTHONPATH=ROOT, **extra)
-
-
-def run_cli(*args, env=None, timeout=300):
-    return subprocess.run(
-        [sys.executable, "-m", "blender_addon.cli", *map(str, args)],
-        cwd=ROOT,
-        env=env or _env(),
-        capture_output=True,
-        text=True,
-        timeout=timeout,
-    )
-
-
-def summary(out):
-    with open(os.path.join(out, "summary.json")) as f:
-        return json.load(f)
+run_cli = functools.partial(batch_helpers.run_cli, timeout=300, text=True)
 
 
 def outputs(out):
@@ -141,7 +126,7 @@ def hand_cluster(tmp_path_factory):
     d = tmp_path_factory.mktemp("cluster")
     sched_file = str(d / "scheduler.json")
     log = open(str(d / "cluster.log"), "wb")
-    env = _env(DASK_DISTRIBUTED__SCHEDULER__ALLOWED_FAILURES="0")
+    env = cli_env(DASK_DISTRIBUTED__SCHEDULER__ALLOWED_FAILURES="0")
     procs = [
         _start(
             [
@@ -224,7 +209,7 @@ def test_hand_started_cluster_same_outputs(inputs, local_run, hand_cluster, tmp_
         "--executor",
         "dask",
         "-q",
-        env=_env(DASK_SCHEDULER_ADDRESS=address),
+        env=cli_env(DASK_SCHEDULER_ADDRESS=address),
     )
     assert proc.returncode == 0, proc.stdout + proc.stderr
     assert {k: v for k, v in outputs(local_run).items() if not k.endswith(".csv")} == outputs(out2)
@@ -259,7 +244,13 @@ def test_killed_worker_fails_its_file_and_skip_existing_resumes(hand_cluster, tm
         "numpy",
     ]
     batch = subprocess.Popen(
-        cmd, cwd=ROOT, env=_env(), stdout=subprocess.PIPE, stderr=subprocess.STDOUT, text=True, start_new_session=True
+        cmd,
+        cwd=ROOT,
+        env=cli_env(),
+        stdout=subprocess.PIPE,
+        stderr=subprocess.STDOUT,
+        text=True,
+        start_new_session=True,
     )
     try:
         victim = None
@@ -333,7 +324,7 @@ def test_sigint_cancels_the_rest_and_writes_a_true_summary(tmp_path):
             "numpy",
         ],
         cwd=ROOT,
-        env=_env(),
+        env=cli_env(),
         stdout=subprocess.PIPE,
         stderr=subprocess.STDOUT,
         text=True,

@@ -13,29 +13,11 @@ import time
 
 import numpy as np
 import pytest
+from batch_helpers import ROOT, cli_env, run_cli, summary
 
 from blender_addon import batch
 from blender_addon.core import shapes
 from blender_addon.core.io import save_obj, save_off
-
-ROOT = os.path.dirname(os.path.dirname(os.path.dirname(os.path.abspath(__file__))))
-
-
-def run_cli(*args, env=None, timeout=120, **kw):
-    env = dict(os.environ if env is None else env, PYTHONPATH=ROOT)
-    return subprocess.run(
-        [sys.executable, "-m", "blender_addon.cli", *map(os.fsdecode, args)],
-        cwd=ROOT,
-        env=env,
-        capture_output=True,
-        timeout=timeout,
-        **kw,
-    )
-
-
-def summary(out):
-    with open(os.path.join(out, "summary.json")) as f:
-        return json.load(f)
 
 
 def small_mesh(path, n=2):
@@ -60,8 +42,7 @@ def _start_batch(folder, out, jobs, *extra):
     one finds some done and some not, however fast the kernel."""
     command = [sys.executable, "-m", "blender_addon.cli", "roughness", str(folder), "-o", str(out)]
     command += ["--formats", "npz", "--jobs", jobs, "--iterations", "5", "--backend", "numpy", *extra]
-    env = dict(os.environ, PYTHONPATH=ROOT)
-    return subprocess.Popen(command, cwd=ROOT, env=env, stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True)
+    return subprocess.Popen(command, cwd=ROOT, env=cli_env(), stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True)
 
 
 def _wait_for_first_output(out, seconds=60):
@@ -159,8 +140,7 @@ def test_output_folder_problems_are_found_before_computing(tmp_path):
 def test_roughness_threads_not_a_number_is_a_usage_error(tmp_path):
     src = tmp_path / "a.off"
     small_mesh(src)
-    env = dict(os.environ, ROUGHNESS_THREADS="abc")
-    proc = run_cli("roughness", src, "-o", tmp_path / "out", env=env, text=True)
+    proc = run_cli("roughness", src, "-o", tmp_path / "out", env=cli_env(ROUGHNESS_THREADS="abc"), text=True)
     assert proc.returncode == 2 and "ROUGHNESS_THREADS" in proc.stderr, proc.stderr
     assert "Traceback" not in proc.stderr
 
