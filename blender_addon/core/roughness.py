@@ -467,8 +467,8 @@ def _pipeline(v, f, run: _Run, topology, cache) -> RoughnessResult:
     lengths = dict(maxdim=d, curvature_scale=scale, epsilon=eps, curvature_radius=rho)
     run_info = dict(iterations=run.iterations, timings=stages.timings, backend=which, threads=n_threads)
     edge = (
-        mean_edge_length(topo, v)
+        mean_edge_length(topo, v, which)
         if cache is None
-        else cache.mean_edge_length(geometry, lambda: mean_edge_length(topo, v))
+        else cache.mean_edge_length(geometry, lambda: mean_edge_length(topo, v, which))
     )
     return RoughnessResult(**arrays, **lengths, **run_info, mean_edge_length=edge / d)

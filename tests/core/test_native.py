@@ -32,6 +32,7 @@ from blender_addon.core import (
     window_sums,
 )
 from blender_addon.core.curvature import curvature_tensors, edge_tensors, normal_cycle_curvature
+from blender_addon.core.mesh import mean_edge_length
 from blender_addon.core.msdm2 import msdm2
 from blender_addon.core.native import MOMENTS, TENSORS, UMBRELLA, VALUES, platforms
 from blender_addon.core.smoothing import adaptive_smoothing
@@ -263,6 +264,27 @@ def test_per_item_kernels_do_not_depend_on_threads(random_mesh, monkeypatch):
         )
         for a, b in zip(one, many):
             assert np.array_equal(a, b)
+
+
+def test_mean_edge_length_in_c_equals_numpy_whatever_the_threads(monkeypatch):
+    # 30,720 edges: eight chunks of rk_edge_length_sums, the last one partial.
+    v, f = shapes.icosphere(5)
+    v = v * (1.0 + 0.1 * np.sin(5 * v[:, :1]))
+    topo = MeshTopology.build(len(v), f)
+    want = mean_edge_length(topo, v)
+    one = mean_edge_length(topo, v, backend="native")
+    assert one == pytest.approx(want, rel=1e-14)
+    monkeypatch.setattr(native, "_MIN_PER_THREAD", 1)  # the chunks split over threads
+    for threads in (2, 3):
+        assert native.mean_edge_length(topo, v, threads=threads) == one
+    # A regular tetrahedron's six edges, every one of length 2 sqrt(2), and a mesh of no edge.
+    tet = np.array([[1.0, 1, 1], [1, -1, -1], [-1, 1, -1], [-1, -1, 1]])
+    faces = np.array([[0, 1, 2], [0, 3, 1], [0, 2, 3], [1, 3, 2]])
+    assert mean_edge_length(MeshTopology.build(4, faces), tet, backend="native") == pytest.approx(
+        2 * np.sqrt(2), rel=1e-15
+    )
+    collapsed = MeshTopology.build(3, np.array([[0, 0, 0]]))
+    assert mean_edge_length(collapsed, np.zeros((3, 3)), backend="native") == 0.0
 
 
 def _topology_cases():

@@ -38,6 +38,7 @@ from .mesh_calls import (  # noqa: E402
     curvature_magnitudes,
     edge_tensors,
     in_ranges,
+    mean_edge_length,
     topology_arrays,
 )
 from .window_calls import (  # noqa: E402
@@ -83,6 +84,7 @@ __all__ = [
     "curvature_magnitudes",
     "edge_tensors",
     "in_ranges",
+    "mean_edge_length",
     "kernel_mesh",
     "load",
     "platforms",

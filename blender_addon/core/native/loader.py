@@ -26,7 +26,7 @@ from typing import Tuple
 from . import platforms
 
 #: Must equal the library's ``rk_version()`` (RK_VERSION in roughness_kernel.h).
-KERNEL_VERSION = 8
+KERNEL_VERSION = 9
 
 _p, _i32, _i64, _f64 = ctypes.c_void_p, ctypes.c_int32, ctypes.c_int64, ctypes.c_double
 _WINDOWS_ARGS = [_i32, _i64, _p, _p, _p, _p, _p, _i64, _f64, _p, _i64, _p, _i64, _p]
@@ -45,6 +45,7 @@ SIGNATURES = {
     "rk_edge_tensors": (None, [_i64, _i64, _p, _p, _p, _p, _p, _p, _i32, _p]),
     "rk_closest": (_i32, [_i64, _i64, _p, _i64, _p, _p, _p, _i64, _p, _p, _p, _p, _p, _p, _p, _p]),
     "rk_topology": (_i64, [_i64, _i64] + [_p] * 11),
+    "rk_edge_length_sums": (None, [_i64, _i64, _i64, _p, _p, _p]),
     "mw_version": (_i32, []),
     "mw_curvature_tensors": (None, [_i64, _p, _p, _p, _p, _p, _p, _i32, _p, _i64, _p, _p, _p, _p, _p]),
     "mw_local_scores": (_i32, [_i64, _p, _p, _p, _p, _p, _p, _p, _i32, _p, _i64, _p, _p, _p, _p, _p, _p, _i64]),

@@ -43,6 +43,17 @@ def curvature_magnitudes(tensors, threads: int = 1) -> np.ndarray:
     return out
 
 
+def _edges(km: KernelMesh) -> np.ndarray:
+    """The edges of ``km``'s topology, checked once per topology."""
+    edges = getattr(km, "_edges", None)
+    if edges is None:
+        edges = np.ascontiguousarray(km.topology.edges, dtype=np.int64)
+        if edges.shape != (km.n_edges, 2) or (km.n_edges and (edges.min() < 0 or edges.max() >= km.n)):
+            raise ValueError("the topology's edges are malformed or out of range")
+        km._edges = edges
+    return edges
+
+
 def _face_arrays(km: KernelMesh):
     """The faces, flips, edges and edge faces of ``km``'s topology, checked once per topology."""
     arrays = getattr(km, "_faces", None)
@@ -50,13 +61,11 @@ def _face_arrays(km: KernelMesh):
         topo = km.topology
         faces = np.ascontiguousarray(topo.faces, dtype=np.int64)
         m = len(faces)
-        edges = np.ascontiguousarray(topo.edges, dtype=np.int64)
+        edges = _edges(km)
         ef = np.ascontiguousarray(topo.edge_faces, dtype=np.int64)
         flip = np.ascontiguousarray(topo.face_flip, dtype=np.uint8)
         if faces.ndim != 2 or faces.shape[1] != 3 or (m and (faces.min() < 0 or faces.max() >= km.n)):
             raise ValueError("the topology's faces are malformed or out of range")
-        if edges.shape != (km.n_edges, 2) or (km.n_edges and (edges.min() < 0 or edges.max() >= km.n)):
-            raise ValueError("the topology's edges are malformed or out of range")
         if ef.shape != (km.n_edges, 2) or (km.n_edges and (ef.min() < -1 or ef.max() >= m)):
             raise ValueError("the topology's edge faces are malformed or out of range")
         # The kernel reads edge_faces[:, 1] wherever edge_faces[:, 0] is a face.
@@ -67,7 +76,10 @@ def _face_arrays(km: KernelMesh):
         # leaves the mesh (numpy raises IndexError there).
         inner = np.flatnonzero(ef[:, 0] >= 0)
         if len(inner):
-            far = faces[ef[inner, 1]].sum(axis=1) - edges[inner].sum(axis=1)
+            # Flat gathers: numpy's (K, 3) row gathers and sums along axis 1 were 7x slower.
+            second, fl, el = ef[:, 1].take(inner), faces.reshape(-1), edges.reshape(-1)
+            corners = fl.take(3 * second) + fl.take(3 * second + 1) + fl.take(3 * second + 2)
+            far = corners - el.take(2 * inner) - el.take(2 * inner + 1)
             if far.min() < 0 or far.max() >= km.n:
                 raise ValueError("the topology's edge faces do not hold their edges: faces and edges disagree")
         if flip.shape != (m,):
@@ -180,6 +192,26 @@ def closest_triangles(tree: CheckedTree, points, best_d2, best_slot, best_bary, 
             raise RuntimeError("the native closest-point search refused its tree")
 
     in_ranges(run, nq, threads)
+
+
+#: RK_LENGTH_CHUNK of roughness_kernel.h: edges per partial sum of rk_edge_length_sums.
+LENGTH_CHUNK = 4096
+
+
+def mean_edge_length(topology, positions, threads: int = 1) -> float:
+    """:func:`~..mesh.mean_edge_length` in C: the lengths summed by fixed chunks of edges, the
+    chunks' sums then added by numpy, so that the mean does not depend on ``threads``."""
+    km = kernel_mesh(topology)
+    if km.n_edges == 0:
+        return 0.0
+    edges = _edges(km)
+    p = checked_positions(positions, km.n)
+    chunks = -(-km.n_edges // LENGTH_CHUNK)
+    sums = np.empty(chunks)
+    fn = load().rk_edge_length_sums
+    ne, pp, ed, out = km.n_edges, p.ctypes.data, edges.ctypes.data, sums.ctypes.data
+    in_ranges(lambda b, e: fn(b, e, ne, pp, ed, out), chunks, threads)
+    return float(sums.sum() / km.n_edges)
 
 
 def topology_arrays(n: int, faces: np.ndarray) -> dict:

@@ -28,7 +28,7 @@
 #endif
 
 /* Must equal KERNEL_VERSION in native/loader.py: the loader refuses any other. */
-#define RK_VERSION 8
+#define RK_VERSION 9
 
 /* The modes of the window sums: what each source's row holds. */
 enum {
@@ -206,5 +206,10 @@ RK_EXPORT int64_t rk_topology(int64_t n, int64_t m, const int64_t *faces, int64_
                               int64_t *tmp, int64_t *edges, int64_t *edge_faces, uint8_t *same_way,
                               int64_t *indptr, int64_t *indices, int64_t *halfedge_edge,
                               int64_t *halfedge_source);
+
+/* The edges' lengths summed by chunks of RK_LENGTH_CHUNK edges, chunks [c_begin, c_end), each in edge order. */
+#define RK_LENGTH_CHUNK 4096
+RK_EXPORT void rk_edge_length_sums(int64_t c_begin, int64_t c_end, int64_t n_edges, const double *pos,
+                                   const int64_t *edges, double *out);
 
 #endif

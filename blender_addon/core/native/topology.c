@@ -124,3 +124,24 @@ RK_EXPORT int64_t rk_topology(int64_t n, int64_t m, const int64_t *faces, int64_
     }
     return ne;
 }
+
+/*
+ * mesh.mean_edge_length's sums: out[c] = the sum of |p_b - p_a| over the
+ * edges [c RK_LENGTH_CHUNK, (c + 1) RK_LENGTH_CHUNK) of [0, n_edges), in
+ * edge order; the caller adds the chunks. Fixed chunks, not one sum per
+ * thread, so that the mean does not depend on the thread count.
+ */
+RK_EXPORT void rk_edge_length_sums(int64_t c_begin, int64_t c_end, int64_t n_edges, const double *pos,
+                                   const int64_t *edges, double *out)
+{
+    for (int64_t c = c_begin; c < c_end; c++) {
+        const int64_t e1 = (c + 1) * RK_LENGTH_CHUNK < n_edges ? (c + 1) * RK_LENGTH_CHUNK : n_edges;
+        double sum = 0.0;
+        for (int64_t e = c * RK_LENGTH_CHUNK; e < e1; e++) {
+            const double *a = pos + 3 * edges[2 * e], *b = pos + 3 * edges[2 * e + 1];
+            const double dx = b[0] - a[0], dy = b[1] - a[1], dz = b[2] - a[2];
+            sum += sqrt(dx * dx + dy * dy + dz * dz);
+        }
+        out[c] = sum;
+    }
+}

@@ -89,9 +89,9 @@ class KernelMesh:
     def mean_edge_length(self, positions) -> float:
         """The mean edge length, of the first positions it is asked with (the smoothing barely moves it)."""
         if self._edge_length is None:
-            e = self.topology.edges
-            d = positions[e[:, 1]] - positions[e[:, 0]] if len(e) else np.zeros((1, 3))
-            self._edge_length = float(np.sqrt(np.einsum("ij,ij->i", d, d)).mean())
+            from .mesh_calls import mean_edge_length  # that module builds on this one
+
+            self._edge_length = mean_edge_length(self.topology, checked_positions(positions, self.n))
         return self._edge_length
 
     def mode_for(self, mode: int, positions, radius: float) -> int:
