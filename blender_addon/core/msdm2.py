@@ -21,6 +21,7 @@ import numpy as np
 from . import mepp2_window, native
 from .curvature import edge_tensors, normal_cycle_curvature, principal_curvatures
 from .distance import TriangleBVH, radius_chunks, referenced
+from .frame import normalise
 from .mesh import MeshTopology, validate_mesh
 from .mesh import maxdim as bbox_maxdim
 from .native import MOMENTS
@@ -313,15 +314,13 @@ def _resolve_maxdim(dist_v, dist_f, maxdim):
 
 
 def _in_frame(ref_v, dist_v, dist_f, maxdim):
-    """Both meshes in the frame of the distorted one (see :func:`.roughness._normalise`), and ``maxdim`` in it.
+    """Both meshes in the frame of the distorted one (see :func:`.frame.normalise`), and ``maxdim`` in it.
 
     MSDM2 does not change under a common translation and scale, but far from
     a box of side ~1 its squared lengths overflow or go subnormal (x 1e155
     gave 0.0, x 1e-160 a LinAlgError): it is computed in the frame instead.
     """
-    from .roughness import _normalise  # roughness imports the stages, so not at the top
-
-    local, frame = _normalise(dist_v, dist_f)
+    local, frame = normalise(dist_v, dist_f)
     if frame is None:
         return ref_v, dist_v, maxdim
     ref_local = np.ldexp(ref_v - frame.centre, -frame.exponent)

@@ -13,7 +13,6 @@ from __future__ import annotations
 
 import numbers
 import threading
-import time
 from dataclasses import dataclass, field, fields, replace
 from typing import Callable, Dict, Optional
 
@@ -22,7 +21,8 @@ import numpy as np
 from .averaging import average_curvature
 from .cache import GeometryCache
 from .curvature import normal_cycle_curvature
-from .mesh import MeshError, MeshTopology, bounds, mean_edge_length, referenced_vertices, validate_mesh
+from .frame import Frame, normalise
+from .mesh import MeshError, MeshTopology, mean_edge_length, validate_mesh
 from .mesh import maxdim as bbox_maxdim
 from .native import NativeUnavailable
 from .params import (
@@ -37,16 +37,15 @@ from .params import (
     check_radius,
 )
 from .smoothing import TAUBIN_LAMBDA, TAUBIN_MU, adaptive_smoothing
+from .stages import Beside, ComputationCancelled, Stages, Stopped, cancels
 from .window_sums import release_scratches, resolve_backend, resolve_threads, window_seconds
 from .zorder import morton_order
+
+__all__ = ["ComputationCancelled", "RoughnessError", "RoughnessResult", "cancels", "compute_roughness"]
 
 
 class RoughnessError(MeshError):
     """Bad input for the roughness: the message says what and why."""
-
-
-class ComputationCancelled(Exception):
-    """The progress callback asked to stop; nothing was written anywhere."""
 
 
 @dataclass
@@ -107,58 +106,13 @@ def _checked(check, value):
         raise RoughnessError(str(exc)) from None
 
 
-def cancels(answer) -> bool:
-    """Whether a progress callback's ``answer`` asks to stop: any falsy value
-    but ``None`` (``False``, ``0``, ``np.False_``); ``None``, what a callback
-    that returns nothing gives, and any truthy value go on."""
-    return answer is not None and not answer
-
-
-# The computation runs where the mesh's box has a side of order 1 and its
-# centre near 0 (spec, Notation: R is invariant under translation and scale).
-# Far from that, squared lengths and cross products overflow (x 1e155) or go
-# subnormal (x 1e-160), and survey coordinates (+5e6) waste the float's
-# mantissa on the offset. Meshes in this range are computed as given.
-_FRAME_EXPONENTS = 20
-_FRAME_OFFSET = 16.0
-
-
 #: The per-vertex arrays of a result: its first six fields, the curvatures
 #: (per unit length) and then the smoothed positions.
 _PER_VERTEX = tuple(f.name for f in fields(RoughnessResult))[:6]
 _CURVATURES = _PER_VERTEX[:-1]
 
 
-@dataclass(frozen=True)
-class _Frame:
-    """Caller's positions = ``ldexp(local, exponent) + centre``; the scaling is exact."""
-
-    centre: np.ndarray
-    exponent: int
-
-    def length(self, value):
-        return float(np.ldexp(value, self.exponent))
-
-
-def _normalise(v, f):
-    """The positions in the computation's frame and the frame, or ``(v, None)`` if ``v`` is in range."""
-    used = referenced_vertices(len(v), f)
-    lo, hi = bounds(v if used.all() else v[used])
-    # Halves first: hi - lo itself overflows for a box near the float's limit.
-    half = (hi / 2 - lo / 2).max()
-    if not half > 0:
-        return v, None  # the main check says the mesh is flat to a point
-    centre = lo / 2 + hi / 2
-    exponent = int(np.frexp(half)[1]) + 1
-    if abs(exponent) <= _FRAME_EXPONENTS and np.abs(centre).max() <= _FRAME_OFFSET * 2 * half:
-        return v, None
-    local = np.ldexp(v - centre, -exponent)
-    if not np.isfinite(local).all():
-        raise RoughnessError("a vertex lies so far from the mesh that its distance overflows float64")
-    return local, _Frame(centre, exponent)
-
-
-def _in_caller_frame(result: RoughnessResult, frame: _Frame, absolute: bool) -> RoughnessResult:
+def _in_caller_frame(result: RoughnessResult, frame: Frame, absolute: bool) -> RoughnessResult:
     """The result of the computation in the frame, in the caller's units and positions."""
     per_length = {}
     if absolute:
@@ -180,87 +134,11 @@ def _in_caller_frame(result: RoughnessResult, frame: _Frame, absolute: bool) -> 
 #: after the other whatever the thread count; the benchmarks compare both).
 BESIDE_CHAINS = True
 
-# Share of the total time each stage takes, to report one smooth progress.
-_STAGE_WEIGHTS = (
-    ("smoothing", 0.62),
-    ("curvature", 0.04),
-    ("curvature_smoothed", 0.04),
-    ("average", 0.15),
-    ("average_smoothed", 0.15),
-)
-
 
 def _unpermute(values, order):
     out = np.empty_like(values)
     out[order] = values
     return out
-
-
-class _Stopped(ComputationCancelled):
-    """A chain stopped because the other one failed or was cancelled."""
-
-
-class _Stages:
-    """One smooth progress over the stages ``names`` (of :data:`_STAGE_WEIGHTS`), their timings, and the cancel.
-
-    ``stop()``, where given, is asked at each report too: when it is true
-    the stage raises :class:`ComputationCancelled` (the other chain of the
-    pipeline failed or was cancelled).
-    """
-
-    def __init__(self, progress, names=None, stop=None):
-        self.progress = progress
-        self.stop = stop
-        self.timings: Dict[str, float] = {}
-        weights = dict(_STAGE_WEIGHTS)
-        names = [name for name, _ in _STAGE_WEIGHTS] if names is None else list(names)
-        total = sum(weights[name] for name in names)
-        self.weights = {name: weights[name] / total for name in names}
-        self.offsets = {}
-        acc = 0.0
-        for name in names:
-            self.offsets[name] = acc
-            acc += self.weights[name]
-
-    def _reporter(self, name):
-        if self.progress is None and self.stop is None:
-            return None
-        offset, weight = self.offsets[name], self.weights[name]
-
-        def report(fraction):
-            if self.stop is not None and self.stop():
-                raise _Stopped(f"stopped during {name}")
-            if self.progress is not None and cancels(self.progress(offset + weight * fraction, name)):
-                raise ComputationCancelled(f"cancelled during {name}")
-
-        report(0.0)
-        return report
-
-    def timed(self, name, fn):
-        t0 = time.perf_counter()
-        out = fn(self._reporter(name))
-        self.timings[name] = time.perf_counter() - t0
-        return out
-
-    def done(self):
-        if self.progress is not None and cancels(self.progress(1.0, "done")):
-            raise ComputationCancelled("cancelled at the end")
-
-
-class _Beside(threading.Thread):
-    """A chain of stages run in a thread of its own beside the caller's, its error kept for the caller."""
-
-    def __init__(self, chain, stages):
-        super().__init__(name="roughness-original-mesh", daemon=True)
-        self.chain, self.stages = chain, stages
-        self.result = None
-        self.error: Optional[BaseException] = None
-
-    def run(self):
-        try:
-            self.result = self.chain(self.stages)
-        except BaseException as exc:  # raised again in the caller's thread
-            self.error = exc
 
 
 @dataclass(frozen=True)
@@ -327,7 +205,10 @@ def compute_roughness(
     dihedral = _checked(check_dihedral, dihedral)
     if cache is not None and topology is not None:
         raise RoughnessError("give a topology or a cache, not both: the cache renumbers the vertices")
-    local, frame = _normalise(v, f)
+    try:
+        local, frame = normalise(v, f)
+    except MeshError as exc:
+        raise RoughnessError(str(exc)) from None
     if frame is not None and absolute:
         # Scene units shrink with the frame; a value that is no number goes
         # through as it is, to be refused with its own message.
@@ -414,7 +295,7 @@ def _pipeline(v, f, run: _Run, topology, cache) -> RoughnessResult:
     searched = window_seconds()
     try:
         if n_threads == 1 or not BESIDE_CHAINS:
-            stages = _Stages(run.progress)
+            stages = Stages(run.progress)
             smooth = smoothing(stages)
             curv = original_curvature(stages, **kernel)
             curv_s = smoothed_curvature(stages, smooth)
@@ -427,11 +308,11 @@ def _pipeline(v, f, run: _Run, topology, cache) -> RoughnessResult:
             # chain's Python runs between kernel calls (the smoothing's ten
             # passes and their updates are a third of Armadillo's wall time).
             failed = threading.Event()  # the caller's chain failed or was cancelled: the other one stops
-            beside = _Beside(
+            beside = Beside(
                 lambda st: original_chain(st, **dict(kernel, threads=1)),
-                _Stages(None, ("curvature", "average"), stop=failed.is_set),
+                Stages(None, ("curvature", "average"), stop=failed.is_set),
             )
-            stages = _Stages(
+            stages = Stages(
                 run.progress,
                 ("smoothing", "curvature_smoothed", "average_smoothed"),
                 stop=lambda: beside.error is not None,
@@ -441,7 +322,7 @@ def _pipeline(v, f, run: _Run, topology, cache) -> RoughnessResult:
                 smooth = smoothing(stages)
                 curv_s = smoothed_curvature(stages, smooth)
                 ac_s = average(stages, "average_smoothed", smooth, curv_s, **kernel)
-            except _Stopped:
+            except Stopped:
                 beside.join()
                 raise beside.error from None
             except BaseException:
