@@ -22,7 +22,7 @@ from typing import Callable, Hashable, Optional, Tuple
 import numpy as np
 
 from .mesh import MeshTopology
-from .zorder import morton_order
+from .zorder import morton_order, renumbered_faces
 
 #: Curvatures kept per geometry: dragging rho fills them, the last few are what
 #: a user goes back to.
@@ -74,9 +74,7 @@ class GeometryCache:
                 self.geometry_hits += 1
                 return key, self._order, self._topology
         order = morton_order(vertices)
-        inverse = np.empty_like(order)
-        inverse[order] = np.arange(len(order))
-        topology = MeshTopology.build(len(vertices), inverse[faces], backend=backend)
+        topology = MeshTopology.build(len(vertices), renumbered_faces(order, faces), backend=backend)
         with self._lock:
             self.key = key
             self._order, self._topology = order, topology

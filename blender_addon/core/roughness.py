@@ -39,7 +39,7 @@ from .params import (
 from .smoothing import TAUBIN_LAMBDA, TAUBIN_MU, adaptive_smoothing
 from .stages import Beside, ComputationCancelled, Stages, Stopped, cancels
 from .window_sums import release_scratches, resolve_backend, resolve_threads, window_seconds
-from .zorder import morton_order
+from .zorder import morton_order, renumbered_faces
 
 __all__ = ["ComputationCancelled", "RoughnessError", "RoughnessResult", "cancels", "compute_roughness"]
 
@@ -237,9 +237,7 @@ def _pipeline(v, f, run: _Run, topology, cache) -> RoughnessResult:
         # chunk of sources is a run of indices. The results are put back in
         # the caller's order at the end.
         order = morton_order(v)
-        inverse = np.empty_like(order)
-        inverse[order] = np.arange(len(order))
-        v, f = v[order], inverse[f]
+        v, f = v[order], renumbered_faces(order, f)
     topo = topology or MeshTopology.build(len(v), f, backend=run.backend)
     d = bbox_maxdim(v, topo.referenced)
     if d <= 0:

@@ -40,3 +40,10 @@ class ZOrder:
 def morton_order(points):
     """Indices that sort ``points`` (N, 3) along the Z-order curve."""
     return np.argsort(ZOrder(points).codes(points), kind="stable")
+
+
+def renumbered_faces(order, faces):
+    """``faces`` in the numbering where vertex ``order[i]`` becomes ``i`` (``order`` a permutation)."""
+    inverse = np.empty_like(order)
+    inverse[order] = np.arange(len(order))
+    return inverse[faces]
