@@ -9,6 +9,9 @@
 #define RK_GANG 64
 #define RK_GROUP 8
 #define RK_GROUPS (RK_GANG / RK_GROUP)
+#ifndef RK_BLOCK
+#define RK_BLOCK 16 /* the members' blocks of indices (VALUES) */
+#endif
 #define RK_CHUNK 256 /* the edge points' half-edges collected before their crossings */
 #if RK_GROUP != 8 || RK_GROUPS % 2
 #error "the ball tests spread a group's bit over 8 sources and take the groups two at a time"
@@ -125,7 +128,7 @@ RK_INLINE void gang_edge_points(int mode, const double *pos, const int64_t *indp
  * end of each one's range in lnbr (lnbr_cap), the local CSR; order and tmp
  * (capacity each) the sweeps' lists, then the sort.
  */
-RK_INLINE int gang_rows(int mode, const double *pos, const int64_t *indptr, const int32_t *indices,
+RK_INLINE int gang_rows(int mode, int64_t n, const double *pos, const int64_t *indptr, const int32_t *indices,
                          const int32_t *hedge, const double *data, int64_t k, double r,
                          const int64_t *src, int64_t ns, double *out, int64_t width, int32_t *stamp,
                          int32_t base, int64_t *used, int32_t *lvert, uint64_t *reach, uint64_t *inball,
@@ -321,16 +324,79 @@ RK_INLINE int gang_rows(int mode, const double *pos, const int64_t *indptr, cons
     memset(acc, 0, sizeof acc);
     memset(cnt, 0, sizeof cnt);
     if (mode == RK_VALUES) {
-        for (int64_t j = 0; j < nr; j++) {
-            const int32_t l = order[j];
-            const double *dv = data + (int64_t)lvert[l] * k;
-            uint64_t m = reach[l];
-            while (m) {
-                const int i = RK_CTZ(m);
-                m &= m - 1;
-                for (int64_t c = 0; c < k; c++) acc[i][c] += dv[c];
-                cnt[i]++;
+        /*
+         * The members' values by pair slots: sources 2q and 2q + 1 side by
+         * side in the lanes of sum[q] (a vertex reached by one of the two
+         * adds +0.0 in the other's lane, which changes nothing: each lane
+         * adds as one source alone would). A gang's neighbouring sources
+         * share nearly all their members, so a slot mostly takes both: about
+         * half the iterations of one source at a time.
+         */
+        rk_two sum[RK_GANG / 2][7], members[RK_GANG / 2];
+        const rk_two ONE = RK_TWO_SET(1.0);
+        for (int q = 0; q < RK_GANG / 2; q++) {
+            members[q] = RK_TWO_SET(0.0);
+            for (int64_t c = 0; c < k; c++) sum[q][c] = RK_TWO_SET(0.0);
+        }
+        for (int64_t j0 = 0; j0 < nr;) {
+            /*
+             * By blocks of RK_BLOCK indices (from a multiple of RK_BLOCK), in
+             * index order: a block whose every vertex is in the window of
+             * source i adds to it its sum, once (that sum taken in index
+             * order); otherwise the block's members in i's window add one by
+             * one, in index order. Which blocks a source takes whole depends
+             * on its window alone, and so does its row (the blocks are the
+             * mesh's, not the gang's). Most of a wide window's members are in
+             * whole blocks: a source's additions there drop some sixteenfold.
+             */
+            const int32_t block = lvert[order[j0]] / RK_BLOCK;
+            const int64_t first = (int64_t)block * RK_BLOCK;
+            const int64_t size = n - first < RK_BLOCK ? n - first : RK_BLOCK;
+            uint64_t whole = ~(uint64_t)0;
+            int64_t j1 = j0;
+            for (; j1 < nr && lvert[order[j1]] / RK_BLOCK == block; j1++) whole &= reach[order[j1]];
+            if (j1 - j0 != size) whole = 0;
+            if (whole) {
+                double b[7];
+                for (int64_t c = 0; c < k; c++) b[c] = 0.0;
+                for (int64_t j = j0; j < j1; j++) {
+                    const double *dv = data + (int64_t)lvert[order[j]] * k;
+                    for (int64_t c = 0; c < k; c++) b[c] += dv[c];
+                }
+                rk_two d[7];
+                for (int64_t c = 0; c < k; c++) d[c] = RK_TWO_SET(b[c]);
+                const rk_two many = RK_TWO_SET((double)size);
+                uint64_t slots = (whole | whole >> 1) & 0x5555555555555555ull;
+                while (slots) {
+                    const int s = RK_CTZ(slots);
+                    slots &= slots - 1;
+                    const rk_mask keep = rk_keep_mask((unsigned)(whole >> s));
+                    rk_two *const row = sum[s >> 1];
+                    for (int64_t c = 0; c < k; c++) row[c] = RK_TWO_ADD(row[c], RK_TWO_KEEP(keep, d[c]));
+                    members[s >> 1] = RK_TWO_ADD(members[s >> 1], RK_TWO_KEEP(keep, many));
+                }
             }
+            for (int64_t j = j0; j < j1; j++) {
+                const int32_t l = order[j];
+                const double *dv = data + (int64_t)lvert[l] * k;
+                const uint64_t m = reach[l] & ~whole;
+                rk_two d[7];
+                for (int64_t c = 0; c < k; c++) d[c] = RK_TWO_SET(dv[c]);
+                uint64_t slots = (m | m >> 1) & 0x5555555555555555ull;
+                while (slots) {
+                    const int s = RK_CTZ(slots);
+                    slots &= slots - 1;
+                    const rk_mask keep = rk_keep_mask((unsigned)(m >> s));
+                    rk_two *const row = sum[s >> 1];
+                    for (int64_t c = 0; c < k; c++) row[c] = RK_TWO_ADD(row[c], RK_TWO_KEEP(keep, d[c]));
+                    members[s >> 1] = RK_TWO_ADD(members[s >> 1], RK_TWO_KEEP(keep, ONE));
+                }
+            }
+            j0 = j1;
+        }
+        for (int q = 0; q < RK_GANG / 2; q++) {
+            for (int64_t c = 0; c < k; c++) acc[2 * q][c] = RK_TWO_LO(sum[q][c]), acc[2 * q + 1][c] = RK_TWO_HI(sum[q][c]);
+            cnt[2 * q] = (int64_t)RK_TWO_LO(members[q]), cnt[2 * q + 1] = (int64_t)RK_TWO_HI(members[q]);
         }
     }
     /*
@@ -420,19 +486,19 @@ RK_EXPORT int32_t rk_gang_windows(int32_t mode, int64_t n, const double *pos, co
         int64_t used = 0;
         int status;
         if (mode == RK_UMBRELLA)
-            status = gang_rows(RK_UMBRELLA, pos, indptr, indices, hedge, data, 0, radius, sources + i, ns, out, width,
+            status = gang_rows(RK_UMBRELLA, n, pos, indptr, indices, hedge, data, 0, radius, sources + i, ns, out, width,
                                scratch->stamp, base, &used, lvert, reach, inball, lend, lnbr, lnbr_cap, order, tmp,
                                capacity);
         else if (mode == RK_TENSORS)
-            status = gang_rows(RK_TENSORS, pos, indptr, indices, hedge, data, 0, radius, sources + i, ns, out, width,
+            status = gang_rows(RK_TENSORS, n, pos, indptr, indices, hedge, data, 0, radius, sources + i, ns, out, width,
                                scratch->stamp, base, &used, lvert, reach, inball, lend, lnbr, lnbr_cap, order, tmp,
                                capacity);
         else if (k == 1) /* the averages: one value */
-            status = gang_rows(RK_VALUES, pos, indptr, indices, hedge, data, 1, radius, sources + i, ns, out, width,
+            status = gang_rows(RK_VALUES, n, pos, indptr, indices, hedge, data, 1, radius, sources + i, ns, out, width,
                                scratch->stamp, base, &used, lvert, reach, inball, lend, lnbr, lnbr_cap, order, tmp,
                                capacity);
         else
-            status = gang_rows(RK_VALUES, pos, indptr, indices, hedge, data, k, radius, sources + i, ns, out, width,
+            status = gang_rows(RK_VALUES, n, pos, indptr, indices, hedge, data, k, radius, sources + i, ns, out, width,
                                scratch->stamp, base, &used, lvert, reach, inball, lend, lnbr, lnbr_cap, order, tmp,
                                capacity);
         /* A gang cut short may have marked up to capacity slots. */

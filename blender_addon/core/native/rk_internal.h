@@ -182,6 +182,34 @@ RK_INLINE rk_mask rk_mask_of(int m0, int m1)
 #define RK_TWO_LT_BITS(a, b) RK_MASK_BITS(RK_TWO_LT(a, b))
 #define RK_TWO_LE_BITS(a, b) RK_MASK_BITS(RK_TWO_LE(a, b))
 
+/*
+ * The lanes of a kept where bits says (1 the low lane, 2 the high one), +0.0
+ * in the others: added to a sum that never is -0.0 (one that starts at +0.0),
+ * a dropped lane leaves it unchanged, bit for bit. The gangs' pair slots.
+ */
+#if defined(RK_PLAIN_PAIRS) || !(defined(__SSE2__) || defined(_M_X64) || (defined(_M_IX86_FP) && _M_IX86_FP >= 2) || \
+                                 (defined(__aarch64__) && defined(__ARM_NEON)))
+RK_INLINE rk_mask rk_keep_mask(unsigned bits)
+{
+    return rk_mask_of(bits & 1, bits & 2);
+}
+#define RK_TWO_KEEP(m, a) RK_TWO_SELECT(m, a, RK_TWO_SET(0.0))
+#elif defined(__aarch64__) && defined(__ARM_NEON)
+RK_INLINE rk_mask rk_keep_mask(unsigned bits)
+{
+    static const uint64_t masks[4][2] = {{0, 0}, {~UINT64_C(0), 0}, {0, ~UINT64_C(0)}, {~UINT64_C(0), ~UINT64_C(0)}};
+    return vld1q_u64(masks[bits & 3]);
+}
+#define RK_TWO_KEEP(m, a) vreinterpretq_f64_u64(vandq_u64(m, vreinterpretq_u64_f64(a)))
+#else
+RK_INLINE rk_mask rk_keep_mask(unsigned bits)
+{
+    static const uint64_t masks[4][2] = {{0, 0}, {~UINT64_C(0), 0}, {0, ~UINT64_C(0)}, {~UINT64_C(0), ~UINT64_C(0)}};
+    return _mm_castsi128_pd(_mm_loadu_si128((const __m128i *)masks[bits & 3]));
+}
+#define RK_TWO_KEEP(m, a) _mm_and_pd(m, a)
+#endif
+
 /* rk_crossing of two edge points at once, lane by lane the same operations (a square root and a division each). */
 RK_INLINE rk_two rk_crossing_two(rk_two ux, rk_two uy, rk_two uz, rk_two wx, rk_two wy, rk_two wz, rk_two uu,
                                  rk_two r2)
