@@ -115,3 +115,26 @@ def test_roughness_on_bimba_with_every_search_in_gangs_equals_numpy(shared_dir, 
     for name in arrays + ("smoothed_vertices",):
         got, want = getattr(nat, name), getattr(ref, name)
         assert np.abs(got - want).max() <= 1e-12 * np.abs(want).max(), name
+
+
+@pytest.mark.parametrize("k", [1, 2])
+@pytest.mark.parametrize("r", [0.2, 0.7, 1.5])
+def test_values_in_gangs_by_whole_blocks_depend_on_the_window_alone(mesh, monkeypatch, r, k):
+    # VALUES adds a block of 16 indices wholly inside a window as one sum: at
+    # 0.7 and 1.5 most of the sphere's blocks are, at 0.2 few. Equal to the
+    # one-source search to round-off, and the same bits whatever the gangs
+    # (the blocks of sources, the threads): which blocks a source takes whole
+    # is its window's matter alone.
+    v, topo = mesh
+    values = np.random.default_rng(4).normal(size=(len(v), k))
+    data = values[:, 0] if k == 1 else values
+    monkeypatch.setattr(native, "GANG_RADIUS", np.inf)
+    single = window_sums.window_rows(VALUES, topo, v, r, data, backend="native", threads=1)
+    monkeypatch.setattr(native, "GANG_RADIUS", 0.0)
+    gangs = window_sums.window_rows(VALUES, topo, v, r, data, backend="native", threads=1)
+    assert np.array_equal(gangs[:, -1], single[:, -1])
+    np.testing.assert_allclose(gangs[:, :-1], single[:, :-1], rtol=0, atol=1e-12 * np.abs(single[:, :-1]).max())
+    for block, threads in ((7, 1), (100, 2), (13, 3), (1, 1)):
+        monkeypatch.setattr(window_sums, "BLOCK_SOURCES", block)
+        rows = window_sums.window_rows(VALUES, topo, v, r, data, backend="native", threads=threads)
+        assert np.array_equal(rows, gangs), (block, threads)
