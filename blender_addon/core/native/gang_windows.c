@@ -17,6 +17,13 @@
 #error "the ball tests spread a group's bit over 8 sources and take the groups two at a time"
 #endif
 
+#if (defined(__GNUC__) || defined(__clang__)) && !defined(RK_NO_PREFETCH)
+#define RK_PREFETCH(p) __builtin_prefetch(p)
+#endif
+#ifndef RK_AHEAD
+#define RK_AHEAD 32 /* the search's vertices fetched ahead (gang_rows) */
+#endif
+
 #if defined(__GNUC__) || defined(__clang__)
 #define RK_CTZ(x) __builtin_ctzll(x)
 #else
@@ -202,6 +209,21 @@ RK_INLINE int gang_rows(int mode, int64_t n, const double *pos, const int64_t *i
     int64_t ne = 0;
     for (int64_t l = 0; l < nl; l++) {
         const int64_t a = lvert[l];
+#ifdef RK_PREFETCH
+        /*
+         * The mesh's arrays of the vertices the search takes next, ahead (the
+         * union is a queue: its later slots are already known): RK_AHEAD on,
+         * the position and the CSR range; half as far, the neighbours'
+         * indices. No effect on the results. (Not for TENSORS: its unions at
+         * a few mean edges are small, and gained nothing.)
+         */
+        if (mode != RK_TENSORS && l + RK_AHEAD < nl) {
+            const int64_t f = lvert[l + RK_AHEAD];
+            RK_PREFETCH(pos + 3 * f);
+            RK_PREFETCH(indptr + f);
+        }
+        if (mode != RK_TENSORS && l + RK_AHEAD / 2 < nl) RK_PREFETCH(indices + indptr[lvert[l + RK_AHEAD / 2]]);
+#endif
         const double px = pos[3 * a], py = pos[3 * a + 1], pz = pos[3 * a + 2];
         const rk_two qx = RK_TWO_SET(px), qy = RK_TWO_SET(py), qz = RK_TWO_SET(pz);
         unsigned in = 0, cut = 0;
