@@ -141,7 +141,11 @@ def test_modal_operator_in_a_window_progress_and_esc_cancel(tmp_path):
     assert full["active_color"] == "roughness_color"
     assert full["shading"] == ["SOLID", "VERTEX"]  # the view shows the colours
     samples = full["samples"]
-    assert len(samples) >= 2 and samples == sorted(samples) and samples[-1] > samples[0]
+    # The timer that samples job.fraction runs between the window's redraws;
+    # on a loaded machine it fired once in the whole run (a CI run of
+    # 2026-12-24: [0.7469]). A fraction above the start's 0 says the bar moved;
+    # every sample after it must rise.
+    assert samples and samples == sorted(samples) and samples[-1] > 0.0
 
     cancel = out["runs"]["cancel"]
     assert cancel["invoke"] == ["RUNNING_MODAL"]
