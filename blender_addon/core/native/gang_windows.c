@@ -104,6 +104,25 @@ RK_INLINE void gang_edge_points(int mode, const double *pos, const int64_t *indp
 }
 
 /*
+ * sum[q] += d (k values) and members[q] += weight in the lanes of the
+ * sources of m: pair slot q holds sources 2q and 2q + 1, a lane whose source
+ * is not in m adds +0.0 (rk_keep_mask).
+ */
+RK_INLINE void add_to_pair_slots(rk_two (*sum)[7], rk_two *members, uint64_t m, const rk_two *d, int64_t k,
+                                 rk_two weight)
+{
+    uint64_t slots = (m | m >> 1) & 0x5555555555555555ull;
+    while (slots) {
+        const int s = RK_CTZ(slots);
+        slots &= slots - 1;
+        const rk_mask keep = rk_keep_mask((unsigned)(m >> s));
+        rk_two *const row = sum[s >> 1];
+        for (int64_t c = 0; c < k; c++) row[c] = RK_TWO_ADD(row[c], RK_TWO_KEEP(keep, d[c]));
+        members[s >> 1] = RK_TWO_ADD(members[s >> 1], RK_TWO_KEEP(keep, weight));
+    }
+}
+
+/*
  * The umbrella rows of up to 64 sources at once (a "gang", neighbours in
  * Z-order, so their windows overlap nearly whole). Each vertex met gets
  * inball, the sources whose open ball holds it, and reach, the sources whose
@@ -387,16 +406,7 @@ RK_INLINE int gang_rows(int mode, int64_t n, const double *pos, const int64_t *i
                 }
                 rk_two d[7];
                 for (int64_t c = 0; c < k; c++) d[c] = RK_TWO_SET(b[c]);
-                const rk_two many = RK_TWO_SET((double)size);
-                uint64_t slots = (whole | whole >> 1) & 0x5555555555555555ull;
-                while (slots) {
-                    const int s = RK_CTZ(slots);
-                    slots &= slots - 1;
-                    const rk_mask keep = rk_keep_mask((unsigned)(whole >> s));
-                    rk_two *const row = sum[s >> 1];
-                    for (int64_t c = 0; c < k; c++) row[c] = RK_TWO_ADD(row[c], RK_TWO_KEEP(keep, d[c]));
-                    members[s >> 1] = RK_TWO_ADD(members[s >> 1], RK_TWO_KEEP(keep, many));
-                }
+                add_to_pair_slots(sum, members, whole, d, k, RK_TWO_SET((double)size));
             }
             for (int64_t j = j0; j < j1; j++) {
                 const int32_t l = order[j];
@@ -404,15 +414,7 @@ RK_INLINE int gang_rows(int mode, int64_t n, const double *pos, const int64_t *i
                 const uint64_t m = reach[l] & ~whole;
                 rk_two d[7];
                 for (int64_t c = 0; c < k; c++) d[c] = RK_TWO_SET(dv[c]);
-                uint64_t slots = (m | m >> 1) & 0x5555555555555555ull;
-                while (slots) {
-                    const int s = RK_CTZ(slots);
-                    slots &= slots - 1;
-                    const rk_mask keep = rk_keep_mask((unsigned)(m >> s));
-                    rk_two *const row = sum[s >> 1];
-                    for (int64_t c = 0; c < k; c++) row[c] = RK_TWO_ADD(row[c], RK_TWO_KEEP(keep, d[c]));
-                    members[s >> 1] = RK_TWO_ADD(members[s >> 1], RK_TWO_KEEP(keep, ONE));
-                }
+                add_to_pair_slots(sum, members, m, d, k, ONE);
             }
             j0 = j1;
         }
