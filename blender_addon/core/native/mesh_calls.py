@@ -201,7 +201,11 @@ LENGTH_CHUNK = 4096
 def mean_edge_length(topology, positions, threads: int = 1) -> float:
     """:func:`~..mesh.mean_edge_length` in C: the lengths summed by fixed chunks of edges, the
     chunks' sums then added by numpy, so that the mean does not depend on ``threads``."""
-    km = kernel_mesh(topology)
+    return edge_length_mean(kernel_mesh(topology), positions, threads)
+
+
+def edge_length_mean(km: KernelMesh, positions, threads: int = 1) -> float:
+    """:func:`mean_edge_length` of ``km``'s topology, for a :class:`KernelMesh` already checked."""
     if km.n_edges == 0:
         return 0.0
     edges = _edges(km)

@@ -89,9 +89,9 @@ class KernelMesh:
     def mean_edge_length(self, positions) -> float:
         """The mean edge length, of the first positions it is asked with (the smoothing barely moves it)."""
         if self._edge_length is None:
-            from .mesh_calls import mean_edge_length  # that module builds on this one
+            from .mesh_calls import edge_length_mean  # that module builds on this one
 
-            self._edge_length = mean_edge_length(self.topology, checked_positions(positions, self.n))
+            self._edge_length = edge_length_mean(self, positions)
         return self._edge_length
 
     def mode_for(self, mode: int, positions, radius: float) -> int:
