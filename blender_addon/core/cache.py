@@ -73,7 +73,7 @@ class GeometryCache:
             if key == self.key:
                 self.geometry_hits += 1
                 return key, self._order, self._topology
-        order = morton_order(vertices)
+        order = morton_order(vertices, backend)
         topology = MeshTopology.build(len(vertices), renumbered_faces(order, faces), backend=backend)
         with self._lock:
             self.key = key

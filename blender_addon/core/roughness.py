@@ -236,7 +236,7 @@ def _pipeline(v, f, run: _Run, topology, cache) -> RoughnessResult:
         # near indices, so every gather of the searches stays in cache and a
         # chunk of sources is a run of indices. The results are put back in
         # the caller's order at the end.
-        order = morton_order(v)
+        order = morton_order(v, run.backend)
         v, f = v[order], renumbered_faces(order, f)
     topo = topology or MeshTopology.build(len(v), f, backend=run.backend)
     d = bbox_maxdim(v, topo.referenced)

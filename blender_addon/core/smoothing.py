@@ -17,9 +17,10 @@ from typing import Callable, Optional
 
 import numpy as np
 
+from . import native
 from .mesh import MeshTopology
 from .native import UMBRELLA
-from .window_sums import resolve_backend, window_rows
+from .window_sums import resolve_backend, resolve_threads, window_rows
 
 TAUBIN_LAMBDA = 0.6307
 TAUBIN_MU = -0.6732
@@ -79,6 +80,13 @@ def adaptive_smoothing(
         sub = None
         if progress is not None:
             sub = lambda f, k=k: progress((k + f) / steps)  # noqa: E731
+        if backend == "native":
+            # The same divisions, products and sums in C, on the threads.
+            rows = window_rows(
+                UMBRELLA, topology, p, epsilon, backend=backend, threads=threads, progress=sub, zordered=zordered
+            )
+            native.umbrella_step(rows, factor, p, resolve_threads(threads))
+            continue
         step = edge_point_umbrella(topology, p, epsilon, sub, backend, threads, zordered)
         p += np.multiply(step, factor, out=step)
     return p

@@ -37,9 +37,21 @@ class ZOrder:
         return _spread_bits(q[:, 0]) | (_spread_bits(q[:, 1]) << one) | (_spread_bits(q[:, 2]) << two)
 
 
-def morton_order(points):
-    """Indices that sort ``points`` (N, 3) along the Z-order curve."""
-    return np.argsort(ZOrder(points).codes(points), kind="stable")
+def morton_order(points, backend: str = "numpy", threads: int = 1):
+    """Indices that sort ``points`` (N, 3) along the Z-order curve.
+
+    ``backend`` "native" or "auto" computes the same permutation in C where
+    the kernel loads (a radix sort: numpy's stable argsort of the codes was
+    most of the serial time before a computation's first window search).
+    """
+    z = ZOrder(points)
+    # Float64 points only: numpy computes the codes of others in their own precision.
+    if backend != "numpy" and np.asarray(points).dtype == np.float64 and np.isfinite(z.scale):
+        from . import native  # the kernel imports this module
+
+        if native.available()[0]:
+            return native.morton_order(points, z.lo, z.scale, threads)
+    return np.argsort(z.codes(points), kind="stable")
 
 
 def renumbered_faces(order, faces):

@@ -266,6 +266,30 @@ def test_per_item_kernels_do_not_depend_on_threads(random_mesh, monkeypatch):
             assert np.array_equal(a, b)
 
 
+def test_the_umbrella_step_in_c_is_numpys_half_step_bit_for_bit(monkeypatch):
+    rng = np.random.default_rng(11)
+    rows = rng.normal(size=(500, 4))
+    rows[:, 3] = rng.integers(0, 9, size=500)  # counts, a ninth of them 0: no edge point
+    rows[rows[:, 3] == 0, :3] = 0.0
+    start = rng.normal(size=(500, 3))
+    for factor in (0.6307, -0.6732):
+        want = start.copy()
+        count = np.where(rows[:, 3] > 0, rows[:, 3], 1.0)
+        want += np.multiply(rows[:, :3] / count[:, None], factor)
+        monkeypatch.setattr(native, "_MIN_PER_THREAD", 7)
+        for threads in (1, 2, 3):
+            got = start.copy()
+            native.umbrella_step(rows, factor, got, threads)
+            assert np.array_equal(got, want), (factor, threads)
+    assert np.array_equal(got[rows[:, 3] == 0], start[rows[:, 3] == 0])  # no edge point: in place
+    with pytest.raises(ValueError, match="shape"):
+        native.umbrella_step(rows[:, :3], 0.5, start.copy())
+    with pytest.raises(ValueError, match="in place"):
+        native.umbrella_step(rows, 0.5, np.asfortranarray(start))
+    with pytest.raises(ValueError, match="finite"):
+        native.umbrella_step(rows, float("nan"), start.copy())
+
+
 def test_mean_edge_length_in_c_equals_numpy_whatever_the_threads(monkeypatch):
     # 30,720 edges: eight chunks of rk_edge_length_sums, the last one partial.
     v, f = shapes.icosphere(5)

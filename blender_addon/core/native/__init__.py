@@ -39,7 +39,9 @@ from .mesh_calls import (  # noqa: E402
     edge_tensors,
     in_ranges,
     mean_edge_length,
+    morton_order,
     topology_arrays,
+    umbrella_step,
 )
 from .window_calls import (  # noqa: E402
     CLUSTERS,
@@ -85,10 +87,12 @@ __all__ = [
     "edge_tensors",
     "in_ranges",
     "mean_edge_length",
+    "morton_order",
     "kernel_mesh",
     "load",
     "platforms",
     "topology_arrays",
+    "umbrella_step",
     "width",
     "_reset_for_tests",
 ]

@@ -26,7 +26,7 @@ from typing import Tuple
 from . import platforms
 
 #: Must equal the library's ``rk_version()`` (RK_VERSION in roughness_kernel.h).
-KERNEL_VERSION = 9
+KERNEL_VERSION = 10
 
 _p, _i32, _i64, _f64 = ctypes.c_void_p, ctypes.c_int32, ctypes.c_int64, ctypes.c_double
 _WINDOWS_ARGS = [_i32, _i64, _p, _p, _p, _p, _p, _i64, _f64, _p, _i64, _p, _i64, _p]
@@ -46,6 +46,9 @@ SIGNATURES = {
     "rk_closest": (_i32, [_i64, _i64, _p, _i64, _p, _p, _p, _i64, _p, _p, _p, _p, _p, _p, _p, _p]),
     "rk_topology": (_i64, [_i64, _i64] + [_p] * 11),
     "rk_edge_length_sums": (None, [_i64, _i64, _i64, _p, _p, _p]),
+    "rk_morton_codes": (None, [_i64, _i64, _p, _p, _f64, _p]),
+    "rk_sort_codes": (None, [_i64, _p, _p, _p, _p, _p]),
+    "rk_umbrella_step": (None, [_i64, _i64, _p, _f64, _p]),
     "mw_version": (_i32, []),
     "mw_curvature_tensors": (None, [_i64, _p, _p, _p, _p, _p, _p, _i32, _p, _i64, _p, _p, _p, _p, _p]),
     "mw_local_scores": (_i32, [_i64, _p, _p, _p, _p, _p, _p, _p, _i32, _p, _i64, _p, _p, _p, _p, _p, _p, _i64]),

@@ -218,6 +218,40 @@ def edge_length_mean(km: KernelMesh, positions, threads: int = 1) -> float:
     return float(sums.sum() / km.n_edges)
 
 
+def umbrella_step(rows, factor: float, positions: np.ndarray, threads: int = 1) -> None:
+    """``positions += factor * s`` in place, ``s`` the umbrella operator of the UMBRELLA ``rows``
+    (sum / count, 0 without edge points): :func:`~..smoothing.adaptive_smoothing`'s numpy
+    half-step, the same bits."""
+    r = np.ascontiguousarray(rows, dtype=np.float64)
+    n = len(positions)
+    if r.shape != (n, 4):
+        raise ValueError(f"umbrella rows must have shape ({n}, 4), got {r.shape}")
+    if not (positions.dtype == np.float64 and positions.flags.c_contiguous and positions.shape == (n, 3)):
+        raise ValueError("the positions must be a C-contiguous (N, 3) float64 array, updated in place")
+    if not np.isfinite(factor):
+        raise ValueError("the step factor must be finite")
+    fn, rp, pp = load().rk_umbrella_step, r.ctypes.data, positions.ctypes.data
+    in_ranges(lambda b, e: fn(b, e, rp, float(factor), pp), n, threads)
+
+
+def morton_order(points, lo, scale: float, threads: int = 1) -> np.ndarray:
+    """:func:`~..zorder.morton_order` in C, the same permutation: the codes of
+    :class:`~..zorder.ZOrder` (``lo``, ``scale``) on the threads, then a stable radix sort."""
+    p = checked_positions(points, len(points))
+    lo = np.ascontiguousarray(lo, dtype=np.float64)
+    if lo.shape != (3,) or not np.isfinite(lo).all() or not np.isfinite(scale):
+        raise ValueError("the Z-order's corner and scale must be finite")
+    n = len(p)
+    lib = load()
+    codes = np.empty(n, dtype=np.uint64)
+    pp, lp, cp = p.ctypes.data, lo.ctypes.data, codes.ctypes.data
+    in_ranges(lambda b, e: lib.rk_morton_codes(b, e, pp, lp, float(scale), cp), n, threads)
+    order, order_tmp = np.empty(n, dtype=np.int64), np.empty(n, dtype=np.int64)
+    keys, key_tmp = np.empty(n, dtype=np.uint64), np.empty(n, dtype=np.uint64)
+    lib.rk_sort_codes(n, cp, keys.ctypes.data, key_tmp.ctypes.data, order.ctypes.data, order_tmp.ctypes.data)
+    return order
+
+
 def topology_arrays(n: int, faces: np.ndarray) -> dict:
     """The integer arrays of :meth:`~..mesh.MeshTopology.build` by the kernel, identical to numpy's.
 

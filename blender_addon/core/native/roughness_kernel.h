@@ -28,7 +28,7 @@
 #endif
 
 /* Must equal KERNEL_VERSION in native/loader.py: the loader refuses any other. */
-#define RK_VERSION 9
+#define RK_VERSION 10
 
 /* The modes of the window sums: what each source's row holds. */
 enum {
@@ -211,5 +211,23 @@ RK_EXPORT int64_t rk_topology(int64_t n, int64_t m, const int64_t *faces, int64_
 #define RK_LENGTH_CHUNK 4096
 RK_EXPORT void rk_edge_length_sums(int64_t c_begin, int64_t c_end, int64_t n_edges, const double *pos,
                                    const int64_t *edges, double *out);
+
+/*
+ * zorder.ZOrder's Morton codes of points [begin, end) (N, 3): per axis
+ * clip(floor((p - lo) * scale), 0, 2^21 - 1), the three interleaved x, y, z.
+ */
+RK_EXPORT void rk_morton_codes(int64_t begin, int64_t end, const double *points, const double *lo, double scale,
+                               uint64_t *codes);
+
+/*
+ * smoothing.adaptive_smoothing's half-step on vertices [begin, end):
+ * pos += factor * (sum / count) of each UMBRELLA row (N, 4) of pos, a
+ * row without edge points leaving its vertex in place; numpy's roundings.
+ */
+RK_EXPORT void rk_umbrella_step(int64_t begin, int64_t end, const double *rows, double factor, double *pos);
+
+/* order (n): the indices sorted stably by codes (numpy's stable argsort); keys, key_tmp, order_tmp (n) scratch. */
+RK_EXPORT void rk_sort_codes(int64_t n, const uint64_t *codes, uint64_t *keys, uint64_t *key_tmp, int64_t *order,
+                             int64_t *order_tmp);
 
 #endif
