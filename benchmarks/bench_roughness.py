@@ -13,10 +13,7 @@ for each thread count, and on the numpy backend (one thread) where it has
 at most --numpy-max vertices: numpy is some ten times slower, and minutes
 long beyond that. "windows" is the time spent in the window sums; the
 times are wall clock, but "CPU" (the process's CPU time of the computation,
-all threads) is the figure to compare on a shared machine. On two threads
-or more the input mesh's curvature and average run beside the smoothing's
-chain, so the stage columns overlap; --serial-stages runs them one after
-the other, as on one thread.
+all threads) is the figure to compare on a shared machine.
 """
 
 from __future__ import annotations
@@ -60,10 +57,8 @@ def load(name):
     return load_mesh(SHARED / name)
 
 
-def run_one(name, epsilon, radius, backend, threads, serial_stages=False):
-    from blender_addon.core import compute_roughness, roughness
-
-    roughness.BESIDE_CHAINS = not serial_stages
+def run_one(name, epsilon, radius, backend, threads):
+    from blender_addon.core import compute_roughness
 
     t0 = time.perf_counter()
     v, f = load(name)
@@ -125,19 +120,12 @@ def main(argv=None):
         help="run the numpy backend too on meshes of at most this many vertices",
     )
     ap.add_argument("--with-5m", action="store_true", help="add the generated 5M-vertex mesh")
-    ap.add_argument(
-        "--serial-stages",
-        action="store_true",
-        help="the stages one after the other on every thread count (roughness.BESIDE_CHAINS = False)",
-    )
     ap.add_argument("--one", help=argparse.SUPPRESS)
     ap.add_argument("--backend", default="native", help=argparse.SUPPRESS)
     ap.add_argument("--run-threads", type=int, default=None, help=argparse.SUPPRESS)
     args = ap.parse_args(argv)
     if args.one:
-        return run_one(
-            args.one, args.epsilon, args.curvature_radius, args.backend, args.run_threads, args.serial_stages
-        )
+        return run_one(args.one, args.epsilon, args.curvature_radius, args.backend, args.run_threads)
 
     names = args.only or [n for n, k in GENERATED.items() if 6 * k * k + 2 <= args.max_vertices]
     if args.with_5m and "sphere-5M" not in names:
@@ -184,7 +172,7 @@ def main(argv=None):
                 backend,
                 "--run-threads",
                 str(threads),
-            ] + (["--serial-stages"] if args.serial_stages else [])
+            ]
             out = subprocess.run(cmd, capture_output=True, text=True)
             if out.returncode:
                 print(f"| {name} | failed: {out.stderr.strip().splitlines()[-1:]} |")

@@ -12,7 +12,6 @@ drops the salient edges, which survive the smoothing.
 from __future__ import annotations
 
 import numbers
-import threading
 from dataclasses import dataclass, field, fields, replace
 from typing import Callable, Dict, Optional
 
@@ -37,7 +36,7 @@ from .params import (
     check_radius,
 )
 from .smoothing import TAUBIN_LAMBDA, TAUBIN_MU, adaptive_smoothing
-from .stages import Beside, ComputationCancelled, Stages, Stopped, cancels
+from .stages import ComputationCancelled, Stages, cancels
 from .window_sums import release_scratches, resolve_backend, resolve_threads, window_seconds
 from .zorder import morton_order, renumbered_faces
 
@@ -127,12 +126,6 @@ def _in_caller_frame(result: RoughnessResult, frame: Frame, absolute: bool) -> R
         curvature_radius=frame.length(result.curvature_radius),
         **per_length,
     )
-
-
-#: On more than one kernel thread, the input mesh's curvature and its average
-#: run on a thread of their own beside the smoothing's chain (False: one stage
-#: after the other whatever the thread count; the benchmarks compare both).
-BESIDE_CHAINS = True
 
 
 def _unpermute(values, order):
@@ -271,7 +264,7 @@ def _pipeline(v, f, run: _Run, topology, cache) -> RoughnessResult:
             ),
         )
 
-    def original_curvature(st, **kernel):
+    def original_curvature(st):
         def compute(p):
             return normal_cycle_curvature(topo, v, rho, scale, p, dihedral, **kernel)
 
@@ -282,56 +275,23 @@ def _pipeline(v, f, run: _Run, topology, cache) -> RoughnessResult:
             "curvature", lambda p: cache.curvature(geometry, (rho, scale, dihedral, which), lambda: compute(p))
         )
 
-    def average(st, name, positions, curvature, **kernel):
+    def average(st, name, positions, curvature):
         return st.timed(name, lambda p: average_curvature(topo, positions, curvature, 2 * eps, p, **kernel))
-
-    def original_chain(st, **kernel):
-        """The input mesh's C and its average: independent of the smoothing."""
-        curv = original_curvature(st, **kernel)
-        return curv, average(st, "average", v, curv, **kernel)
 
     searched = window_seconds()
     try:
-        if n_threads == 1 or not BESIDE_CHAINS:
-            stages = Stages(run.progress)
-            smooth = smoothing(stages)
-            curv = original_curvature(stages, **kernel)
-            curv_s = smoothed_curvature(stages, smooth)
-            ac = average(stages, "average", v, curv, **kernel)
-            ac_s = average(stages, "average_smoothed", smooth, curv_s, **kernel)
-        else:
-            # The two chains share nothing but the input: the original mesh's
-            # goes on a thread of its own, one kernel thread, beside the
-            # smoothing's, so that its work fills the cores while the other
-            # chain's Python runs between kernel calls (the smoothing's ten
-            # passes and their updates are a third of Armadillo's wall time).
-            failed = threading.Event()  # the caller's chain failed or was cancelled: the other one stops
-            beside = Beside(
-                lambda st: original_chain(st, **dict(kernel, threads=1)),
-                Stages(None, ("curvature", "average"), stop=failed.is_set),
-            )
-            stages = Stages(
-                run.progress,
-                ("smoothing", "curvature_smoothed", "average_smoothed"),
-                stop=lambda: beside.error is not None,
-            )
-            beside.start()
-            try:
-                smooth = smoothing(stages)
-                curv_s = smoothed_curvature(stages, smooth)
-                ac_s = average(stages, "average_smoothed", smooth, curv_s, **kernel)
-            except Stopped:
-                beside.join()
-                raise beside.error from None
-            except BaseException:
-                failed.set()
-                beside.join()
-                raise
-            beside.join()
-            if beside.error is not None:
-                raise beside.error
-            curv, ac = beside.result
-            stages.timings.update(beside.stages.timings)
+        # One stage after the other, each on all the threads. The input
+        # mesh's curvature and average once ran on a thread of their own
+        # beside the smoothing's chain; measured on 2026-12-24 that gave
+        # nothing: two threads 1.72x one on Armadillo against 1.82x without
+        # (medians of 25 interleaved rounds), the same on the dragon and the
+        # 1M sphere, and some 100 MB more (both chains' arrays at once).
+        stages = Stages(run.progress)
+        smooth = smoothing(stages)
+        curv = original_curvature(stages)
+        curv_s = smoothed_curvature(stages, smooth)
+        ac = average(stages, "average", v, curv)
+        ac_s = average(stages, "average_smoothed", smooth, curv_s)
     finally:
         # The scratches served the 14 searches; a host like Blender keeps running after.
         release_scratches()

@@ -1,17 +1,14 @@
-"""The pipeline's stages: one smooth progress with its cancel, the timings, and a chain run beside.
+"""The pipeline's stages: one smooth progress with its cancel, and the timings.
 
 A computation reports one progress from 0 to 1 over its stages, each
 weighted by its usual share of the time; the progress callback's answer
-cancels it (:func:`cancels`). On two threads or more the roughness runs the
-input mesh's chain in a :class:`Beside` thread: each chain then stops as
-soon as the other one failed or was cancelled.
+cancels it (:func:`cancels`).
 """
 
 from __future__ import annotations
 
-import threading
 import time
-from typing import Dict, Optional
+from typing import Dict
 
 
 class ComputationCancelled(Exception):
@@ -35,41 +32,27 @@ STAGE_WEIGHTS = (
 )
 
 
-class Stopped(ComputationCancelled):
-    """A chain stopped because the other one failed or was cancelled."""
-
-
 class Stages:
-    """One smooth progress over the stages ``names`` (of :data:`STAGE_WEIGHTS`), their timings, and the cancel.
+    """One smooth progress over the stages of :data:`STAGE_WEIGHTS`, their timings, and the cancel."""
 
-    ``stop()``, where given, is asked at each report too: when it is true
-    the stage raises :class:`ComputationCancelled` (the other chain of the
-    pipeline failed or was cancelled).
-    """
-
-    def __init__(self, progress, names=None, stop=None):
+    def __init__(self, progress):
         self.progress = progress
-        self.stop = stop
         self.timings: Dict[str, float] = {}
-        weights = dict(STAGE_WEIGHTS)
-        names = [name for name, _ in STAGE_WEIGHTS] if names is None else list(names)
-        total = sum(weights[name] for name in names)
-        self.weights = {name: weights[name] / total for name in names}
+        total = sum(weight for _, weight in STAGE_WEIGHTS)
+        self.weights = {name: weight / total for name, weight in STAGE_WEIGHTS}
         self.offsets = {}
         acc = 0.0
-        for name in names:
+        for name, _ in STAGE_WEIGHTS:
             self.offsets[name] = acc
             acc += self.weights[name]
 
     def _reporter(self, name):
-        if self.progress is None and self.stop is None:
+        if self.progress is None:
             return None
         offset, weight = self.offsets[name], self.weights[name]
 
         def report(fraction):
-            if self.stop is not None and self.stop():
-                raise Stopped(f"stopped during {name}")
-            if self.progress is not None and cancels(self.progress(offset + weight * fraction, name)):
+            if cancels(self.progress(offset + weight * fraction, name)):
                 raise ComputationCancelled(f"cancelled during {name}")
 
         report(0.0)
@@ -84,19 +67,3 @@ class Stages:
     def done(self):
         if self.progress is not None and cancels(self.progress(1.0, "done")):
             raise ComputationCancelled("cancelled at the end")
-
-
-class Beside(threading.Thread):
-    """A chain of stages run in a thread of its own beside the caller's, its error kept for the caller."""
-
-    def __init__(self, chain, stages):
-        super().__init__(name="roughness-original-mesh", daemon=True)
-        self.chain, self.stages = chain, stages
-        self.result = None
-        self.error: Optional[BaseException] = None
-
-    def run(self):
-        try:
-            self.result = self.chain(self.stages)
-        except BaseException as exc:  # raised again in the caller's thread
-            self.error = exc

@@ -358,14 +358,11 @@ def test_collinear_triangles_only():
 # --------------------------------------------------------------------------- progress
 
 
-# One kernel thread runs the stages one after the other; on more, the input
-# mesh's C and its average go on a thread of their own beside the smoothing's
-# chain, and the progress follows the caller's chain.
+# The stages run one after the other, each on all the kernel threads.
 SERIAL = ["smoothing", "curvature", "curvature_smoothed", "average", "average_smoothed", "done"]
-BESIDE = ["smoothing", "curvature_smoothed", "average_smoothed", "done"]
 
 
-@pytest.mark.parametrize("threads, expected", [(1, SERIAL), (2, BESIDE)])
+@pytest.mark.parametrize("threads, expected", [(1, SERIAL), (2, SERIAL)])
 def test_progress_fractions_and_stage_names(threads, expected):
     v, f = shapes.icosphere(3)
     calls = []
