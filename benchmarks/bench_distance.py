@@ -58,7 +58,7 @@ def load(spec):
 
 
 class _Clock:
-    """Accumulates the time spent in some functions of the distance module."""
+    """Accumulates the time spent in some functions of a module (or class)."""
 
     def __init__(self, module, names):
         self.total = dict.fromkeys(names, 0.0)
@@ -82,6 +82,8 @@ def run_one(name, neighbourhood, backend, window):
 
     # The module, not the function of the same name that blender_addon.core exports.
     msdm2 = importlib.import_module("blender_addon.core.msdm2")
+    msdm2_local = importlib.import_module("blender_addon.core.msdm2_local")
+    msdm2_mepp2 = importlib.import_module("blender_addon.core.msdm2_mepp2")
     from blender_addon.core import mepp2_window
     from blender_addon.core.native import mepp2 as native_mepp2
 
@@ -94,8 +96,8 @@ def run_one(name, neighbourhood, backend, window):
     t0 = time.perf_counter()
     h = distance.surface_distance(v, f, w, g, backend=backend)
     t_h = time.perf_counter() - t0
-    clock = _Clock(msdm2, ["_scale_curvatures", "_window_moments", "_ball_moments"])
-    walk_curvature = _Clock(msdm2._Mepp2Curvatures, ["prepare"])
+    clock = _Clock(msdm2_local, ["scale_curvatures", "window_moments", "ball_moments"])
+    walk_curvature = _Clock(msdm2_mepp2.Mepp2Curvatures, ["prepare"])
     walk_stats = [_Clock(native_mepp2, ["local_scores"]), _Clock(mepp2_window, ["local_scores"])]
     closest = distance.TriangleBVH.closest
     spent = [0.0]
@@ -123,9 +125,9 @@ def run_one(name, neighbourhood, backend, window):
                 "hausdorff_s": t_h,
                 "msdm2_s": t_m,
                 "msdm2_cpu_s": cpu_m,
-                "curvature_s": c["_scale_curvatures"] + walk_curvature.total["prepare"],
+                "curvature_s": c["scale_curvatures"] + walk_curvature.total["prepare"],
                 "closest_s": spent[0],
-                "stats_s": c["_window_moments"] + c["_ball_moments"] + sum(k.total["local_scores"] for k in walk_stats),
+                "stats_s": c["window_moments"] + c["ball_moments"] + sum(k.total["local_scores"] for k in walk_stats),
                 "hausdorff_rel": h.mean_relative,
                 "msdm2": m,
                 "peak_mb": resource.getrusage(resource.RUSAGE_SELF).ru_maxrss / 1024.0,

@@ -12,28 +12,21 @@ the scales.
 
 from __future__ import annotations
 
-import warnings
 from dataclasses import dataclass
 from typing import Callable, Optional
 
 import numpy as np
 
-from . import mepp2_window, native
-from .curvature import edge_tensors, normal_cycle_curvature, principal_curvatures
-from .distance import TriangleBVH, radius_chunks, referenced
+from . import msdm2_local, msdm2_mepp2
+from .distance import TriangleBVH, referenced
 from .frame import normalise
 from .mesh import MeshTopology, validate_mesh
 from .mesh import maxdim as bbox_maxdim
-from .native import MOMENTS
-from .native import mepp2 as native_mepp2
-from .window_sums import release_scratches, resolve_backend, resolve_threads, window_rows
+from .msdm2_local import MSDM2_RADII
+from .window_sums import release_scratches, resolve_backend
 
 __all__ = ["MSDM2Result", "MSDM2_RADII", "NEIGHBOURHOODS", "WINDOWS", "msdm2", "msdm2_directed"]
 
-#: Curvature radii of the three MSDM2 scales, as fractions of D (spec §6).
-MSDM2_RADII = (0.002, 0.003, 0.004)
-#: Window radius over curvature radius.
-MSDM2_WINDOW = 5.0
 #: Neighbourhoods the MSDM2 statistics can be taken over (see :func:`msdm2`).
 NEIGHBOURHOODS = ("window", "ball")
 #: The window rules (see :func:`msdm2`): MEPP2's walk (the default), or the full windows of spec §1.
@@ -65,82 +58,6 @@ class MSDM2Result:
     maxdim: float
 
 
-def _sorted_moments(n, loc, w, dx, dy):
-    """The moments of :func:`.window_sums.moments` where ``loc`` is sorted and holds every source (one reduceat)."""
-    terms = np.empty((6, len(w)))
-    terms[0] = w
-    np.multiply(w, dx, out=terms[1])
-    np.multiply(w, dy, out=terms[2])
-    np.multiply(terms[1], dx, out=terms[3])
-    np.multiply(terms[2], dy, out=terms[4])
-    np.multiply(terms[1], dy, out=terms[5])
-    starts = np.flatnonzero(np.r_[True, loc[1:] != loc[:-1]])
-    return np.add.reduceat(terms, starts, axis=1)
-
-
-def _ball_moments(points, x_curv, y_curv, windows):
-    """Sums over the sampled vertices within ``h`` of each vertex (Euclidean ball)."""
-    n = len(points)
-    sums = np.zeros((len(windows), 6, n))
-    for sources, i_local, j, d2 in radius_chunks(points, max(windows)):
-        for s, h in enumerate(windows):
-            m = d2 <= h * h
-            loc = i_local[m]  # still sorted, and each source has itself
-            jm = j[m]
-            w = np.exp(d2[m] * (-2.0 / (h * h)))
-            dx = x_curv[s, jm]
-            dx -= x_curv[s, sources][loc]
-            dy = y_curv[s, jm]
-            dy -= y_curv[s, sources][loc]
-            sums[s][:, sources] = _sorted_moments(len(sources), loc, w, dx, dy)
-    return sums
-
-
-def _window_moments(topology, points, x_curv, y_curv, windows, backend, threads):
-    """Sums over the members of the local windows ``W(x, h)`` of spec §1.
-
-    The members are the window vertices (the connected part of the ball)
-    and the edge points where the mesh edges leave the sphere, with both
-    curvatures interpolated there as in the paper's eq. (2). Edge points lie
-    on the sphere, at distance ``h``.
-    """
-    sums = np.zeros((len(windows), 6, len(points)))
-    for s, h in enumerate(windows):
-        curv = np.stack([x_curv[s], y_curv[s]], axis=1)
-        sums[s] = window_rows(MOMENTS, topology, points, h, curv, backend=backend, threads=threads).T
-    return sums
-
-
-def _local_scores(sums, x_curv, y_curv):
-    """Local MSDM2 of each vertex from its weighted sums, mean over the scales (spec §6).
-
-    ``L = |mu_X - mu_Y| / (max(mu_X, mu_Y) + 1)``,
-    ``C = |s_X - s_Y| / (max(s_X, s_Y) + 1)``,
-    ``S = |s_X s_Y - s_XY| / (s_X s_Y + 1)``, local = ``(L + C + 0.5 S) / 2.5``.
-
-    The sums are of deviations from the centre vertex's own values: that
-    keeps the one-pass variance accurate, and X == Y gives bit-identical
-    sigma_X, sigma_Y and sigma_XY, hence 0.
-    """
-    wsum, sx_, sy_, sxx, syy, sxy = (sums[:, k] for k in range(6))
-    mx = sx_ / wsum
-    my = sy_ / wsum
-    sig_x = np.sqrt(np.maximum(sxx / wsum - mx * mx, 0.0))
-    sig_y = np.sqrt(np.maximum(syy / wsum - my * my, 0.0))
-    cov = sxy / wsum - mx * my
-    mu_x = mx + x_curv
-    mu_y = my + y_curv
-    lum = np.abs(mu_x - mu_y) / (np.maximum(mu_x, mu_y) + 1.0)
-    con = np.abs(sig_x - sig_y) / (np.maximum(sig_x, sig_y) + 1.0)
-    struct = np.abs(sig_x * sig_y - cov) / (sig_x * sig_y + 1.0)
-    return ((lum + con + 0.5 * struct) / 2.5).mean(axis=0)
-
-
-def _pool(local):
-    """Minkowski pooling of spec §6: ``(mean local^3)^(1/3)``."""
-    return float(np.cbrt(np.mean(local**3))) if len(local) else 0.0
-
-
 class _Mesh:
     """One side of the comparison: its arrays, its topology (built once) and its BVH."""
 
@@ -168,111 +85,6 @@ class _Mesh:
         return self._bvh
 
 
-def _scale_curvatures(mesh, d, curvature_fn, backend, threads):
-    if curvature_fn is not None:
-        return np.stack(
-            [np.asarray(curvature_fn(mesh.v, mesh.f, r * d, maxdim=d), dtype=np.float64) for r in MSDM2_RADII]
-        )
-    # The edge tensors do not depend on the radius: one computation for the three scales.
-    edge_t = edge_tensors(mesh.topology, mesh.v, backend=backend, threads=threads)
-    return np.stack(
-        [
-            normal_cycle_curvature(mesh.topology, mesh.v, r * d, d, backend=backend, threads=threads, edge_t=edge_t)
-            for r in MSDM2_RADII
-        ]
-    )
-
-
-def _walk_backend(backend):
-    """The backend of MEPP2's walk: the kernel's where its library has the walk, else numpy, with a warning."""
-    if backend != "native":
-        return "numpy"
-    ok, reason = native_mepp2.available()
-    if ok:
-        return "native"
-    warnings.warn(
-        f"roughness: MSDM2's MEPP2 windows use the slower numpy backend, because {reason}", RuntimeWarning, stacklevel=3
-    )
-    return "numpy"
-
-
-class _Mepp2Curvatures:
-    """MEPP2's curvature (spec §6) of both meshes at the three scales, per ``D`` (a direction's), computed once.
-
-    :meth:`prepare` computes a mesh's maps for every ``D`` the comparison
-    needs at once: the C walk then serves the six radii in one pass.
-    """
-
-    def __init__(self, curvature_fn, backend, walk, threads):
-        self.curvature_fn, self.backend, self.walk, self.threads = curvature_fn, backend, walk, threads
-        self._cache = {}
-
-    def __call__(self, mesh, d):
-        if (id(mesh), d) not in self._cache:
-            self.prepare(mesh, [d])
-        return self._cache[(id(mesh), d)]
-
-    def prepare(self, mesh, ds):
-        ds = sorted({float(d) for d in ds if (id(mesh), float(d)) not in self._cache})
-        if not ds:
-            return
-        if self.curvature_fn is not None:
-            for d in ds:
-                self._cache[(id(mesh), d)] = _scale_curvatures(mesh, d, self.curvature_fn, self.backend, self.threads)
-            return
-        if mesh.edge_t is None:
-            # beta / |e| * e e^T per edge (no fold guard: MSDM2 compares the meshes as given).
-            mesh.edge_t = edge_tensors(mesh.topology, mesh.v, backend=self.backend, threads=self.threads)
-        rhos = sorted((r * d, d, s) for d in ds for s, r in enumerate(MSDM2_RADII))
-        if self.walk == "native":
-            tensors = native_mepp2.curvature_tensors(
-                mesh.topology, mesh.v, [rho for rho, _, _ in rhos], mesh.edge_t, resolve_threads(self.threads)
-            )
-        else:
-            tensors = [mepp2_window.curvature_tensors(mesh.topology, mesh.v, rho, mesh.edge_t) for rho, _, _ in rhos]
-        out = {d: np.empty((len(MSDM2_RADII), len(mesh.v))) for d in ds}
-        for k, (rho, d, s) in enumerate(rhos):
-            t = tensors[k] / (np.pi * rho * rho)
-            if self.backend == "native":
-                mag = native.curvature_magnitudes(t, resolve_threads(self.threads))
-            else:
-                k1, k2 = principal_curvatures(t)
-                mag = np.abs(k1) + np.abs(k2)
-            out[d][s] = mag * (0.5 * d)
-        for d in ds:
-            self._cache[(id(mesh), d)] = out[d]
-
-
-def _directed_mepp2(samp, tgt, d, curvatures, neighbourhood, backend, walk, threads):
-    """One direction by MEPP2's rules: every vertex of ``samp`` against the surface of ``tgt``, ``D = d``."""
-    used = samp.used
-    idx = np.flatnonzero(used)
-    x = curvatures(samp, d)
-    face, closest = mepp2_window.closest_faces(tgt, samp.v[used], backend, threads)
-    y = np.zeros_like(x)
-    y[:, used] = mepp2_window.heron_match(tgt.bvh.vertices, tgt.bvh.faces, face, samp.v[used], curvatures(tgt, d))
-    local = np.zeros(len(samp.v))
-    if neighbourhood == "ball":
-        windows = [MSDM2_WINDOW * r * d for r in MSDM2_RADII]
-        sums = _ball_moments(samp.v[used], x[:, used], y[:, used], windows)
-        local[used] = _local_scores(sums, x[:, used], y[:, used])
-        return _pool(local[used]), local
-    matched = samp.v.copy()
-    matched[used] = closest
-    windows = [r * MSDM2_WINDOW * d for r in MSDM2_RADII]
-    if walk == "native":
-        scores = native_mepp2.local_scores(samp.topology, samp.v, matched, x, y, windows, idx, resolve_threads(threads))
-    else:
-        scores = [
-            mepp2_window.local_scores(samp.topology, samp.v, matched, x[s], y[s], h, idx) for s, h in enumerate(windows)
-        ]
-    total = np.zeros(len(idx))
-    for s in range(len(windows)):
-        total += scores[s]  # MEPP2 adds the scales one by one, then divides
-    local[used] = total / len(MSDM2_RADII)
-    return _pool(local[used]), local
-
-
 def _directed(samp, samp_curv, tgt, tgt_curv, d, neighbourhood, backend, threads):
     """One direction: every vertex of the sampled mesh against the target surface."""
     used = samp.used
@@ -281,14 +93,14 @@ def _directed(samp, samp_curv, tgt, tgt_curv, d, neighbourhood, backend, threads
     y[:, used] = (
         tgt.bvh.closest(samp.v[used], backend=backend, threads=threads).interpolate(tgt.bvh.faces, tgt_curv.T).T
     )
-    windows = [MSDM2_WINDOW * r * d for r in MSDM2_RADII]
+    windows = [msdm2_local.MSDM2_WINDOW * r * d for r in MSDM2_RADII]
     if neighbourhood == "window":
-        sums = _window_moments(samp.topology, samp.v, samp_curv, y, windows, backend, threads)[:, :, used]
+        sums = msdm2_local.window_moments(samp.topology, samp.v, samp_curv, y, windows, backend, threads)[:, :, used]
     else:
-        sums = _ball_moments(samp.v[used], samp_curv[:, used], y[:, used], windows)
+        sums = msdm2_local.ball_moments(samp.v[used], samp_curv[:, used], y[:, used], windows)
     local = np.zeros(len(samp.v))
-    local[used] = _local_scores(sums, samp_curv[:, used], y[:, used])
-    return _pool(local[used]), local
+    local[used] = msdm2_local.local_scores(sums, samp_curv[:, used], y[:, used])
+    return msdm2_local.pool(local[used]), local
 
 
 def _resolve_maxdim(dist_v, dist_f, maxdim):
@@ -380,14 +192,14 @@ def msdm2_directed(
     d = _own_maxdim(dist, maxdim)
     try:
         if window == "mepp2":
-            walk = _walk_backend(backend)
-            curvatures = _Mepp2Curvatures(curvature_fn, backend, walk, threads)
-            return _directed_mepp2(dist, ref, d, curvatures, neighbourhood, backend, walk, threads)
+            walk = msdm2_mepp2.walk_backend(backend)
+            curvatures = msdm2_mepp2.Mepp2Curvatures(curvature_fn, backend, walk, threads)
+            return msdm2_mepp2.directed_mepp2(dist, ref, d, curvatures, neighbourhood, backend, walk, threads)
         return _directed(
             dist,
-            _scale_curvatures(dist, d, curvature_fn, backend, threads),
+            msdm2_local.scale_curvatures(dist, d, curvature_fn, backend, threads),
             ref,
-            _scale_curvatures(ref, d, curvature_fn, backend, threads),
+            msdm2_local.scale_curvatures(ref, d, curvature_fn, backend, threads),
             d,
             neighbourhood,
             backend,
@@ -470,17 +282,17 @@ def msdm2(
     ref, dist, maxdim, backend = _prepare(ref_v, ref_f, dist_v, dist_f, maxdim, neighbourhood, window, backend)
     try:
         if window == "mepp2":
-            walk = _walk_backend(backend)
-            curvatures = _Mepp2Curvatures(curvature_fn, backend, walk, threads)
+            walk = msdm2_mepp2.walk_backend(backend)
+            curvatures = msdm2_mepp2.Mepp2Curvatures(curvature_fn, backend, walk, threads)
             d, d_ref = _own_maxdim(dist, maxdim), _own_maxdim(ref, maxdim)
             for mesh in (dist, ref):
                 curvatures.prepare(mesh, [d, d_ref])
-            g_dr, l_dr = _directed_mepp2(dist, ref, d, curvatures, neighbourhood, backend, walk, threads)
-            g_rd, l_rd = _directed_mepp2(ref, dist, d_ref, curvatures, neighbourhood, backend, walk, threads)
+            g_dr, l_dr = msdm2_mepp2.directed_mepp2(dist, ref, d, curvatures, neighbourhood, backend, walk, threads)
+            g_rd, l_rd = msdm2_mepp2.directed_mepp2(ref, dist, d_ref, curvatures, neighbourhood, backend, walk, threads)
         else:
             d = _own_maxdim(dist, maxdim)
-            c_ref = _scale_curvatures(ref, d, curvature_fn, backend, threads)
-            c_dist = _scale_curvatures(dist, d, curvature_fn, backend, threads)
+            c_ref = msdm2_local.scale_curvatures(ref, d, curvature_fn, backend, threads)
+            c_dist = msdm2_local.scale_curvatures(dist, d, curvature_fn, backend, threads)
             g_dr, l_dr = _directed(dist, c_dist, ref, c_ref, d, neighbourhood, backend, threads)
             g_rd, l_rd = _directed(ref, c_ref, dist, c_dist, d, neighbourhood, backend, threads)
     finally:
