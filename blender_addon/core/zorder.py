@@ -45,8 +45,11 @@ def morton_order(points, backend: str = "numpy", threads: int = 1):
     most of the serial time before a computation's first window search).
     """
     z = ZOrder(points)
-    # Float64 points only: numpy computes the codes of others in their own precision.
-    if backend != "numpy" and np.asarray(points).dtype == np.float64 and np.isfinite(z.scale):
+    # Float64 points only: numpy computes the codes of others in their own
+    # precision. A finite corner and a positive finite scale also say that
+    # every point is finite (the kernel refuses others; numpy sorts them).
+    finite = np.isfinite(z.lo).all() and np.isfinite(z.scale) and z.scale > 0
+    if backend != "numpy" and np.asarray(points).dtype == np.float64 and finite:
         from . import native  # the kernel imports this module
 
         if native.available()[0]:

@@ -24,7 +24,7 @@ pytestmark = pytest.mark.skipif(not ok, reason=f"the native kernel is unavailabl
 
 
 def _numpy_order(points):
-    with np.errstate(invalid="ignore"):  # "huge and tiny": numpy casts a NaN cell, the kernel takes 0 as it does
+    with np.errstate(invalid="ignore"):  # numpy casts a NaN cell (0 after its mask)
         return np.argsort(ZOrder(points).codes(points), kind="stable")
 
 
@@ -39,6 +39,7 @@ def _cases():
         "flat": np.column_stack([rng.random(300), rng.random(300), np.zeros(300)]),
         "corners": np.array([[0.0, 0.0, 0.0], [1.0, 1.0, 1.0], [1.0, 0.0, 1.0], [0.0, 1.0, 0.0]] * 5),
         "huge and tiny": np.array([[1e300, -1e300, 0.0], [-1e300, 1e300, 5e-324], [0.0, 0.0, 0.0]]),
+        "a NaN and an infinity": np.array([[0.0, 1.0, 2.0], [np.nan, 0.0, 0.0], [0.0, np.inf, 1.0], [1.0, 1.0, 1.0]]),
     }
 
 
@@ -48,7 +49,8 @@ def test_the_kernels_z_order_is_numpys_permutation(name, monkeypatch):
     want = _numpy_order(points)
     monkeypatch.setattr(native, "_MIN_PER_THREAD", 1)  # the codes split over the threads
     for threads in (1, 2, 3):
-        got = morton_order(points, backend="native", threads=threads)
+        with np.errstate(invalid="ignore"):  # the NaN: numpy's own order, as numpy's
+            got = morton_order(points, backend="native", threads=threads)
         assert got.dtype == np.int64 and np.array_equal(got, want), threads
     assert np.array_equal(np.sort(want), np.arange(len(points)))
 
