@@ -63,18 +63,18 @@ class GeometryCache:
             self._curvatures.clear()
             self._edge_length = None
 
-    def geometry(self, vertices: np.ndarray, faces: np.ndarray, backend: str = "numpy"):
+    def geometry(self, vertices: np.ndarray, faces: np.ndarray, backend: str = "numpy", threads: int = 1):
         """``(key, order, topology)``: the geometry's key, the Z-order of
         ``vertices`` and the topology of the renumbered ``faces``, built
-        (by ``backend``, as :meth:`MeshTopology.build`) unless this geometry
-        was seen last."""
+        (by ``backend`` on ``threads``, as :meth:`MeshTopology.build`) unless
+        this geometry was seen last."""
         key = geometry_key(vertices, faces)
         with self._lock:
             if key == self.key:
                 self.geometry_hits += 1
                 return key, self._order, self._topology
         order = morton_order(vertices, backend)
-        topology = MeshTopology.build(len(vertices), renumbered_faces(order, faces), backend=backend)
+        topology = MeshTopology.build(len(vertices), renumbered_faces(order, faces), backend=backend, threads=threads)
         with self._lock:
             self.key = key
             self._order, self._topology = order, topology

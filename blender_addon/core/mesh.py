@@ -159,9 +159,10 @@ class MeshTopology:
     face_flip: np.ndarray
 
     @classmethod
-    def build(cls, n_vertices: int, faces: np.ndarray, backend: str = "numpy") -> "MeshTopology":
+    def build(cls, n_vertices: int, faces: np.ndarray, backend: str = "numpy", threads: int = 1) -> "MeshTopology":
         """The topology of ``faces`` on ``n_vertices``; ``backend`` "native" or "auto" builds the
-        same arrays in C where the kernel loads, some ten times faster."""
+        same arrays in C where the kernel loads, some ten times faster, on ``threads`` threads
+        (the arrays do not depend on it)."""
         faces = np.asarray(faces, dtype=np.int64)
         n = int(n_vertices)
         m = len(faces)
@@ -171,7 +172,7 @@ class MeshTopology:
             # Where the kernel does not load, numpy builds the same; the caller's
             # own use of the backend says why it is missing.
             if native.available()[0]:
-                return cls._from_arrays(n, faces, native.topology_arrays(n, faces))
+                return cls._from_arrays(n, faces, native.topology_arrays(n, faces, threads))
         # Three directed sides per face; self-loops of collapsed faces carry no edge.
         a = faces.reshape(-1)
         b = faces[:, [1, 2, 0]].reshape(-1)

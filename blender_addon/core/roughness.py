@@ -217,12 +217,25 @@ def _is_number(value):
     return isinstance(value, numbers.Real) and not isinstance(value, (bool, np.bool_))
 
 
+def _topology_threads(run: _Run) -> int:
+    """The threads the topology is built on, before the mesh's own checks: the
+    computation's, or 1 where they are refused (the refusal is raised in its
+    place, after those checks, as always)."""
+    if run.backend == "numpy":
+        return 1
+    try:
+        return resolve_threads(run.threads)
+    except ValueError:
+        return 1
+
+
 def _pipeline(v, f, run: _Run, topology, cache) -> RoughnessResult:
     """The measure on a mesh in the computation's frame (positions of order 1)."""
     order = None
     geometry = None
+    build_threads = _topology_threads(run)
     if cache is not None:
-        geometry, order, topology = cache.geometry(v, f, run.backend)
+        geometry, order, topology = cache.geometry(v, f, run.backend, build_threads)
         v = v[order]
     elif topology is None:
         # Vertices renumbered along a Z-order curve: neighbours in space get
@@ -231,7 +244,7 @@ def _pipeline(v, f, run: _Run, topology, cache) -> RoughnessResult:
         # the caller's order at the end.
         order = morton_order(v, run.backend)
         v, f = v[order], renumbered_faces(order, f)
-    topo = topology or MeshTopology.build(len(v), f, backend=run.backend)
+    topo = topology or MeshTopology.build(len(v), f, backend=run.backend, threads=build_threads)
     d = bbox_maxdim(v, topo.referenced)
     if d <= 0:
         raise RoughnessError("the mesh is flat to a point: its bounding box has no extent")

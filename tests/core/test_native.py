@@ -335,11 +335,14 @@ def _topology_cases():
     return cases
 
 
+@pytest.mark.parametrize("threads", [1, 2, 3])
 @pytest.mark.parametrize("name", sorted(_topology_cases()))
-def test_topology_in_c_is_numpys_exactly(name):
+def test_topology_in_c_is_numpys_exactly(name, threads, monkeypatch):
     v, f = _topology_cases()[name]
     want = MeshTopology.build(len(v), f)
-    got = MeshTopology.build(len(v), f, backend="native")
+    # Every case split over the threads, however few its faces (the hub's 460 in three ranges).
+    monkeypatch.setattr(native, "_MIN_PER_THREAD", 1)
+    got = MeshTopology.build(len(v), f, backend="native", threads=threads)
     for field in (
         "faces",
         "edges",

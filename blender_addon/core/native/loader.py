@@ -26,7 +26,7 @@ from typing import Tuple
 from . import platforms
 
 #: Must equal the library's ``rk_version()`` (RK_VERSION in roughness_kernel.h).
-KERNEL_VERSION = 10
+KERNEL_VERSION = 11
 
 _p, _i32, _i64, _f64 = ctypes.c_void_p, ctypes.c_int32, ctypes.c_int64, ctypes.c_double
 _WINDOWS_ARGS = [_i32, _i64, _p, _p, _p, _p, _p, _i64, _f64, _p, _i64, _p, _i64, _p]
@@ -44,7 +44,13 @@ SIGNATURES = {
     "rk_face_normals": (None, [_i64, _i64, _p, _p, _p, _p, _f64, _f64, _p, _p]),
     "rk_edge_tensors": (None, [_i64, _i64, _p, _p, _p, _p, _p, _p, _i32, _p]),
     "rk_closest": (_i32, [_i64, _i64, _p, _i64, _p, _p, _p, _i64, _p, _p, _p, _p, _p, _p, _p, _p]),
-    "rk_topology": (_i64, [_i64, _i64] + [_p] * 11),
+    "rk_topology_count": (None, [_i64, _i64, _i64, _p, _p]),
+    "rk_topology_starts": (None, [_i64, _i64, _p]),
+    "rk_topology_scatter": (None, [_i64, _i64, _p, _p, _p, _p]),
+    "rk_topology_sort": (_i64, [_i64, _i64, _i64, _p, _p, _p, _p, _p]),
+    "rk_topology_offsets": (None, [_i64, _i64, _p, _p]),
+    "rk_topology_edges": (None, [_i64, _i64, _i64, _p, _p, _p, _p, _p, _p]),
+    "rk_topology_csr": (None, [_i64, _i64, _i64, _i64, _p, _p, _p, _p, _p, _p]),
     "rk_edge_length_sums": (None, [_i64, _i64, _i64, _p, _p, _p]),
     "rk_morton_codes": (None, [_i64, _i64, _p, _p, _f64, _p]),
     "rk_sort_codes": (None, [_i64, _p, _p, _p, _p, _p]),

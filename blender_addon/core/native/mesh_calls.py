@@ -252,12 +252,17 @@ def morton_order(points, lo, scale: float, threads: int = 1) -> np.ndarray:
     return order
 
 
-def topology_arrays(n: int, faces: np.ndarray) -> dict:
-    """The integer arrays of :meth:`~..mesh.MeshTopology.build` by the kernel, identical to numpy's.
+def topology_arrays(n: int, faces: np.ndarray, threads: int = 1) -> dict:
+    """The integer arrays of :meth:`~..mesh.MeshTopology.build` by the kernel, identical to numpy's
+    whatever ``threads``.
 
     ``edges, edge_faces, same_way`` (E rows) and ``indptr, indices,
-    halfedge_edge, halfedge_source``.
+    halfedge_edge, halfedge_source``. The faces split in one contiguous range
+    per thread for the bucketing of the sides, the vertices in ranges of
+    about as many sides each for the edges and the CSR (topology.c).
     """
+    from . import _MIN_PER_THREAD  # read at each call, as in_ranges does
+
     f = np.ascontiguousarray(faces, dtype=np.int64)
     if f.ndim != 2 or f.shape[1] != 3:
         raise ValueError(f"faces must have shape (M, 3), got {f.shape}")
@@ -266,28 +271,46 @@ def topology_arrays(n: int, faces: np.ndarray) -> dict:
         raise ValueError("face indices out of range")
     if n < 0 or 3 * m >= 2**62:
         raise ValueError("the mesh is too large")
-    cnt = np.empty(n + 1, dtype=np.int64)
+    parts = max(1, min(int(threads), m // _MIN_PER_THREAD))
+    cnt = np.empty((parts + 1, n), dtype=np.int64)
     side, tmp = np.empty(3 * m, dtype=np.int64), np.empty(3 * m, dtype=np.int64)
     edges = np.empty((3 * m, 2), dtype=np.int64)
     edge_faces = np.empty((3 * m, 2), dtype=np.int64)
     same_way = np.empty(3 * m, dtype=np.uint8)
     indptr = np.empty(n + 1, dtype=np.int64)
     csr = [np.empty(6 * m, dtype=np.int64) for _ in range(3)]
-    ne = int(
-        load().rk_topology(
-            n,
-            m,
-            f.ctypes.data,
-            cnt.ctypes.data,
-            side.ctypes.data,
-            tmp.ctypes.data,
-            edges.ctypes.data,
-            edge_faces.ctypes.data,
-            same_way.ctypes.data,
-            indptr.ctypes.data,
-            *(a.ctypes.data for a in csr),
-        )
-    )
+    lib = load()
+    fp, cp, sp, tp, ip = (a.ctypes.data for a in (f, cnt, side, tmp, indptr))
+    ep, efp, swp = edges.ctypes.data, edge_faces.ctypes.data, same_way.ctypes.data
+    row = [cp + 8 * n * r for r in range(parts + 1)]
+    ends = row[parts]
+
+    def each(fn):
+        run_blocks(lambda r, _: fn(r), parts, parts)
+
+    fb = [m * r // parts for r in range(parts + 1)]
+    each(lambda t: lib.rk_topology_count(fb[t], fb[t + 1], n, fp, row[t + 1]))
+    lib.rk_topology_starts(n, parts, cp)
+    each(lambda t: lib.rk_topology_scatter(fb[t], fb[t + 1], fp, row[t + 1], sp, tp))
+    # Vertex ranges of about as many sides each: the sides' count is the work of all that follows.
+    total = int(cnt[parts, -1]) if n else 0
+    vb = [0, *np.searchsorted(cnt[parts], [total * r // parts for r in range(1, parts)], side="right").tolist(), n]
+    counts = [0] * parts
+
+    def sort(r):
+        counts[r] = lib.rk_topology_sort(vb[r], vb[r + 1], n, ends, sp, tp, ip + 8, row[r])
+
+    each(sort)
+    eb = np.concatenate([[0], np.cumsum(counts)]).tolist()
+    lib.rk_topology_offsets(n, parts, ip, cp)
+    hp = [a.ctypes.data for a in csr]
+
+    def emit(r):
+        lib.rk_topology_edges(vb[r], vb[r + 1], eb[r], ends, sp, tp, ep, efp, swp)
+        lib.rk_topology_csr(vb[r], vb[r + 1], eb[r], eb[r + 1], ep, ip, row[r], *hp)
+
+    each(emit)
+    ne = eb[-1]
     del side, tmp, cnt
     # Views, not copies: the pages past the used rows were never touched, so
     # they cost no memory, and a copy of fresh pages is most of the time here.

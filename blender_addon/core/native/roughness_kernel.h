@@ -28,7 +28,7 @@
 #endif
 
 /* Must equal KERNEL_VERSION in native/loader.py: the loader refuses any other. */
-#define RK_VERSION 10
+#define RK_VERSION 11
 
 /* The modes of the window sums: what each source's row holds. */
 enum {
@@ -197,15 +197,42 @@ RK_EXPORT int32_t rk_closest(int64_t q_begin, int64_t q_end, const double *p, in
                              const double *radius, double *best_d2, int64_t *best_slot, double *best_bary);
 
 /*
- * mesh.MeshTopology.build of m faces on n vertices, its integers identical
- * to numpy's: returns the number of edges E; edges, edge_faces and
- * same_way hold up to 3m rows, the CSR arrays 6m entries; cnt (n + 1), side
- * and tmp (3m) are scratch.
+ * mesh.MeshTopology.build in parts (topology.c), its integers identical to
+ * numpy's whatever the parts: P face ranges, then P vertex ranges, each call
+ * over all its ranges before the next. cnt (P + 1, n) int64 and side, tmp
+ * (3m) int64 are scratch; edges, edge_faces and same_way hold up to 3m
+ * rows, the CSR arrays 6m entries, indptr n + 1.
  */
-RK_EXPORT int64_t rk_topology(int64_t n, int64_t m, const int64_t *faces, int64_t *cnt, int64_t *side,
-                              int64_t *tmp, int64_t *edges, int64_t *edge_faces, uint8_t *same_way,
-                              int64_t *indptr, int64_t *indices, int64_t *halfedge_edge,
-                              int64_t *halfedge_source);
+/* Face range t's sides per lo vertex into row = cnt + (t + 1) n. */
+RK_EXPORT void rk_topology_count(int64_t f_begin, int64_t f_end, int64_t n, const int64_t *faces, int64_t *row);
+
+/* Serial: rows 1 .. parts of cnt, the counts, become each (vertex, face range)'s first bucket slot. */
+RK_EXPORT void rk_topology_starts(int64_t n, int64_t parts, int64_t *cnt);
+
+/* Face range t's sides into the buckets: side (hi ends) and tmp (2 (3 face + corner) + forward); row as in count. */
+RK_EXPORT void rk_topology_scatter(int64_t f_begin, int64_t f_end, const int64_t *faces, int64_t *row, int64_t *side,
+                                   int64_t *tmp);
+
+/*
+ * Vertex range r's buckets sorted (ends = cnt + P n, the bucket ends);
+ * degree = indptr + 1 gets each vertex's edges to higher ones, row = cnt +
+ * r n the range's edges per hi vertex. Returns the range's edge count.
+ */
+RK_EXPORT int64_t rk_topology_sort(int64_t v_begin, int64_t v_end, int64_t n, const int64_t *ends, int64_t *side,
+                                   int64_t *tmp, int64_t *degree, int64_t *row);
+
+/* Serial: indptr, and rows 0 .. parts - 1 of cnt as each (vertex, vertex range)'s first CSR slot from below. */
+RK_EXPORT void rk_topology_offsets(int64_t n, int64_t parts, int64_t *indptr, int64_t *cnt);
+
+/* Vertex range r's edges, numbered from e_begin (the edges of the ranges before): edges, edge_faces, same_way. */
+RK_EXPORT void rk_topology_edges(int64_t v_begin, int64_t v_end, int64_t e_begin, const int64_t *ends,
+                                 const int64_t *side, const int64_t *tmp, int64_t *edges, int64_t *edge_faces,
+                                 uint8_t *same_way);
+
+/* Vertex range r's CSR from its edges [e_begin, e_end): indices, halfedge_edge, halfedge_source; row as in sort. */
+RK_EXPORT void rk_topology_csr(int64_t v_begin, int64_t v_end, int64_t e_begin, int64_t e_end, const int64_t *edges,
+                               const int64_t *indptr, int64_t *row, int64_t *indices, int64_t *halfedge_edge,
+                               int64_t *halfedge_source);
 
 /* The edges' lengths summed by chunks of RK_LENGTH_CHUNK edges, chunks [c_begin, c_end), each in edge order. */
 #define RK_LENGTH_CHUNK 4096
