@@ -325,7 +325,7 @@ def _topology_cases():
     rng = np.random.default_rng(0)
     cases["soup"] = (rng.normal(size=(50, 3)), rng.integers(0, 50, size=(300, 3)))
     # A hub: one vertex in 400 faces given in random order, some twice and some reversed
-    # (rk_topology sorts a vertex's sides by heapsort past 32, by insertion below).
+    # (rk_topology_sort sorts a vertex's sides by heapsort past 32, by insertion below).
     ring = np.arange(1, 402)
     fan = np.stack([np.zeros(400, dtype=np.int64), ring[:-1], ring[1:]], axis=1)
     fan = np.vstack([fan, fan[:40], fan[40:60, ::-1]])[rng.permutation(460)]

@@ -274,14 +274,9 @@ def topology_arrays(n: int, faces: np.ndarray, threads: int = 1) -> dict:
     parts = max(1, min(int(threads), m // _MIN_PER_THREAD))
     cnt = np.empty((parts + 1, n), dtype=np.int64)
     side, tmp = np.empty(3 * m, dtype=np.int64), np.empty(3 * m, dtype=np.int64)
-    edges = np.empty((3 * m, 2), dtype=np.int64)
-    edge_faces = np.empty((3 * m, 2), dtype=np.int64)
-    same_way = np.empty(3 * m, dtype=np.uint8)
     indptr = np.empty(n + 1, dtype=np.int64)
-    csr = [np.empty(6 * m, dtype=np.int64) for _ in range(3)]
     lib = load()
     fp, cp, sp, tp, ip = (a.ctypes.data for a in (f, cnt, side, tmp, indptr))
-    ep, efp, swp = edges.ctypes.data, edge_faces.ctypes.data, same_way.ctypes.data
     row = [cp + 8 * n * r for r in range(parts + 1)]
     ends = row[parts]
 
@@ -289,7 +284,7 @@ def topology_arrays(n: int, faces: np.ndarray, threads: int = 1) -> dict:
         run_blocks(lambda r, _: fn(r), parts, parts)
 
     fb = [m * r // parts for r in range(parts + 1)]
-    each(lambda t: lib.rk_topology_count(fb[t], fb[t + 1], n, fp, row[t + 1]))
+    each(lambda t: lib.rk_topology_count(fb[t], fb[t + 1], n, fp, row[t + 1], sp, tp))
     lib.rk_topology_starts(n, parts, cp)
     each(lambda t: lib.rk_topology_scatter(fb[t], fb[t + 1], fp, row[t + 1], sp, tp))
     # Vertex ranges of about as many sides each: the sides' count is the work of all that follows.
@@ -303,23 +298,26 @@ def topology_arrays(n: int, faces: np.ndarray, threads: int = 1) -> dict:
     each(sort)
     eb = np.concatenate([[0], np.cumsum(counts)]).tolist()
     lib.rk_topology_offsets(n, parts, ip, cp)
+    # The edge count is known from here: the outputs are allocated to size.
+    ne = eb[-1]
+    edges, edge_faces = np.empty((ne, 2), dtype=np.int64), np.empty((ne, 2), dtype=np.int64)
+    same_way = np.empty(ne, dtype=bool)
+    csr = [np.empty(2 * ne, dtype=np.int64) for _ in range(3)]
+    ep, efp, swp = edges.ctypes.data, edge_faces.ctypes.data, same_way.ctypes.data
     hp = [a.ctypes.data for a in csr]
 
     def emit(r):
         lib.rk_topology_edges(vb[r], vb[r + 1], eb[r], ends, sp, tp, ep, efp, swp)
-        lib.rk_topology_csr(vb[r], vb[r + 1], eb[r], eb[r + 1], ep, ip, row[r], *hp)
+        lib.rk_topology_csr(eb[r], eb[r + 1], ep, ip, row[r], *hp)
 
     each(emit)
-    ne = eb[-1]
-    del side, tmp, cnt
-    # Views, not copies: the pages past the used rows were never touched, so
-    # they cost no memory, and a copy of fresh pages is most of the time here.
+    indices, halfedge_edge, halfedge_source = csr
     return dict(
-        edges=edges[:ne],
-        edge_faces=edge_faces[:ne],
-        same_way=same_way[:ne].view(bool),
+        edges=edges,
+        edge_faces=edge_faces,
+        same_way=same_way,
         indptr=indptr,
-        indices=csr[0][: 2 * ne],
-        halfedge_edge=csr[1][: 2 * ne],
-        halfedge_source=csr[2][: 2 * ne],
+        indices=indices,
+        halfedge_edge=halfedge_edge,
+        halfedge_source=halfedge_source,
     )

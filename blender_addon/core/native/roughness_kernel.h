@@ -200,11 +200,12 @@ RK_EXPORT int32_t rk_closest(int64_t q_begin, int64_t q_end, const double *p, in
  * mesh.MeshTopology.build in parts (topology.c), its integers identical to
  * numpy's whatever the parts: P face ranges, then P vertex ranges, each call
  * over all its ranges before the next. cnt (P + 1, n) int64 and side, tmp
- * (3m) int64 are scratch; edges, edge_faces and same_way hold up to 3m
- * rows, the CSR arrays 6m entries, indptr n + 1.
+ * (3m) int64 are scratch; edges, edge_faces and same_way hold E rows (the
+ * sum of rk_topology_sort's counts), the CSR arrays 2E entries, indptr n + 1.
  */
-/* Face range t's sides per lo vertex into row = cnt + (t + 1) n. */
-RK_EXPORT void rk_topology_count(int64_t f_begin, int64_t f_end, int64_t n, const int64_t *faces, int64_t *row);
+/* Face range t's sides per lo vertex into row = cnt + (t + 1) n; side and tmp's pages of its slots touched. */
+RK_EXPORT void rk_topology_count(int64_t f_begin, int64_t f_end, int64_t n, const int64_t *faces, int64_t *row,
+                                 int64_t *side, int64_t *tmp);
 
 /* Serial: rows 1 .. parts of cnt, the counts, become each (vertex, face range)'s first bucket slot. */
 RK_EXPORT void rk_topology_starts(int64_t n, int64_t parts, int64_t *cnt);
@@ -229,10 +230,9 @@ RK_EXPORT void rk_topology_edges(int64_t v_begin, int64_t v_end, int64_t e_begin
                                  const int64_t *side, const int64_t *tmp, int64_t *edges, int64_t *edge_faces,
                                  uint8_t *same_way);
 
-/* Vertex range r's CSR from its edges [e_begin, e_end): indices, halfedge_edge, halfedge_source; row as in sort. */
-RK_EXPORT void rk_topology_csr(int64_t v_begin, int64_t v_end, int64_t e_begin, int64_t e_end, const int64_t *edges,
-                               const int64_t *indptr, int64_t *row, int64_t *indices, int64_t *halfedge_edge,
-                               int64_t *halfedge_source);
+/* Vertex range r's edges [e_begin, e_end) into the CSR: indices, halfedge_edge, halfedge_source; row as in sort. */
+RK_EXPORT void rk_topology_csr(int64_t e_begin, int64_t e_end, const int64_t *edges, const int64_t *indptr,
+                               int64_t *row, int64_t *indices, int64_t *halfedge_edge, int64_t *halfedge_source);
 
 /* The edges' lengths summed by chunks of RK_LENGTH_CHUNK edges, chunks [c_begin, c_end), each in edge order. */
 #define RK_LENGTH_CHUNK 4096

@@ -81,9 +81,16 @@ static void sort_bucket(int64_t *key, int64_t *sid, int64_t count)
  * call starts: count, starts, scatter, sort, offsets, then edges and csr.
  */
 
-/* Row (n): the sides of faces [f_begin, f_end) per lo vertex. */
-RK_EXPORT void rk_topology_count(int64_t f_begin, int64_t f_end, int64_t n, const int64_t *faces, int64_t *row)
+/*
+ * Row (n): the sides of faces [f_begin, f_end) per lo vertex. And slots
+ * [3 f_begin, 3 f_end) of side and tmp written once a page: every range
+ * scatters all over them, so their fresh pages were faulted in by both
+ * threads at once, which took as long as by one.
+ */
+RK_EXPORT void rk_topology_count(int64_t f_begin, int64_t f_end, int64_t n, const int64_t *faces, int64_t *row,
+                                 int64_t *side, int64_t *tmp)
 {
+    for (int64_t i = 3 * f_begin; i < 3 * f_end; i += 512) side[i] = tmp[i] = 0;
     memset(row, 0, (size_t)n * sizeof(int64_t));
     for (int64_t f = f_begin; f < f_end; f++) {
         const int64_t *c = faces + 3 * f;
@@ -205,26 +212,22 @@ RK_EXPORT void rk_topology_edges(int64_t v_begin, int64_t v_end, int64_t e_begin
 }
 
 /*
- * The CSR of vertex range [v_begin, v_end), whose edges rk_topology_edges
- * numbered [e_begin, e_end): indices and halfedge_edge, the lo half at
- * indptr[lo] on, the hi half at row's slots (the range's row of
- * rk_topology_offsets); then halfedge_source of the range's own slots, in
- * one sequential pass where each half-edge's write was another miss.
+ * The CSR slots of edges [e_begin, e_end) (a vertex range's, from
+ * rk_topology_edges; e_begin the first edge of its lo vertex): indices,
+ * halfedge_edge and halfedge_source, the lo half at indptr[lo] on, the hi
+ * half at row's slots (the range's row of rk_topology_offsets).
  */
-RK_EXPORT void rk_topology_csr(int64_t v_begin, int64_t v_end, int64_t e_begin, int64_t e_end, const int64_t *edges,
-                               const int64_t *indptr, int64_t *row, int64_t *indices, int64_t *halfedge_edge,
-                               int64_t *halfedge_source)
+RK_EXPORT void rk_topology_csr(int64_t e_begin, int64_t e_end, const int64_t *edges, const int64_t *indptr,
+                               int64_t *row, int64_t *indices, int64_t *halfedge_edge, int64_t *halfedge_source)
 {
     for (int64_t e = e_begin, lo = -1, at = 0; e < e_end; e++) {
         const int64_t a = edges[2 * e], b = edges[2 * e + 1];
         if (a != lo) lo = a, at = indptr[a];
-        indices[at] = b, halfedge_edge[at] = e;
+        indices[at] = b, halfedge_edge[at] = e, halfedge_source[at] = a;
         at++;
         const int64_t h = row[b]++;
-        indices[h] = a, halfedge_edge[h] = e;
+        indices[h] = a, halfedge_edge[h] = e, halfedge_source[h] = b;
     }
-    for (int64_t v = v_begin; v < v_end; v++)
-        for (int64_t h = indptr[v]; h < indptr[v + 1]; h++) halfedge_source[h] = v;
 }
 
 /*
