@@ -325,7 +325,7 @@ def _topology_cases():
     rng = np.random.default_rng(0)
     cases["soup"] = (rng.normal(size=(50, 3)), rng.integers(0, 50, size=(300, 3)))
     # A hub: one vertex in 400 faces given in random order, some twice and some reversed
-    # (rk_topology sorts a vertex's sides by heapsort past 32, by insertion below).
+    # (rk_topology_sort sorts a vertex's sides by heapsort past 32, by insertion below).
     ring = np.arange(1, 402)
     fan = np.stack([np.zeros(400, dtype=np.int64), ring[:-1], ring[1:]], axis=1)
     fan = np.vstack([fan, fan[:40], fan[40:60, ::-1]])[rng.permutation(460)]
@@ -335,11 +335,14 @@ def _topology_cases():
     return cases
 
 
+@pytest.mark.parametrize("threads", [1, 2, 3])
 @pytest.mark.parametrize("name", sorted(_topology_cases()))
-def test_topology_in_c_is_numpys_exactly(name):
+def test_topology_in_c_is_numpys_exactly(name, threads, monkeypatch):
     v, f = _topology_cases()[name]
     want = MeshTopology.build(len(v), f)
-    got = MeshTopology.build(len(v), f, backend="native")
+    # Every case split over the threads, however few its faces (the hub's 460 in three ranges).
+    monkeypatch.setattr(native, "_MIN_PER_THREAD", 1)
+    got = MeshTopology.build(len(v), f, backend="native", threads=threads)
     for field in (
         "faces",
         "edges",
