@@ -342,6 +342,7 @@ def test_topology_in_c_is_numpys_exactly(name, threads, monkeypatch):
     want = MeshTopology.build(len(v), f)
     # Every case split over the threads, however few its faces (the hub's 460 in three ranges).
     monkeypatch.setattr(native, "_MIN_PER_THREAD", 1)
+    monkeypatch.setattr(native, "_TOPOLOGY_FACES_PER_THREAD", 1)
     got = MeshTopology.build(len(v), f, backend="native", threads=threads)
     for field in (
         "faces",

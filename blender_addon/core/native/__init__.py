@@ -28,6 +28,11 @@ CLUSTER_CELL = 1.0 / 3.0
 CLUSTER_LEVELS = 1
 #: Below this many items a second thread costs more than it saves (mesh_calls.in_ranges).
 _MIN_PER_THREAD = 4096
+#: The topology splits over the threads from this many faces a thread: the split wakes the
+#: pool a few milliseconds before the smoothing's first pass, and after an idle second that
+#: made Armadillo's whole computation some 10 ms slower on two threads (80K faces; the split
+#: saves 1 ms there), where on the dragon (870K faces) it saves 30 ms, on the 5M sphere 0.25 s.
+_TOPOLOGY_FACES_PER_THREAD = 200_000
 
 from . import platforms  # noqa: E402  (the tunables above are read by the modules below)
 from .loader import KERNEL_VERSION, NativeUnavailable, _reset_for_tests, available, load  # noqa: E402

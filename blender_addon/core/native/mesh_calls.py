@@ -261,7 +261,7 @@ def topology_arrays(n: int, faces: np.ndarray, threads: int = 1) -> dict:
     per thread for the bucketing of the sides, the vertices in ranges of
     about as many sides each for the edges and the CSR (topology.c).
     """
-    from . import _MIN_PER_THREAD  # read at each call, as in_ranges does
+    from . import _MIN_PER_THREAD, _TOPOLOGY_FACES_PER_THREAD  # read at each call, as in_ranges does
 
     f = np.ascontiguousarray(faces, dtype=np.int64)
     if f.ndim != 2 or f.shape[1] != 3:
@@ -271,7 +271,7 @@ def topology_arrays(n: int, faces: np.ndarray, threads: int = 1) -> dict:
         raise ValueError("face indices out of range")
     if n < 0 or 3 * m >= 2**62:
         raise ValueError("the mesh is too large")
-    parts = max(1, min(int(threads), m // _MIN_PER_THREAD))
+    parts = max(1, min(int(threads), m // max(_MIN_PER_THREAD, _TOPOLOGY_FACES_PER_THREAD)))
     cnt = np.empty((parts + 1, n), dtype=np.int64)
     side, tmp = np.empty(3 * m, dtype=np.int64), np.empty(3 * m, dtype=np.int64)
     indptr = np.empty(n + 1, dtype=np.int64)
