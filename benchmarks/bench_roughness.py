@@ -57,6 +57,11 @@ def load(name):
     return load_mesh(SHARED / name)
 
 
+def _seconds(x):
+    """Three digits under a second (Armadillo's 0.16 and 0.09 s said too little of two threads' gain), two above."""
+    return f"{x:.3f} s" if x < 1.0 else f"{x:.2f} s"
+
+
 def run_one(name, epsilon, radius, backend, threads):
     from blender_addon.core import compute_roughness
 
@@ -182,7 +187,7 @@ def main(argv=None):
                 "| "
                 + " | ".join(
                     [row["mesh"], f"{row['vertices']:,}", f"{row['edge']:.4f}", row["backend"], str(row["threads"])]
-                    + [f"{row[k]:.2f} s" for k in ("windows", "curvature", "smoothing", "averages", "total", "cpu")]
+                    + [_seconds(row[k]) for k in ("windows", "curvature", "smoothing", "averages", "total", "cpu")]
                     + [f"{row['peak_mb']:.0f}"]
                 )
                 + " |",
