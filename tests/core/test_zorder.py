@@ -39,6 +39,7 @@ def _cases():
         "flat": np.column_stack([rng.random(300), rng.random(300), np.zeros(300)]),
         "corners": np.array([[0.0, 0.0, 0.0], [1.0, 1.0, 1.0], [1.0, 0.0, 1.0], [0.0, 1.0, 0.0]] * 5),
         "huge and tiny": np.array([[1e300, -1e300, 0.0], [-1e300, 1e300, 5e-324], [0.0, 0.0, 0.0]]),
+        "a span of subnormals": np.array([[0.0, 0.0, 0.0], [5e-324, 0.0, 0.0], [0.0, 1e-323, 0.0]]),
         "a NaN and an infinity": np.array([[0.0, 1.0, 2.0], [np.nan, 0.0, 0.0], [0.0, np.inf, 1.0], [1.0, 1.0, 1.0]]),
     }
 
@@ -49,7 +50,7 @@ def test_the_kernels_z_order_is_numpys_permutation(name, monkeypatch):
     want = _numpy_order(points)
     monkeypatch.setattr(native, "_MIN_PER_THREAD", 1)  # the codes split over the threads
     for threads in (1, 2, 3):
-        with np.errstate(invalid="ignore"):  # the NaN: numpy's own order, as numpy's
+        with np.errstate(invalid="ignore"):  # the NaN, the subnormals' infinite scale: numpy's own order
             got = morton_order(points, backend="native", threads=threads)
         assert got.dtype == np.int64 and np.array_equal(got, want), threads
     assert np.array_equal(np.sort(want), np.arange(len(points)))
@@ -64,7 +65,9 @@ def test_the_kernels_z_order_is_numpys_permutation(name, monkeypatch):
     )
 )
 def test_any_finite_points_give_numpys_permutation(points):
-    assert np.array_equal(morton_order(points, backend="native"), _numpy_order(points))
+    with np.errstate(invalid="ignore"):  # a span of a few subnormals: numpy's scale overflows, and it sorts them
+        got = morton_order(points, backend="native")
+    assert np.array_equal(got, _numpy_order(points))
 
 
 def test_float32_points_keep_numpys_own_precision():
