@@ -218,6 +218,9 @@ def step():
         out["gap_samples"] = gaps["count"]
         out["worst_gap_at"] = gaps.get("worst_at")
         out["seconds_after_last_change"] = time.perf_counter() - s["t_last"]
+        # From the first value to the last: 9 steps of 50 ms, longer when the main thread is slow.
+        out["drag_seconds"] = s["t_last"] - s["t"]
+        out["drag_values"] = len(VALUES)
         out["latency"] = live.status.last_latency
         out["compute_seconds"] = live.status.last_seconds
         out["writes"] = [list(w) for w in live.status.writes]

@@ -48,6 +48,11 @@ def test_live_follows_ten_values_and_writes_only_the_last_in_a_window(tmp_path):
     assert out["writes"][0][1] == pytest.approx(out["last_value_percent"] / 100.0, rel=1e-5)  # float32
     assert out["final_equals_core"]
     assert out["final_epsilon_percent"] == pytest.approx(out["last_value_percent"], rel=1e-5)
-    assert out["cancelled"] >= 1  # the drag replaced running computations
+    # The drag replaced running computations, where its values came faster
+    # than a computation: on a busy host the window's main thread can set
+    # them more slowly (one CI run: 0.36 s a map, the main thread's timers
+    # 0.33 s apart). test_live.py's gated test checks the cancel itself.
+    if out["drag_seconds"] / (out["drag_values"] - 1) < 0.5 * out["compute_seconds"]:
+        assert out["cancelled"] >= 1, out
     assert out["longest_poll_seconds"] < POLL_BUDGET_SECONDS
     assert out["max_gap_seconds"] < out["baseline_max_gap_seconds"] + STALL_MARGIN_SECONDS
