@@ -358,12 +358,12 @@ def test_collinear_triangles_only():
 # --------------------------------------------------------------------------- progress
 
 
-# The stages run one after the other, each on all the kernel threads.
-SERIAL = ["smoothing", "curvature", "curvature_smoothed", "average", "average_smoothed", "done"]
+# The stages run one after the other, each on all the kernel threads: one order whatever their count.
+PIPELINE_ORDER = ["smoothing", "curvature", "curvature_smoothed", "average", "average_smoothed", "done"]
 
 
-@pytest.mark.parametrize("threads, expected", [(1, SERIAL), (2, SERIAL)])
-def test_progress_fractions_and_stage_names(threads, expected):
+@pytest.mark.parametrize("threads", [1, 2])
+def test_progress_fractions_and_stage_names(threads):
     v, f = shapes.icosphere(3)
     calls = []
 
@@ -380,11 +380,10 @@ def test_progress_fractions_and_stage_names(threads, expected):
     assert all(b >= a for a, b in zip(fractions, fractions[1:])), fractions
     assert calls[0] == (0.0, "smoothing")
     assert calls[-1] == (1.0, "done")
-    if res.threads == threads:
-        # Stages come in pipeline order, each in one run.
-        order = [s for i, s in enumerate(stages) if i == 0 or stages[i - 1] != s]
-        assert order == expected
-        assert set(stages) == set(expected)
+    # Stages come in pipeline order, each in one run.
+    order = [s for i, s in enumerate(stages) if i == 0 or stages[i - 1] != s]
+    assert order == PIPELINE_ORDER
+    assert set(stages) == set(PIPELINE_ORDER)
     # Every stage is timed, whichever thread ran it, and the result is the one without a callback.
     assert set(res.timings) >= STAGES - {"done"}
     np.testing.assert_array_equal(res.roughness, compute_roughness(v, f, threads=threads, **K).roughness)
